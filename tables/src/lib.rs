@@ -1,0 +1,23 @@
+//! dttm-tables: the full pseudo-rigid-body model of the double tensural tristable
+//! mechanism (Chen, Wilcox & Howell 2009), its design files, and the generator of the
+//! lookup tables that `dttm-core` evaluates on the firmware.
+//!
+//! Layers, bottom up:
+//! - [`design`]: TOML design files, validated; every error names the file and the key.
+//! - [`model`]: the PRBM of each part as an energy minimum in its two free angles, with
+//!   exact derivatives; continuation in the shuttle displacement; whole-device force.
+//! - [`analysis`]: equilibria to 1e-6 um, tristability, switching thresholds and windows.
+//! - [`codegen`]: the Rust source of a device's tables for `dttm-core` (build scripts).
+//!
+//! ```
+//! use dttm_tables::{analysis, design::Design, model::Device};
+//! let device = Device::new(&Design::paper_2009());
+//! let a = analysis::analyse(&device).unwrap();
+//! let t = a.tristable.expect("the paper's device is tristable");
+//! assert!((t.up_um - 21.1).abs() < 0.2);
+//! ```
+#![deny(missing_docs)]
+
+pub mod analysis;
+pub mod design;
+pub mod model;

@@ -1,0 +1,632 @@
+//! The pseudo-rigid-body model of the paper (section 3), solved as an energy minimum.
+//!
+//! Each part of the half model has two free angles. For a shuttle displacement `x`
+//! (the paper's r9) the part rests where its potential energy is lowest; the force it
+//! needs is the derivative of that energy with respect to `x` at the minimum, which is
+//! what the virtual-work system (27) gives. Gradients and Hessians are exact (derived by
+//! hand below and checked against finite differences in the tests).
+//!
+//! Promises: [`Part::relax`] returns a point only when Newton converged to a minimum whose
+//! 2x2 Hessian is positive definite; otherwise an error saying why. [`Device::solve`]
+//! walks outward from `x = 0` (where the as-fabricated angles are the exact minimum),
+//! warm-starting every point from the previous one, in steps no larger than
+//! [`MAX_STEP_UM`], so it never jumps to another branch silently.
+//!
+//! Units: um, uN, pJ, radians. E is carried in uN/um^2 (1 GPa = 1000 uN/um^2).
+
+use crate::design::{Design, PartGeometry};
+use std::fmt;
+
+/// The largest step between two solved points of a continuation, um.
+pub const MAX_STEP_UM: f64 = 0.25;
+
+/// Which part of the half model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PartName {
+    /// Part A, above the shuttle.
+    Upper,
+    /// Part B, below the shuttle.
+    Lower,
+}
+
+impl fmt::Display for PartName {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            PartName::Upper => "upper part",
+            PartName::Lower => "lower part",
+        })
+    }
+}
+
+/// Why the model could not give a converged minimum at a displacement.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolveError {
+    /// The whole-device displacement at which it failed, um.
+    pub x_um: f64,
+    /// The part that failed.
+    pub part: PartName,
+    /// What went wrong.
+    pub reason: String,
+}
+
+impl fmt::Display for SolveError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "the {} has no converged energy minimum at x = {:.6} um: {}",
+            self.part, self.x_um, self.reason
+        )
+    }
+}
+
+impl std::error::Error for SolveError {}
+
+/// The PRBM constants of one part, derived from its geometry (eqs. (1)-(11)).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Part {
+    /// r1 = gamma L_c, um.
+    pub r1: f64,
+    /// r2 = gamma L_s, um.
+    pub r2: f64,
+    /// l_m1 of eq. (4), um.
+    pub lm: f64,
+    /// l_n1 of eq. (5), um.
+    pub ln: f64,
+    /// theta_1o, rad.
+    pub th1o: f64,
+    /// theta_2o, rad.
+    pub th2o: f64,
+    /// theta_3o of eq. (7), rad.
+    pub th3o: f64,
+    /// r_3o of eq. (8), um.
+    pub r3o: f64,
+    /// K1 = K2 of eq. (9), pJ/rad^2.
+    pub k1: f64,
+    /// K3 = K4 of eq. (10), pJ/rad^2.
+    pub k3: f64,
+    /// K5 of eq. (11), uN/um.
+    pub k5: f64,
+}
+
+/// A converged state of one part at a displacement.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PartState {
+    /// theta_1 and theta_2 at the minimum, rad.
+    pub theta: [f64; 2],
+    /// Energy of the part, pJ.
+    pub energy_pj: f64,
+    /// dE/dx at the minimum: the force the part needs, uN.
+    pub force_un: f64,
+    /// d2E/dx2 along the minimum (the Schur complement): the part's stiffness, uN/um.
+    pub stiffness_un_per_um: f64,
+    /// Smallest eigenvalue of the 2x2 Hessian in the angles, pJ/rad^2.
+    pub min_hessian_eig: f64,
+    /// Newton iterations used.
+    pub iterations: u32,
+}
+
+/// Energy, its gradient and Hessian in (theta1, theta2, x).
+#[derive(Debug, Clone, Copy)]
+pub struct EnergyDerivs {
+    /// Energy, pJ.
+    pub e: f64,
+    /// Gradient [dE/dth1, dE/dth2, dE/dx].
+    pub g: [f64; 3],
+    /// Hessian, symmetric.
+    pub h: [[f64; 3]; 3],
+}
+
+impl Part {
+    /// The constants of a part from its drawn geometry and the design's material, model
+    /// and process values.
+    pub fn new(g: &PartGeometry, design: &Design) -> Part {
+        let gamma = design.gamma;
+        let e = design.youngs_modulus_gpa * 1000.0; // uN/um^2
+        let etch = 2.0 * design.over_etch_um;
+        let (wc, ws, wf) = (g.wc_um - etch, g.ws_um - etch, g.wf_um - etch);
+        let th1o = g.theta1o_deg.to_radians();
+        let th2o = g.theta2o_deg.to_radians();
+        let r1 = gamma * g.lc_um;
+        let r2 = gamma * g.ls_um;
+        let half = (1.0 - gamma) / 2.0;
+        let lm = g.lm_um + half * g.lc_um * th1o.cos() - half * g.ls_um * th2o.cos();
+        let ln = g.ln_um + half * g.lc_um * th1o.sin() - half * g.ls_um * th2o.sin();
+        let x0 = r1 * th1o.cos() + lm - r2 * th2o.cos();
+        let y0 = r1 * th1o.sin() + ln - r2 * th2o.sin();
+        let th3o = y0.atan2(x0);
+        let r3o = x0.hypot(y0);
+        let ic = g.hc_um * wc.powi(3) / 12.0;
+        let is = g.hs_um * ws.powi(3) / 12.0;
+        let k1 = 2.0 * gamma * design.k_theta * e * ic / g.lc_um;
+        let k3 = 2.0 * gamma * design.k_theta * e * is / g.ls_um;
+        let i_f = g.hf_um * wf.powi(3) / 12.0;
+        let a_f = g.hf_um * wf;
+        let (a, b) = (g.a_um, g.b_um);
+        let compliance = a * a * b / (e * i_f)
+            + 2.0 * a.powi(3) / (3.0 * e * i_f)
+            + b / (e * a_f)
+            + g.lc_um / (e * g.hc_um * wc)
+            + g.ls_um / (e * g.hs_um * ws);
+        Part {
+            r1,
+            r2,
+            lm,
+            ln,
+            th1o,
+            th2o,
+            th3o,
+            r3o,
+            k1,
+            k3,
+            k5: 1.0 / compliance,
+        }
+    }
+
+    /// The angles of the as-fabricated position, the exact minimum at x = 0.
+    pub fn rest_angles(&self) -> [f64; 2] {
+        [self.th1o, self.th2o]
+    }
+
+    /// Energy and its exact first and second derivatives in (theta1, theta2, x).
+    pub fn derivs(&self, th: [f64; 2], x: f64) -> EnergyDerivs {
+        let (s1, c1) = th[0].sin_cos();
+        let (s2, c2) = th[1].sin_cos();
+        // The vector r3 of the loop (14)-(15): r3 e^{i th3} = r1 e^{i th1} + (lm, ln + x) - r2 e^{i th2}.
+        let px = self.r1 * c1 + self.lm - self.r2 * c2;
+        let py = self.r1 * s1 + self.ln + x - self.r2 * s2;
+        let dx = [-self.r1 * s1, self.r2 * s2, 0.0];
+        let dy = [self.r1 * c1, -self.r2 * c2, 1.0];
+        // Second derivatives of px, py are diagonal in the angles and zero in x.
+        let ddx = [-self.r1 * c1, self.r2 * c2, 0.0];
+        let ddy = [-self.r1 * s1, self.r2 * s2, 0.0];
+        let rho = px * px + py * py;
+        let r3 = rho.sqrt();
+        let th3 = py.atan2(px);
+
+        let mut t3 = [0.0; 3]; // d th3
+        let mut q3 = [0.0; 3]; // d r3
+        for i in 0..3 {
+            t3[i] = (px * dy[i] - py * dx[i]) / rho;
+            q3[i] = (px * dx[i] + py * dy[i]) / r3;
+        }
+        let mut t33 = [[0.0; 3]; 3];
+        let mut q33 = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                let (xij, yij) = if i == j { (ddx[i], ddy[i]) } else { (0.0, 0.0) };
+                let rho_j = 2.0 * (px * dx[j] + py * dy[j]);
+                let num = px * dy[i] - py * dx[i];
+                let num_j = dx[j] * dy[i] + px * yij - dy[j] * dx[i] - py * xij;
+                t33[i][j] = (num_j * rho - num * rho_j) / (rho * rho);
+                let m = px * dx[i] + py * dy[i];
+                let m_j = dx[j] * dx[i] + px * xij + dy[j] * dy[i] + py * yij;
+                q33[i][j] = m_j / r3 - m * q3[j] / rho;
+            }
+        }
+
+        let p1 = th[0] - self.th1o;
+        let p2 = th[1] - self.th2o;
+        let d3 = th3 - self.th3o;
+        let s = r3 - self.r3o;
+        let (k1, k3, k5) = (self.k1, self.k3, self.k5);
+        let e = 0.5 * k1 * (p1 * p1 + (p1 - d3) * (p1 - d3))
+            + 0.5 * k3 * (p2 * p2 + (p2 - d3) * (p2 - d3))
+            + 0.5 * k5 * s * s;
+        let e1 = [1.0, 0.0, 0.0];
+        let e2 = [0.0, 1.0, 0.0];
+        let mut g = [0.0; 3];
+        let mut h = [[0.0; 3]; 3];
+        for i in 0..3 {
+            g[i] = k1 * (p1 * e1[i] + (p1 - d3) * (e1[i] - t3[i]))
+                + k3 * (p2 * e2[i] + (p2 - d3) * (e2[i] - t3[i]))
+                + k5 * s * q3[i];
+            for j in 0..3 {
+                h[i][j] = k1
+                    * (e1[i] * e1[j] + (e1[i] - t3[i]) * (e1[j] - t3[j]) - (p1 - d3) * t33[i][j])
+                    + k3 * (e2[i] * e2[j] + (e2[i] - t3[i]) * (e2[j] - t3[j])
+                        - (p2 - d3) * t33[i][j])
+                    + k5 * (q3[i] * q3[j] + s * q33[i][j]);
+            }
+        }
+        EnergyDerivs { e, g, h }
+    }
+
+    /// Relaxes the angles at displacement `x`, starting from `guess`: damped Newton on the
+    /// energy with the exact Hessian. Returns the converged minimum, or why it has none.
+    pub fn relax(&self, guess: [f64; 2], x: f64) -> Result<PartState, String> {
+        if !x.is_finite() {
+            return Err(format!("displacement {x} is not finite"));
+        }
+        let mut th = guess;
+        let scale = self.k1.max(self.k3);
+        // Gradient tolerance: a torque of 1e-11 of the stiffest spring is far below the
+        // f64 noise of the force it produces.
+        let tol = 1e-11 * scale;
+        const MAX_ITER: u32 = 60;
+        for it in 0..MAX_ITER {
+            let d = self.derivs(th, x);
+            let (g0, g1) = (d.g[0], d.g[1]);
+            if !(d.e.is_finite() && g0.is_finite() && g1.is_finite()) {
+                return Err(format!(
+                    "energy not finite at theta = ({:.6}, {:.6}) rad",
+                    th[0], th[1]
+                ));
+            }
+            let (a, b, c) = (d.h[0][0], d.h[0][1], d.h[1][1]);
+            let (lmin, _) = eig2(a, b, c);
+            if g0.abs().max(g1.abs()) <= tol {
+                if lmin <= 0.0 {
+                    return Err(format!(
+                        "stationary point is not a minimum (Hessian eigenvalue {lmin:.3e})"
+                    ));
+                }
+                return Ok(self.state(th, &d, it));
+            }
+            // Levenberg shift where the Hessian is not positive definite.
+            let shift = if lmin > 1e-9 * scale {
+                0.0
+            } else {
+                1e-6 * scale - lmin
+            };
+            let (a, c) = (a + shift, c + shift);
+            let det = a * c - b * b;
+            let mut step = [-(c * g0 - b * g1) / det, -(a * g1 - b * g0) / det];
+            // Keep steps physically small: no PRBM angle moves by more than 0.2 rad at once.
+            let norm = step[0].abs().max(step[1].abs());
+            if norm > 0.2 {
+                step = [step[0] * 0.2 / norm, step[1] * 0.2 / norm];
+            }
+            // Backtrack on the energy when far from the solution; near it accept the
+            // full Newton step (energy differences are then below rounding).
+            let mut alpha = 1.0;
+            let slope = g0 * step[0] + g1 * step[1];
+            loop {
+                let trial = [th[0] + alpha * step[0], th[1] + alpha * step[1]];
+                let et = self.energy(trial, x);
+                if et.is_finite() && (et <= d.e + 1e-4 * alpha * slope || alpha < 1e-3) {
+                    th = trial;
+                    break;
+                }
+                if alpha < 1e-3 {
+                    th = trial;
+                    break;
+                }
+                alpha *= 0.5;
+            }
+        }
+        let d = self.derivs(th, x);
+        Err(format!(
+            "Newton did not converge in {MAX_ITER} iterations (gradient {:.3e}, {:.3e} pJ/rad)",
+            d.g[0], d.g[1]
+        ))
+    }
+
+    /// Energy alone, pJ.
+    pub fn energy(&self, th: [f64; 2], x: f64) -> f64 {
+        let (s1, c1) = th[0].sin_cos();
+        let (s2, c2) = th[1].sin_cos();
+        let px = self.r1 * c1 + self.lm - self.r2 * c2;
+        let py = self.r1 * s1 + self.ln + x - self.r2 * s2;
+        let r3 = px.hypot(py);
+        let d3 = py.atan2(px) - self.th3o;
+        let p1 = th[0] - self.th1o;
+        let p2 = th[1] - self.th2o;
+        let s = r3 - self.r3o;
+        0.5 * self.k1 * (p1 * p1 + (p1 - d3) * (p1 - d3))
+            + 0.5 * self.k3 * (p2 * p2 + (p2 - d3) * (p2 - d3))
+            + 0.5 * self.k5 * s * s
+    }
+
+    fn state(&self, th: [f64; 2], d: &EnergyDerivs, iterations: u32) -> PartState {
+        let h = &d.h;
+        let det = h[0][0] * h[1][1] - h[0][1] * h[0][1];
+        // Schur complement: stiffness along the minimum, d2E/dx2 - h_xt H^-1 h_tx.
+        let (u, v) = (h[0][2], h[1][2]);
+        let quad = (h[1][1] * u * u - 2.0 * h[0][1] * u * v + h[0][0] * v * v) / det;
+        let (lmin, _) = eig2(h[0][0], h[0][1], h[1][1]);
+        PartState {
+            theta: th,
+            energy_pj: d.e,
+            force_un: d.g[2],
+            stiffness_un_per_um: h[2][2] - quad,
+            min_hessian_eig: lmin,
+            iterations,
+        }
+    }
+
+    /// The first-order change of the minimum's angles per unit x: -H^-1 h_tx.
+    pub fn tangent(&self, th: [f64; 2], x: f64) -> [f64; 2] {
+        let h = self.derivs(th, x).h;
+        let det = h[0][0] * h[1][1] - h[0][1] * h[0][1];
+        let (u, v) = (h[0][2], h[1][2]);
+        [
+            -(h[1][1] * u - h[0][1] * v) / det,
+            -(h[0][0] * v - h[0][1] * u) / det,
+        ]
+    }
+}
+
+/// Eigenvalues (smaller, larger) of the symmetric 2x2 matrix [[a, b], [b, c]].
+fn eig2(a: f64, b: f64, c: f64) -> (f64, f64) {
+    let m = 0.5 * (a + c);
+    let r = (0.25 * (a - c) * (a - c) + b * b).sqrt();
+    (m - r, m + r)
+}
+
+/// The whole device: two halves, each of an upper and a lower part.
+///
+/// The lower part is evaluated in its mirrored frame: `E_B(x) = E_A'(-x)` and
+/// `F_B(x) = -F_A'(-x)`, where A' is a part with the lower geometry.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Device {
+    /// The design it came from.
+    pub design: Design,
+    /// Part A.
+    pub upper: Part,
+    /// Part B in its mirrored frame.
+    pub lower: Part,
+}
+
+/// The whole device at one displacement.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DevicePoint {
+    /// Shuttle displacement, um (positive upwards).
+    pub x_um: f64,
+    /// Whole-device force needed to hold the shuttle there, uN (twice the half model's).
+    pub force_un: f64,
+    /// Whole-device stiffness dF/dx, uN/um.
+    pub stiffness_un_per_um: f64,
+    /// Whole-device energy, pJ.
+    pub energy_pj: f64,
+    /// Upper part state (one half).
+    pub upper: PartState,
+    /// Lower part state in its mirrored frame (one half).
+    pub lower: PartState,
+}
+
+impl DevicePoint {
+    /// Smallest Hessian eigenvalue over both parts.
+    pub fn min_hessian_eig(&self) -> f64 {
+        self.upper.min_hessian_eig.min(self.lower.min_hessian_eig)
+    }
+}
+
+impl Device {
+    /// The model of a validated design.
+    pub fn new(design: &Design) -> Device {
+        Device {
+            design: design.clone(),
+            upper: Part::new(&design.upper, design),
+            lower: Part::new(&design.lower, design),
+        }
+    }
+
+    /// The whole device at each of the displacements `xs` (in any order), every point on
+    /// the branch of minima that is continuous with the as-fabricated state at x = 0.
+    pub fn solve(&self, xs: &[f64]) -> Result<Vec<DevicePoint>, SolveError> {
+        for &x in xs {
+            if !x.is_finite() {
+                return Err(SolveError {
+                    x_um: x,
+                    part: PartName::Upper,
+                    reason: "the displacement is not a finite number".into(),
+                });
+            }
+        }
+        // The upper part is asked at x, the lower one (mirrored) at -x.
+        let neg: Vec<f64> = xs.iter().map(|x| -x).collect();
+        let up = continuation(&self.upper, xs).map_err(|e| part_error(PartName::Upper, e))?;
+        let lo = continuation(&self.lower, &neg).map_err(|e| part_error(PartName::Lower, e))?;
+        Ok(xs
+            .iter()
+            .zip(up.iter().zip(lo.iter()))
+            .map(|(&x, (u, l))| combine(x, u, l))
+            .collect())
+    }
+
+    /// The whole device at `x`, continued from a converged point `from` (in steps of at
+    /// most [`MAX_STEP_UM`]): cheap when `x` is near `from`.
+    pub fn solve_from(&self, from: &DevicePoint, x: f64) -> Result<DevicePoint, SolveError> {
+        if !x.is_finite() {
+            return Err(SolveError {
+                x_um: x,
+                part: PartName::Upper,
+                reason: "the displacement is not a finite number".into(),
+            });
+        }
+        let (mut th, mut xp) = (from.upper.theta, from.x_um);
+        let u =
+            march(&self.upper, &mut th, &mut xp, x).map_err(|e| part_error(PartName::Upper, e))?;
+        let (mut th, mut xp) = (from.lower.theta, -from.x_um);
+        let l =
+            march(&self.lower, &mut th, &mut xp, -x).map_err(|e| part_error(PartName::Lower, e))?;
+        Ok(combine(x, &u, &l))
+    }
+
+    /// The whole device at one displacement.
+    pub fn at(&self, x: f64) -> Result<DevicePoint, SolveError> {
+        Ok(self.solve(&[x])?[0])
+    }
+
+    /// `n` evenly spaced points from `from` to `to` inclusive.
+    pub fn curve(&self, from: f64, to: f64, n: usize) -> Result<Vec<DevicePoint>, SolveError> {
+        self.solve(&linspace(from, to, n))
+    }
+}
+
+/// `n` evenly spaced values from `a` to `b` inclusive (`[a]` when n is 1).
+pub fn linspace(a: f64, b: f64, n: usize) -> Vec<f64> {
+    match n {
+        0 => Vec::new(),
+        1 => vec![a],
+        _ => (0..n)
+            .map(|i| a + (b - a) * i as f64 / (n - 1) as f64)
+            .collect(),
+    }
+}
+
+fn part_error(part: PartName, (x, reason): (f64, String)) -> SolveError {
+    let x_um = match part {
+        PartName::Upper => x,
+        PartName::Lower => -x,
+    };
+    SolveError { x_um, part, reason }
+}
+
+/// Both parts of one half at `x` (the lower one solved at -x), as the whole device.
+fn combine(x: f64, u: &PartState, l: &PartState) -> DevicePoint {
+    DevicePoint {
+        x_um: x,
+        force_un: 2.0 * (u.force_un - l.force_un),
+        stiffness_un_per_um: 2.0 * (u.stiffness_un_per_um + l.stiffness_un_per_um),
+        energy_pj: 2.0 * (u.energy_pj + l.energy_pj),
+        upper: *u,
+        lower: *l,
+    }
+}
+
+/// Solves a part at every x of `xs`, walking outward from 0 on each side.
+///
+/// Results come back in the order of `xs`. An error carries the x (part frame) and reason.
+fn continuation(part: &Part, xs: &[f64]) -> Result<Vec<PartState>, (f64, String)> {
+    let mut order: Vec<usize> = (0..xs.len()).collect();
+    order.sort_by(|&i, &j| xs[i].total_cmp(&xs[j]));
+    let mut out: Vec<Option<PartState>> = vec![None; xs.len()];
+    let split = order.partition_point(|&i| xs[i] < 0.0);
+    let (neg, pos) = order.split_at(split);
+    // Upward side in increasing x, downward side in decreasing x.
+    let sides: [Vec<usize>; 2] = [pos.to_vec(), neg.iter().rev().copied().collect()];
+    for side in sides {
+        let mut x_prev = 0.0;
+        let mut th = part.rest_angles();
+        for i in side {
+            let x = xs[i];
+            let state = march(part, &mut th, &mut x_prev, x)?;
+            out[i] = Some(state);
+        }
+    }
+    Ok(out
+        .into_iter()
+        .map(|s| s.expect("every index solved"))
+        .collect())
+}
+
+/// Advances a converged state (`th` at `x_prev`) to `x`, in sub-steps of at most
+/// [`MAX_STEP_UM`], halving a step where Newton fails.
+fn march(
+    part: &Part,
+    th: &mut [f64; 2],
+    x_prev: &mut f64,
+    x: f64,
+) -> Result<PartState, (f64, String)> {
+    let mut last = None;
+    if *x_prev == x {
+        let s = part.relax(*th, x).map_err(|r| (x, r))?;
+        *th = s.theta;
+        return Ok(s);
+    }
+    let mut h = MAX_STEP_UM;
+    while *x_prev != x {
+        let remaining = x - *x_prev;
+        let step = remaining.signum() * remaining.abs().min(h);
+        let target = if (remaining.abs() - step.abs()).abs() < 1e-12 {
+            x
+        } else {
+            *x_prev + step
+        };
+        let t = part.tangent(*th, *x_prev);
+        let guess = [
+            th[0] + t[0] * (target - *x_prev),
+            th[1] + t[1] * (target - *x_prev),
+        ];
+        match part.relax(guess, target) {
+            Ok(s) if (s.theta[0] - th[0]).abs() < 0.1 && (s.theta[1] - th[1]).abs() < 0.1 => {
+                *th = s.theta;
+                *x_prev = target;
+                last = Some(s);
+                h = (h * 2.0).min(MAX_STEP_UM);
+            }
+            Ok(_) if h > 1e-6 => h *= 0.5,
+            Ok(s) => {
+                return Err((
+                    target,
+                    format!(
+                        "the branch of minima is lost: the angles jump by ({:.4}, {:.4}) rad",
+                        s.theta[0] - th[0],
+                        s.theta[1] - th[1]
+                    ),
+                ))
+            }
+            Err(_) if h > 1e-6 => h *= 0.5,
+            Err(r) => return Err((target, r)),
+        }
+    }
+    Ok(last.expect("at least one step taken"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper() -> Device {
+        Device::new(&Design::paper_2009())
+    }
+
+    #[test]
+    fn derivatives_match_finite_differences() {
+        let d = paper();
+        let p = d.upper;
+        let th = [p.th1o - 0.03, p.th2o + 0.05];
+        let x = 7.3;
+        let v = [th[0], th[1], x];
+        let f = |v: [f64; 3]| p.derivs([v[0], v[1]], v[2]);
+        let base = f(v);
+        assert!((base.e - p.energy(th, x)).abs() < 1e-9 * base.e.abs().max(1.0));
+        for i in 0..3 {
+            let hstep = 1e-6;
+            let mut vp = v;
+            let mut vm = v;
+            vp[i] += hstep;
+            vm[i] -= hstep;
+            let (ep, em) = (f(vp), f(vm));
+            let g_fd = (ep.e - em.e) / (2.0 * hstep);
+            assert!(
+                (g_fd - base.g[i]).abs() <= 1e-5 * base.g[i].abs().max(1.0),
+                "gradient {i}: fd {g_fd} vs exact {}",
+                base.g[i]
+            );
+            for j in 0..3 {
+                let h_fd = (ep.g[j] - em.g[j]) / (2.0 * hstep);
+                assert!(
+                    (h_fd - base.h[i][j]).abs() <= 1e-5 * base.h[i][j].abs().max(1.0),
+                    "hessian {i}{j}: fd {h_fd} vs exact {}",
+                    base.h[i][j]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn rest_state_is_a_minimum_with_zero_force() {
+        let p = paper().at(0.0).unwrap();
+        assert!(p.force_un.abs() < 1e-9);
+        assert!(p.energy_pj.abs() < 1e-12);
+        assert!(p.min_hessian_eig() > 0.0);
+        assert!(p.stiffness_un_per_um > 0.0);
+    }
+
+    #[test]
+    fn symmetric_device_has_odd_force() {
+        let d = paper();
+        let pts = d.solve(&[-12.0, 12.0, -25.0, 25.0]).unwrap();
+        assert!((pts[0].force_un + pts[1].force_un).abs() < 1e-7);
+        assert!((pts[2].force_un + pts[3].force_un).abs() < 1e-7);
+        assert!((pts[0].energy_pj - pts[1].energy_pj).abs() < 1e-7);
+    }
+
+    #[test]
+    fn non_finite_displacement_is_an_error() {
+        let e = paper().solve(&[1.0, f64::NAN]).unwrap_err();
+        assert!(e.to_string().contains("NaN"), "{e}");
+    }
+}
