@@ -1,0 +1,284 @@
+//! Force-deflection tables and what the device knows about itself.
+//!
+//! A [`ForceTable`] holds the whole-device force F(x) on a uniform grid as one cubic
+//! polynomial per interval, in Horner form in the local coordinate `t` in [0, 1]:
+//! `F = c0 + t (c1 + t (c2 + t c3))`. The coefficients are those of the cubic Hermite
+//! interpolant of the full solver's force and exact stiffness at the nodes, computed at
+//! build time by `dttm-tables`, so a lookup costs one multiply-add chain. Stiffness is
+//! the polynomial's derivative and energy its integral (plus the energy at the interval's
+//! start), so the three are consistent by construction.
+//!
+//! Promises: no lookup panics, allocates or loops. Every input has a defined answer:
+//! NaN is [`TableError::NotFinite`]; a position outside `[x_min_um, x_max_um]` is
+//! [`TableError::BelowRange`] or [`TableError::AboveRange`] (the table never
+//! extrapolates: beyond its range it knows nothing of the device).
+
+use core::fmt;
+
+/// Why a table could not answer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
+pub enum TableError {
+    /// The position was NaN.
+    NotFinite,
+    /// The position lies below the table's range (or is -infinity).
+    BelowRange,
+    /// The position lies above the table's range (or is +infinity).
+    AboveRange,
+}
+
+impl fmt::Display for TableError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            TableError::NotFinite => "position is not a number",
+            TableError::BelowRange => "position lies below the table's range",
+            TableError::AboveRange => "position lies above the table's range",
+        })
+    }
+}
+
+impl core::error::Error for TableError {}
+
+/// Result of a table lookup.
+pub type Result<T> = core::result::Result<T, TableError>;
+
+/// Whole-device force against shuttle displacement, as per-interval cubics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForceTable {
+    /// Position of the first node, um.
+    pub x_min_um: f32,
+    /// Node spacing, um.
+    pub step_um: f32,
+    /// 1 / `step_um`, per um.
+    pub inv_step: f32,
+    /// Per interval: Horner coefficients c0..c3 of the force in uN, in t = (x - x_i) / step.
+    pub coeffs: &'static [[f32; 4]],
+    /// Whole-device energy at each node, pJ (`coeffs.len() + 1` values).
+    pub energy_pj: &'static [f32],
+}
+
+impl ForceTable {
+    /// The last node's position, um.
+    pub fn x_max_um(&self) -> f32 {
+        self.x_min_um + self.step_um * self.coeffs.len() as f32
+    }
+
+    /// The interval holding `x_um` and the local coordinate t in [0, 1].
+    #[inline]
+    fn locate(&self, x_um: f32) -> Result<(&[f32; 4], f32, usize)> {
+        let u = (x_um - self.x_min_um) * self.inv_step;
+        if u.is_nan() {
+            return Err(TableError::NotFinite);
+        }
+        if u < 0.0 {
+            return Err(TableError::BelowRange);
+        }
+        let n = self.coeffs.len();
+        // `as` saturates: +infinity becomes usize::MAX and is refused below.
+        let mut i = u as usize;
+        let mut t = u - i as f32;
+        if i >= n {
+            // The last node itself belongs to the last interval.
+            if i == n && t == 0.0 && n > 0 {
+                i = n - 1;
+                t = 1.0;
+            } else {
+                return Err(TableError::AboveRange);
+            }
+        }
+        match self.coeffs.get(i) {
+            Some(c) => Ok((c, t, i)),
+            None => Err(TableError::AboveRange),
+        }
+    }
+
+    /// Whole-device force needed to hold the shuttle at `x_um`, uN (positive upwards).
+    #[inline]
+    pub fn force_un(&self, x_um: f32) -> Result<f32> {
+        let (c, t, _) = self.locate(x_um)?;
+        Ok(c[0] + t * (c[1] + t * (c[2] + t * c[3])))
+    }
+
+    /// Whole-device stiffness dF/dx at `x_um`, uN/um.
+    #[inline]
+    pub fn stiffness_un_per_um(&self, x_um: f32) -> Result<f32> {
+        let (c, t, _) = self.locate(x_um)?;
+        Ok((c[1] + t * (2.0 * c[2] + t * 3.0 * c[3])) * self.inv_step)
+    }
+
+    /// Whole-device energy at `x_um`, pJ: the node's energy plus the integral of the
+    /// interval's force polynomial.
+    pub fn energy_pj(&self, x_um: f32) -> Result<f32> {
+        let (c, t, i) = self.locate(x_um)?;
+        let e0 = match self.energy_pj.get(i) {
+            Some(e) => *e,
+            None => return Err(TableError::AboveRange),
+        };
+        let integral = t * (c[0] + t * (c[1] / 2.0 + t * (c[2] / 3.0 + t * c[3] / 4.0)));
+        Ok(e0 + self.step_um * integral)
+    }
+
+    /// Bytes of table data (coefficients and energies).
+    pub const fn size_bytes(&self) -> usize {
+        core::mem::size_of_val(self.coeffs) + core::mem::size_of_val(self.energy_pj)
+    }
+}
+
+/// The three stable states of a tristable device.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum State {
+    /// The stable position below the center.
+    Down,
+    /// The as-fabricated position.
+    Center,
+    /// The stable position above the center.
+    Up,
+}
+
+impl State {
+    /// All three, in order of position.
+    pub const ALL: [State; 3] = [State::Down, State::Center, State::Up];
+
+    /// `"down"`, `"center"` or `"up"`.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            State::Down => "down",
+            State::Center => "center",
+            State::Up => "up",
+        }
+    }
+}
+
+impl fmt::Display for State {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// The five equilibria of a tristable device, um: D < u- < C < u+ < U.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Equilibria {
+    /// Stable down position D.
+    pub down_um: f32,
+    /// Unstable position u- between D and C: the edge of the down basin.
+    pub unstable_low_um: f32,
+    /// Stable center position C.
+    pub center_um: f32,
+    /// Unstable position u+ between C and U: the edge of the up basin.
+    pub unstable_high_um: f32,
+    /// Stable up position U.
+    pub up_um: f32,
+}
+
+impl Equilibria {
+    /// The stable position of a state, um.
+    pub const fn position_um(&self, s: State) -> f32 {
+        match s {
+            State::Down => self.down_um,
+            State::Center => self.center_um,
+            State::Up => self.up_um,
+        }
+    }
+
+    /// The state whose basin holds `x_um`: below u- is down, above u+ is up, between them
+    /// (edges included) is center. NaN is an error; infinities classify as down and up.
+    #[inline]
+    pub fn classify(&self, x_um: f32) -> Result<State> {
+        if x_um < self.unstable_low_um {
+            Ok(State::Down)
+        } else if x_um > self.unstable_high_um {
+            Ok(State::Up)
+        } else if x_um <= self.unstable_high_um {
+            Ok(State::Center)
+        } else {
+            Err(TableError::NotFinite)
+        }
+    }
+}
+
+/// The constant forces that move the shuttle from `from` to `to` (DESIGN.md section 4):
+/// those strictly between `force_min_un` and `force_max_un`; `None` is unbounded.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct SwitchWindow {
+    /// Starting state.
+    pub from: State,
+    /// Target state.
+    pub to: State,
+    /// Lower bound, uN (whole device, positive upwards).
+    pub force_min_un: Option<f32>,
+    /// Upper bound, uN.
+    pub force_max_un: Option<f32>,
+}
+
+impl SwitchWindow {
+    /// Whether a constant force `f_un` makes this switch (quasi-statically).
+    pub fn admits(&self, f_un: f32) -> bool {
+        let above = match self.force_min_un {
+            Some(lo) => f_un > lo,
+            None => true,
+        };
+        let below = match self.force_max_un {
+            Some(hi) => f_un < hi,
+            None => true,
+        };
+        above && below && !f_un.is_nan()
+    }
+
+    /// Width of a bounded window, uN (zero or negative when empty); +infinity when
+    /// unbounded on a side.
+    pub fn width_un(&self) -> f32 {
+        match (self.force_min_un, self.force_max_un) {
+            (Some(lo), Some(hi)) => hi - lo,
+            _ => f32::INFINITY,
+        }
+    }
+}
+
+/// Which model computed a device's tables.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
+pub enum ModelKind {
+    /// The pseudo-rigid-body model of the paper.
+    Prbm,
+    /// A geometrically nonlinear beam model.
+    Beam,
+}
+
+/// Everything the firmware knows about one device, generated at build time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DeviceTable {
+    /// The design's name.
+    pub name: &'static str,
+    /// Fingerprint of every model parameter of the design (FNV-1a 64 of their bits).
+    pub fingerprint: u64,
+    /// The model the tables came from.
+    pub model: ModelKind,
+    /// Whole-device force, stiffness and energy.
+    pub force: ForceTable,
+    /// The five equilibria.
+    pub equilibria: Equilibria,
+    /// The six transitions, in the order C->U, C->D, U->C, D->C, U->D, D->U.
+    pub windows: [SwitchWindow; 6],
+    /// Largest |force| on the curve between D and U, uN.
+    pub peak_force_un: f32,
+    /// Worst |table - solver| force found by the generator on a dense check, uN.
+    pub max_table_error_un: f32,
+}
+
+impl DeviceTable {
+    /// The window of the transition from `from` to `to`; `None` when `from == to`.
+    pub fn window(&self, from: State, to: State) -> Option<&SwitchWindow> {
+        self.windows.iter().find(|w| w.from == from && w.to == to)
+    }
+
+    /// The state whose basin holds `x_um`.
+    #[inline]
+    pub fn classify(&self, x_um: f32) -> Result<State> {
+        self.equilibria.classify(x_um)
+    }
+}

@@ -1,0 +1,495 @@
+//! The generator of `dttm-core`'s lookup tables.
+//!
+//! [`generate`] solves a design with the full model, fits one cubic per table interval
+//! (the Hermite interpolant of the solver's force and exact stiffness at the nodes, in
+//! Horner form), integrates it for the energies, checks the result against the solver on
+//! a dense grid, and returns the Rust source of a `dttm_core::table::DeviceTable`
+//! static. [`write_table_for_build`] is the one call a build script makes.
+//!
+//! ```no_run
+//! // build.rs of a firmware crate, with dttm-tables as a build-dependency
+//! // (default-features = false):
+//! let opts = dttm_tables::codegen::TableOptions { ident: "MY_DEVICE".into(), ..Default::default() };
+//! dttm_tables::codegen::write_table_for_build("designs/my-device.toml", &opts).unwrap();
+//! // src/main.rs: include!(concat!(env!("OUT_DIR"), "/my_device.rs"));
+//! ```
+
+use crate::analysis::{self, Analysis, State, Tristable};
+use crate::design::{Design, DesignError};
+use crate::model::{Device, DevicePoint, SolveError};
+use std::fmt::{self, Write as _};
+use std::path::{Path, PathBuf};
+
+/// Default number of table intervals: 100 cubics and 101 energies are 2004 bytes.
+pub const DEFAULT_INTERVALS: usize = 100;
+/// Solver points per interval that each cubic is fitted to.
+pub const FIT_POINTS_PER_INTERVAL: usize = 24;
+/// Dense check points per interval when the generator compares table and solver.
+pub const CHECK_POINTS_PER_INTERVAL: usize = 16;
+
+/// What to generate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TableOptions {
+    /// Name of the generated static (`PAPER_2009`); empty: derived from the design name.
+    pub ident: String,
+    /// Path of the `dttm-core` crate as seen by the generated code (`::dttm_core`, or
+    /// `crate` inside dttm-core itself).
+    pub crate_path: String,
+    /// Number of cubic intervals.
+    pub intervals: usize,
+    /// Table range, um; `None`: from the stable positions, half their distance beyond each.
+    pub range_um: Option<(f64, f64)>,
+}
+
+impl Default for TableOptions {
+    fn default() -> Self {
+        TableOptions {
+            ident: String::new(),
+            crate_path: "::dttm_core".into(),
+            intervals: DEFAULT_INTERVALS,
+            range_um: None,
+        }
+    }
+}
+
+/// The generated tables of one device.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GeneratedTable {
+    /// The Rust source (a "generated, do not edit" header and one `pub static`).
+    pub source: String,
+    /// The identifier of the static.
+    pub ident: String,
+    /// Bytes of table data in the firmware (coefficients and energies, f32).
+    pub bytes: usize,
+    /// Worst |table - solver| force over the dense check, uN.
+    pub max_error_un: f64,
+    /// Where that worst error occurs, um.
+    pub worst_x_um: f64,
+    /// Largest |force| in the table's range, uN.
+    pub peak_force_un: f64,
+    /// The table's range, um.
+    pub range_um: (f64, f64),
+    /// The analysis whose equilibria and windows the metadata carries.
+    pub analysis: Analysis,
+    /// The f32 coefficients as emitted (per interval, Horner c0..c3).
+    pub coeffs: Vec<[f32; 4]>,
+    /// The f32 node energies as emitted, pJ.
+    pub energies: Vec<f32>,
+    /// Node positions, um.
+    pub x_min_um: f64,
+    /// Node spacing, um.
+    pub step_um: f64,
+}
+
+impl fmt::Display for GeneratedTable {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.source)
+    }
+}
+
+impl GeneratedTable {
+    /// Evaluates the emitted f32 table at `x` exactly as dttm-core does (for tests and
+    /// for the generator's own check). `None` outside the range.
+    pub fn force_un(&self, x: f64) -> Option<f32> {
+        let x_min = self.x_min_um as f32;
+        let inv = (1.0 / self.step_um) as f32;
+        let u = (x as f32 - x_min) * inv;
+        if u.is_nan() || u < 0.0 {
+            return None;
+        }
+        let n = self.coeffs.len();
+        let mut i = u as usize;
+        let mut t = u - i as f32;
+        if i >= n {
+            if i == n && t == 0.0 {
+                i = n - 1;
+                t = 1.0;
+            } else {
+                return None;
+            }
+        }
+        let c = self.coeffs[i];
+        Some(c[0] + t * (c[1] + t * (c[2] + t * c[3])))
+    }
+}
+
+/// Why no table was made.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TableGenError {
+    /// The design file was refused.
+    Design(DesignError),
+    /// The solver failed.
+    Solve(SolveError),
+    /// The design is valid but not tristable: dttm-core's tables describe three states.
+    NotTristable(String),
+    /// The options are unusable.
+    Options(String),
+    /// Writing the output failed.
+    Io(String),
+}
+
+impl fmt::Display for TableGenError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            TableGenError::Design(e) => write!(f, "{e}"),
+            TableGenError::Solve(e) => write!(f, "{e}"),
+            TableGenError::NotTristable(why) => {
+                write!(f, "the design is not tristable ({why}); no table was made")
+            }
+            TableGenError::Options(why) => write!(f, "bad table options: {why}"),
+            TableGenError::Io(why) => write!(f, "{why}"),
+        }
+    }
+}
+
+impl std::error::Error for TableGenError {}
+
+impl From<DesignError> for TableGenError {
+    fn from(e: DesignError) -> Self {
+        TableGenError::Design(e)
+    }
+}
+
+impl From<SolveError> for TableGenError {
+    fn from(e: SolveError) -> Self {
+        TableGenError::Solve(e)
+    }
+}
+
+/// An identifier for a design name: upper case, every other character `_`.
+pub fn ident_for(name: &str) -> String {
+    let mut s: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_uppercase()
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if s.is_empty() || s.starts_with(|c: char| c.is_ascii_digit()) {
+        s.insert_str(0, "DEVICE_");
+    }
+    s
+}
+
+/// The default table range of a tristable device: half the stable positions' distance
+/// from the center beyond each of them.
+pub fn default_range_um(t: &Tristable) -> (f64, f64) {
+    (
+        t.down_um - 0.5 * (t.center_um - t.down_um),
+        t.up_um + 0.5 * (t.up_um - t.center_um),
+    )
+}
+
+/// Generates the tables of a design.
+pub fn generate(design: &Design, opts: &TableOptions) -> Result<GeneratedTable, TableGenError> {
+    if opts.intervals < 2 || opts.intervals > 65_536 {
+        return Err(TableGenError::Options(format!(
+            "intervals must lie between 2 and 65536, found {}",
+            opts.intervals
+        )));
+    }
+    let device = Device::new(design);
+    let analysis = analysis::analyse(&device)?;
+    let Some(tri) = analysis.tristable else {
+        return Err(TableGenError::NotTristable(
+            analysis.not_tristable_because.clone().unwrap_or_default(),
+        ));
+    };
+    let (lo, hi) = opts.range_um.unwrap_or_else(|| default_range_um(&tri));
+    if !(lo.is_finite() && hi.is_finite() && lo < tri.down_um && hi > tri.up_um) {
+        return Err(TableGenError::Options(format!(
+            "the range [{lo}, {hi}] um must be finite and hold both stable positions ({:.3} and {:.3} um)",
+            tri.down_um, tri.up_um
+        )));
+    }
+    let ident = if opts.ident.is_empty() {
+        ident_for(&design.name)
+    } else {
+        opts.ident.clone()
+    };
+    if !ident.starts_with(|c: char| c.is_ascii_alphabetic() || c == '_')
+        || !ident.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+    {
+        return Err(TableGenError::Options(format!(
+            "`{ident}` is not a Rust identifier"
+        )));
+    }
+
+    let n = opts.intervals;
+    let h = (hi - lo) / n as f64;
+    let samples = device.curve(lo, hi, n * FIT_POINTS_PER_INTERVAL + 1)?;
+    let coeffs: Vec<[f32; 4]> = samples
+        .chunks(FIT_POINTS_PER_INTERVAL)
+        .take(n)
+        .enumerate()
+        .map(|(i, chunk)| {
+            let end = &samples[(i + 1) * FIT_POINTS_PER_INTERVAL];
+            fit_interval(chunk, end)
+        })
+        .collect();
+    let nodes: Vec<DevicePoint> = samples
+        .iter()
+        .step_by(FIT_POINTS_PER_INTERVAL)
+        .copied()
+        .collect();
+    // Energies: integrate the emitted force polynomials from the solver's energy at the
+    // first node, so that the table's energy is exactly the integral of its force.
+    let mut energies = Vec::with_capacity(n + 1);
+    let mut e = nodes[0].energy_pj;
+    energies.push(e as f32);
+    for c in &coeffs {
+        let c: [f64; 4] = c.map(f64::from);
+        e += h * (c[0] + c[1] / 2.0 + c[2] / 3.0 + c[3] / 4.0);
+        energies.push(e as f32);
+    }
+
+    let mut table = GeneratedTable {
+        source: String::new(),
+        ident,
+        bytes: n * 16 + (n + 1) * 4,
+        max_error_un: 0.0,
+        worst_x_um: lo,
+        peak_force_un: 0.0,
+        range_um: (lo, hi),
+        analysis,
+        coeffs,
+        energies,
+        x_min_um: lo,
+        step_um: h,
+    };
+    let dense = device.curve(lo, hi, n * CHECK_POINTS_PER_INTERVAL + 1)?;
+    let (worst_x, worst) = worst_error(&table, &dense);
+    table.max_error_un = worst;
+    table.worst_x_um = worst_x;
+    table.peak_force_un = dense.iter().map(|p| p.force_un.abs()).fold(0.0, f64::max);
+    table.source = source(design, &table, &tri, &opts.crate_path);
+    Ok(table)
+}
+
+/// The cubic of one interval: it passes through the solver's force at both nodes (so
+/// the table is continuous) and fits the points in between by least squares, which
+/// on this curve's sharp centre region is several times closer than the Hermite cubic.
+/// `chunk` starts at the interval's first node; `end` is its last node.
+fn fit_interval(chunk: &[DevicePoint], end: &DevicePoint) -> [f32; 4] {
+    let (x0, f0) = (chunk[0].x_um, chunk[0].force_un);
+    let (x1, f1) = (end.x_um, end.force_un);
+    // p(t) = f0 + (f1 - f0) t + t (1 - t) (alpha + beta t): normal equations in alpha, beta.
+    let (mut saa, mut sab, mut sbb, mut sa, mut sb) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for p in &chunk[1..] {
+        let t = (p.x_um - x0) / (x1 - x0);
+        let r = p.force_un - f0 - (f1 - f0) * t;
+        let u = t * (1.0 - t);
+        let v = u * t;
+        saa += u * u;
+        sab += u * v;
+        sbb += v * v;
+        sa += u * r;
+        sb += v * r;
+    }
+    let det = saa * sbb - sab * sab;
+    let (alpha, beta) = if det.abs() > 1e-300 {
+        ((sa * sbb - sb * sab) / det, (saa * sb - sab * sa) / det)
+    } else {
+        (0.0, 0.0)
+    };
+    [
+        f0 as f32,
+        (f1 - f0 + alpha) as f32,
+        (beta - alpha) as f32,
+        (-beta) as f32,
+    ]
+}
+
+/// The largest |table - solver| force over `points`, and where.
+pub fn worst_error(table: &GeneratedTable, points: &[DevicePoint]) -> (f64, f64) {
+    let mut worst = (table.range_um.0, 0.0);
+    for p in points {
+        let err = match table.force_un(p.x_um) {
+            Some(f) => (f64::from(f) - p.force_un).abs(),
+            None => f64::INFINITY,
+        };
+        if err > worst.1 || err.is_nan() {
+            worst = (p.x_um, err);
+        }
+    }
+    worst
+}
+
+fn lit(v: f64) -> String {
+    let s = format!("{:?}", v as f32);
+    if s.contains('.') || s.contains('e') || s.contains("inf") || s.contains("NaN") {
+        s
+    } else {
+        format!("{s}.0")
+    }
+}
+
+fn opt_lit(v: Option<f64>) -> String {
+    match v {
+        Some(v) => format!("Some({})", lit(v)),
+        None => "None".into(),
+    }
+}
+
+fn state_path(s: State) -> &'static str {
+    match s {
+        State::Down => "Down",
+        State::Center => "Center",
+        State::Up => "Up",
+    }
+}
+
+fn source(design: &Design, t: &GeneratedTable, tri: &Tristable, krate: &str) -> String {
+    let mut s = String::new();
+    let m = format!("{krate}::table");
+    let _ = writeln!(
+        s,
+        "// @generated by dttm-tables {} from design `{}`: do not edit.",
+        env!("CARGO_PKG_VERSION"),
+        design.name
+    );
+    let _ = writeln!(
+        s,
+        "// {} intervals over [{:.4}, {:.4}] um, {} bytes; worst |table - solver| = {:.3e} uN at x = {:.4} um ({:.4} % of the peak {:.3} uN).",
+        t.coeffs.len(),
+        t.range_um.0,
+        t.range_um.1,
+        t.bytes,
+        t.max_error_un,
+        t.worst_x_um,
+        100.0 * t.max_error_un / t.peak_force_un,
+        t.peak_force_un
+    );
+    let _ = writeln!(
+        s,
+        "/// Tables of the `{}` device (model: PRBM; whole-device forces in uN).",
+        design.name
+    );
+    let _ = writeln!(
+        s,
+        "pub static {}: {m}::DeviceTable = {m}::DeviceTable {{",
+        t.ident
+    );
+    let _ = writeln!(s, "    name: {:?},", design.name);
+    let _ = writeln!(s, "    fingerprint: {:#018x},", design.fingerprint());
+    let _ = writeln!(s, "    model: {m}::ModelKind::Prbm,");
+    let _ = writeln!(s, "    force: {m}::ForceTable {{");
+    let _ = writeln!(s, "        x_min_um: {},", lit(t.x_min_um));
+    let _ = writeln!(s, "        step_um: {},", lit(t.step_um));
+    let _ = writeln!(s, "        inv_step: {},", lit(1.0 / t.step_um));
+    let _ = writeln!(s, "        coeffs: &[");
+    for c in &t.coeffs {
+        let c = c.map(f64::from);
+        let _ = writeln!(
+            s,
+            "            [{}, {}, {}, {}],",
+            lit(c[0]),
+            lit(c[1]),
+            lit(c[2]),
+            lit(c[3])
+        );
+    }
+    let _ = writeln!(s, "        ],");
+    let _ = writeln!(s, "        energy_pj: &[");
+    for chunk in t.energies.chunks(6) {
+        let row: Vec<String> = chunk.iter().map(|e| lit(f64::from(*e))).collect();
+        let _ = writeln!(s, "            {},", row.join(", "));
+    }
+    let _ = writeln!(s, "        ],");
+    let _ = writeln!(s, "    }},");
+    let _ = writeln!(s, "    equilibria: {m}::Equilibria {{");
+    let _ = writeln!(s, "        down_um: {},", lit(tri.down_um));
+    let _ = writeln!(s, "        unstable_low_um: {},", lit(tri.unstable_low_um));
+    let _ = writeln!(s, "        center_um: {},", lit(tri.center_um));
+    let _ = writeln!(
+        s,
+        "        unstable_high_um: {},",
+        lit(tri.unstable_high_um)
+    );
+    let _ = writeln!(s, "        up_um: {},", lit(tri.up_um));
+    let _ = writeln!(s, "    }},");
+    let _ = writeln!(s, "    windows: [");
+    for w in tri.transitions() {
+        let _ = writeln!(
+            s,
+            "        {m}::SwitchWindow {{ from: {m}::State::{}, to: {m}::State::{}, force_min_un: {}, force_max_un: {} }},",
+            state_path(w.from),
+            state_path(w.to),
+            opt_lit(w.force_min_un()),
+            opt_lit(w.force_max_un())
+        );
+    }
+    let _ = writeln!(s, "    ],");
+    let peak = [
+        tri.max_center_high,
+        tri.min_low_center,
+        tri.max_down_low,
+        tri.min_high_up,
+    ]
+    .iter()
+    .map(|e| e.force_un.abs())
+    .fold(0.0, f64::max);
+    let _ = writeln!(s, "    peak_force_un: {},", lit(peak));
+    let _ = writeln!(s, "    max_table_error_un: {},", lit(t.max_error_un));
+    let _ = writeln!(s, "}};");
+    s
+}
+
+/// For build scripts: reads `design_path`, generates its tables and writes them to
+/// `$OUT_DIR/<ident in lower case>.rs`, telling cargo to rerun when the file changes.
+/// Returns the path written.
+pub fn write_table_for_build(
+    design_path: impl AsRef<Path>,
+    opts: &TableOptions,
+) -> Result<PathBuf, TableGenError> {
+    let path = design_path.as_ref();
+    println!("cargo:rerun-if-changed={}", path.display());
+    let design = Design::from_file(path)?;
+    let table = generate(&design, opts)?;
+    let out_dir = std::env::var_os("OUT_DIR").ok_or_else(|| {
+        TableGenError::Io("OUT_DIR is not set: call this from a build script".into())
+    })?;
+    let out = PathBuf::from(out_dir).join(format!("{}.rs", table.ident.to_ascii_lowercase()));
+    std::fs::write(&out, table.source.as_bytes())
+        .map_err(|e| TableGenError::Io(format!("cannot write {}: {e}", out.display())))?;
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_table_is_small_and_accurate() {
+        let t = generate(&Design::paper_2009(), &TableOptions::default()).unwrap();
+        assert!(t.bytes <= 2048, "{} bytes", t.bytes);
+        assert!(
+            t.max_error_un <= 1e-3 * t.peak_force_un,
+            "worst error {} uN at x = {} um (peak {})",
+            t.max_error_un,
+            t.worst_x_um,
+            t.peak_force_un
+        );
+        assert!(t.source.contains("pub static PAPER_2009"));
+    }
+
+    #[test]
+    fn monostable_design_gets_no_table() {
+        let mut d = Design::paper_2009();
+        d.upper.a_um = 20.0;
+        d.lower.a_um = 20.0;
+        assert!(matches!(
+            generate(&d, &TableOptions::default()),
+            Err(TableGenError::NotTristable(_))
+        ));
+    }
+
+    #[test]
+    fn idents() {
+        assert_eq!(ident_for("paper-2009"), "PAPER_2009");
+        assert_eq!(ident_for("3way"), "DEVICE_3WAY");
+    }
+}
