@@ -19,5 +19,6 @@
 #![deny(missing_docs)]
 
 pub mod analysis;
+pub mod codegen;
 pub mod design;
 pub mod model;
