@@ -79,10 +79,11 @@ impl ForceTable {
         let mut i = u as usize;
         let mut t = u - i as f32;
         if i >= n {
-            // The last node itself belongs to the last interval.
-            if i == n && t == 0.0 && n > 0 {
+            // The last node belongs to the last interval; a thousandth of an interval of
+            // slack absorbs the rounding of `x_max_um()`.
+            if u <= n as f32 + 1e-3 && n > 0 {
                 i = n - 1;
-                t = 1.0;
+                t = u - i as f32;
             } else {
                 return Err(TableError::AboveRange);
             }

@@ -1,1 +1,18 @@
-//! Cross-crate tests live in tests/.
+//! Cross-crate tests of dttm live in `tests/`, one file per behaviour:
+//!
+//! - `table_vs_solver.rs`: dttm-core's build-time table against the full solver of
+//!   dttm-tables, point by point on a dense grid, naming the worst point.
+//! - `physics.rs`: the model against the paper's table 4 and against itself (force is
+//!   the derivative of energy, equilibria are zeros, minima have a positive Hessian).
+//! - `random_designs.rs`: property tests over random valid designs.
+#![deny(missing_docs)]
+
+use dttm_tables::design::Design;
+
+/// The paper's device with the given frame arm length `a` on both parts.
+pub fn paper_with_frame_arm(a_um: f64) -> Design {
+    let mut d = Design::paper_2009();
+    d.upper.a_um = a_um;
+    d.lower.a_um = a_um;
+    d
+}

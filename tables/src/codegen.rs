@@ -101,9 +101,9 @@ impl GeneratedTable {
         let mut i = u as usize;
         let mut t = u - i as f32;
         if i >= n {
-            if i == n && t == 0.0 {
+            if u <= n as f32 + 1e-3 {
                 i = n - 1;
-                t = 1.0;
+                t = u - i as f32;
             } else {
                 return None;
             }

@@ -101,6 +101,9 @@ pub struct PartState {
     pub stiffness_un_per_um: f64,
     /// Smallest eigenvalue of the 2x2 Hessian in the angles, pJ/rad^2.
     pub min_hessian_eig: f64,
+    /// The change of the minimum's angles per unit x, -H^-1 h_tx, rad/um: the predictor
+    /// of the next continuation step.
+    pub dtheta_dx: [f64; 2],
     /// Newton iterations used.
     pub iterations: u32,
 }
@@ -276,8 +279,13 @@ impl Part {
             if norm > 0.2 {
                 step = [step[0] * 0.2 / norm, step[1] * 0.2 / norm];
             }
-            // Backtrack on the energy when far from the solution; near it accept the
-            // full Newton step (energy differences are then below rounding).
+            // Near the solution (a small step on a positive definite Hessian) take the
+            // full Newton step: energy differences are then below rounding. Farther away,
+            // backtrack on the energy.
+            if shift == 0.0 && step[0].abs().max(step[1].abs()) < 1e-3 {
+                th = [th[0] + step[0], th[1] + step[1]];
+                continue;
+            }
             let mut alpha = 1.0;
             let slope = g0 * step[0] + g1 * step[1];
             loop {
@@ -330,6 +338,10 @@ impl Part {
             force_un: d.g[2],
             stiffness_un_per_um: h[2][2] - quad,
             min_hessian_eig: lmin,
+            dtheta_dx: [
+                -(h[1][1] * u - h[0][1] * v) / det,
+                -(h[0][0] * v - h[0][1] * u) / det,
+            ],
             iterations,
         }
     }
@@ -415,8 +427,21 @@ impl Device {
         }
         // The upper part is asked at x, the lower one (mirrored) at -x.
         let neg: Vec<f64> = xs.iter().map(|x| -x).collect();
-        let up = continuation(&self.upper, xs).map_err(|e| part_error(PartName::Upper, e))?;
-        let lo = continuation(&self.lower, &neg).map_err(|e| part_error(PartName::Lower, e))?;
+        let (up, lo) = if self.upper == self.lower {
+            // A mirrored lower part is the upper part at -x: one continuation over both
+            // sets of points (which coincide on a symmetric grid) serves both.
+            let mut both = xs.to_vec();
+            both.extend_from_slice(&neg);
+            let mut all =
+                continuation(&self.upper, &both).map_err(|e| part_error(PartName::Upper, e))?;
+            let lo = all.split_off(xs.len());
+            (all, lo)
+        } else {
+            (
+                continuation(&self.upper, xs).map_err(|e| part_error(PartName::Upper, e))?,
+                continuation(&self.lower, &neg).map_err(|e| part_error(PartName::Lower, e))?,
+            )
+        };
         Ok(xs
             .iter()
             .zip(up.iter().zip(lo.iter()))
@@ -434,12 +459,10 @@ impl Device {
                 reason: "the displacement is not a finite number".into(),
             });
         }
-        let (mut th, mut xp) = (from.upper.theta, from.x_um);
-        let u =
-            march(&self.upper, &mut th, &mut xp, x).map_err(|e| part_error(PartName::Upper, e))?;
-        let (mut th, mut xp) = (from.lower.theta, -from.x_um);
-        let l =
-            march(&self.lower, &mut th, &mut xp, -x).map_err(|e| part_error(PartName::Lower, e))?;
+        let mut cur = Cursor::from_state(from.x_um, &from.upper);
+        let u = march(&self.upper, &mut cur, x).map_err(|e| part_error(PartName::Upper, e))?;
+        let mut cur = Cursor::from_state(-from.x_um, &from.lower);
+        let l = march(&self.lower, &mut cur, -x).map_err(|e| part_error(PartName::Lower, e))?;
         Ok(combine(x, &u, &l))
     }
 
@@ -485,6 +508,35 @@ fn combine(x: f64, u: &PartState, l: &PartState) -> DevicePoint {
     }
 }
 
+/// A converged point of a continuation: where it is and where it heads.
+#[derive(Debug, Clone, Copy)]
+struct Cursor {
+    x: f64,
+    theta: [f64; 2],
+    dtheta_dx: [f64; 2],
+    state: Option<PartState>,
+}
+
+impl Cursor {
+    fn at_rest(part: &Part) -> Cursor {
+        Cursor {
+            x: 0.0,
+            theta: part.rest_angles(),
+            dtheta_dx: part.tangent(part.rest_angles(), 0.0),
+            state: None,
+        }
+    }
+
+    fn from_state(x: f64, s: &PartState) -> Cursor {
+        Cursor {
+            x,
+            theta: s.theta,
+            dtheta_dx: s.dtheta_dx,
+            state: Some(*s),
+        }
+    }
+}
+
 /// Solves a part at every x of `xs`, walking outward from 0 on each side.
 ///
 /// Results come back in the order of `xs`. An error carries the x (part frame) and reason.
@@ -495,13 +547,17 @@ fn continuation(part: &Part, xs: &[f64]) -> Result<Vec<PartState>, (f64, String)
     let split = order.partition_point(|&i| xs[i] < 0.0);
     let (neg, pos) = order.split_at(split);
     // Upward side in increasing x, downward side in decreasing x.
-    let sides: [Vec<usize>; 2] = [pos.to_vec(), neg.iter().rev().copied().collect()];
-    for side in sides {
-        let mut x_prev = 0.0;
-        let mut th = part.rest_angles();
+    let start = Cursor::at_rest(part);
+    for side in [
+        pos.to_vec(),
+        neg.iter().rev().copied().collect(),
+    ] {
+        let mut cur = start;
         for i in side {
-            let x = xs[i];
-            let state = march(part, &mut th, &mut x_prev, x)?;
+            let state = match cur.state {
+                Some(s) if cur.x == xs[i] => s,
+                _ => march(part, &mut cur, xs[i])?,
+            };
             out[i] = Some(state);
         }
     }
@@ -511,39 +567,36 @@ fn continuation(part: &Part, xs: &[f64]) -> Result<Vec<PartState>, (f64, String)
         .collect())
 }
 
-/// Advances a converged state (`th` at `x_prev`) to `x`, in sub-steps of at most
-/// [`MAX_STEP_UM`], halving a step where Newton fails.
-fn march(
-    part: &Part,
-    th: &mut [f64; 2],
-    x_prev: &mut f64,
-    x: f64,
-) -> Result<PartState, (f64, String)> {
-    let mut last = None;
-    if *x_prev == x {
-        let s = part.relax(*th, x).map_err(|r| (x, r))?;
-        *th = s.theta;
+/// Advances a converged cursor to `x`, in sub-steps of at most [`MAX_STEP_UM`] with a
+/// first-order predictor, halving a step where Newton fails or the angles jump.
+fn march(part: &Part, cur: &mut Cursor, x: f64) -> Result<PartState, (f64, String)> {
+    if cur.x == x {
+        let s = part.relax(cur.theta, x).map_err(|r| (x, r))?;
+        *cur = Cursor::from_state(x, &s);
         return Ok(s);
     }
     let mut h = MAX_STEP_UM;
-    while *x_prev != x {
-        let remaining = x - *x_prev;
-        let step = remaining.signum() * remaining.abs().min(h);
-        let target = if (remaining.abs() - step.abs()).abs() < 1e-12 {
+    loop {
+        let remaining = x - cur.x;
+        let target = if remaining.abs() <= h {
             x
         } else {
-            *x_prev + step
+            cur.x + h * remaining.signum()
         };
-        let t = part.tangent(*th, *x_prev);
+        let dx = target - cur.x;
         let guess = [
-            th[0] + t[0] * (target - *x_prev),
-            th[1] + t[1] * (target - *x_prev),
+            cur.theta[0] + cur.dtheta_dx[0] * dx,
+            cur.theta[1] + cur.dtheta_dx[1] * dx,
         ];
         match part.relax(guess, target) {
-            Ok(s) if (s.theta[0] - th[0]).abs() < 0.1 && (s.theta[1] - th[1]).abs() < 0.1 => {
-                *th = s.theta;
-                *x_prev = target;
-                last = Some(s);
+            Ok(s)
+                if (s.theta[0] - cur.theta[0]).abs() < 0.1
+                    && (s.theta[1] - cur.theta[1]).abs() < 0.1 =>
+            {
+                *cur = Cursor::from_state(target, &s);
+                if target == x {
+                    return Ok(s);
+                }
                 h = (h * 2.0).min(MAX_STEP_UM);
             }
             Ok(_) if h > 1e-6 => h *= 0.5,
@@ -552,8 +605,8 @@ fn march(
                     target,
                     format!(
                         "the branch of minima is lost: the angles jump by ({:.4}, {:.4}) rad",
-                        s.theta[0] - th[0],
-                        s.theta[1] - th[1]
+                        s.theta[0] - cur.theta[0],
+                        s.theta[1] - cur.theta[1]
                     ),
                 ))
             }
@@ -561,7 +614,6 @@ fn march(
             Err(r) => return Err((target, r)),
         }
     }
-    Ok(last.expect("at least one step taken"))
 }
 
 #[cfg(test)]
