@@ -19,6 +19,10 @@
 #![deny(missing_docs)]
 
 pub mod analysis;
+#[cfg(feature = "cli")]
+pub mod cli;
 pub mod codegen;
 pub mod design;
 pub mod model;
+pub mod plot;
+pub mod report;

@@ -1,9 +1,10 @@
+//! The `dttm` command-line tool; everything lives in [`dttm_tables::cli`].
+
 fn main() {
-    let d = dttm_tables::model::Device::new(&dttm_tables::design::Design::paper_2009());
-    println!("{:?}", d.upper);
-    let a = dttm_tables::analysis::analyse(&d).unwrap();
-    println!("{:#?}", a);
-    for t in a.transitions() {
-        println!("{:?}", t);
-    }
+    let code = dttm_tables::cli::run(
+        std::env::args_os(),
+        &mut std::io::stdout().lock(),
+        &mut std::io::stderr().lock(),
+    );
+    std::process::exit(code);
 }

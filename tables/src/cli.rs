@@ -1,0 +1,536 @@
+//! The `dttm` command-line tool (DESIGN.md section 5), callable in-process through [`run`].
+//!
+//! Subcommands: `report` (a person's summary and an SVG plot), `curve` (CSV of the force
+//! curve), `check` (equilibria and switching thresholds, text or JSON) and `table` (the
+//! Rust source of dttm-core's tables). Without `--design` every subcommand uses the
+//! paper's device, [`Design::paper_2009`].
+//!
+//! Exit status: [`EXIT_OK`] 0, [`EXIT_IO`] 1 (an output could not be written),
+//! [`EXIT_USAGE`] 2 (bad arguments or a refused design file), [`EXIT_NOT_TRISTABLE`] 3
+//! (a valid design that is not tristable), [`EXIT_SOLVER`] 4 (the model failed to
+//! converge). Promise: when the design or the arguments are refused, no file is written.
+
+use crate::analysis::{analyse, Analysis, Extreme};
+use crate::codegen::{generate, ident_for, TableGenError, TableOptions};
+use crate::design::{Design, DesignError};
+use crate::model::{Device, SolveError};
+use crate::report;
+use clap::{Args, Parser, Subcommand};
+use serde_json::{json, Value};
+use std::ffi::OsString;
+use std::io::{self, Write};
+use std::path::{Path, PathBuf};
+
+/// Success (and, for `check` and `report`, the design is tristable).
+pub const EXIT_OK: i32 = 0;
+/// An output (plot, table file, stdout) could not be written.
+pub const EXIT_IO: i32 = 1;
+/// Bad arguments, or a design file that was refused.
+pub const EXIT_USAGE: i32 = 2;
+/// The design is valid but not tristable.
+pub const EXIT_NOT_TRISTABLE: i32 = 3;
+/// The model found no converged energy minimum somewhere on the way.
+pub const EXIT_SOLVER: i32 = 4;
+
+/// Largest `--points` accepted by `curve`.
+pub const MAX_CURVE_POINTS: usize = 1_000_000;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "dttm",
+    version,
+    about = "Design tools for the double tensural tristable MEMS mechanism (Chen, Wilcox & Howell 2009)",
+    long_about = "Design tools for the double tensural tristable MEMS mechanism (Chen, Wilcox & \
+                  Howell 2009).\n\nAll forces are whole-device forces in uN, positive upwards; \
+                  positions in um; energies in pJ. Without --design, the paper's device is used.\n\n\
+                  Exit status: 0 ok, 1 output not written, 2 bad arguments or design file, \
+                  3 valid design but not tristable, 4 solver failure."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// A person's summary: equilibria, thresholds and windows against the paper's table 4,
+    /// and an SVG plot of force and energy against displacement.
+    Report(ReportArgs),
+    /// The force curve as CSV on stdout: x_um,force_uN,energy_pJ,stiffness_uN_per_um.
+    Curve(CurveArgs),
+    /// The equilibria and switching thresholds (exit 0 tristable, 3 not).
+    Check(CheckArgs),
+    /// The Rust source of dttm-core's lookup tables for a design.
+    Table(TableArgs),
+}
+
+#[derive(Debug, Args)]
+struct DesignArg {
+    /// Design file (TOML, DESIGN.md section 5); default: the paper's device.
+    #[arg(long, value_name = "FILE")]
+    design: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+struct ReportArgs {
+    #[command(flatten)]
+    design: DesignArg,
+    /// Where to write the SVG plot [default: dttm-report-<name>.svg in the current directory].
+    #[arg(long, value_name = "PATH")]
+    plot: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+struct CurveArgs {
+    #[command(flatten)]
+    design: DesignArg,
+    /// First displacement, um.
+    #[arg(long, value_name = "A", default_value_t = -30.0, allow_negative_numbers = true)]
+    from_um: f64,
+    /// Last displacement, um.
+    #[arg(
+        long,
+        value_name = "B",
+        default_value_t = 30.0,
+        allow_negative_numbers = true
+    )]
+    to_um: f64,
+    /// Number of evenly spaced points, from A to B inclusive (at least 2).
+    #[arg(long, value_name = "N", default_value_t = 601)]
+    points: usize,
+}
+
+#[derive(Debug, Args)]
+struct CheckArgs {
+    #[command(flatten)]
+    design: DesignArg,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Args)]
+struct TableArgs {
+    #[command(flatten)]
+    design: DesignArg,
+    /// Name of the generated static [default: from the design name, upper case].
+    #[arg(long, value_name = "NAME")]
+    ident: Option<String>,
+    /// Number of cubic intervals in the table [default: the generator's].
+    #[arg(long, value_name = "N")]
+    intervals: Option<usize>,
+    /// Path of dttm-core as the generated code sees it [default: ::dttm_core].
+    #[arg(long, value_name = "PATH")]
+    crate_path: Option<String>,
+    /// Write the source to this file instead of stdout.
+    #[arg(long, value_name = "FILE")]
+    out: Option<PathBuf>,
+}
+
+/// Why a subcommand stopped; each maps to one exit status.
+#[derive(Debug)]
+enum Failure {
+    Usage(String),
+    Design(DesignError),
+    Solve(SolveError),
+    NotTristable(String),
+    Io(String),
+    /// stdout was closed by the reader (`dttm curve | head`): stop quietly.
+    BrokenPipe,
+}
+
+impl Failure {
+    fn code(&self) -> i32 {
+        match self {
+            Failure::Usage(_) | Failure::Design(_) => EXIT_USAGE,
+            Failure::NotTristable(_) => EXIT_NOT_TRISTABLE,
+            Failure::Solve(_) => EXIT_SOLVER,
+            Failure::Io(_) => EXIT_IO,
+            Failure::BrokenPipe => EXIT_OK,
+        }
+    }
+    fn message(&self) -> Option<String> {
+        match self {
+            Failure::Usage(m) | Failure::Io(m) => Some(m.clone()),
+            Failure::Design(e) => Some(e.to_string()),
+            Failure::Solve(e) => Some(format!("solver failure: {e}")),
+            Failure::NotTristable(m) => Some(m.clone()),
+            Failure::BrokenPipe => None,
+        }
+    }
+}
+
+impl From<DesignError> for Failure {
+    fn from(e: DesignError) -> Self {
+        Failure::Design(e)
+    }
+}
+
+impl From<SolveError> for Failure {
+    fn from(e: SolveError) -> Self {
+        Failure::Solve(e)
+    }
+}
+
+impl From<io::Error> for Failure {
+    fn from(e: io::Error) -> Self {
+        if e.kind() == io::ErrorKind::BrokenPipe {
+            Failure::BrokenPipe
+        } else {
+            Failure::Io(format!("cannot write the output: {e}"))
+        }
+    }
+}
+
+type Outcome = Result<i32, Failure>;
+
+/// Runs the tool on `args` (including argv\[0\]), writing to `out` and `err`; returns the
+/// exit status (see the module docs).
+pub fn run<I, T>(args: I, out: &mut dyn Write, err: &mut dyn Write) -> i32
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let cli = match Cli::try_parse_from(args) {
+        Ok(cli) => cli,
+        Err(e) => {
+            // Help and version go to stdout with status 0; usage errors to stderr with 2.
+            let text = e.render().to_string();
+            let sink: &mut dyn Write = if e.use_stderr() { err } else { out };
+            let _ = sink.write_all(text.as_bytes());
+            let _ = sink.flush();
+            return e.exit_code();
+        }
+    };
+    let result = match cli.command {
+        Command::Report(a) => report_cmd(&a, out),
+        Command::Curve(a) => curve_cmd(&a, out),
+        Command::Check(a) => check_cmd(&a, out, err),
+        Command::Table(a) => table_cmd(&a, out, err),
+    };
+    let _ = out.flush();
+    match result {
+        Ok(code) => code,
+        Err(f) => {
+            if let Some(m) = f.message() {
+                let _ = writeln!(err, "dttm: {m}");
+            }
+            f.code()
+        }
+    }
+}
+
+fn load(d: &DesignArg) -> Result<Design, DesignError> {
+    match &d.design {
+        Some(path) => Design::from_file(path),
+        None => Ok(Design::paper_2009()),
+    }
+}
+
+/// The sentence printed when a valid design is not tristable.
+fn not_tristable_sentence(design: &Design, analysis: &Analysis) -> String {
+    format!(
+        "design \"{}\" is not tristable: {}",
+        design.name,
+        analysis
+            .not_tristable_because
+            .as_deref()
+            .unwrap_or("its equilibria are not those of a tristable device")
+    )
+}
+
+/// A file name made of the design name: letters, digits, `-`, `_` and `.` kept.
+fn default_plot_path(design: &Design) -> PathBuf {
+    let safe: String = design
+        .name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.') {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    PathBuf::from(format!("dttm-report-{safe}.svg"))
+}
+
+/// Number of points the report's curves are drawn with.
+const REPORT_CURVE_POINTS: usize = 801;
+
+fn report_cmd(a: &ReportArgs, out: &mut dyn Write) -> Outcome {
+    let design = load(&a.design)?;
+    let device = Device::new(&design);
+    let analysis = analyse(&device)?;
+    let (lo, hi) = report::plot_range_um(&analysis);
+    let curve = device.curve(lo, hi, REPORT_CURVE_POINTS)?;
+    let svg = report::figure(&design, &analysis, &curve).to_svg();
+    let path = a.plot.clone().unwrap_or_else(|| default_plot_path(&design));
+    write_file(&path, svg.as_bytes(), "the plot")?;
+
+    out.write_all(report::summary(&design, &analysis).as_bytes())?;
+    writeln!(out)?;
+    writeln!(
+        out,
+        "Plot (force and energy against displacement): {}",
+        path.display()
+    )?;
+    Ok(if analysis.tristable.is_some() {
+        EXIT_OK
+    } else {
+        EXIT_NOT_TRISTABLE
+    })
+}
+
+fn write_file(path: &Path, bytes: &[u8], what: &str) -> Result<(), Failure> {
+    std::fs::write(path, bytes)
+        .map_err(|e| Failure::Io(format!("cannot write {what} to {}: {e}", path.display())))
+}
+
+fn curve_cmd(a: &CurveArgs, out: &mut dyn Write) -> Outcome {
+    if !a.from_um.is_finite() {
+        return Err(Failure::Usage(format!(
+            "--from-um must be a finite number of um, found {}",
+            a.from_um
+        )));
+    }
+    if !a.to_um.is_finite() {
+        return Err(Failure::Usage(format!(
+            "--to-um must be a finite number of um, found {}",
+            a.to_um
+        )));
+    }
+    if a.from_um >= a.to_um {
+        return Err(Failure::Usage(format!(
+            "--from-um ({}) must be less than --to-um ({})",
+            a.from_um, a.to_um
+        )));
+    }
+    if a.points < 2 {
+        return Err(Failure::Usage(format!(
+            "--points must be at least 2, found {}",
+            a.points
+        )));
+    }
+    if a.points > MAX_CURVE_POINTS {
+        return Err(Failure::Usage(format!(
+            "--points must be at most {MAX_CURVE_POINTS}, found {}",
+            a.points
+        )));
+    }
+    let design = load(&a.design)?;
+    let curve = Device::new(&design).curve(a.from_um, a.to_um, a.points)?;
+    let mut buf = io::BufWriter::new(out);
+    writeln!(buf, "x_um,force_uN,energy_pJ,stiffness_uN_per_um")?;
+    for p in &curve {
+        writeln!(
+            buf,
+            "{:.6},{:.9},{:.9},{:.9}",
+            p.x_um, p.force_un, p.energy_pj, p.stiffness_un_per_um
+        )?;
+    }
+    buf.flush()?;
+    Ok(EXIT_OK)
+}
+
+/// The JSON document of `check --json` (DESIGN.md section 5, with extra fields).
+pub fn check_json(design: &Design, analysis: &Analysis) -> Value {
+    let at = |e: Option<Extreme>| e.map(|e| e.x_um);
+    let transitions: Vec<Value> = analysis
+        .transitions()
+        .iter()
+        .map(|t| {
+            json!({
+                "from": t.from.as_str(),
+                "to": t.to.as_str(),
+                "force_min_uN": t.force_min_un(),
+                "force_max_uN": t.force_max_un(),
+                "force_min_at_um": at(t.force_min),
+                "force_max_at_um": at(t.force_max),
+                "window_uN": if t.width_un().is_finite() { Some(t.width_un()) } else { None },
+                "possible": t.is_possible(),
+            })
+        })
+        .collect();
+    let equilibria: Vec<Value> = analysis
+        .equilibria
+        .iter()
+        .map(|e| {
+            json!({
+                "x_um": e.x_um,
+                "kind": e.kind.as_str(),
+                "stiffness_uN_per_um": e.stiffness_un_per_um,
+                "energy_pJ": e.energy_pj,
+            })
+        })
+        .collect();
+    json!({
+        "design": design.name,
+        "fingerprint": format!("{:016x}", design.fingerprint()),
+        "forces": "whole device, uN, positive upwards",
+        "tristable": analysis.tristable.is_some(),
+        "not_tristable_because": analysis.not_tristable_because,
+        "equilibria": equilibria,
+        "transitions": transitions,
+        "peak_force_uN": analysis.peak_force.force_un,
+        "peak_force_at_um": analysis.peak_force.x_um,
+        "range_um": [analysis.range_um.0, analysis.range_um.1],
+    })
+}
+
+fn check_cmd(a: &CheckArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome {
+    let design = load(&a.design)?;
+    let analysis = analyse(&Device::new(&design))?;
+    if a.json {
+        let doc = check_json(&design, &analysis);
+        let text = serde_json::to_string_pretty(&doc)
+            .map_err(|e| Failure::Io(format!("cannot format the JSON: {e}")))?;
+        writeln!(out, "{text}")?;
+    } else {
+        let tri = if analysis.tristable.is_some() {
+            "tristable"
+        } else {
+            "NOT tristable"
+        };
+        writeln!(
+            out,
+            "design \"{}\" (fingerprint {:016x}): {tri}",
+            design.name,
+            design.fingerprint()
+        )?;
+        writeln!(out, "equilibria (x um, kind, stiffness uN/um):")?;
+        for e in &analysis.equilibria {
+            writeln!(
+                out,
+                "  {:+12.6}  {:<8}  {:+.4}",
+                e.x_um,
+                e.kind.as_str(),
+                e.stiffness_un_per_um
+            )?;
+        }
+        let ts = analysis.transitions();
+        if !ts.is_empty() {
+            writeln!(
+                out,
+                "switching forces (whole device, uN; switches for forces strictly between):"
+            )?;
+        }
+        let b = |v: Option<f64>| v.map_or("none".to_string(), |v| format!("{v:+.4}"));
+        for t in &ts {
+            writeln!(
+                out,
+                "  {:<15} {:>9} .. {:<9}  {}",
+                format!("{} -> {}", t.from, t.to),
+                b(t.force_min_un()),
+                b(t.force_max_un()),
+                report::window_words(t)
+            )?;
+        }
+    }
+    if analysis.tristable.is_some() {
+        Ok(EXIT_OK)
+    } else {
+        let _ = writeln!(err, "dttm: {}", not_tristable_sentence(&design, &analysis));
+        Ok(EXIT_NOT_TRISTABLE)
+    }
+}
+
+/// Whether `s` is a Rust identifier usable as a static's name.
+fn is_identifier(s: &str) -> bool {
+    let mut cs = s.chars();
+    match cs.next() {
+        Some(c) if c.is_ascii_alphabetic() || c == '_' => {}
+        _ => return false,
+    }
+    s != "_" && cs.all(|c| c.is_ascii_alphanumeric() || c == '_')
+}
+
+fn table_cmd(a: &TableArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome {
+    if let Some(id) = &a.ident {
+        if !is_identifier(id) {
+            return Err(Failure::Usage(format!(
+                "--ident must be a Rust identifier (letters, digits, `_`, not starting with a digit), found {id:?}"
+            )));
+        }
+    }
+    let design = load(&a.design)?;
+    let defaults = TableOptions::default();
+    let opts = TableOptions {
+        ident: a.ident.clone().unwrap_or_else(|| ident_for(&design.name)),
+        crate_path: a.crate_path.clone().unwrap_or(defaults.crate_path),
+        intervals: a.intervals.unwrap_or(defaults.intervals),
+        range_um: None,
+    };
+    let table = generate(&design, &opts).map_err(|e| match e {
+        TableGenError::Design(e) => Failure::Design(e),
+        TableGenError::Solve(e) => Failure::Solve(e),
+        TableGenError::NotTristable(why) => Failure::NotTristable(format!(
+            "design \"{}\" is not tristable: {why}; no table was made",
+            design.name
+        )),
+        TableGenError::Options(why) => {
+            Failure::Usage(format!("bad table options (--intervals): {why}"))
+        }
+        TableGenError::Io(why) => Failure::Io(why),
+    })?;
+    match &a.out {
+        Some(path) => write_file(path, table.source.as_bytes(), "the table")?,
+        None => out.write_all(table.source.as_bytes())?,
+    }
+    let _ = writeln!(
+        err,
+        "dttm: table {} for \"{}\": {} intervals over {:+.3} .. {:+.3} um, {} bytes of data; \
+         max |table - solver| = {:.3e} uN at x = {:+.3} um{}",
+        table.ident,
+        design.name,
+        opts.intervals,
+        table.range_um.0,
+        table.range_um.1,
+        table.bytes,
+        table.max_error_un,
+        table.worst_x_um,
+        a.out
+            .as_ref()
+            .map(|p| format!("; written to {}", p.display()))
+            .unwrap_or_default()
+    );
+    Ok(EXIT_OK)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn identifiers() {
+        assert!(is_identifier("PAPER_2009"));
+        assert!(is_identifier("_X"));
+        assert!(!is_identifier("2009"));
+        assert!(!is_identifier("A-B"));
+        assert!(!is_identifier("_"));
+        assert!(!is_identifier(""));
+    }
+
+    #[test]
+    fn plot_path_is_made_of_the_name() {
+        let mut d = Design::paper_2009();
+        assert_eq!(
+            default_plot_path(&d),
+            PathBuf::from("dttm-report-paper-2009.svg")
+        );
+        d.name = "a/b c".into();
+        assert_eq!(
+            default_plot_path(&d),
+            PathBuf::from("dttm-report-a_b_c.svg")
+        );
+    }
+
+    #[test]
+    fn help_goes_to_stdout_with_status_zero() {
+        let (mut o, mut e) = (Vec::new(), Vec::new());
+        assert_eq!(run(["dttm", "--help"], &mut o, &mut e), 0);
+        let o = String::from_utf8(o).unwrap();
+        assert!(o.contains("report") && o.contains("curve"), "{o}");
+        assert!(e.is_empty());
+    }
+}

@@ -1,0 +1,514 @@
+//! The person's summary of a design (`dttm report`): equilibria, switching thresholds and
+//! windows, the paper's table 4 beside our prediction, and the force and energy plot.
+//!
+//! Everything here is pure: text and [`Figure`]s are built from a [`Design`] and its
+//! [`Analysis`]; the tool decides where they go. All forces are whole-device forces
+//! (twice the half model's), in uN, positive upwards, and the text says so.
+
+use crate::analysis::{Analysis, Extreme, Stability, State, Transition};
+use crate::design::Design;
+use crate::model::DevicePoint;
+use crate::plot::{palette, Band, Figure, LegendPlace, Marker, Panel, Series, Shape, Side};
+use std::fmt::Write as _;
+
+/// One row of the paper's table 4: a stable position, predicted and measured, um.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PaperPosition {
+    /// The paper's name for it.
+    pub name: &'static str,
+    /// Which of our states it is.
+    pub state: State,
+    /// The paper's model, um.
+    pub predicted_um: f64,
+    /// The paper's measurement, um.
+    pub measured_um: f64,
+}
+
+/// Table 4 of Chen, Wilcox & Howell 2009: predicted and measured stable positions.
+pub const PAPER_TABLE_4: [PaperPosition; 3] = [
+    PaperPosition {
+        name: "first",
+        state: State::Center,
+        predicted_um: 0.0,
+        measured_um: 0.0,
+    },
+    PaperPosition {
+        name: "second",
+        state: State::Up,
+        predicted_um: 21.1,
+        measured_um: 19.6,
+    },
+    PaperPosition {
+        name: "third",
+        state: State::Down,
+        predicted_um: -21.1,
+        measured_um: -19.7,
+    },
+];
+
+/// A signed number with `d` decimals, without a negative zero.
+fn signed(v: f64, d: usize) -> String {
+    let tiny = 0.5 * 10f64.powi(-(d as i32));
+    let v = if v.abs() < tiny { 0.0 } else { v };
+    format!("{v:+.d$}")
+}
+
+fn bound(e: Option<Extreme>) -> (String, String) {
+    match e {
+        Some(e) => (signed(e.force_un, 3), signed(e.x_um, 3)),
+        None => ("none".into(), "-".into()),
+    }
+}
+
+/// The window of a transition in words.
+pub fn window_words(t: &Transition) -> String {
+    match (t.force_min_un(), t.force_max_un()) {
+        (Some(_), Some(_)) if !t.is_possible() => format!(
+            "EMPTY: the bounds cross by {:.3} uN, no constant force makes this switch",
+            -t.width_un()
+        ),
+        (Some(_), Some(_)) => format!("window {:.3} uN wide", t.width_un()),
+        (Some(lo), None) => format!("unbounded above: any force over {}", signed(lo, 3)),
+        (None, Some(hi)) => format!("unbounded below: any force under {}", signed(hi, 3)),
+        (None, None) => "any force".into(),
+    }
+}
+
+/// The summary text of `dttm report` (without the plot path, which the tool adds).
+pub fn summary(design: &Design, analysis: &Analysis) -> String {
+    let mut s = String::new();
+    let paper = Design::paper_2009();
+    let _ = writeln!(
+        s,
+        "DTTM design \"{}\"  fingerprint {:016x}",
+        design.name,
+        design.fingerprint()
+    );
+    let _ = writeln!(
+        s,
+        "All forces are whole-device forces (both halves: twice the half model of the paper's"
+    );
+    let _ = writeln!(
+        s,
+        "figure 4), in uN, positive upwards; positions in um; stiffness in uN/um (= N/m)."
+    );
+    let _ = writeln!(s);
+    match (&analysis.tristable, &analysis.not_tristable_because) {
+        (Some(t), _) => {
+            let _ = writeln!(
+                s,
+                "TRISTABLE: stable at {} (down), {} (center), {} (up) um; unstable at {} and {} um.",
+                signed(t.down_um, 3),
+                signed(t.center_um, 3),
+                signed(t.up_um, 3),
+                signed(t.unstable_low_um, 3),
+                signed(t.unstable_high_um, 3)
+            );
+        }
+        (None, why) => {
+            let _ = writeln!(
+                s,
+                "NOT TRISTABLE: {}.",
+                why.as_deref()
+                    .unwrap_or("the equilibria are not those of a tristable device")
+            );
+            let _ = writeln!(
+                s,
+                "This design cannot hold three positions, so it has no switching thresholds."
+            );
+        }
+    }
+    let _ = writeln!(s);
+
+    let _ = writeln!(
+        s,
+        "Stable positions against the paper's table 4 (um){}",
+        if design.fingerprint() == paper.fingerprint() {
+            ""
+        } else {
+            "\n  (this is not the paper's design: the comparison is for orientation only)"
+        }
+    );
+    let _ = writeln!(
+        s,
+        "  {:<16}  {:>15}  {:>14}  {:>9}  {:>16}  {:>15}",
+        "position",
+        "paper predicted",
+        "paper measured",
+        "ours",
+        "ours - predicted",
+        "ours - measured"
+    );
+    for row in PAPER_TABLE_4 {
+        // Without three states, the as-fabricated position may still be stable.
+        let ours = match &analysis.tristable {
+            Some(t) => Some(t.position_um(row.state)),
+            None if row.state == State::Center => analysis
+                .equilibria
+                .iter()
+                .find(|e| e.kind == Stability::Stable && e.x_um.abs() < 1e-9)
+                .map(|e| e.x_um),
+            None => None,
+        };
+        let (o, dp, dm) = match ours {
+            Some(x) => (
+                signed(x, 3),
+                signed(x - row.predicted_um, 3),
+                signed(x - row.measured_um, 3),
+            ),
+            None => ("none".into(), "-".into(), "-".into()),
+        };
+        let _ = writeln!(
+            s,
+            "  {:<16}  {:>15}  {:>14}  {:>9}  {:>16}  {:>15}",
+            format!("{} ({})", row.name, row.state),
+            signed(row.predicted_um, 1),
+            signed(row.measured_um, 1),
+            o,
+            dp,
+            dm
+        );
+    }
+    let _ = writeln!(s);
+
+    let _ = writeln!(
+        s,
+        "Equilibria ({}) over {} .. {} um",
+        analysis.equilibria.len(),
+        signed(analysis.range_um.0, 2),
+        signed(analysis.range_um.1, 2)
+    );
+    let _ = writeln!(
+        s,
+        "  {:>11}  {:<9} {:>18} {:>12}  state",
+        "x (um)", "kind", "stiffness (uN/um)", "energy (pJ)"
+    );
+    for e in &analysis.equilibria {
+        let state = match (&analysis.tristable, e.kind) {
+            (Some(t), Stability::Stable) => t.classify(e.x_um).as_str(),
+            (Some(_), Stability::Unstable) => "(point of no return)",
+            _ => "",
+        };
+        let _ = writeln!(
+            s,
+            "  {:>11}  {:<9} {:>18} {:>12}  {}",
+            signed(e.x_um, 4),
+            e.kind.as_str(),
+            signed(e.stiffness_un_per_um, 4),
+            format!("{:.3}", e.energy_pj),
+            state
+        );
+    }
+    let _ = writeln!(s);
+    let peak = peak_force(analysis);
+    let _ = writeln!(
+        s,
+        "Peak force: {} uN at x = {} um (largest |F| over the range above)",
+        signed(peak.force_un, 3),
+        signed(peak.x_um, 3)
+    );
+    let _ = writeln!(s);
+
+    let transitions = analysis.transitions();
+    if transitions.is_empty() {
+        let _ = writeln!(s, "Switching: none (the device is not tristable).");
+        return s;
+    }
+    let _ = writeln!(
+        s,
+        "Switching by a constant force: the switch happens for forces strictly between the"
+    );
+    let _ = writeln!(
+        s,
+        "bounds (uN, whole device; a push downwards is negative). \"at x\" is where on the force"
+    );
+    let _ = writeln!(s, "curve each bound comes from (um).");
+    let _ = writeln!(
+        s,
+        "  {:<16} {:>11} {:>9} {:>11} {:>9}  window",
+        "transition", "lower bound", "at x", "upper bound", "at x"
+    );
+    for t in &transitions {
+        let (lo, lox) = bound(t.force_min);
+        let (hi, hix) = bound(t.force_max);
+        let _ = writeln!(
+            s,
+            "  {:<16} {:>11} {:>9} {:>11} {:>9}  {}",
+            format!("{} -> {}", t.from, t.to),
+            lo,
+            lox,
+            hi,
+            hix,
+            window_words(t)
+        );
+    }
+    let _ = writeln!(s);
+    let _ = writeln!(
+        s,
+        "up -> center and down -> center are windows: a force beyond the far bound carries the"
+    );
+    let _ = writeln!(
+        s,
+        "shuttle on through center to the other side. Pick a force inside with margin; with a"
+    );
+    let _ = writeln!(
+        s,
+        "position sensor, drive past the unstable position and release instead. up -> down and"
+    );
+    let _ = writeln!(
+        s,
+        "down -> up are one push beyond both thresholds, or two switches through center."
+    );
+    let empty: Vec<String> = transitions
+        .iter()
+        .filter(|t| !t.is_possible())
+        .map(|t| format!("{} -> {}", t.from, t.to))
+        .collect();
+    if !empty.is_empty() {
+        let _ = writeln!(
+            s,
+            "WARNING: empty window for {}: these switches cannot be made open-loop.",
+            empty.join(", ")
+        );
+    }
+    s
+}
+
+/// The largest |F| over the analysed range: the sampled peak, or a refined threshold
+/// extreme when that is larger (the sampled grid can miss the top by a little).
+pub fn peak_force(analysis: &Analysis) -> Extreme {
+    let mut best = analysis.peak_force;
+    if let Some(t) = &analysis.tristable {
+        for e in [
+            t.max_center_high,
+            t.min_low_center,
+            t.max_down_low,
+            t.min_high_up,
+        ] {
+            if e.force_un.abs() > best.force_un.abs() {
+                best = e;
+            }
+        }
+    }
+    best
+}
+
+/// The displacement range the report plots: for a tristable device the equilibria with a
+/// margin on each side, at least +/-10 um, within the analysed range; otherwise the whole
+/// analysed range.
+pub fn plot_range_um(analysis: &Analysis) -> (f64, f64) {
+    if analysis.tristable.is_none() {
+        // Show everything that was searched: where the missing states were looked for.
+        return analysis.range_um;
+    }
+    let reach = analysis
+        .equilibria
+        .iter()
+        .map(|e| e.x_um.abs())
+        .fold(0.0, f64::max);
+    let half = (1.4 * reach).max(10.0);
+    // A round number makes round ticks.
+    let half = (half / 5.0).ceil() * 5.0;
+    (
+        (-half).max(analysis.range_um.0),
+        half.min(analysis.range_um.1),
+    )
+}
+
+/// The report's figure: force (top) and energy (bottom) against displacement, sharing x,
+/// with equilibria (stable filled, unstable open) and the threshold extremes labelled.
+pub fn figure(design: &Design, analysis: &Analysis, curve: &[DevicePoint]) -> Figure {
+    let force: Vec<(f64, f64)> = curve.iter().map(|p| (p.x_um, p.force_un)).collect();
+    let energy: Vec<(f64, f64)> = curve.iter().map(|p| (p.x_um, p.energy_pj)).collect();
+    let (lo, hi) = curve
+        .first()
+        .zip(curve.last())
+        .map(|(a, b)| (a.x_um, b.x_um))
+        .unwrap_or_else(|| plot_range_um(analysis));
+
+    let mut fp = Panel::new(
+        "shuttle displacement x (µm), positive upwards",
+        "force F (µN)",
+    )
+    .x_range(lo, hi)
+    .x_zero_line()
+    .series(Series::line("whole-device force", force, palette::BLUE).width(2.25));
+    let mut ep = Panel::new(
+        "shuttle displacement x (µm), positive upwards",
+        "energy E (pJ)",
+    )
+    .x_range(lo, hi)
+    .x_zero_line()
+    .series(Series::line("strain energy", energy, palette::ORANGE).width(2.25));
+
+    if let Some(t) = &analysis.tristable {
+        let tr = t.transitions();
+        let uc = tr
+            .iter()
+            .find(|x| x.from == State::Up && x.to == State::Center);
+        let dc = tr
+            .iter()
+            .find(|x| x.from == State::Down && x.to == State::Center);
+        for (w, name, side) in [
+            (uc, "up → center window", Side::Left),
+            (dc, "down → center window", Side::Right),
+        ] {
+            if let Some(w) = w {
+                if let (Some(a), Some(b)) = (w.force_min_un(), w.force_max_un()) {
+                    let color = if w.is_possible() {
+                        palette::PURPLE
+                    } else {
+                        palette::RED
+                    };
+                    let label = if w.is_possible() {
+                        format!("{name}: {:.2} µN wide", w.width_un())
+                    } else {
+                        format!("{name}: EMPTY")
+                    };
+                    fp = fp.band(Band::horizontal(a, b, color).label(label).label_at(side));
+                }
+            }
+        }
+        let thresholds = [
+            (
+                t.max_center_high,
+                "center → up",
+                "push above",
+                Side::Above,
+                Shape::TriangleUp,
+            ),
+            (
+                t.min_low_center,
+                "center → down",
+                "push below",
+                Side::Below,
+                Shape::TriangleDown,
+            ),
+            (
+                t.min_high_up,
+                "up → center",
+                "pull below",
+                Side::Below,
+                Shape::TriangleDown,
+            ),
+            (
+                t.max_down_low,
+                "down → center",
+                "push above",
+                Side::Above,
+                Shape::TriangleUp,
+            ),
+        ];
+        for (e, name, verb, side, shape) in thresholds {
+            fp = fp.marker(
+                Marker::new(e.x_um, e.force_un, palette::RED)
+                    .shape(shape)
+                    .label(
+                        format!(
+                            "{name}\n{verb} {} µN\nat x = {} µm",
+                            pretty(e.force_un, 2),
+                            pretty(e.x_um, 2)
+                        ),
+                        side,
+                    )
+                    .legend("force extreme (threshold)"),
+            );
+        }
+    }
+    for e in &analysis.equilibria {
+        let stable = e.kind == Stability::Stable;
+        let (legend, color) = if stable {
+            ("stable equilibrium", palette::GREEN)
+        } else {
+            ("unstable equilibrium", palette::INK)
+        };
+        let mk = |y: f64| {
+            let m = Marker::new(e.x_um, y, color).size(5.5).legend(legend);
+            if stable {
+                m
+            } else {
+                m.open()
+            }
+        };
+        fp = fp.marker(mk(0.0));
+        let mut m = mk(e.energy_pj);
+        if let (Some(t), true) = (&analysis.tristable, stable) {
+            m = m.label(
+                format!("{} {} µm", t.classify(e.x_um), pretty(e.x_um, 2)),
+                Side::Below,
+            );
+        } else if !stable {
+            m = m.label(format!("unstable {} µm", pretty(e.x_um, 2)), Side::Above);
+        }
+        ep = ep.marker(m);
+    }
+    let verdict = match (&analysis.tristable, &analysis.not_tristable_because) {
+        (Some(t), _) => format!(
+            "tristable: stable at {}, {}, {} µm",
+            pretty(t.down_um, 2),
+            pretty(t.center_um, 2),
+            pretty(t.up_um, 2)
+        ),
+        (None, why) => format!(
+            "NOT tristable: {}",
+            why.as_deref().unwrap_or("not three stable positions")
+        ),
+    };
+    Figure::new(format!("DTTM “{}”: force and energy against displacement", design.name))
+        .subtitle(format!(
+            "{verdict}.\nWhole-device force (both halves), positive upwards. Design fingerprint {:016x}.",
+            design.fingerprint()
+        ))
+        .footer(format!(
+            "dttm {} · PRBM of Chen, Wilcox & Howell 2009",
+            env!("CARGO_PKG_VERSION")
+        ))
+        .share_x()
+        .size(980.0, 330.0)
+        .panel(fp.legend(LegendPlace::Above))
+        .panel(ep.legend(LegendPlace::Above))
+}
+
+/// A number with a true minus sign (for the plot).
+fn pretty(v: f64, d: usize) -> String {
+    let s = signed(v, d);
+    match s.strip_prefix('-') {
+        Some(rest) => format!("\u{2212}{rest}"),
+        None => s,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::analysis::analyse;
+    use crate::model::Device;
+
+    #[test]
+    fn summary_of_the_paper_device() {
+        let d = Design::paper_2009();
+        let a = analyse(&Device::new(&d)).unwrap();
+        let s = summary(&d, &a);
+        assert!(s.contains("TRISTABLE"), "{s}");
+        assert!(s.contains("whole-device"), "{s}");
+        assert!(s.contains("up -> center"), "{s}");
+        assert!(s.contains("window 10.1"), "{s}");
+        assert!(s.contains("unbounded above"), "{s}");
+        assert!(!s.contains("orientation only"), "{s}");
+        assert_eq!(signed(-0.0001, 3), "+0.000");
+    }
+
+    #[test]
+    fn figure_marks_every_equilibrium_twice() {
+        let d = Design::paper_2009();
+        let dev = Device::new(&d);
+        let a = analyse(&dev).unwrap();
+        let (lo, hi) = plot_range_um(&a);
+        assert_eq!((lo, hi), (-30.0, 30.0));
+        let f = figure(&d, &a, &dev.curve(lo, hi, 121).unwrap());
+        assert_eq!(f.panels.len(), 2);
+        assert_eq!(f.panels[1].markers.len(), 5);
+        assert_eq!(f.panels[0].markers.len(), 5 + 4);
+        assert_eq!(f.panels[0].bands.len(), 2);
+    }
+}
