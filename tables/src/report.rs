@@ -225,7 +225,7 @@ pub fn summary(design: &Design, analysis: &Analysis) -> String {
     let _ = writeln!(s, "curve each bound comes from (um).");
     let _ = writeln!(
         s,
-        "  {:<16} {:>11} {:>9} {:>11} {:>9}  window",
+        "  {:<16}  {:>11}  {:>9}  {:>11}  {:>9}  window",
         "transition", "lower bound", "at x", "upper bound", "at x"
     );
     for t in &transitions {
@@ -233,7 +233,7 @@ pub fn summary(design: &Design, analysis: &Analysis) -> String {
         let (hi, hix) = bound(t.force_max);
         let _ = writeln!(
             s,
-            "  {:<16} {:>11} {:>9} {:>11} {:>9}  {}",
+            "  {:<16}  {:>11}  {:>9}  {:>11}  {:>9}  {}",
             format!("{} -> {}", t.from, t.to),
             lo,
             lox,
