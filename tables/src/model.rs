@@ -548,10 +548,7 @@ fn continuation(part: &Part, xs: &[f64]) -> Result<Vec<PartState>, (f64, String)
     let (neg, pos) = order.split_at(split);
     // Upward side in increasing x, downward side in decreasing x.
     let start = Cursor::at_rest(part);
-    for side in [
-        pos.to_vec(),
-        neg.iter().rev().copied().collect(),
-    ] {
+    for side in [pos.to_vec(), neg.iter().rev().copied().collect()] {
         let mut cur = start;
         for i in side {
             let state = match cur.state {
