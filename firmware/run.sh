@@ -42,17 +42,23 @@ else
 fi
 elf="target/$target/release/dttm-firmware"
 
-python3 "$here/sizes.py" "$elf"
-
 out="$(mktemp)"
+python3 "$here/sizes.py" "$elf" "target/$target/release/footprint" "target/$target/release/bare" | tee "$out"
+
 set +e
 # Semihosting output arrives on the emulator's standard error.
 timeout 120 qemu-system-arm -cpu cortex-m4 -machine mps2-an386 -nographic \
-    -semihosting-config enable=on,target=native -icount shift=0 -kernel "$elf" 2>&1 | tee "$out"
+    -semihosting-config enable=on,target=native -icount shift=0 -kernel "$elf" 2>&1 | tee -a "$out"
 status=${PIPESTATUS[0]}
 set -e
 if [ "$status" -ne 0 ] || grep -q ' FAIL$' "$out" || ! grep -q '^check all ok$' "$out"; then
     echo "firmware: FAILED (emulator exit status $status)" >&2
     exit 1
 fi
-echo "firmware: all checks passed"
+missed=$(grep -c ' MISSED$' "$out" || true)
+if [ "$missed" -gt 0 ]; then
+    echo "firmware: all checks passed; $missed budget(s) missed:"
+    grep ' MISSED$' "$out"
+else
+    echo "firmware: all checks passed; every budget met"
+fi

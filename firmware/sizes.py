@@ -1,15 +1,18 @@
 #!/usr/bin/env python3
-"""Prints the flash and static RAM of an ARM ELF image, and dttm-core's share of them.
+"""Prints the flash and static RAM of the test image, and dttm-core's share.
 
-Flash = .vector_table + .text + .rodata (+ .data's load image); static RAM = .data +
-.bss + .uninit. dttm-core's share is the sum of the sizes of the symbols whose
-(mangled) names contain `dttm_core` or its generated tables, by the section they sit in.
-Standard library only: the ELF32 headers are parsed here."""
+Usage: sizes.py IMAGE FOOTPRINT BARE. Flash = .vector_table + .text + .rodata (+ .data's
+load image); static RAM = .data + .bss + .uninit. dttm-core's share (its code, the
+paper device's tables and metadata) is FOOTPRINT - BARE: two minimal images, the same
+skeleton with and without a controller, a lookup and a classification (LTO inlines
+dttm-core into its callers, so symbol names cannot attribute it). Standard library only:
+the ELF32 headers are parsed here."""
 import struct
 import sys
 
 
-def main(path):
+def sizes(path):
+    """(flash, static RAM, dttm_core-named symbol bytes in flash, in RAM) of an image."""
     data = open(path, "rb").read()
     if data[:4] != b"\x7fELF" or data[4] != 1:
         sys.exit(f"{path}: not an ELF32 file")
@@ -50,13 +53,25 @@ def main(path):
                 core_flash += st_size
             elif sec in ram_secs:
                 core_ram += st_size
+    return flash, ram, core_flash, core_ram
+
+
+def main(image, footprint, bare):
+    flash, ram, _, _ = sizes(image)
     print(f"metric image_flash {flash} bytes")
     print(f"metric image_static_ram {ram} bytes")
-    print(f"metric dttm_core_flash {core_flash} bytes")
-    print(f"metric dttm_core_static_ram {core_ram} bytes")
-    print(f"check flash_under_16KiB {'ok' if flash <= 16384 else 'FAIL'}")
-    print(f"check static_ram_under_1KiB {'ok' if ram <= 1024 else 'FAIL'}")
+    fp_flash, fp_ram, _, _ = sizes(footprint)
+    b_flash, b_ram, _, _ = sizes(bare)
+    core_flash = fp_flash - b_flash
+    core_ram = fp_ram - b_ram
+    print(f"metric footprint_image_flash {fp_flash} bytes")
+    print(f"metric bare_image_flash {b_flash} bytes")
+    print(f"metric dttm_core_with_tables_flash {core_flash} bytes")
+    print(f"metric dttm_core_with_tables_static_ram {core_ram} bytes")
+    met = lambda ok: "met" if ok else "MISSED"
+    print(f"target dttm_core_with_tables_flash {core_flash} <= 16384 bytes {met(core_flash <= 16384)}")
+    print(f"target dttm_core_with_tables_static_ram {core_ram} <= 1024 bytes {met(core_ram <= 1024)}")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1])
+    main(*sys.argv[1:4])

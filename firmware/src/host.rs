@@ -131,6 +131,24 @@ pub fn metric_u(name: &str, value: u32, unit: &str) {
     Line::new().s("metric ").s(name).s(" ").u(value).s(" ").s(unit).emit();
 }
 
+/// Prints `target NAME VALUE <= LIMIT UNIT met|MISSED` for a budget (a missed budget is
+/// reported, not a failed check) and returns whether it was met.
+pub fn target(name: &str, value: f32, limit: f32, unit: &str) -> bool {
+    let met = value <= limit;
+    Line::new()
+        .s("target ")
+        .s(name)
+        .s(" ")
+        .f(value)
+        .s(" <= ")
+        .f(limit)
+        .s(" ")
+        .s(unit)
+        .s(if met { " met" } else { " MISSED" })
+        .emit();
+    met
+}
+
 /// Prints `check NAME ok|FAIL` and returns `ok`.
 pub fn check(name: &str, ok: bool) -> bool {
     Line::new().s("check ").s(name).s(if ok { " ok" } else { " FAIL" }).emit();

@@ -12,11 +12,19 @@
 #![no_main]
 
 mod host;
+mod plant;
 
 use core::hint::black_box;
 use cortex_m_rt::entry;
 use dttm_core::devices::PAPER_2009;
-use dttm_core::table::DeviceTable;
+use core::cell::Cell;
+use dttm_core::controller::{
+    ActuatorLimits, Controller, ControllerConfig, Inputs, Mode, Reading,
+};
+use dttm_core::hardware::ForceActuator;
+use dttm_core::memory::{CellBank, Journal, TritMemory, WriteRequest};
+use dttm_core::table::{DeviceTable, State};
+use plant::{Actuator, Delay, Sensor, Shuttle, World};
 use host::{check, metric, metric_u};
 
 mod reference {
@@ -115,22 +123,205 @@ fn main() -> ! {
     ok &= check("classify_rejects_nan", dev.classify(f32::NAN).is_err());
     ok &= check(
         "classify_states",
-        dev.classify(dev.equilibria.up_um) == Ok(dttm_core::table::State::Up)
-            && dev.classify(dev.equilibria.down_um) == Ok(dttm_core::table::State::Down)
-            && dev.classify(0.0) == Ok(dttm_core::table::State::Center),
+        dev.classify(dev.equilibria.up_um) == Ok(State::Up)
+            && dev.classify(dev.equilibria.down_um) == Ok(State::Down)
+            && dev.classify(0.0) == Ok(State::Center),
     );
 
     // Costs.
     let lookup = per_op(ipt, force_lookup, baseline);
     metric("instructions_per_force_lookup", lookup, "instr");
+    host::target("instructions_per_force_lookup", lookup, 32.0, "instr");
     let classify = per_op(ipt, classification, baseline);
     metric("instructions_per_classification", classify, "instr");
+    host::target("instructions_per_classification", classify, 16.0, "instr");
+
+    ok &= switching(ipt);
+    ok &= memory();
 
     metric_u("table_bytes", dev.force.size_bytes() as u32, "bytes");
+    // What a firmware keeps in static RAM to control one device.
+    let ctrl_ram = core::mem::size_of::<Controller>() as u32;
+    metric_u("controller_state_ram", ctrl_ram, "bytes");
+    host::target("controller_state_ram", ctrl_ram as f32, 1024.0, "bytes");
     metric_u("static_ram_image", host::static_ram_bytes(), "bytes");
     let stack = host::stack_peak_bytes();
     metric_u("stack_peak", stack, "bytes");
     ok &= check("stack_under_8KiB", stack < 8192);
     ok &= check("all", ok);
     host::exit(ok)
+}
+
+/// The actuator of the image's plant: 45 uN each way, 0.2 uN steps.
+const LIMITS: ActuatorLimits = ActuatorLimits {
+    max_up_un: 45.0,
+    max_down_un: 45.0,
+    resolution_un: 0.2,
+};
+
+fn closed_loop_controller(start: State) -> Option<Controller> {
+    let cfg = ControllerConfig::default_for(&PAPER_2009, LIMITS, Mode::ClosedLoop);
+    Controller::new(&PAPER_2009, cfg, start).ok()
+}
+
+/// Closed-loop switching through center, up, down, center, up on the in-image plant,
+/// every switch verified; the cost of each controller step measured.
+fn switching(ipt: f32) -> bool {
+    let Some(mut ctrl) = closed_loop_controller(State::Center) else {
+        return check("controller_configures", false);
+    };
+    let shuttles = [Shuttle::at(&PAPER_2009, State::Center)];
+    let world = World { shuttles: &shuttles, now_us: Cell::new(0) };
+    let mut act = Actuator(&shuttles[0]);
+    let period = ctrl.config().period_us;
+
+    // The cost of reading the timer twice, to take out of every step's count.
+    let t0 = host::ticks();
+    for _ in 0..1024 {
+        let a = host::ticks();
+        let b = host::ticks();
+        black_box(host::elapsed(a, b));
+    }
+    let overhead_ticks = host::elapsed(t0, host::ticks()) as f32 / 1024.0;
+    let pair = {
+        let mut sum = 0u32;
+        for _ in 0..1024 {
+            let a = host::ticks();
+            let b = host::ticks();
+            sum += host::elapsed(a, b);
+        }
+        sum as f32 / 1024.0
+    };
+    let _ = overhead_ticks;
+
+    let mut all = true;
+    let mut step_ticks: u64 = 0;
+    let mut steps: u32 = 0;
+    let mut max_force = 0.0f32;
+    for target in [State::Up, State::Down, State::Center, State::Up] {
+        if ctrl.command(target, world.now_us.get()).is_err() {
+            all = false;
+            break;
+        }
+        let mut verified = false;
+        let deadline = world.now_us.get() + 20_000;
+        while world.now_us.get() < deadline {
+            let now = world.now_us.get();
+            let inputs = Inputs {
+                position: Some(Reading { x_um: shuttles[0].x_um(), at_us: now }),
+            };
+            let a = host::ticks();
+            let out = ctrl.step(now, inputs);
+            let b = host::ticks();
+            step_ticks += u64::from(host::elapsed(a, b));
+            steps += 1;
+            let f = out.force_un;
+            if f.abs() > max_force {
+                max_force = f.abs();
+            }
+            let _ = act.set_force_un(f);
+            if let Some(done) = out.done {
+                verified = done == Ok(target) && PAPER_2009.classify(shuttles[0].x_um()) == Ok(target);
+                break;
+            }
+            world.pass(period);
+        }
+        let name = match target {
+            State::Up => "switch_to_up_verified",
+            State::Down => "switch_to_down_verified",
+            State::Center => "switch_to_center_verified",
+        };
+        all &= check(name, verified);
+    }
+    let per_step = if steps > 0 {
+        (step_ticks as f32 / steps as f32 - pair) * ipt
+    } else {
+        0.0
+    };
+    metric_u("controller_steps", steps, "steps");
+    metric("instructions_per_controller_step", per_step, "instr");
+    host::target("instructions_per_controller_step", per_step, 300.0, "instr");
+    metric("switching_virtual_time", world.now_us.get() as f32 / 1000.0, "ms");
+    metric("switching_peak_force", max_force, "uN");
+    all &= check("forces_within_limits", max_force <= LIMITS.max_up_un && max_force <= LIMITS.max_down_un);
+    all
+}
+
+/// A non-volatile journal kept in RAM (it survives the simulated power loss below
+/// because the memory is rebuilt over the same journal).
+struct RamJournal<'a>(&'a Cell<Option<WriteRequest>>);
+
+impl Journal for RamJournal<'_> {
+    type Error = ();
+    fn record(&mut self, entry: Option<WriteRequest>) -> Result<(), ()> {
+        self.0.set(entry);
+        Ok(())
+    }
+    fn load(&self) -> Result<Option<WriteRequest>, ()> {
+        Ok(self.0.get())
+    }
+}
+
+const CELLS: usize = 6;
+
+struct Bank<'a> {
+    acts: [Actuator<'a>; CELLS],
+    sensors: [Sensor<'a>; CELLS],
+}
+
+impl<'a> CellBank for Bank<'a> {
+    type Actuator = Actuator<'a>;
+    type Sensor = Sensor<'a>;
+    fn cell(&mut self, index: usize) -> Option<(&mut Actuator<'a>, &mut Sensor<'a>)> {
+        match (self.acts.get_mut(index), self.sensors.get_mut(index)) {
+            (Some(a), Some(s)) => Some((a, s)),
+            _ => None,
+        }
+    }
+}
+
+/// A six-trit word written, verified and read back; a write cut by power loss reported
+/// at the next start.
+fn memory() -> bool {
+    let s = || Shuttle::at(&PAPER_2009, State::Center);
+    let shuttles = [s(), s(), s(), s(), s(), s()];
+    let world = World { shuttles: &shuttles, now_us: Cell::new(0) };
+    let [s0, s1, s2, s3, s4, s5] = &shuttles;
+    let mut bank = Bank {
+        acts: [Actuator(s0), Actuator(s1), Actuator(s2), Actuator(s3), Actuator(s4), Actuator(s5)],
+        sensors: [Sensor(s0), Sensor(s1), Sensor(s2), Sensor(s3), Sensor(s4), Sensor(s5)],
+    };
+    let nv = Cell::new(None);
+    let Some(ctrl) = closed_loop_controller(State::Center) else {
+        return check("memory_controller_configures", false);
+    };
+    let Ok((mut mem, interrupted)) = TritMemory::<CELLS, _>::start(ctrl, RamJournal(&nv)) else {
+        return check("memory_starts", false);
+    };
+    let mut ok = check("memory_starts_clean", interrupted.is_none());
+    let word = [State::Up, State::Down, State::Center, State::Up, State::Down, State::Up];
+    let mut delay = Delay(&world);
+    let mut clock = || world.now_us.get();
+    let written = mem.write_word(&mut bank, &word, &mut delay, &mut clock).is_ok();
+    ok &= check("memory_word_written", written);
+    let read = mem.read_word(&mut bank);
+    ok &= check("memory_word_read_back", read == Ok(word));
+    metric("memory_word_virtual_time", world.now_us.get() as f32 / 1000.0, "ms");
+
+    // Power lost in the middle of a write: the journal holds the open entry, the
+    // shuttles keep their positions; the next start reports the write as interrupted.
+    nv.set(Some(WriteRequest { cell: 2, target: State::Down }));
+    let Some(ctrl) = closed_loop_controller(State::Center) else {
+        return check("memory_restart", false);
+    };
+    let restarted = TritMemory::<CELLS, _>::start(ctrl, RamJournal(&nv));
+    let reported = matches!(
+        restarted,
+        Ok((_, Some(w))) if w.cell == 2 && w.target == State::Down
+    );
+    ok &= check("memory_reports_interrupted_write", reported);
+    if let Ok((mut mem, _)) = restarted {
+        ok &= check("memory_word_survives_restart", mem.read_word(&mut bank) == Ok(word));
+    }
+    ok
 }
