@@ -14,30 +14,42 @@
 //!
 //! - [`Mode::OpenLoop`] (no sensor): each leg applies one force inside the transition's
 //!   window, kept [`ControllerConfig::force_margin_un`] plus half the actuator's
-//!   resolution away from each edge, for `hold_us`; then it releases and waits
+//!   resolution away from each edge (the middle of a bounded window; for an unbounded
+//!   one the threshold plus margin plus half the resolution, capped by the actuator),
+//!   for `hold_us`; then it releases and waits
 //!   `settle_us`. The state reached is *assumed*: the log records
 //!   [`Event::Unverified`]. In an underdamped device (Q ~ 10) a held step of force can
 //!   overshoot a narrow window (up -> center) into the far state; only a sensor tells.
-//! - [`Mode::ClosedLoop`] (position sensor): each leg drives until the shuttle passes the
-//!   point of no return (the unstable equilibrium next to the target, plus 5 % of the
-//!   distance from it to the target's stable point), then releases. While it settles the
-//!   controller brakes (when [`ControllerConfig::brake`] is set): whenever the shuttle is
-//!   outside `verify_tolerance_um` of the target's stable point and moving away from it,
-//!   it pushes towards the target. A force that opposes the velocity only removes energy,
-//!   so braking cannot carry the shuttle over a barrier; its size is also kept below 80 %
-//!   of the threshold that would pull the target state away quasi-statically. The shuttle
-//!   has settled when every reading stayed within `verify_tolerance_um` of the others
-//!   for `settle_us / 5`, or `settle_us` after the release; it is verified when its
-//!   position then lies in the target's basin within `verify_tolerance_um` of the
-//!   target's stable point. A failed try (no point of no return within `timeout_us`, or
-//!   the wrong state, or off the stable point) is retried from wherever the shuttle is,
-//!   with the force stepped within the window: stronger after no progress or falling
-//!   short, weaker after an overshoot; after `max_tries` failed tries the switch ends in
-//!   [`Fault::TriesExhausted`]. A reading that is NaN, outside the table's range widened
-//!   by 10 % of its span on each side, time-stamped in the future, or older than
-//!   `stale_after_us` is a fault at once ([`Fault::SensorNotFinite`],
-//!   [`Fault::SensorOutOfRange`], [`Fault::SensorFromFuture`], [`Fault::SensorStale`]),
-//!   never a position.
+//! - [`Mode::ClosedLoop`] (position sensor): every switch starts by locating the shuttle
+//!   (the first fresh reading is classified; a command to where it already rests ends
+//!   verified at once). Each leg drives with the weakest usable force of its window
+//!   (threshold + margin + half the resolution) until the shuttle passes the point of no
+//!   return (the unstable equilibrium between the two states, plus 5 % of the distance
+//!   from it to the target's stable point), or will pass it before the next step at its
+//!   measured speed (a snapping shuttle moves several um per 2 us period); then it
+//!   releases. While the shuttle settles the controller brakes: in the target's basin,
+//!   outside `verify_tolerance_um` of its stable point, it applies
+//!   `-brake_gain_un_us_per_um * v` (v from the last two readings), capped at 80 % of the
+//!   threshold that would pull the target state away and by the actuator. A force against
+//!   the velocity only takes energy out, so the brake cannot carry the shuttle over a
+//!   barrier; a proportional (not bang-bang) brake keeps the sampled loop from reversing
+//!   the shuttle within a period and pumping energy in. In the tests' Q = 10 plant,
+//!   up -> center without braking overshoots through center into down on every try;
+//!   with it, it verifies on the first. The shuttle has settled when its readings stayed
+//!   within `verify_tolerance_um` of each other for `settle_us / 5`, or `settle_us` after
+//!   the release; it is verified when it then lies in the target's basin within
+//!   `verify_tolerance_um` of the target's stable point. A failed try (no point of no
+//!   return within `timeout_us`, the wrong state, or off the stable point) is retried from
+//!   wherever the shuttle is, with the force stepped within the window by
+//!   `1 / max_tries` of its usable range: stronger after no progress or falling short,
+//!   weaker after an overshoot. After `max_tries` failed tries of a leg (or three times
+//!   that over a whole command) the switch ends in [`Fault::TriesExhausted`]. A reading
+//!   that is NaN, outside the table's range widened by 25 % of its span on each side
+//!   (the outer wells are soft: a legitimate overshoot can leave the table's range),
+//!   time-stamped in the future, or older than `stale_after_us` (or none at all for that
+//!   long) is a fault at once ([`Fault::SensorNotFinite`], [`Fault::SensorOutOfRange`],
+//!   [`Fault::SensorFromFuture`], [`Fault::SensorStale`]), never a position; the force
+//!   is released at the same step.
 //!
 //! # Up <-> down
 //!
@@ -73,7 +85,7 @@ const PASS_FRACTION: f32 = 0.05;
 const BRAKE_FRACTION: f32 = 0.8;
 /// The plausible range of readings is the table's range widened by this fraction of
 /// its span on each side.
-const RANGE_SLACK_FRACTION: f32 = 0.1;
+const RANGE_SLACK_FRACTION: f32 = 0.25;
 /// The settle dwell is `settle_us / DWELL_DIVISOR`.
 const DWELL_DIVISOR: u32 = 5;
 /// Failed tries of one command, over all its legs, are limited to this many times
@@ -1294,6 +1306,11 @@ impl Controller {
     }
 
     fn initial_level(&self, from: State, to: State) -> f32 {
+        if self.cfg.mode == Mode::ClosedLoop {
+            // The weakest force first: the least energy at the release; no progress
+            // steps it up.
+            return 0.0;
+        }
         match self.table.window(from, to) {
             Some(w) if w.force_min_un.is_some() && w.force_max_un.is_some() => 0.5,
             _ => 0.0,
