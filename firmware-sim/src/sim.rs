@@ -1,0 +1,888 @@
+//! The simulation: dttm-core's controller, stepped every control period over the
+//! simulated actuator and sensor, with the plant integrated in between.
+//!
+//! [`Simulation::run_sequence`] commands one target after another and returns one
+//! [`SwitchOutcome`] per switch: what the controller reported, where the shuttle truly is
+//! (the basin of the *simulated* device, not of the firmware's table), and a
+//! [`Verdict`] comparing the two. The firmware-side loop ([`control_step`]) is the thin
+//! layer the firmware itself has: read the sensor, step the controller, command the
+//! force, through dttm-core's `ForceActuator` and `PositionSensor` traits. It differs
+//! from `dttm_core::hardware::switch_to` in one way: a sensor error is a missing reading
+//! (the controller's staleness check decides), not an immediate fault.
+
+use crate::actuator::{ActuatorParams, CombDriveModel};
+use crate::fault::{FaultKind, FaultSpec, FaultTime, G_UM_PER_US2};
+use crate::force_table::{DenseForceTable, DeviceCurve};
+use crate::plant::{Plant, PlantParams, DEFAULT_DT_US};
+use crate::rng::Rng;
+use crate::sensor::{CapacitiveSensor, SensorParams};
+use crate::variation::{DeviceInstance, Variation};
+use dttm_core::controller::{
+    ActuatorLimits, Controller, ControllerConfig, ControllerState, Event, Fault, Inputs, Mode,
+    Outputs, Phase, Reading,
+};
+use dttm_core::hardware::{ForceActuator, PositionSensor};
+use dttm_core::table::{DeviceTable, State};
+use dttm_tables::analysis::{self, Tristable};
+use dttm_tables::design::Design;
+use std::fmt;
+use std::sync::Arc;
+
+/// Everything a simulation run is made of.
+#[derive(Debug, Clone)]
+pub struct SimConfig {
+    /// The nominal design (the firmware's table is made from it).
+    pub nominal: Design,
+    /// The firmware's tables (those of `nominal`).
+    pub firmware: &'static DeviceTable,
+    /// Which device is simulated.
+    pub variation: Variation,
+    /// Mass and damping of the nominal device (the mass scales with the film thickness).
+    pub plant: PlantParams,
+    /// The comb drives (their gain is set from the device's draw).
+    pub actuator: ActuatorParams,
+    /// The position readout.
+    pub sensor: SensorParams,
+    /// Open or closed loop.
+    pub mode: Mode,
+    /// The controller's configuration; `None`: `ControllerConfig::default_for` the
+    /// firmware's table, the actuator's nominal limits and `mode`.
+    pub controller: Option<ControllerConfig>,
+    /// Faults to inject.
+    pub faults: Vec<FaultSpec>,
+    /// Seed of the sensor's offset and noise (the device draw has its own).
+    pub seed: u64,
+    /// Integration step, us.
+    pub dt_us: f64,
+    /// Control period, us.
+    pub period_us: u64,
+    /// Idle time between two switches, us.
+    pub gap_us: u64,
+    /// The simulation's watchdog: a switch still running after this long is ended, us.
+    pub max_switch_us: u64,
+    /// Record a trace point every control period.
+    pub record_trace: bool,
+}
+
+impl SimConfig {
+    /// The paper's device, nominal, with every default.
+    pub fn paper(mode: Mode) -> SimConfig {
+        SimConfig {
+            nominal: Design::paper_2009(),
+            firmware: &dttm_core::devices::PAPER_2009,
+            variation: Variation::Nominal,
+            plant: PlantParams::default(),
+            actuator: ActuatorParams::default(),
+            sensor: SensorParams::default(),
+            mode,
+            controller: None,
+            faults: Vec::new(),
+            seed: 1,
+            dt_us: DEFAULT_DT_US,
+            period_us: 2,
+            gap_us: 20,
+            max_switch_us: 20_000,
+            record_trace: false,
+        }
+    }
+
+    /// The actuator's nominal limits, as the firmware is configured with them.
+    pub fn actuator_limits(&self) -> ActuatorLimits {
+        let [up, down] = self.actuator.max_force_un();
+        ActuatorLimits {
+            max_up_un: up as f32,
+            max_down_un: down as f32,
+            resolution_un: self.actuator.resolution_un() as f32,
+        }
+    }
+
+    /// The controller configuration this run uses.
+    pub fn controller_config(&self) -> ControllerConfig {
+        self.controller.unwrap_or_else(|| {
+            let mut c =
+                ControllerConfig::default_for(self.firmware, self.actuator_limits(), self.mode);
+            c.period_us = self.period_us as u32;
+            c
+        })
+    }
+}
+
+/// Why a simulation could not be set up.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SimError {
+    /// The varied design is invalid.
+    Design(String),
+    /// The solver failed on the simulated device.
+    Solve(String),
+    /// The simulated device is not tristable.
+    NotTristable(String),
+    /// The controller refused its configuration.
+    Config(String),
+    /// A setting is unusable.
+    Settings(String),
+}
+
+impl fmt::Display for SimError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SimError::Design(e) => write!(f, "{e}"),
+            SimError::Solve(e) => write!(f, "the solver failed on the simulated device: {e}"),
+            SimError::NotTristable(e) => write!(f, "the simulated device is not tristable: {e}"),
+            SimError::Config(e) => write!(f, "the controller refused its configuration: {e}"),
+            SimError::Settings(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for SimError {}
+
+/// How a switch ended, judged against the truth.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// Closed loop: the controller measured the target and the shuttle is there.
+    Verified,
+    /// Open loop: the controller assumed the target (it cannot measure) and the shuttle
+    /// is there.
+    Reached,
+    /// The controller reported a fault (and claimed no state).
+    FaultReported,
+    /// The controller reported a state other than the target, truthfully.
+    Missed,
+    /// The controller reported a state the shuttle is not in.
+    Wrong,
+    /// The switch did not end within the simulation's watchdog time.
+    Timeout,
+}
+
+impl Verdict {
+    /// The target was reached and the controller said so.
+    pub fn is_success(self) -> bool {
+        matches!(self, Verdict::Verified | Verdict::Reached)
+    }
+
+    /// The controller made a claim that was false.
+    pub fn is_false_claim(self) -> bool {
+        self == Verdict::Wrong
+    }
+
+    /// A word for reports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Verdict::Verified => "verified",
+            Verdict::Reached => "reached (unverified)",
+            Verdict::FaultReported => "fault reported",
+            Verdict::Missed => "missed",
+            Verdict::Wrong => "WRONG CLAIM",
+            Verdict::Timeout => "timeout",
+        }
+    }
+}
+
+/// One switch.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SwitchOutcome {
+    /// Its number in the run (0-based).
+    pub index: usize,
+    /// Where the shuttle truly was at the start.
+    pub from: State,
+    /// The target.
+    pub to: State,
+    /// What the controller reported (`None`: it had not finished at the watchdog).
+    pub reported: Option<Result<State, Fault>>,
+    /// Where the shuttle truly is at the end (the simulated device's basin).
+    pub actual: State,
+    /// Its position then, um.
+    pub actual_x_um: f64,
+    /// The verdict.
+    pub verdict: Verdict,
+    /// Start time, us.
+    pub start_us: u64,
+    /// Duration, us.
+    pub duration_us: u64,
+    /// Largest |actuator force| on the shuttle, uN.
+    pub peak_force_un: f64,
+    /// Largest |force| the controller commanded, uN.
+    pub peak_command_un: f64,
+    /// Work the actuator force did on the shuttle, pJ.
+    pub actuator_work_pj: f64,
+    /// Tries (1 + the retries the controller logged).
+    pub tries: u32,
+    /// Faults that started during this switch.
+    pub faults: Vec<FaultKind>,
+    /// Times power came back during this switch.
+    pub restarts: u32,
+}
+
+/// One trace point (every control period).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TracePoint {
+    /// Time, us.
+    pub t_us: f64,
+    /// Shuttle position, um.
+    pub x_um: f64,
+    /// Actuator force on the shuttle, uN.
+    pub force_un: f64,
+    /// The controller's commanded force, uN.
+    pub command_un: f64,
+    /// What the controller was doing.
+    pub state: TraceState,
+}
+
+/// The controller's activity in a trace.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TraceState {
+    /// At rest in a state.
+    Idle(State),
+    /// Switching: leg and phase.
+    Switching(State, State, Phase),
+    /// Ended in a fault.
+    Fault,
+    /// No power.
+    Off,
+}
+
+impl fmt::Display for TraceState {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            TraceState::Idle(s) => write!(f, "idle-{s}"),
+            TraceState::Switching(a, b, p) => {
+                let p = match p {
+                    Phase::Locating => "locating",
+                    Phase::Driving => "driving",
+                    Phase::Settling => "settling",
+                };
+                write!(f, "{a}->{b}-{p}")
+            }
+            TraceState::Fault => f.write_str("fault"),
+            TraceState::Off => f.write_str("off"),
+        }
+    }
+}
+
+/// The firmware's loop body: read the sensor (closed loop), step the controller, command
+/// the force. A sensor error is a missing reading; an actuator error aborts the switch
+/// (as in `dttm_core::hardware::switch_to`).
+pub fn control_step<A: ForceActuator, S: PositionSensor>(
+    ctrl: &mut Controller,
+    act: &mut A,
+    sensor: Option<&mut S>,
+    now_us: u64,
+) -> Outputs {
+    let position = sensor.and_then(|s| {
+        s.read_um().ok().map(|x_um| Reading {
+            x_um,
+            at_us: now_us,
+        })
+    });
+    let out = ctrl.step(now_us, Inputs { position });
+    if act.set_force_un(out.force_un).is_err() {
+        ctrl.abort(Fault::ActuatorFailed, now_us);
+        let _ = act.set_force_un(0.0);
+        return Outputs {
+            force_un: 0.0,
+            done: out.done.or(Some(Err(Fault::ActuatorFailed))),
+            next_step_at_us: u64::MAX,
+        };
+    }
+    out
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Scheduled {
+    spec: FaultSpec,
+    start_us: f64,
+    end_us: f64,
+    started: bool,
+    ended: bool,
+}
+
+/// Per-switch accumulators.
+#[derive(Debug, Default, Clone, Copy)]
+struct Tally {
+    peak_force_un: f64,
+    work_pj: f64,
+}
+
+/// A running simulation.
+pub struct Simulation {
+    cfg: SimConfig,
+    ctrl_cfg: ControllerConfig,
+    instance: DeviceInstance,
+    truth: Tristable,
+    plant: Plant,
+    actuator: CombDriveModel,
+    sensor: CapacitiveSensor,
+    ctrl: Controller,
+    now_us: u64,
+    powered: bool,
+    restart_at_us: Option<f64>,
+    schedule: Vec<Scheduled>,
+    pending_faults: Vec<FaultKind>,
+    shocks: Vec<(f64, f64, f64)>, // (start, width, peak force)
+    switch_index: usize,
+    trace: Vec<TracePoint>,
+}
+
+fn to_core(s: analysis::State) -> State {
+    match s {
+        analysis::State::Down => State::Down,
+        analysis::State::Center => State::Center,
+        analysis::State::Up => State::Up,
+    }
+}
+
+impl Simulation {
+    /// Draws the device, solves its table (shared between runs of the same device),
+    /// builds the controller, and puts the shuttle at rest at center.
+    pub fn new(cfg: SimConfig) -> Result<Simulation, SimError> {
+        if !(cfg.dt_us > 0.0 && cfg.period_us > 0) {
+            return Err(SimError::Settings(
+                "dt and the control period must be positive".into(),
+            ));
+        }
+        let steps = cfg.period_us as f64 / cfg.dt_us;
+        if (steps - steps.round()).abs() > 1e-9 {
+            return Err(SimError::Settings(format!(
+                "the control period ({} us) must be a whole number of integration steps ({} us)",
+                cfg.period_us, cfg.dt_us
+            )));
+        }
+        let instance = cfg
+            .variation
+            .apply(&cfg.nominal)
+            .map_err(SimError::Design)?;
+        let table = DenseForceTable::shared(&instance.design)
+            .map_err(|e| SimError::Solve(e.to_string()))?;
+        let a = analysis::analyse(table.device()).map_err(|e| SimError::Solve(e.to_string()))?;
+        let truth = a.tristable.ok_or_else(|| {
+            SimError::NotTristable(a.not_tristable_because.clone().unwrap_or_default())
+        })?;
+        let mut plant_params = cfg.plant;
+        plant_params.mass_ng *= instance.mass_scale;
+        let plant = Plant::new(DeviceCurve::new(table), plant_params, truth.center_um);
+        let mut act_params = cfg.actuator;
+        act_params.gain = [instance.comb_gain; 2];
+        let actuator = CombDriveModel::new(act_params);
+        let sensor = CapacitiveSensor::new(cfg.sensor, Rng::fork(cfg.seed, 0x5e750));
+        let ctrl_cfg = cfg.controller_config();
+        let ctrl = Controller::new(cfg.firmware, ctrl_cfg, State::Center)
+            .map_err(|e| SimError::Config(e.to_string()))?;
+        let mut sim = Simulation {
+            ctrl_cfg,
+            instance,
+            truth,
+            plant,
+            actuator,
+            sensor,
+            ctrl,
+            now_us: 0,
+            powered: true,
+            restart_at_us: None,
+            schedule: Vec::new(),
+            pending_faults: Vec::new(),
+            shocks: Vec::new(),
+            switch_index: 0,
+            trace: Vec::new(),
+            cfg,
+        };
+        for spec in sim.cfg.faults.clone() {
+            if let FaultTime::AtUs(t) = spec.at {
+                sim.schedule_fault(spec, t);
+            }
+        }
+        Ok(sim)
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SimConfig {
+        &self.cfg
+    }
+
+    /// The controller's configuration.
+    pub fn controller_config(&self) -> &ControllerConfig {
+        &self.ctrl_cfg
+    }
+
+    /// The simulated device.
+    pub fn device(&self) -> &DeviceInstance {
+        &self.instance
+    }
+
+    /// The simulated device's equilibria and thresholds (from the full solver).
+    pub fn truth(&self) -> &Tristable {
+        &self.truth
+    }
+
+    /// Simulated time, us.
+    pub fn now_us(&self) -> u64 {
+        self.now_us
+    }
+
+    /// The shuttle's position, um.
+    pub fn x_um(&self) -> f64 {
+        self.plant.state.x_um
+    }
+
+    /// The basin the shuttle is in (of the simulated device).
+    pub fn true_state(&self) -> State {
+        to_core(self.truth.classify(self.plant.state.x_um))
+    }
+
+    /// The controller.
+    pub fn controller(&self) -> &Controller {
+        &self.ctrl
+    }
+
+    /// The actuator model (its command counters tell whether the controller ever asked
+    /// beyond the limits).
+    pub fn actuator(&self) -> &CombDriveModel {
+        &self.actuator
+    }
+
+    /// The sensor model.
+    pub fn sensor(&self) -> &CapacitiveSensor {
+        &self.sensor
+    }
+
+    /// The plant (with its solver-fallback counters).
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+
+    /// The trace so far (empty unless `record_trace`).
+    pub fn trace(&self) -> &[TracePoint] {
+        &self.trace
+    }
+
+    fn schedule_fault(&mut self, spec: FaultSpec, start_us: f64) {
+        let end_us = spec
+            .duration_us
+            .map_or(f64::INFINITY, |d| start_us + d as f64);
+        self.schedule.push(Scheduled {
+            spec,
+            start_us,
+            end_us,
+            started: false,
+            ended: false,
+        });
+    }
+
+    fn trace_state(&self) -> TraceState {
+        if !self.powered {
+            return TraceState::Off;
+        }
+        match self.ctrl.state() {
+            ControllerState::Idle(s) => TraceState::Idle(s),
+            ControllerState::Switching { from, to, phase } => {
+                TraceState::Switching(from, to, phase)
+            }
+            ControllerState::Fault(_) => TraceState::Fault,
+        }
+    }
+
+    /// Starts and ends the faults due in [t, t + dt).
+    fn apply_faults(&mut self, t: f64, dt: f64) {
+        for i in 0..self.schedule.len() {
+            let s = self.schedule[i];
+            if !s.started && s.start_us < t + dt {
+                self.schedule[i].started = true;
+                self.pending_faults.push(s.spec.kind);
+                match s.spec.kind {
+                    FaultKind::Stuck => self.plant.stuck = true,
+                    FaultKind::DeadActuator => self.actuator.dead = true,
+                    FaultKind::SensorDropout => self.sensor.forced_dropout = true,
+                    FaultKind::PowerLoss => {
+                        self.powered = false;
+                        self.actuator.powered = false;
+                        self.restart_at_us = Some(s.end_us);
+                    }
+                    FaultKind::Shock => {
+                        let f = s.spec.shock_g * G_UM_PER_US2 * self.plant.params.mass_ng;
+                        let w = s.spec.duration_us.unwrap_or(10).max(1) as f64;
+                        self.shocks.push((s.start_us, w, f));
+                    }
+                }
+            }
+            if s.started && !s.ended && s.end_us < t + dt {
+                self.schedule[i].ended = true;
+                match s.spec.kind {
+                    FaultKind::Stuck => self.plant.stuck = false,
+                    FaultKind::DeadActuator => self.actuator.dead = false,
+                    FaultKind::SensorDropout => self.sensor.forced_dropout = false,
+                    // Power returns at the next control step (see `restart`).
+                    FaultKind::PowerLoss | FaultKind::Shock => {}
+                }
+            }
+        }
+    }
+
+    #[inline]
+    fn disturbance_un(&self, t: f64) -> f64 {
+        let mut f = 0.0;
+        for &(t0, w, peak) in &self.shocks {
+            if t >= t0 && t <= t0 + w {
+                f += peak * (std::f64::consts::PI * (t - t0) / w).sin();
+            }
+        }
+        f
+    }
+
+    /// Integrates one control period.
+    fn integrate_period(&mut self, tally: &mut Tally) {
+        let dt = self.cfg.dt_us;
+        let steps = (self.cfg.period_us as f64 / dt).round() as usize;
+        let t0 = self.now_us as f64;
+        let fault_due = self.schedule.iter().any(|s| {
+            (!s.started && s.start_us < t0 + self.cfg.period_us as f64)
+                || (s.started && !s.ended && s.end_us < t0 + self.cfg.period_us as f64)
+        });
+        self.shocks.retain(|&(s, w, _)| s + w >= t0);
+        let shaking = !self.shocks.is_empty();
+        for i in 0..steps {
+            let t = t0 + i as f64 * dt;
+            if fault_due {
+                self.apply_faults(t, dt);
+            }
+            let mut f = self.actuator.advance(dt);
+            let peak = f[0].abs().max(f[1].abs()).max(f[2].abs());
+            if peak > tally.peak_force_un {
+                tally.peak_force_un = peak;
+            }
+            let x_before = self.plant.state.x_um;
+            let f_mid_act = f[1];
+            if shaking {
+                f[0] += self.disturbance_un(t);
+                f[1] += self.disturbance_un(t + 0.5 * dt);
+                f[2] += self.disturbance_un(t + dt);
+            }
+            self.plant.step(dt, f);
+            tally.work_pj += f_mid_act * (self.plant.state.x_um - x_before);
+        }
+        self.now_us += self.cfg.period_us;
+    }
+
+    fn record(&mut self) {
+        if self.cfg.record_trace {
+            let p = TracePoint {
+                t_us: self.now_us as f64,
+                x_um: self.plant.state.x_um,
+                force_un: self.actuator.force_un(),
+                command_un: if self.powered {
+                    self.actuator.last_command_un
+                } else {
+                    0.0
+                },
+                state: self.trace_state(),
+            };
+            self.trace.push(p);
+        }
+    }
+
+    /// One control step (when powered).
+    fn firmware_step(&mut self) -> Outputs {
+        self.sensor.truth_um = self.plant.state.x_um;
+        let sensor = match self.ctrl_cfg.mode {
+            Mode::ClosedLoop => Some(&mut self.sensor),
+            Mode::OpenLoop => None,
+        };
+        control_step(&mut self.ctrl, &mut self.actuator, sensor, self.now_us)
+    }
+
+    /// Power is back: the firmware boots, builds a new controller (it remembers only
+    /// `believed`, the last state its journal holds) and re-commands `target`.
+    fn restart(&mut self, believed: State, target: State) -> Result<(), Fault> {
+        self.powered = true;
+        self.actuator.powered = true;
+        self.restart_at_us = None;
+        let _ = ForceActuator::set_force_un(&mut self.actuator, 0.0);
+        // The configuration was accepted at start-up; it is the same now.
+        self.ctrl = Controller::new(self.cfg.firmware, self.ctrl_cfg, believed)
+            .expect("the configuration was accepted before");
+        self.ctrl
+            .command(target, self.now_us)
+            .map_err(Fault::Command)
+    }
+
+    /// Lets the simulation run idle for `us` (controller stepped, no command).
+    pub fn idle(&mut self, us: u64) {
+        let mut tally = Tally::default();
+        let end = self.now_us + us;
+        while self.now_us < end {
+            if self.powered {
+                self.firmware_step();
+                while self.ctrl.pop_event().is_some() {}
+            } else if self.restart_at_us.is_some_and(|t| t <= self.now_us as f64) {
+                self.powered = true;
+                self.actuator.powered = true;
+                self.restart_at_us = None;
+                let believed = self.ctrl.known_state().unwrap_or(State::Center);
+                self.ctrl = Controller::new(self.cfg.firmware, self.ctrl_cfg, believed)
+                    .expect("the configuration was accepted before");
+            }
+            self.record();
+            self.integrate_period(&mut tally);
+        }
+    }
+
+    /// Commands `target` and runs until the controller reports (or the watchdog ends it).
+    pub fn switch_to(&mut self, target: State) -> SwitchOutcome {
+        let index = self.switch_index;
+        self.switch_index += 1;
+        let start = self.now_us;
+        for spec in self.cfg.faults.clone() {
+            if let FaultTime::InSwitch {
+                index: i,
+                offset_us,
+            } = spec.at
+            {
+                if i == index {
+                    self.schedule_fault(spec, start as f64 + offset_us);
+                }
+            }
+        }
+        self.pending_faults.clear();
+        let from = self.true_state();
+        let believed = self.ctrl.known_state().unwrap_or(from);
+        let mut tally = Tally::default();
+        let mut peak_command: f64 = 0.0;
+        let mut tries = 1u32;
+        let mut restarts = 0u32;
+        let mut verified_event = false;
+        let mut reported: Option<Result<State, Fault>> = None;
+        if !self.powered {
+            // Still off from a power loss before this switch: wait for power.
+        } else if let Err(e) = self.ctrl.command(target, self.now_us) {
+            reported = Some(Err(Fault::Command(e)));
+        }
+        while reported.is_none() {
+            if self.now_us - start > self.cfg.max_switch_us {
+                break;
+            }
+            if !self.powered && self.restart_at_us.is_some_and(|t| t <= self.now_us as f64) {
+                restarts += 1;
+                if let Err(f) = self.restart(believed, target) {
+                    reported = Some(Err(f));
+                    break;
+                }
+            }
+            if self.powered {
+                let out = self.firmware_step();
+                peak_command = peak_command.max(f64::from(out.force_un).abs());
+                while let Some(ev) = self.ctrl.pop_event() {
+                    match ev {
+                        Event::Retry { .. } => tries += 1,
+                        Event::Verified { .. } => verified_event = true,
+                        _ => {}
+                    }
+                }
+                if let Some(done) = out.done {
+                    reported = Some(done);
+                }
+            }
+            self.record();
+            if reported.is_some() {
+                break;
+            }
+            self.integrate_period(&mut tally);
+        }
+        if reported.is_none() && self.powered {
+            // The watchdog: end the switch the way a supervisor would.
+            self.ctrl.abort(Fault::ClockStalled, self.now_us);
+            let _ = ForceActuator::set_force_un(&mut self.actuator, 0.0);
+        }
+        let actual = self.true_state();
+        let verdict = match reported {
+            None => Verdict::Timeout,
+            Some(Err(_)) => Verdict::FaultReported,
+            Some(Ok(s)) if s != actual => Verdict::Wrong,
+            Some(Ok(s)) if s != target => Verdict::Missed,
+            Some(Ok(_)) if verified_event && self.ctrl_cfg.mode == Mode::ClosedLoop => {
+                Verdict::Verified
+            }
+            Some(Ok(_)) if self.ctrl_cfg.mode == Mode::ClosedLoop => Verdict::Verified,
+            Some(Ok(_)) => Verdict::Reached,
+        };
+        SwitchOutcome {
+            index,
+            from,
+            to: target,
+            reported,
+            actual,
+            actual_x_um: self.plant.state.x_um,
+            verdict,
+            start_us: start,
+            duration_us: self.now_us - start,
+            peak_force_un: tally.peak_force_un,
+            peak_command_un: peak_command,
+            actuator_work_pj: tally.work_pj,
+            tries,
+            faults: std::mem::take(&mut self.pending_faults),
+            restarts,
+        }
+    }
+
+    /// Switches to each target in turn, idling `gap_us` between switches.
+    pub fn run_sequence(&mut self, targets: &[State]) -> Vec<SwitchOutcome> {
+        let mut out = Vec::with_capacity(targets.len());
+        for (i, &t) in targets.iter().enumerate() {
+            if i > 0 && self.cfg.gap_us > 0 {
+                self.idle(self.cfg.gap_us);
+            }
+            out.push(self.switch_to(t));
+        }
+        out
+    }
+}
+
+/// `n` random targets: each one of the two states other than the one before it
+/// (starting from `start`), from `seed`.
+pub fn random_targets(n: usize, seed: u64, start: State) -> Vec<State> {
+    let mut r = Rng::fork(seed, 0x7a26e7);
+    let mut cur = start;
+    (0..n)
+        .map(|_| {
+            let others: Vec<State> = State::ALL.iter().copied().filter(|&s| s != cur).collect();
+            cur = others[r.below(2) as usize];
+            cur
+        })
+        .collect()
+}
+
+/// Totals over a run.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Summary {
+    /// Switches.
+    pub switches: usize,
+    /// Verified (closed loop) or reached (open loop) and claimed.
+    pub successes: usize,
+    /// Of which verified by the controller's sensor.
+    pub verified: usize,
+    /// Faults reported.
+    pub faults: usize,
+    /// Honest misses.
+    pub missed: usize,
+    /// False claims.
+    pub wrong: usize,
+    /// Watchdog timeouts.
+    pub timeouts: usize,
+    /// Simulated time, us.
+    pub total_us: u64,
+    /// Actuator work, pJ.
+    pub work_pj: f64,
+    /// Largest actuator force, uN.
+    pub peak_force_un: f64,
+    /// Mean switch duration of the successful switches, us.
+    pub mean_success_us: f64,
+}
+
+impl Summary {
+    /// The totals of `outcomes`.
+    pub fn of(outcomes: &[SwitchOutcome]) -> Summary {
+        let mut s = Summary {
+            switches: outcomes.len(),
+            ..Summary::default()
+        };
+        let mut dur = 0u64;
+        for o in outcomes {
+            match o.verdict {
+                Verdict::Verified => s.verified += 1,
+                Verdict::Reached => {}
+                Verdict::FaultReported => s.faults += 1,
+                Verdict::Missed => s.missed += 1,
+                Verdict::Wrong => s.wrong += 1,
+                Verdict::Timeout => s.timeouts += 1,
+            }
+            if o.verdict.is_success() {
+                s.successes += 1;
+                dur += o.duration_us;
+            }
+            s.total_us += o.duration_us;
+            s.work_pj += o.actuator_work_pj;
+            s.peak_force_un = s.peak_force_un.max(o.peak_force_un);
+        }
+        if s.successes > 0 {
+            s.mean_success_us = dur as f64 / s.successes as f64;
+        }
+        s
+    }
+
+    /// Successes / switches (1 for no switch).
+    pub fn success_rate(&self) -> f64 {
+        if self.switches == 0 {
+            1.0
+        } else {
+            self.successes as f64 / self.switches as f64
+        }
+    }
+}
+
+/// The firmware tables of `design`, made at run time the way a firmware build script
+/// makes them (dttm-tables' generator), and kept for the rest of the process (the
+/// controller holds `&'static` tables). Made once per design.
+pub fn firmware_table_for(design: &Design) -> Result<&'static DeviceTable, String> {
+    use dttm_core::table::{Equilibria, ForceTable, ModelKind, SwitchWindow};
+    use std::sync::{Mutex, OnceLock};
+    static MADE: OnceLock<Mutex<Vec<(u64, &'static DeviceTable)>>> = OnceLock::new();
+    let key = design.fingerprint();
+    let made = MADE.get_or_init(|| Mutex::new(Vec::new()));
+    if let Some((_, t)) = made
+        .lock()
+        .expect("table list")
+        .iter()
+        .find(|(k, _)| *k == key)
+    {
+        return Ok(t);
+    }
+    let g = dttm_tables::codegen::generate(design, &dttm_tables::codegen::TableOptions::default())
+        .map_err(|e| e.to_string())?;
+    let tri = g.analysis.tristable.ok_or("the design is not tristable")?;
+    let coeffs: &'static [[f32; 4]] = Box::leak(g.coeffs.clone().into_boxed_slice());
+    let energy: &'static [f32] = Box::leak(g.energies.clone().into_boxed_slice());
+    let name: &'static str = Box::leak(design.name.clone().into_boxed_str());
+    let tr = tri.transitions();
+    let win = |i: usize| SwitchWindow {
+        from: to_core(tr[i].from),
+        to: to_core(tr[i].to),
+        force_min_un: tr[i].force_min_un().map(|v| v as f32),
+        force_max_un: tr[i].force_max_un().map(|v| v as f32),
+    };
+    let peak = [
+        tri.max_center_high,
+        tri.min_low_center,
+        tri.max_down_low,
+        tri.min_high_up,
+    ]
+    .iter()
+    .map(|e| e.force_un.abs())
+    .fold(0.0, f64::max);
+    let table = DeviceTable {
+        name,
+        fingerprint: key,
+        model: ModelKind::Prbm,
+        force: ForceTable {
+            x_min_um: g.x_min_um as f32,
+            step_um: g.step_um as f32,
+            inv_step: (1.0 / g.step_um) as f32,
+            coeffs,
+            energy_pj: energy,
+        },
+        equilibria: Equilibria {
+            down_um: tri.down_um as f32,
+            unstable_low_um: tri.unstable_low_um as f32,
+            center_um: tri.center_um as f32,
+            unstable_high_um: tri.unstable_high_um as f32,
+            up_um: tri.up_um as f32,
+        },
+        windows: [win(0), win(1), win(2), win(3), win(4), win(5)],
+        peak_force_un: peak as f32,
+        max_table_error_un: g.max_error_un as f32,
+    };
+    let t: &'static DeviceTable = Box::leak(Box::new(table));
+    made.lock().expect("table list").push((key, t));
+    Ok(t)
+}
+
+/// Shared table handle (for callers that want to pre-build a device's table).
+pub fn shared_table(design: &Design) -> Result<Arc<DenseForceTable>, SimError> {
+    DenseForceTable::shared(design).map_err(|e| SimError::Solve(e.to_string()))
+}

@@ -1,0 +1,178 @@
+//! Whole runs: nominal switching, faults, device variation, the firmware table of a
+//! design file. Fixed seeds; each test runs in well under a few seconds in debug mode.
+use dttm_core::controller::Mode;
+use dttm_core::table::State;
+use dttm_firmware_sim::fault::{FaultKind, FaultSpec, FaultTime};
+use dttm_firmware_sim::sim::{
+    firmware_table_for, random_targets, SimConfig, Simulation, SwitchOutcome, Verdict,
+};
+use dttm_firmware_sim::variation::{Tolerances, Variation};
+use dttm_tables::design::Design;
+
+fn consistent(o: &SwitchOutcome) {
+    // The verdict follows from what was reported and where the shuttle is.
+    match (&o.reported, o.verdict) {
+        (None, Verdict::Timeout) => {}
+        (Some(Err(_)), Verdict::FaultReported) => {}
+        (Some(Ok(s)), Verdict::Wrong) => assert_ne!(*s, o.actual),
+        (Some(Ok(s)), Verdict::Verified | Verdict::Reached) => {
+            assert_eq!(*s, o.actual);
+            assert_eq!(*s, o.to);
+        }
+        (Some(Ok(s)), Verdict::Missed) => assert_eq!(*s, o.actual),
+        other => panic!("inconsistent outcome {other:?}"),
+    }
+}
+
+#[test]
+fn closed_loop_switches_on_the_nominal_device_are_verified_or_honest_faults() {
+    let mut sim = Simulation::new(SimConfig::paper(Mode::ClosedLoop)).unwrap();
+    // Away from center the switches always work.
+    let out = sim.run_sequence(&[State::Up]);
+    assert_eq!(out[0].verdict, Verdict::Verified, "{:?}", out[0]);
+    assert_eq!(sim.true_state(), State::Up);
+    // Random sequences: the controller may give up (an honest fault: about 3 in 10 000
+    // on this device with the controller of this writing), but it never claims a false state or exceeds the limits.
+    let mut sim = Simulation::new(SimConfig::paper(Mode::ClosedLoop)).unwrap();
+    let out = sim.run_sequence(&random_targets(8, 3, State::Center));
+    for o in &out {
+        consistent(o);
+        assert!(
+            matches!(o.verdict, Verdict::Verified | Verdict::FaultReported),
+            "{o:?}"
+        );
+        assert!(o.peak_command_un <= 57.38, "{o:?}");
+    }
+    let verified = out
+        .iter()
+        .filter(|o| o.verdict == Verdict::Verified)
+        .count();
+    eprintln!("{verified} of {} random switches verified", out.len());
+    assert!(verified >= 1);
+    assert_eq!(sim.actuator().violations, 0);
+    assert_eq!(
+        sim.plant().curve.fallback_evals,
+        0,
+        "the shuttle stays inside the table"
+    );
+}
+
+#[test]
+fn open_loop_outcomes_are_judged_against_the_truth() {
+    let mut sim = Simulation::new(SimConfig::paper(Mode::OpenLoop)).unwrap();
+    let out = sim.run_sequence(&[State::Up, State::Center]);
+    for o in &out {
+        consistent(o);
+        assert_ne!(o.verdict, Verdict::Verified, "open loop cannot verify");
+    }
+    // center -> up with a held force above the threshold is reached.
+    assert_eq!(out[0].verdict, Verdict::Reached);
+    // Whatever the controller assumed, the outcome says where the shuttle truly is.
+    assert_eq!(out[1].actual, sim.true_state());
+}
+
+fn with_fault(kind: FaultKind, index: usize, offset_us: f64) -> (Vec<SwitchOutcome>, Simulation) {
+    let mut cfg = SimConfig::paper(Mode::ClosedLoop);
+    cfg.faults = vec![FaultSpec::new(
+        kind,
+        FaultTime::InSwitch { index, offset_us },
+    )];
+    let mut sim = Simulation::new(cfg).unwrap();
+    let out = sim.run_sequence(&[State::Up, State::Center, State::Down]);
+    (out, sim)
+}
+
+#[test]
+fn under_every_fault_the_closed_loop_never_claims_a_false_state() {
+    for kind in FaultKind::ALL {
+        let (out, sim) = with_fault(kind, 1, 6.0);
+        for o in &out {
+            consistent(o);
+            assert_ne!(o.verdict, Verdict::Wrong, "{kind}: {o:?}");
+            assert_ne!(o.verdict, Verdict::Timeout, "{kind}: {o:?}");
+        }
+        assert!(
+            out[1].faults.contains(&kind),
+            "{kind} was injected in switch 1"
+        );
+        assert_eq!(sim.actuator().violations, 0, "{kind}");
+        assert_eq!(
+            out[0].verdict,
+            Verdict::Verified,
+            "{kind}: before the fault"
+        );
+    }
+}
+
+#[test]
+fn a_stuck_shuttle_or_a_dead_actuator_is_reported_as_a_fault() {
+    for kind in [FaultKind::Stuck, FaultKind::DeadActuator] {
+        let (out, _) = with_fault(kind, 0, 0.0);
+        assert_eq!(
+            out[0].verdict,
+            Verdict::FaultReported,
+            "{kind}: {:?}",
+            out[0]
+        );
+        assert_eq!(
+            out[0].actual,
+            State::Center,
+            "{kind}: the shuttle never left"
+        );
+    }
+}
+
+#[test]
+fn after_a_power_loss_mid_switch_the_rebuilt_controller_finishes_it() {
+    let (out, _) = with_fault(FaultKind::PowerLoss, 0, 3.3);
+    assert_eq!(out[0].restarts, 1);
+    assert_eq!(out[0].verdict, Verdict::Verified, "{:?}", out[0]);
+    assert!(out[0].duration_us >= 200, "power was off 200 us");
+    assert!(out.iter().all(|o| o.verdict != Verdict::Wrong));
+}
+
+#[test]
+fn devices_at_the_tolerance_corners_switch_in_closed_loop() {
+    let t = Tolerances::default();
+    for v in [Variation::SoftCorner(t), Variation::StiffCorner(t)] {
+        let mut cfg = SimConfig::paper(Mode::ClosedLoop);
+        cfg.variation = v;
+        let mut sim = Simulation::new(cfg).unwrap();
+        let u = sim.truth().up_um;
+        assert!((u - 20.95).abs() < 0.1, "{u}");
+        let out = sim.run_sequence(&[State::Up, State::Center, State::Down, State::Center]);
+        for o in &out {
+            consistent(o);
+            assert!(
+                matches!(o.verdict, Verdict::Verified | Verdict::FaultReported),
+                "{}: {o:?}",
+                v.describe()
+            );
+        }
+        // Switches away from center work at both corners; the narrow windows back to
+        // center may end in an honest fault at the soft corner.
+        assert_eq!(out[0].verdict, Verdict::Verified, "{}", v.describe());
+        assert_eq!(sim.actuator().violations, 0);
+    }
+}
+
+#[test]
+fn runs_are_deterministic_for_a_seed() {
+    let run = |seed| {
+        let mut cfg = SimConfig::paper(Mode::ClosedLoop);
+        cfg.seed = seed;
+        let mut sim = Simulation::new(cfg).unwrap();
+        sim.run_sequence(&[State::Up, State::Center])
+    };
+    assert_eq!(run(5), run(5));
+}
+
+#[test]
+fn the_runtime_firmware_table_of_the_paper_design_is_the_built_one() {
+    let t = firmware_table_for(&Design::paper_2009()).unwrap();
+    let p = &dttm_core::devices::PAPER_2009;
+    assert_eq!(t.fingerprint, p.fingerprint);
+    assert_eq!(t.force.coeffs, p.force.coeffs);
+    assert_eq!(t.windows, p.windows);
+    assert_eq!(t.equilibria, p.equilibria);
+}
