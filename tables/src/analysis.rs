@@ -258,9 +258,32 @@ pub fn analyse(device: &Device) -> Result<Analysis, SolveError> {
 }
 
 /// Analyses a device over `[lo, hi]` (which must contain 0).
-pub fn analyse_range(device: &Device, (lo, hi): (f64, f64)) -> Result<Analysis, SolveError> {
-    let n_hi = (hi / GRID_STEP_UM).ceil().max(1.0) as usize;
-    let n_lo = (-lo / GRID_STEP_UM).ceil().max(1.0) as usize;
+pub fn analyse_range(device: &Device, range: (f64, f64)) -> Result<Analysis, SolveError> {
+    analyse_on_grid(device, range, GRID_STEP_UM)
+}
+
+/// Grid spacing of the cheaper analysis used by design exploration (maps, Monte Carlo),
+/// um: five times [`GRID_STEP_UM`], with the same refinement of every root and extreme.
+pub const COARSE_GRID_STEP_UM: f64 = 0.25;
+
+/// [`analyse_range`] with the sign changes of the force searched on a grid of `step_um`
+/// (at most [`MAX_STEP_UM`]); roots and extremes are refined exactly as there, so a
+/// coarser grid changes no reported number, only the cost. On a grid coarser than
+/// [`GRID_STEP_UM`], an interval whose cubic (Hermite, from the force and stiffness at its
+/// ends) comes near zero is searched again at [`GRID_STEP_UM`], so that a close pair of
+/// equilibria is not stepped over.
+pub fn analyse_on_grid(
+    device: &Device,
+    (lo, hi): (f64, f64),
+    step_um: f64,
+) -> Result<Analysis, SolveError> {
+    let step_um = if step_um.is_finite() && step_um > 0.0 {
+        step_um.min(MAX_STEP_UM)
+    } else {
+        GRID_STEP_UM
+    };
+    let n_hi = (hi / step_um).ceil().max(1.0) as usize;
+    let n_lo = (-lo / step_um).ceil().max(1.0) as usize;
     let mut xs = Vec::with_capacity(n_hi + n_lo + 1);
     for i in (1..=n_lo).rev() {
         xs.push(lo * i as f64 / n_lo as f64);
@@ -269,8 +292,14 @@ pub fn analyse_range(device: &Device, (lo, hi): (f64, f64)) -> Result<Analysis, 
     for i in 1..=n_hi {
         xs.push(hi * i as f64 / n_hi as f64);
     }
-    let pts = device.solve(&xs)?;
-    let i0 = n_lo; // index of x = 0
+    let mut pts = device.solve(&xs)?;
+    if step_um > GRID_STEP_UM * 1.5 {
+        pts = densify_near_zeros(device, pts)?;
+    }
+    let i0 = pts
+        .iter()
+        .position(|p| p.x_um == 0.0)
+        .expect("the grid holds x = 0");
 
     let mut equilibria = Vec::new();
     for w in pts.windows(2) {
@@ -333,6 +362,48 @@ pub fn analyse_range(device: &Device, (lo, hi): (f64, f64)) -> Result<Analysis, 
         not_tristable_because: why,
         peak_force,
     })
+}
+
+/// Inserts points at [`GRID_STEP_UM`] into every interval of a coarse grid whose Hermite
+/// cubic comes within a tenth of the smaller end force of zero (or crosses it), where a
+/// close pair of zeros could hide.
+fn densify_near_zeros(
+    device: &Device,
+    pts: Vec<DevicePoint>,
+) -> Result<Vec<DevicePoint>, SolveError> {
+    let mut out = Vec::with_capacity(pts.len());
+    for (i, a) in pts.iter().enumerate() {
+        out.push(*a);
+        let Some(b) = pts.get(i + 1) else { break };
+        let h = b.x_um - a.x_um;
+        let suspicious = (a.force_un > 0.0) == (b.force_un > 0.0) && {
+            let (fa, fb) = (a.force_un, b.force_un);
+            let (sa, sb) = (a.stiffness_un_per_um * h, b.stiffness_un_per_um * h);
+            let floor = 0.1 * fa.abs().min(fb.abs());
+            (1..16).any(|k| {
+                let t = k as f64 / 16.0;
+                let (t2, t3) = (t * t, t * t * t);
+                let f = (2.0 * t3 - 3.0 * t2 + 1.0) * fa
+                    + (t3 - 2.0 * t2 + t) * sa
+                    + (-2.0 * t3 + 3.0 * t2) * fb
+                    + (t3 - t2) * sb;
+                (f > 0.0) != (fa > 0.0) || f.abs() < floor
+            })
+        };
+        if suspicious {
+            let n = (h.abs() / GRID_STEP_UM).ceil() as usize;
+            let mut cur = *a;
+            for k in 1..n {
+                let x = a.x_um + h * k as f64 / n as f64;
+                if x == 0.0 {
+                    continue;
+                }
+                cur = device.solve_from(&cur, x)?;
+                out.push(cur);
+            }
+        }
+    }
+    Ok(out)
 }
 
 /// The five positions D, u-, C, u+, U, or a plain statement why the zeros are not those

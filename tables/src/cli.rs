@@ -21,6 +21,8 @@ use std::ffi::OsString;
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 
+mod explore_cmds;
+
 /// Success (and, for `check` and `report`, the design is tristable).
 pub const EXIT_OK: i32 = 0;
 /// An output (plot, table file, stdout) could not be written.
@@ -62,6 +64,8 @@ enum Command {
     Check(CheckArgs),
     /// The Rust source of dttm-core's lookup tables for a design.
     Table(TableArgs),
+    /// Tristability over a grid of two design parameters: CSV per cell, SVG and PNG heat map.
+    Map(explore_cmds::MapArgs),
 }
 
 #[derive(Debug, Args)]
@@ -207,6 +211,7 @@ where
         Command::Curve(a) => curve_cmd(&a, out),
         Command::Check(a) => check_cmd(&a, out, err),
         Command::Table(a) => table_cmd(&a, out, err),
+        Command::Map(a) => explore_cmds::map_cmd(&a, out, err),
     };
     let _ = out.flush();
     match result {

@@ -8,6 +8,8 @@
 //!   exact derivatives; continuation in the shuttle displacement; whole-device force.
 //! - [`analysis`]: equilibria to 1e-6 um, tristability, switching thresholds and windows.
 //! - [`codegen`]: the Rust source of a device's tables for `dttm-core` (build scripts).
+//! - [`explore`]: design exploration: maps over two parameters, Monte Carlo over process
+//!   tolerances with robust switching windows, calibration to a measured device.
 //!
 //! ```
 //! use dttm_tables::{analysis, design::Design, model::Device};
@@ -23,6 +25,7 @@ pub mod analysis;
 pub mod cli;
 pub mod codegen;
 pub mod design;
+pub mod explore;
 pub mod model;
 pub mod plot;
 pub mod report;

@@ -113,6 +113,14 @@ pub enum SeriesKind {
         /// Bar width in data units of x.
         width: f64,
     },
+    /// A filled rectangle this wide and high (data units) centred on each point: the
+    /// cells of a heat map, one series per colour (a category or a band of values).
+    Cells {
+        /// Cell width in data units of x.
+        width: f64,
+        /// Cell height in data units of y.
+        height: f64,
+    },
 }
 
 /// A sequence of (x, y) points.
@@ -452,7 +460,7 @@ impl Panel {
         for s in &self.series {
             for &(x, _) in &s.points {
                 ext.add(x);
-                if let SeriesKind::Bars { width } = s.kind {
+                if let SeriesKind::Bars { width } | SeriesKind::Cells { width, .. } = s.kind {
                     ext.add(x - width / 2.0);
                     ext.add(x + width / 2.0);
                 }
@@ -478,6 +486,10 @@ impl Panel {
             for &(x, y) in &s.points {
                 if inside(x) {
                     ext.add(y);
+                    if let SeriesKind::Cells { height, .. } = s.kind {
+                        ext.add(y - height / 2.0);
+                        ext.add(y + height / 2.0);
+                    }
                 }
             }
             if matches!(s.kind, SeriesKind::Bars { .. }) {
@@ -736,7 +748,7 @@ impl Panel {
         for (e, w) in entries.iter().zip(&widths) {
             match e {
                 LegendEntry::Series(s) => match s.kind {
-                    SeriesKind::Bars { .. } => {
+                    SeriesKind::Bars { .. } | SeriesKind::Cells { .. } => {
                         let _ = writeln!(
                             out,
                             r#"<rect x="{:.2}" y="{:.2}" width="{:.2}" height="10" fill="{}" fill-opacity="0.75"/>"#,
@@ -827,6 +839,22 @@ impl Series {
             ..Series::line(label, points, color)
         }
     }
+    /// Heat-map cells, `cell_width` by `cell_height` in data units, centred on each point.
+    pub fn cells(
+        label: impl Into<String>,
+        points: Vec<(f64, f64)>,
+        cell_width: f64,
+        cell_height: f64,
+        color: &str,
+    ) -> Series {
+        Series {
+            kind: SeriesKind::Cells {
+                width: cell_width,
+                height: cell_height,
+            },
+            ..Series::line(label, points, color)
+        }
+    }
     /// Sets the stroke width, px.
     pub fn width(mut self, px: f64) -> Series {
         self.width_px = px;
@@ -860,6 +888,9 @@ impl Series {
                     );
                 }
             }
+            SeriesKind::Cells { width, height } => {
+                render_cells(out, map, &color, width, height, &self.points)
+            }
             SeriesKind::Line | SeriesKind::Steps => {
                 let dash = if self.dash.is_empty() {
                     String::new()
@@ -888,6 +919,58 @@ impl Series {
             }
         }
     }
+}
+
+/// Heat-map cells as one path; horizontal neighbours of a row are merged into one
+/// rectangle, so a map of many cells stays small.
+fn render_cells(
+    out: &mut String,
+    map: &Map,
+    color: &str,
+    width: f64,
+    height: f64,
+    points: &[(f64, f64)],
+) {
+    let mut cells: Vec<(f64, f64)> = points
+        .iter()
+        .copied()
+        .filter(|(x, y)| x.is_finite() && y.is_finite())
+        .collect();
+    if cells.is_empty() || !(width.is_finite() && height.is_finite()) {
+        return;
+    }
+    cells.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.total_cmp(&b.0)));
+    let mut d = String::new();
+    let mut i = 0;
+    while i < cells.len() {
+        let (x0, y) = cells[i];
+        let mut j = i;
+        while j + 1 < cells.len()
+            && cells[j + 1].1 == y
+            && (cells[j + 1].0 - cells[j].0 - width).abs() <= 1e-6 * width.abs()
+        {
+            j += 1;
+        }
+        let xa = map.px(x0 - width / 2.0);
+        let xb = map.px(cells[j].0 + width / 2.0);
+        let ya = map.py(y + height / 2.0);
+        let yb = map.py(y - height / 2.0);
+        let _ = write!(
+            d,
+            "M{:.2} {:.2}H{:.2}V{:.2}H{:.2}Z",
+            xa.min(xb),
+            ya.min(yb),
+            xa.max(xb),
+            ya.max(yb),
+            xa.min(xb)
+        );
+        i = j + 1;
+    }
+    // A hairline of the same colour hides the seams between neighbouring cells.
+    let _ = writeln!(
+        out,
+        r#"<path d="{d}" fill="{color}" stroke="{color}" stroke-width="0.4"/>"#
+    );
 }
 
 /// Maximal runs of consecutive finite points.

@@ -1,0 +1,195 @@
+//! The design-exploration subcommands of `dttm`: `map`, `variation` and `calibrate`
+//! (the library side is [`crate::explore`]).
+//!
+//! A progress bar is drawn on the terminal (with indicatif) only when stderr is one; the
+//! outputs and the exit statuses are those of the parent module.
+
+use super::{load, write_file, DesignArg, Failure, Outcome, EXIT_OK};
+use crate::analysis::COARSE_GRID_STEP_UM;
+use crate::design::Design;
+use crate::explore::map::{map_design, Axis, DesignMap};
+use clap::Args;
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// A progress bar on stderr when it is a terminal, else nothing.
+struct Progress(Option<indicatif::ProgressBar>);
+
+impl Progress {
+    fn new(n: usize, what: &str) -> Progress {
+        if !std::io::stderr().is_terminal() {
+            return Progress(None);
+        }
+        let pb = indicatif::ProgressBar::new(n as u64);
+        if let Ok(style) = indicatif::ProgressStyle::with_template(
+            "{msg} [{bar:40.cyan/blue}] {pos}/{len} ({elapsed}, about {eta} left)",
+        ) {
+            pb.set_style(style.progress_chars("=> "));
+        }
+        pb.set_message(what.to_string());
+        Progress(Some(pb))
+    }
+    fn tick(&self) {
+        if let Some(pb) = &self.0 {
+            pb.inc(1);
+        }
+    }
+    fn done(self) {
+        if let Some(pb) = self.0 {
+            pb.finish_and_clear();
+        }
+    }
+}
+
+/// A file name made of a prefix and the design name.
+fn default_path(prefix: &str, design: &Design, ext: &str) -> PathBuf {
+    let safe: String = design
+        .name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.') {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    PathBuf::from(format!("{prefix}-{safe}.{ext}"))
+}
+
+fn check_grid_step(step: f64) -> Result<(), Failure> {
+    if !(step.is_finite() && step > 0.0 && step <= crate::model::MAX_STEP_UM) {
+        return Err(Failure::Usage(format!(
+            "--grid-step-um must be a number of um in (0, {}], found {step}",
+            crate::model::MAX_STEP_UM
+        )));
+    }
+    Ok(())
+}
+
+#[derive(Debug, Args)]
+pub(super) struct MapArgs {
+    #[command(flatten)]
+    design: DesignArg,
+    /// Horizontal axis, NAME:FROM:TO:N, e.g. upper.theta1o_deg:2:6:100. NAME is a part key
+    /// (upper.KEY, lower.KEY, or KEY for both parts of a symmetric design),
+    /// youngs_modulus_gpa, over_etch_um, gamma or k_theta.
+    #[arg(long = "x", value_name = "NAME:FROM:TO:N", allow_hyphen_values = true)]
+    x: String,
+    /// Vertical axis, NAME:FROM:TO:N.
+    #[arg(long = "y", value_name = "NAME:FROM:TO:N", allow_hyphen_values = true)]
+    y: String,
+    /// Write the per-cell CSV to this file [default: stdout, with the summary on stderr].
+    #[arg(long, value_name = "FILE")]
+    csv: Option<PathBuf>,
+    /// Where to write the SVG heat map [default: dttm-map-<name>.svg].
+    #[arg(long, value_name = "PATH")]
+    plot: Option<PathBuf>,
+    /// Where to write the PNG heat map [default: the SVG's path with .png].
+    #[arg(long, value_name = "PATH")]
+    png: Option<PathBuf>,
+    /// Pixels per cell in the PNG [default: about 600 px across].
+    #[arg(long, value_name = "PX")]
+    png_cell_px: Option<u32>,
+    /// Grid step of the search for equilibria, um (roots and extremes are refined on any
+    /// grid; 0.05 is `dttm check`'s).
+    #[arg(long, value_name = "UM", default_value_t = COARSE_GRID_STEP_UM)]
+    grid_step_um: f64,
+}
+
+pub(super) fn map_cmd(a: &MapArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome {
+    let x = Axis::parse(&a.x).map_err(|m| Failure::Usage(format!("--x: {m}")))?;
+    let y = Axis::parse(&a.y).map_err(|m| Failure::Usage(format!("--y: {m}")))?;
+    check_grid_step(a.grid_step_um)?;
+    if a.png_cell_px == Some(0) || a.png_cell_px.is_some_and(|p| p > 64) {
+        return Err(Failure::Usage(
+            "--png-cell-px must be between 1 and 64".to_string(),
+        ));
+    }
+    let design = load(&a.design)?;
+    let started = Instant::now();
+    let progress = Progress::new(x.n * y.n, "map");
+    let m = map_design(&design, &x, &y, a.grid_step_um, &|| progress.tick());
+    progress.done();
+    let m = m.map_err(|e| Failure::Usage(format!("design \"{}\": {e}", design.name)))?;
+    let elapsed = started.elapsed().as_secs_f64();
+
+    let svg_path = a
+        .plot
+        .clone()
+        .unwrap_or_else(|| default_path("dttm-map", &design, "svg"));
+    let png_path = a
+        .png
+        .clone()
+        .unwrap_or_else(|| svg_path.with_extension("png"));
+    write_file(
+        &svg_path,
+        m.figure().to_svg().as_bytes(),
+        "the SVG heat map",
+    )?;
+    let px = a
+        .png_cell_px
+        .unwrap_or_else(|| (600 / x.n.max(y.n)).clamp(1, 32) as u32);
+    write_file(&png_path, &m.raster(px).to_png(), "the PNG heat map")?;
+
+    let summary = map_summary(&m, elapsed, &svg_path, &png_path, a.csv.as_deref());
+    match &a.csv {
+        Some(path) => {
+            let mut buf = Vec::new();
+            m.write_csv(&mut buf)?;
+            write_file(path, &buf, "the CSV")?;
+            out.write_all(summary.as_bytes())?;
+        }
+        None => {
+            let mut buf = std::io::BufWriter::new(&mut *out);
+            m.write_csv(&mut buf)?;
+            buf.flush()?;
+            drop(buf);
+            let _ = err.write_all(summary.as_bytes());
+        }
+    }
+    Ok(EXIT_OK)
+}
+
+fn map_summary(
+    m: &DesignMap,
+    elapsed_s: f64,
+    svg: &Path,
+    png: &Path,
+    csv: Option<&Path>,
+) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "map of \"{}\": {} = {} .. {} ({} values) x {} = {} .. {} ({} values), {} cells in {:.2} s",
+        m.design.name,
+        m.x.param,
+        m.x.from,
+        m.x.to,
+        m.x.n,
+        m.y.param,
+        m.y.from,
+        m.y.to,
+        m.y.n,
+        m.cells.len(),
+        elapsed_s
+    );
+    let counts: Vec<String> = m
+        .counts()
+        .iter()
+        .filter(|(_, n)| *n > 0)
+        .map(|(st, n)| format!("{} {n}", st.as_str()))
+        .collect();
+    let _ = writeln!(s, "cells: {}", counts.join(", "));
+    let _ = writeln!(
+        s,
+        "heat map: {} (SVG), {} (PNG){}",
+        svg.display(),
+        png.display(),
+        csv.map(|p| format!("; cells: {}", p.display()))
+            .unwrap_or_default()
+    );
+    s
+}

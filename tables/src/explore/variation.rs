@@ -1,0 +1,1 @@
+//! Monte Carlo over process tolerances (in progress).

@@ -1,0 +1,226 @@
+//! Design exploration end to end: `dttm map`, `dttm variation`, `dttm calibrate`, through
+//! `cli::run` in-process, and the library functions behind them.
+#![cfg(feature = "cli")]
+
+use dttm_tables::analysis::{analyse, analyse_on_grid, default_range_um, COARSE_GRID_STEP_UM};
+use dttm_tables::cli;
+use dttm_tables::design::{Design, PAPER_2009_TOML};
+use dttm_tables::explore::map::{map_default, Axis, CellStatus};
+use dttm_tables::model::Device;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Ran {
+    code: i32,
+    out: String,
+    err: String,
+}
+
+fn dttm(args: &[&str]) -> Ran {
+    let mut argv = vec!["dttm"];
+    argv.extend_from_slice(args);
+    let (mut out, mut err) = (Vec::new(), Vec::new());
+    let code = cli::run(argv, &mut out, &mut err);
+    Ran {
+        code,
+        out: String::from_utf8(out).expect("stdout is UTF-8"),
+        err: String::from_utf8(err).expect("stderr is UTF-8"),
+    }
+}
+
+/// A path in the temp directory that no other test (or test run) uses.
+fn temp_path(tag: &str, ext: &str) -> PathBuf {
+    static N: AtomicUsize = AtomicUsize::new(0);
+    let n = N.fetch_add(1, Ordering::Relaxed);
+    std::env::temp_dir().join(format!(
+        "dttm-explore-test-{}-{n}-{tag}.{ext}",
+        std::process::id()
+    ))
+}
+
+#[allow(dead_code)] // used by the variation tests
+/// Writes the paper's design with some text appended into a fresh temp file.
+fn design_with(tag: &str, extra: &str) -> PathBuf {
+    let path = temp_path(tag, "toml");
+    std::fs::write(&path, format!("{PAPER_2009_TOML}\n{extra}")).unwrap();
+    path
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// The rows of a CSV as maps from column name to text.
+fn csv_rows(text: &str) -> Vec<std::collections::HashMap<String, String>> {
+    let mut lines = text.lines();
+    let header: Vec<String> = lines
+        .next()
+        .expect("a header")
+        .split(',')
+        .map(String::from)
+        .collect();
+    lines
+        .map(|l| {
+            // Quoted text only ever appears in the last column.
+            let fields: Vec<&str> = l.splitn(header.len(), ',').collect();
+            header
+                .iter()
+                .cloned()
+                .zip(fields.iter().map(|f| f.to_string()))
+                .collect()
+        })
+        .collect()
+}
+
+// ---- map ------------------------------------------------------------------------------
+
+#[test]
+fn map_paper_point_is_tristable_and_a_soft_frame_is_not() {
+    let (csv, svg, png) = (
+        temp_path("map", "csv"),
+        temp_path("map", "svg"),
+        temp_path("map", "png"),
+    );
+    let r = dttm(&[
+        "map",
+        "--x",
+        "a_um:5:20:2",
+        "--y",
+        "over_etch_um:0.1:0.1:1",
+        "--csv",
+        s(&csv),
+        "--plot",
+        s(&svg),
+        "--png",
+        s(&png),
+    ]);
+    assert_eq!(r.code, 0, "{}", r.err);
+    assert!(
+        r.out.contains("tristable 1") && r.out.contains("monostable 1"),
+        "{}",
+        r.out
+    );
+    let rows = csv_rows(&std::fs::read_to_string(&csv).unwrap());
+    assert_eq!(rows.len(), 2);
+    assert_eq!(rows[0]["a_um"].parse::<f64>().unwrap(), 5.0);
+    assert_eq!(rows[0]["status"], "tristable");
+    let up: f64 = rows[0]["up_um"].parse().unwrap();
+    assert!((up - 20.96).abs() < 0.05, "{up}");
+    let window: f64 = rows[0]["up_center_window_uN"].parse().unwrap();
+    assert!(window > 0.0);
+    assert_eq!(rows[1]["status"], "monostable");
+    assert_eq!(rows[1]["n_stable"], "1");
+    assert!(rows[1]["message"].contains("monostable"), "{:?}", rows[1]);
+    let svg = std::fs::read_to_string(&svg).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("paper-2009 (nominal)"));
+    let png = std::fs::read(&png).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+}
+
+#[test]
+fn map_csv_goes_to_stdout_without_csv_file() {
+    let (svg, png) = (temp_path("map2", "svg"), temp_path("map2", "png"));
+    let r = dttm(&[
+        "map",
+        "--x=upper.theta1o_deg:3.5:4.0:2",
+        "--y=upper.theta2o_deg:2.5:3.0:2",
+        "--plot",
+        s(&svg),
+        "--png",
+        s(&png),
+    ]);
+    assert_eq!(r.code, 0, "{}", r.err);
+    let rows = csv_rows(&r.out);
+    assert_eq!(rows.len(), 4);
+    assert!(rows.iter().all(|r| r["status"] == "tristable"), "{rows:?}");
+    assert!(r.err.contains("4 cells"), "{}", r.err);
+}
+
+#[test]
+fn map_refuses_invalid_geometry_and_bad_axes() {
+    let r = dttm(&["map", "--x", "wc_um:0.1:1.2:3", "--y", "a_um:4:6:2"]);
+    assert_eq!(r.code, 2);
+    assert!(r.err.contains("upper.wc_um"), "{}", r.err);
+    let r = dttm(&["map", "--x", "a_um:4:6", "--y", "b_um:200:300:2"]);
+    assert_eq!(r.code, 2);
+    assert!(r.err.contains("NAME:FROM:TO:N"), "{}", r.err);
+    let r = dttm(&["map", "--x", "nope_um:4:6:2", "--y", "b_um:200:300:2"]);
+    assert_eq!(r.code, 2);
+    assert!(r.err.contains("nope_um"), "{}", r.err);
+}
+
+#[test]
+fn explorer_analysis_agrees_with_the_full_one() {
+    let design = Design::paper_2009();
+    let x = Axis::parse("theta1o_deg:3.0:5.5:4").unwrap();
+    let y = Axis::parse("a_um:4:16:4").unwrap();
+    let m = map_default(&design, &x, &y).unwrap();
+    let mut tristable = 0;
+    for c in &m.cells {
+        let mut d = design.clone();
+        x.param.set(&mut d, c.x);
+        y.param.set(&mut d, c.y);
+        let device = Device::new(&d);
+        let full = analyse(&device);
+        assert_eq!(CellStatus::of(&full), c.status(), "at {} {}", c.x, c.y);
+        let (Ok(full), Ok(coarse)) = (full, c.outcome.as_ref()) else {
+            continue;
+        };
+        assert_eq!(full.equilibria.len(), coarse.equilibria.len());
+        for (p, q) in full.equilibria.iter().zip(&coarse.equilibria) {
+            assert!((p.x_um - q.x_um).abs() < 1e-6, "{p:?} {q:?}");
+        }
+        for (p, q) in full.transitions().iter().zip(coarse.transitions()) {
+            for (a, b) in [
+                (p.force_min_un(), q.force_min_un()),
+                (p.force_max_un(), q.force_max_un()),
+            ] {
+                match (a, b) {
+                    (Some(a), Some(b)) => assert!((a - b).abs() < 1e-6, "{a} {b}"),
+                    (a, b) => assert_eq!(a, b),
+                }
+            }
+        }
+        tristable += usize::from(full.tristable.is_some());
+    }
+    assert!(tristable >= 8, "{tristable}");
+    // And directly at the paper point.
+    let device = Device::new(&design);
+    let c = analyse_on_grid(&device, default_range_um(&device), COARSE_GRID_STEP_UM).unwrap();
+    let f = analyse(&device).unwrap();
+    assert!((c.tristable.unwrap().up_um - f.tristable.unwrap().up_um).abs() < 1e-6);
+}
+
+/// The same agreement over a 40 x 40 map that crosses the edges of the tristable region
+/// (about 20 s in debug: run with `--ignored`, in release for speed).
+#[test]
+#[ignore = "slow in debug; run with --release -- --ignored"]
+fn explorer_analysis_agrees_over_a_fine_map() {
+    let design = Design::paper_2009();
+    let x = Axis::parse("theta1o_deg:2:6.5:40").unwrap();
+    let y = Axis::parse("a_um:2:25:40").unwrap();
+    let m = map_default(&design, &x, &y).unwrap();
+    let mut bad = Vec::new();
+    for c in &m.cells {
+        let mut d = design.clone();
+        x.param.set(&mut d, c.x);
+        y.param.set(&mut d, c.y);
+        let full = analyse(&Device::new(&d));
+        if CellStatus::of(&full) != c.status() {
+            bad.push((c.x, c.y, CellStatus::of(&full), c.status()));
+            continue;
+        }
+        if let (Ok(f), Ok(k)) = (&full, &c.outcome) {
+            for (p, q) in f.transitions().iter().zip(k.transitions()) {
+                let d = (p.width_un() - q.width_un()).abs();
+                if d.is_finite() && d > 1e-6 {
+                    bad.push((c.x, c.y, CellStatus::Tristable, CellStatus::Tristable));
+                }
+            }
+        }
+    }
+    let counts = m.counts();
+    let seen = counts.iter().filter(|(_, n)| *n > 0).count();
+    assert!(seen >= 2, "the map crosses no edge: {counts:?}");
+    assert!(bad.is_empty(), "{bad:?} of {counts:?}");
+}
