@@ -27,10 +27,11 @@
 //!   return (the unstable equilibrium between the two states, plus 5 % of the distance
 //!   from it to the target's stable point), or will pass it before the next step at its
 //!   measured speed (a snapping shuttle moves several um per 2 us period); then it
-//!   releases. While the shuttle settles the controller brakes: in the target's basin,
-//!   outside `verify_tolerance_um` of its stable point, it applies
-//!   `-brake_gain_un_us_per_um * v` (v from the last two readings), capped at 80 % of the
-//!   threshold that would pull the target state away and by the actuator. A force against
+//!   releases. While the shuttle settles, once it has been seen past the point of no
+//!   return, the controller brakes: outside `verify_tolerance_um` of the target's stable
+//!   point it applies `-brake_gain_un_us_per_um * v` (v from the last two readings),
+//!   capped at 80 % of the threshold that would pull the state of the basin it is in
+//!   away, and by the actuator. A force against
 //!   the velocity only takes energy out, so the brake cannot carry the shuttle over a
 //!   barrier; a proportional (not bang-bang) brake keeps the sampled loop from reversing
 //!   the shuttle within a period and pumping energy in. In the tests' Q = 10 plant,
@@ -594,6 +595,8 @@ struct Job {
     dwell: Option<Dwell>,
     /// Settling after a failed drive: no braking; the pending reason.
     failed: Option<Fault>,
+    /// The shuttle has been seen past the leg's point of no return: braking may act.
+    armed: bool,
 }
 
 /// The switching controller of one device.
@@ -938,6 +941,7 @@ impl Controller {
             level: 0.0,
             dwell: None,
             failed: None,
+            armed: false,
         };
         match self.cfg.mode {
             Mode::ClosedLoop => {
@@ -1134,7 +1138,16 @@ impl Controller {
                     job.phase_since_us = now_us;
                     job.dwell = None;
                     job.failed = None;
-                    let brake = self.brake_force(job.aim);
+                    job.armed = if leg.upwards {
+                        x > leg.pnr_um
+                    } else {
+                        x < leg.pnr_um
+                    };
+                    let brake = if job.armed {
+                        self.brake_force(job.aim)
+                    } else {
+                        0.0
+                    };
                     return self.driving(brake, next);
                 }
                 if now_us.saturating_sub(job.phase_since_us) >= u64::from(self.cfg.timeout_us) {
@@ -1184,7 +1197,14 @@ impl Controller {
                 let timed_out =
                     now_us.saturating_sub(job.phase_since_us) >= u64::from(self.cfg.settle_us);
                 if !(still || timed_out) {
-                    let f = if job.failed.is_none() && job.leg.is_some() {
+                    if let Some(leg) = job.leg {
+                        job.armed |= if leg.upwards {
+                            x > leg.pnr_um
+                        } else {
+                            x < leg.pnr_um
+                        };
+                    }
+                    let f = if job.failed.is_none() && job.leg.is_some() && job.armed {
                         self.brake_force(job.aim)
                     } else {
                         0.0
@@ -1357,6 +1377,7 @@ impl Controller {
         job.phase_since_us = now_us;
         job.dwell = None;
         job.failed = None;
+        job.armed = false;
         self.log(Event::SwitchStarted {
             from: leg.from,
             to: leg.to,
@@ -1375,7 +1396,9 @@ impl Controller {
         Some((last.x_um - prev.x_um) / dt as f32)
     }
 
-    /// Closed loop braking in `aim`'s basin (see the module docs); 0 when not needed.
+    /// Closed loop braking once past the point of no return (see the module docs); 0
+    /// when not needed. Acts in whichever basin the shuttle is in, capped by what would
+    /// pull that basin's state away, and not within the tolerance of `aim`'s point.
     fn brake_force(&self, aim: State) -> f32 {
         if self.cfg.brake_gain_un_us_per_um <= 0.0 {
             return 0.0;
@@ -1387,22 +1410,22 @@ impl Controller {
         let tol = self.cfg.verify_tolerance_um;
         let v_min = tol / (4.0 * self.cfg.period_us as f32);
         let d = x - self.table.equilibria.position_um(aim);
-        let engaged = self.classify(x) == aim && math::abs(d) > tol && math::abs(v) > v_min;
-        if !engaged {
+        if math::abs(d) <= tol || math::abs(v) <= v_min {
             return 0.0;
         }
+        let here = self.classify(x);
         let l = &self.cfg.limits;
         let half_res = 0.5 * l.resolution_un;
         // Oppose the velocity: the brake only ever takes energy out.
         let want = self.cfg.brake_gain_un_us_per_um * math::abs(v);
         if v > 0.0 {
-            let cap = self.leave_threshold(aim, false);
+            let cap = self.leave_threshold(here, false);
             -math::min(
                 want,
                 math::min(l.max_down_un - half_res, BRAKE_FRACTION * cap),
             )
         } else {
-            let cap = self.leave_threshold(aim, true);
+            let cap = self.leave_threshold(here, true);
             math::min(
                 want,
                 math::min(l.max_up_un - half_res, BRAKE_FRACTION * cap),
