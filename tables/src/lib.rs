@@ -7,6 +7,8 @@
 //! - [`model`]: the PRBM of each part as an energy minimum in its two free angles, with
 //!   exact derivatives; continuation in the shuttle displacement; whole-device force.
 //! - [`analysis`]: equilibria to 1e-6 um, tristability, switching thresholds and windows.
+//! - [`beam`]: the independent check of the PRBM: each part as co-rotational beam
+//!   elements (the frame as its own members), solved by Newton along the displacement.
 //! - [`codegen`]: the Rust source of a device's tables for `dttm-core` (build scripts).
 //! - [`explore`]: design exploration: maps over two parameters, Monte Carlo over process
 //!   tolerances with robust switching windows, calibration to a measured device.
@@ -21,6 +23,7 @@
 #![deny(missing_docs)]
 
 pub mod analysis;
+pub mod beam;
 #[cfg(feature = "cli")]
 pub mod cli;
 pub mod codegen;
