@@ -7,6 +7,7 @@ use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use dttm_tables::analysis::{analyse, analyse_on_grid, default_range_um, COARSE_GRID_STEP_UM};
 use dttm_tables::design::Design;
 use dttm_tables::explore::map::{map_default, Axis};
+use dttm_tables::explore::variation::{self, Tolerances, VariationOptions};
 use dttm_tables::model::Device;
 use std::time::Duration;
 
@@ -35,5 +36,35 @@ fn map_100x100(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, one_device, map_100x100);
+/// The tolerance set of the README: over-etch 0.02 um, E 5 GPa, h_c and h_s 0.1 um,
+/// theta1o and theta2o 0.05 deg (standard deviations; each part drawn on its own).
+fn variation_10000(c: &mut Criterion) {
+    let design = Design::paper_2009();
+    let mut tol = Tolerances::default();
+    for (k, v) in [
+        ("over_etch_um", 0.02),
+        ("youngs_modulus_gpa", 5.0),
+        ("hc_um", 0.1),
+        ("hs_um", 0.1),
+        ("theta1o_deg", 0.05),
+        ("theta2o_deg", 0.05),
+    ] {
+        tol.add(k, v).unwrap();
+    }
+    let opts = VariationOptions {
+        samples: 10_000,
+        seed: 42,
+        ..VariationOptions::default()
+    };
+    let mut g = c.benchmark_group("variation");
+    g.sample_size(10)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(30));
+    g.bench_function("10 000 devices, 6 tolerances, paper-2009", |b| {
+        b.iter(|| variation::run(black_box(&design), &tol, &opts, &|| {}).unwrap())
+    });
+    g.finish();
+}
+
+criterion_group!(benches, one_device, map_100x100, variation_10000);
 criterion_main!(benches);

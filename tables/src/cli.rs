@@ -66,6 +66,8 @@ enum Command {
     Table(TableArgs),
     /// Tristability over a grid of two design parameters: CSV per cell, SVG and PNG heat map.
     Map(explore_cmds::MapArgs),
+    /// Monte Carlo over process tolerances: distributions, tristable share, robust windows.
+    Variation(explore_cmds::VariationArgs),
 }
 
 #[derive(Debug, Args)]
@@ -212,6 +214,7 @@ where
         Command::Check(a) => check_cmd(&a, out, err),
         Command::Table(a) => table_cmd(&a, out, err),
         Command::Map(a) => explore_cmds::map_cmd(&a, out, err),
+        Command::Variation(a) => explore_cmds::variation_cmd(&a, out, err),
     };
     let _ = out.flush();
     match result {

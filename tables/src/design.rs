@@ -203,7 +203,16 @@ impl Design {
             .parse()
             .map_err(|e: toml::de::Error| err("", format!("not valid TOML: {}", e.message())))?;
 
-        const SECTIONS: [&str; 6] = ["name", "material", "model", "process", "upper", "lower"];
+        // `tolerances` is read by `dttm variation` (explore::variation), checked here.
+        const SECTIONS: [&str; 7] = [
+            "name",
+            "material",
+            "model",
+            "process",
+            "upper",
+            "lower",
+            "tolerances",
+        ];
         for key in root.keys() {
             if !SECTIONS.contains(&key.as_str()) {
                 return Err(err(key, "unknown key".into()));
@@ -326,6 +335,11 @@ impl Design {
         design
             .validate()
             .map_err(|(key, reason)| err(&key, reason))?;
+        if let Some(t) = section("tolerances", false)? {
+            crate::explore::variation::Tolerances::from_table(t)
+                .and_then(|tol| tol.check(&design))
+                .map_err(|(key, reason)| err(&key, reason))?;
+        }
         Ok(design)
     }
 

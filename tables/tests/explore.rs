@@ -6,6 +6,7 @@ use dttm_tables::analysis::{analyse, analyse_on_grid, default_range_um, COARSE_G
 use dttm_tables::cli;
 use dttm_tables::design::{Design, PAPER_2009_TOML};
 use dttm_tables::explore::map::{map_default, Axis, CellStatus};
+use dttm_tables::explore::variation::{self, Tolerances, VariationOptions};
 use dttm_tables::model::Device;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -38,7 +39,6 @@ fn temp_path(tag: &str, ext: &str) -> PathBuf {
     ))
 }
 
-#[allow(dead_code)] // used by the variation tests
 /// Writes the paper's design with some text appended into a fresh temp file.
 fn design_with(tag: &str, extra: &str) -> PathBuf {
     let path = temp_path(tag, "toml");
@@ -223,4 +223,180 @@ fn explorer_analysis_agrees_over_a_fine_map() {
     let seen = counts.iter().filter(|(_, n)| *n > 0).count();
     assert!(seen >= 2, "the map crosses no edge: {counts:?}");
     assert!(bad.is_empty(), "{bad:?} of {counts:?}");
+}
+
+// ---- variation ------------------------------------------------------------------------
+
+#[test]
+fn variation_with_zero_tolerances_reproduces_the_nominal_windows_exactly() {
+    let design = Design::paper_2009();
+    let mut tol = Tolerances::default();
+    tol.add("over_etch_um", 0.0).unwrap();
+    tol.add("youngs_modulus_gpa", 0.0).unwrap();
+    tol.add("theta1o_deg", 0.0).unwrap();
+    let opts = VariationOptions {
+        samples: 8,
+        ..VariationOptions::default()
+    };
+    let v = variation::run(&design, &tol, &opts, &|| {}).unwrap();
+    let rw = v.robust_windows();
+    assert!(rw.covers_every_device());
+    assert_eq!(rw.tristable, 8);
+    let nominal = v.nominal.as_ref().unwrap().transitions();
+    assert_eq!(rw.windows.len(), 6);
+    for (w, t) in rw.windows.iter().zip(&nominal) {
+        assert_eq!((w.from, w.to), (t.from, t.to));
+        assert_eq!(w.force_min_un, t.force_min_un(), "{w}");
+        assert_eq!(w.force_max_un, t.force_max_un(), "{w}");
+    }
+    // And the nominal windows are those of the full analysis (`dttm check`).
+    let full = analyse(&Device::new(&design)).unwrap().transitions();
+    for (w, t) in rw.windows.iter().zip(&full) {
+        for (a, b) in [
+            (w.force_min_un, t.force_min_un()),
+            (w.force_max_un, t.force_max_un()),
+        ] {
+            match (a, b) {
+                (Some(a), Some(b)) => assert!((a - b).abs() < 1e-9, "{a} {b}"),
+                (a, b) => assert_eq!(a, b),
+            }
+        }
+    }
+    let up_center = rw
+        .get(
+            dttm_tables::analysis::State::Up,
+            dttm_tables::analysis::State::Center,
+        )
+        .unwrap();
+    assert!(
+        !up_center.is_empty() && up_center.width_un() > 5.0,
+        "{up_center}"
+    );
+}
+
+#[test]
+fn variation_is_deterministic_with_a_seed_and_counts_every_sample() {
+    let (svg, csv) = (temp_path("var", "svg"), temp_path("var", "csv"));
+    let args = |seed: &str| {
+        dttm(&[
+            "variation",
+            "--tol",
+            "over_etch_um=0.02",
+            "--tol",
+            "youngs_modulus_gpa=5",
+            "--tol",
+            "theta1o_deg=0.05",
+            "--samples",
+            "24",
+            "--seed",
+            seed,
+            "--plot",
+            s(&svg),
+            "--csv",
+            s(&csv),
+        ])
+    };
+    let a = args("7");
+    assert_eq!(a.code, 0, "{}", a.err);
+    let csv_a = std::fs::read_to_string(&csv).unwrap();
+    let b = args("7");
+    assert_eq!(a.out, b.out);
+    assert_eq!(csv_a, std::fs::read_to_string(&csv).unwrap());
+    let c = args("8");
+    assert_ne!(a.out, c.out);
+    assert!(a.out.contains("standard deviations"), "{}", a.out);
+    assert!(a.out.contains("Robust windows"), "{}", a.out);
+    let rows = csv_rows(&csv_a);
+    assert_eq!(rows.len(), 24);
+    // Every sample is in the count: tristable plus the others make 24.
+    let tristable = rows.iter().filter(|r| r["status"] == "tristable").count();
+    assert!(
+        a.out.contains(&format!("Tristable: {tristable} of 24")),
+        "{}",
+        a.out
+    );
+    assert!(rows[0].contains_key("upper.theta1o_deg") && rows[0].contains_key("lower.theta1o_deg"));
+    let svg = std::fs::read_to_string(&svg).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("window bounds"));
+}
+
+#[test]
+fn tolerances_from_the_design_file() {
+    let f = design_with(
+        "tol",
+        "[tolerances]\nover_etch_um = 0.01\n[tolerances.upper]\ntheta2o_deg = 0.02\n",
+    );
+    let r = dttm(&["check", "--design", s(&f)]);
+    assert_eq!(r.code, 0, "{}", r.err);
+    let plot = temp_path("tolf", "svg");
+    let r = dttm(&[
+        "variation",
+        "--design",
+        s(&f),
+        "--samples",
+        "6",
+        "--plot",
+        s(&plot),
+    ]);
+    assert_eq!(r.code, 0, "{}", r.err);
+    assert!(
+        r.out.contains("upper.theta2o_deg") && r.out.contains("over_etch_um"),
+        "{}",
+        r.out
+    );
+    // A uniform distribution is stated as such.
+    let f = design_with(
+        "tolu",
+        "[tolerances]\ndistribution = \"uniform\"\nhc_um = 0.1\n",
+    );
+    let r = dttm(&[
+        "variation",
+        "--design",
+        s(&f),
+        "--samples",
+        "4",
+        "--plot",
+        s(&plot),
+    ]);
+    assert_eq!(r.code, 0, "{}", r.err);
+    assert!(r.out.contains("half-widths"), "{}", r.out);
+}
+
+#[test]
+fn bad_tolerances_are_refused_naming_the_key() {
+    let plot = temp_path("bad", "svg");
+    for (extra, key) in [
+        ("[tolerances]\nhc_um = -0.1\n", "tolerances.hc_um"),
+        ("[tolerances]\nws_um = 0.25\n", "tolerances.ws_um"),
+        ("[tolerances]\nfoo_um = 0.1\n", "tolerances.foo_um"),
+        (
+            "[tolerances]\nover_etch_um = \"big\"\n",
+            "tolerances.over_etch_um",
+        ),
+    ] {
+        let f = design_with("badtol", extra);
+        for cmd in ["check", "variation"] {
+            let r = dttm(&[cmd, "--design", s(&f), "--plot", s(&plot)]);
+            let r = if cmd == "check" {
+                dttm(&[cmd, "--design", s(&f)])
+            } else {
+                r
+            };
+            assert_eq!(r.code, 2, "{cmd} {extra}: {}", r.err);
+            assert!(r.err.contains(key), "{cmd} {extra}: {}", r.err);
+        }
+    }
+    for (tol, key) in [
+        ("youngs_modulus_gpa=-5", "tolerances.youngs_modulus_gpa"),
+        ("over_etch_um=0.2", "tolerances.over_etch_um"),
+        ("theta1o_deg=12", "tolerances.theta1o_deg"),
+        ("over_etch_um", "over_etch_um"),
+    ] {
+        let r = dttm(&["variation", "--tol", tol, "--plot", s(&plot)]);
+        assert_eq!(r.code, 2, "{tol}: {}", r.err);
+        assert!(r.err.contains(key), "{tol}: {}", r.err);
+    }
+    let r = dttm(&["variation", "--plot", s(&plot)]);
+    assert_eq!(r.code, 2);
+    assert!(r.err.contains("no tolerances"), "{}", r.err);
 }

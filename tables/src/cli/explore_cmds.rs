@@ -193,3 +193,122 @@ fn map_summary(
     );
     s
 }
+
+#[derive(Debug, Args)]
+pub(super) struct VariationArgs {
+    #[command(flatten)]
+    design: DesignArg,
+    /// A tolerance KEY=VALUE (repeatable; adds to or replaces the design file's
+    /// [tolerances]): a standard deviation (normal, truncated at 4 sd) or, with
+    /// --distribution uniform, a half-width, in the key's unit. A bare part key perturbs
+    /// each part independently; upper.KEY or lower.KEY one part.
+    #[arg(long = "tol", value_name = "KEY=VALUE")]
+    tol: Vec<String>,
+    /// Shape of the deviations [default: the file's, else normal].
+    #[arg(long, value_name = "normal|uniform")]
+    distribution: Option<String>,
+    /// Number of sampled devices.
+    #[arg(long, value_name = "N", default_value_t = 1000)]
+    samples: usize,
+    /// Seed of the random streams (the same seed and N give the same output).
+    #[arg(long, value_name = "S", default_value_t = 1)]
+    seed: u64,
+    /// Write one CSV row per sampled device to this file.
+    #[arg(long, value_name = "FILE")]
+    csv: Option<PathBuf>,
+    /// Where to write the SVG histograms [default: dttm-variation-<name>.svg].
+    #[arg(long, value_name = "PATH")]
+    plot: Option<PathBuf>,
+    /// Grid step of the search for equilibria, um.
+    #[arg(long, value_name = "UM", default_value_t = COARSE_GRID_STEP_UM)]
+    grid_step_um: f64,
+}
+
+/// Most samples `variation` accepts.
+const MAX_SAMPLES: usize = 10_000_000;
+
+pub(super) fn variation_cmd(
+    a: &VariationArgs,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Outcome {
+    use crate::explore::variation::{run, Distribution, Tolerances, VariationOptions};
+    check_grid_step(a.grid_step_um)?;
+    if a.samples == 0 || a.samples > MAX_SAMPLES {
+        return Err(Failure::Usage(format!(
+            "--samples must be between 1 and {MAX_SAMPLES}, found {}",
+            a.samples
+        )));
+    }
+    let design = load(&a.design)?;
+    let mut tol = match &a.design.design {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|e| {
+                Failure::Usage(format!("{}: cannot read the file: {e}", path.display()))
+            })?;
+            Tolerances::from_design_text(&text, path)?.unwrap_or_default()
+        }
+        None => Tolerances::default(),
+    };
+    for t in &a.tol {
+        tol.add_option(t)
+            .map_err(|(key, reason)| Failure::Usage(format!("--tol: key `{key}`: {reason}")))?;
+    }
+    if let Some(d) = &a.distribution {
+        tol.distribution = Distribution::parse(d).ok_or_else(|| {
+            Failure::Usage(format!(
+                "--distribution must be normal or uniform, found {d:?}"
+            ))
+        })?;
+    }
+    if tol.items.is_empty() {
+        return Err(Failure::Usage(
+            "no tolerances: give a [tolerances] table in the design file or --tol KEY=VALUE \
+             (e.g. --tol over_etch_um=0.02)"
+                .to_string(),
+        ));
+    }
+    let options = VariationOptions {
+        samples: a.samples,
+        seed: a.seed,
+        grid_step_um: a.grid_step_um,
+    };
+    let started = Instant::now();
+    let progress = Progress::new(a.samples, "variation");
+    let v = run(&design, &tol, &options, &|| progress.tick());
+    progress.done();
+    let v = v.map_err(|(key, reason)| {
+        Failure::Usage(format!("design \"{}\": key `{key}`: {reason}", design.name))
+    })?;
+    let elapsed = started.elapsed().as_secs_f64();
+
+    let svg_path = a
+        .plot
+        .clone()
+        .unwrap_or_else(|| default_path("dttm-variation", &design, "svg"));
+    write_file(&svg_path, v.figure().to_svg().as_bytes(), "the histograms")?;
+    if let Some(path) = &a.csv {
+        let mut buf = Vec::new();
+        v.write_csv(&mut buf)?;
+        write_file(path, &buf, "the CSV")?;
+    }
+    out.write_all(v.summary().as_bytes())?;
+    writeln!(out, "\nHistograms: {}", svg_path.display())?;
+    if let Some(path) = &a.csv {
+        writeln!(out, "Devices: {}", path.display())?;
+    }
+    let _ = writeln!(
+        err,
+        "dttm: {} devices analysed in {elapsed:.2} s",
+        a.samples
+    );
+    match &v.nominal {
+        Ok(n) if n.tristable.is_some() => Ok(EXIT_OK),
+        Ok(n) => Err(Failure::NotTristable(format!(
+            "the nominal design \"{}\" is not tristable: {}",
+            design.name,
+            n.not_tristable_because.as_deref().unwrap_or("")
+        ))),
+        Err(e) => Err(Failure::Solve(e.clone())),
+    }
+}

@@ -1,1 +1,1128 @@
-//! Monte Carlo over process tolerances (in progress).
+//! Monte Carlo over process tolerances (`dttm variation`).
+//!
+//! **What a tolerance means.** A tolerance `KEY = t` is the standard deviation of a
+//! normal deviation of the parameter from its nominal value, truncated at
+//! ±[`TRUNCATION_SD`] standard deviations (redrawn beyond), or, with
+//! `distribution = "uniform"`, the half-width of a uniform deviation on [-t, +t]. Units
+//! are the key's (`over_etch_um` in um, `youngs_modulus_gpa` in GPa, `theta1o_deg` in
+//! degrees). A bare part key (`hc_um`) perturbs the upper and the lower part
+//! *independently*, each with its own draw: two parts of one die are not identical, and
+//! their difference is what closes the return windows. `upper.KEY` or `lower.KEY` perturbs
+//! one part only and, given beside a bare key, overrides it for that part. The scalars
+//! (`youngs_modulus_gpa`, `over_etch_um`, `gamma`, `k_theta`) take one draw per device.
+//!
+//! Tolerances come from an optional `[tolerances]` table of the design file (nested
+//! `[tolerances.upper]` tables are the dotted names) or from options; a tolerance that is
+//! negative, not finite, unknown, or that could make an invalid device at its extreme
+//! (±4 sd, or the half-width) is refused with the key named.
+//!
+//! **Determinism.** Sample `i` draws from its own xoshiro256** stream, seeded by
+//! SplitMix64 from `(seed, i)`, and the parameters are drawn in a fixed order, so the
+//! result depends on the seed and the sample count only (not on threads or timing).
+//!
+//! **Nothing is dropped.** A sample whose solver fails is kept, counted and reported.
+//!
+//! **Robust windows.** [`robust_windows`] intersects, per transition, the force windows of
+//! every tristable sample: the constant forces that make that switch on all of them.
+
+use super::map::{csv_fields, CellStatus, CSV_COLUMNS};
+use super::par_map;
+use super::params::{Param, Parts, Scalar};
+use crate::analysis::{analyse_on_grid, default_range_um, Analysis, State, COARSE_GRID_STEP_UM};
+use crate::design::{Design, DesignError, PART_KEYS};
+use crate::model::{Device, SolveError};
+use crate::plot::{palette, Band, Figure, LegendPlace, Panel, Rule, Series};
+use std::fmt::{self, Write as _};
+use std::io::{self, Write};
+use std::path::Path;
+
+/// Where a normal deviation is truncated, in standard deviations.
+pub const TRUNCATION_SD: f64 = 4.0;
+
+/// The shape of every deviation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Distribution {
+    /// Normal; the tolerance is the standard deviation (truncated at ±4 sd).
+    Normal,
+    /// Uniform on [-t, +t]; the tolerance is the half-width.
+    Uniform,
+}
+
+impl Distribution {
+    /// Parses `normal` or `uniform`.
+    pub fn parse(s: &str) -> Option<Distribution> {
+        match s {
+            "normal" => Some(Distribution::Normal),
+            "uniform" => Some(Distribution::Uniform),
+            _ => None,
+        }
+    }
+
+    /// `normal` or `uniform`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Distribution::Normal => "normal",
+            Distribution::Uniform => "uniform",
+        }
+    }
+
+    /// The largest deviation, in tolerances.
+    pub fn extreme(self) -> f64 {
+        match self {
+            Distribution::Normal => TRUNCATION_SD,
+            Distribution::Uniform => 1.0,
+        }
+    }
+
+    /// What a tolerance means, in words.
+    pub fn meaning(self) -> String {
+        match self {
+            Distribution::Normal => format!(
+                "tolerances are standard deviations of normal deviations, truncated at \u{b1}{TRUNCATION_SD} sd"
+            ),
+            Distribution::Uniform => {
+                "tolerances are half-widths of uniform deviations".to_string()
+            }
+        }
+    }
+}
+
+/// One tolerance: a parameter and its standard deviation (or half-width).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tolerance {
+    /// The parameter, as named (a bare part key means each part independently).
+    pub param: Param,
+    /// Standard deviation or half-width, in the parameter's unit.
+    pub amount: f64,
+}
+
+/// A set of tolerances.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tolerances {
+    /// The shape of the deviations.
+    pub distribution: Distribution,
+    /// The tolerances in the order given; a later one of the same name replaces an
+    /// earlier one.
+    pub items: Vec<Tolerance>,
+}
+
+impl Default for Tolerances {
+    fn default() -> Self {
+        Tolerances {
+            distribution: Distribution::Normal,
+            items: Vec::new(),
+        }
+    }
+}
+
+/// An error of a tolerance: the dotted key (`tolerances.over_etch_um`) and the reason.
+pub type TolError = (String, String);
+
+fn tol_key(name: &str) -> String {
+    format!("tolerances.{name}")
+}
+
+impl Tolerances {
+    /// Reads the `[tolerances]` table of a design file (values must be finite, not
+    /// negative numbers; `distribution` is `"normal"` or `"uniform"`).
+    pub fn from_table(t: &toml::Table) -> Result<Tolerances, TolError> {
+        let mut out = Tolerances::default();
+        let mut flat: Vec<(String, &toml::Value)> = Vec::new();
+        for (k, v) in t {
+            match v {
+                toml::Value::Table(inner) if k != "distribution" => {
+                    for (ik, iv) in inner {
+                        flat.push((format!("{k}.{ik}"), iv));
+                    }
+                }
+                v => flat.push((k.clone(), v)),
+            }
+        }
+        for (name, v) in flat {
+            if name == "distribution" {
+                out.distribution = match v.as_str().and_then(Distribution::parse) {
+                    Some(d) => d,
+                    None => {
+                        return Err((
+                            tol_key(&name),
+                            format!("must be \"normal\" or \"uniform\", found {v}"),
+                        ))
+                    }
+                };
+                continue;
+            }
+            let amount = match v {
+                toml::Value::Float(f) => *f,
+                toml::Value::Integer(i) => *i as f64,
+                other => {
+                    return Err((
+                        tol_key(&name),
+                        format!("must be a number, found {}", other.type_str()),
+                    ))
+                }
+            };
+            out.add(&name, amount)?;
+        }
+        Ok(out)
+    }
+
+    /// The `[tolerances]` of a design file's text, if it has one (the design itself is
+    /// read and checked by [`Design::from_toml_str`], which refuses bad tolerances too).
+    pub fn from_design_text(text: &str, file: &Path) -> Result<Option<Tolerances>, DesignError> {
+        let err = |key: String, reason: String| DesignError {
+            file: file.to_path_buf(),
+            key,
+            reason,
+        };
+        let root: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+            err(String::new(), format!("not valid TOML: {}", e.message()))
+        })?;
+        match root.get("tolerances") {
+            None => Ok(None),
+            Some(toml::Value::Table(t)) => Tolerances::from_table(t)
+                .map(Some)
+                .map_err(|(k, r)| err(k, r)),
+            Some(_) => Err(err("tolerances".into(), "must be a table".into())),
+        }
+    }
+
+    /// Adds (or replaces) the tolerance of parameter `name`.
+    pub fn add(&mut self, name: &str, amount: f64) -> Result<(), TolError> {
+        let param = Param::parse(name).map_err(|r| (tol_key(name), r))?;
+        if !amount.is_finite() {
+            return Err((tol_key(name), format!("must be finite, found {amount}")));
+        }
+        if amount < 0.0 {
+            return Err((
+                tol_key(name),
+                format!(
+                    "a tolerance must not be negative, found {amount} (it is a standard deviation or a half-width)"
+                ),
+            ));
+        }
+        self.items.retain(|t| t.param != param);
+        self.items.push(Tolerance { param, amount });
+        Ok(())
+    }
+
+    /// Parses and adds an option `KEY=VALUE` (`over_etch_um=0.02`).
+    pub fn add_option(&mut self, s: &str) -> Result<(), TolError> {
+        let Some((k, v)) = s.split_once('=') else {
+            return Err((
+                tol_key(s),
+                format!("`{s}` is not KEY=VALUE (e.g. over_etch_um=0.02)"),
+            ));
+        };
+        let amount: f64 = v
+            .trim()
+            .parse()
+            .map_err(|_| (tol_key(k.trim()), format!("`{}` is not a number", v.trim())))?;
+        self.add(k.trim(), amount)
+    }
+
+    /// The parameters actually drawn, each part separately, in a fixed order (scalars,
+    /// then the upper part's keys, then the lower part's, in file order), with their
+    /// tolerance; a part-specific tolerance overrides a bare one.
+    pub fn targets(&self) -> Vec<(Param, f64)> {
+        let mut out = Vec::new();
+        for s in [
+            Scalar::YoungsModulusGpa,
+            Scalar::OverEtchUm,
+            Scalar::Gamma,
+            Scalar::KTheta,
+        ] {
+            if let Some(t) = self.items.iter().find(|t| t.param == Param::Scalar(s)) {
+                out.push((t.param, t.amount));
+            }
+        }
+        for parts in [Parts::Upper, Parts::Lower] {
+            for key in PART_KEYS {
+                let specific = Param::Part { parts, key };
+                let bare = Param::Part {
+                    parts: Parts::Both,
+                    key,
+                };
+                let t = self
+                    .items
+                    .iter()
+                    .find(|t| t.param == specific)
+                    .or_else(|| self.items.iter().find(|t| t.param == bare));
+                if let Some(t) = t {
+                    out.push((specific, t.amount));
+                }
+            }
+        }
+        out
+    }
+
+    /// Checks that every device the tolerances can produce is valid: each parameter
+    /// alone at both extremes, and all widths at their narrowest with the over-etch at
+    /// its largest. The error names the tolerance and the design key.
+    pub fn check(&self, design: &Design) -> Result<(), TolError> {
+        let k = self.distribution.extreme();
+        let name_of = |p: &Param| -> String {
+            // The name as the user gave it (bare or part-specific).
+            self.items
+                .iter()
+                .find(|t| t.param == *p)
+                .map(|t| t.param.to_string())
+                .unwrap_or_else(|| match p {
+                    Param::Part { key, .. } => key.to_string(),
+                    p => p.to_string(),
+                })
+        };
+        let targets = self.targets();
+        for (p, t) in &targets {
+            for sign in [-1.0, 1.0] {
+                let v = p.get(design) + sign * k * t;
+                if let Err((key, reason)) = p.with(design, v) {
+                    return Err((
+                        tol_key(&name_of(p)),
+                        format!(
+                            "a deviation of {}{} {} makes an invalid device ({key}: {reason})",
+                            if sign < 0.0 { "-" } else { "+" },
+                            k * t,
+                            p.unit()
+                        ),
+                    ));
+                }
+            }
+        }
+        let mut worst = design.clone();
+        let mut involved = Vec::new();
+        for (p, t) in &targets {
+            let narrow = match p {
+                Param::Scalar(Scalar::OverEtchUm) => 1.0,
+                Param::Part { key, .. } if matches!(*key, "wc_um" | "ws_um" | "wf_um") => -1.0,
+                _ => continue,
+            };
+            p.set(&mut worst, p.get(design) + narrow * k * t);
+            involved.push(name_of(p));
+        }
+        if let Err((key, reason)) = worst.validate() {
+            involved.dedup();
+            return Err((
+                tol_key(involved.first().map(String::as_str).unwrap_or("")),
+                format!(
+                    "together ({}), the narrowest widths and the largest over-etch make an invalid device ({key}: {reason})",
+                    involved.join(", ")
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// SplitMix64: seeds the per-sample streams.
+fn splitmix64(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// xoshiro256** (Blackman & Vigna): a small, fast generator with a 2^256 period.
+#[derive(Debug, Clone)]
+pub struct Rng {
+    s: [u64; 4],
+}
+
+impl Rng {
+    /// The stream of sample `index` under `seed`.
+    pub fn for_sample(seed: u64, index: u64) -> Rng {
+        let mut st = seed ^ index.wrapping_mul(0xd1b5_4a32_d192_ed03);
+        let mut s = [0u64; 4];
+        for v in &mut s {
+            *v = splitmix64(&mut st);
+        }
+        Rng { s }
+    }
+
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        let result = self.s[1].wrapping_mul(5).rotate_left(7).wrapping_mul(9);
+        let t = self.s[1] << 17;
+        self.s[2] ^= self.s[0];
+        self.s[3] ^= self.s[1];
+        self.s[1] ^= self.s[2];
+        self.s[0] ^= self.s[3];
+        self.s[2] ^= t;
+        self.s[3] = self.s[3].rotate_left(45);
+        result
+    }
+
+    /// Uniform on (0, 1].
+    pub fn uniform(&mut self) -> f64 {
+        ((self.next_u64() >> 11) + 1) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Standard normal (Box-Muller), redrawn beyond ±`limit`.
+    pub fn normal_truncated(&mut self, limit: f64) -> f64 {
+        loop {
+            let (u1, u2) = (self.uniform(), self.uniform());
+            let z = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+            if z.abs() <= limit {
+                return z;
+            }
+        }
+    }
+
+    /// One deviation in tolerances: normal (truncated) or uniform on [-1, 1].
+    pub fn deviation(&mut self, d: Distribution) -> f64 {
+        match d {
+            Distribution::Normal => self.normal_truncated(TRUNCATION_SD),
+            Distribution::Uniform => 2.0 * self.uniform() - 1.0,
+        }
+    }
+}
+
+/// One sampled device.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sample {
+    /// Its index, 0-based.
+    pub index: usize,
+    /// The drawn values of [`Variation::targets`], in that order.
+    pub values: Vec<f64>,
+    /// The analysis, or the solver's failure (or an invalid device, as a failure).
+    pub outcome: Result<Analysis, SolveError>,
+}
+
+/// How a Monte Carlo run is made.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VariationOptions {
+    /// Number of devices.
+    pub samples: usize,
+    /// Seed of every stream.
+    pub seed: u64,
+    /// Root search grid, um.
+    pub grid_step_um: f64,
+}
+
+impl Default for VariationOptions {
+    fn default() -> Self {
+        VariationOptions {
+            samples: 1000,
+            seed: 1,
+            grid_step_um: COARSE_GRID_STEP_UM,
+        }
+    }
+}
+
+/// A Monte Carlo run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Variation {
+    /// The nominal design.
+    pub design: Design,
+    /// The tolerances applied.
+    pub tolerances: Tolerances,
+    /// The parameters drawn, part by part, with their tolerance.
+    pub targets: Vec<(Param, f64)>,
+    /// How it was made.
+    pub options: VariationOptions,
+    /// The nominal device analysed the same way as the samples.
+    pub nominal: Result<Analysis, SolveError>,
+    /// Every sample, in index order.
+    pub samples: Vec<Sample>,
+}
+
+/// The design of sample `index`, and the values drawn.
+pub fn sample_design(
+    design: &Design,
+    tolerances: &Tolerances,
+    targets: &[(Param, f64)],
+    seed: u64,
+    index: usize,
+) -> (Design, Vec<f64>) {
+    let mut rng = Rng::for_sample(seed, index as u64);
+    let mut d = design.clone();
+    let mut values = Vec::with_capacity(targets.len());
+    for (p, t) in targets {
+        let z = rng.deviation(tolerances.distribution);
+        let v = p.get(design) + t * z;
+        p.set(&mut d, v);
+        values.push(v);
+    }
+    (d, values)
+}
+
+fn analyse_design(d: &Design, grid_step_um: f64) -> Result<Analysis, SolveError> {
+    if let Err((key, reason)) = d.validate() {
+        return Err(SolveError {
+            x_um: 0.0,
+            part: crate::model::PartName::Upper,
+            reason: format!("the sampled device is invalid: {key}: {reason}"),
+        });
+    }
+    let device = Device::new(d);
+    analyse_on_grid(&device, default_range_um(&device), grid_step_um)
+}
+
+/// Runs the Monte Carlo. The tolerances are checked first (see [`Tolerances::check`]);
+/// `progress` is called once per sample.
+pub fn run(
+    design: &Design,
+    tolerances: &Tolerances,
+    options: &VariationOptions,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Variation, TolError> {
+    tolerances.check(design)?;
+    let targets = tolerances.targets();
+    let indices: Vec<usize> = (0..options.samples).collect();
+    let samples = par_map(
+        &indices,
+        |&i| {
+            let (d, values) = sample_design(design, tolerances, &targets, options.seed, i);
+            Sample {
+                index: i,
+                values,
+                outcome: analyse_design(&d, options.grid_step_um),
+            }
+        },
+        progress,
+    );
+    Ok(Variation {
+        design: design.clone(),
+        tolerances: tolerances.clone(),
+        targets,
+        options: *options,
+        nominal: analyse_design(design, options.grid_step_um),
+        samples,
+    })
+}
+
+/// The intersection of one transition's force windows over a set of devices.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobustWindow {
+    /// Starting state.
+    pub from: State,
+    /// Target state.
+    pub to: State,
+    /// The largest lower bound over the devices, uN (`None`: unbounded below).
+    pub force_min_un: Option<f64>,
+    /// The smallest upper bound, uN (`None`: unbounded above).
+    pub force_max_un: Option<f64>,
+}
+
+impl RobustWindow {
+    /// Width, uN: infinite when unbounded, negative or zero when empty.
+    pub fn width_un(&self) -> f64 {
+        match (self.force_min_un, self.force_max_un) {
+            (Some(a), Some(b)) => b - a,
+            _ => f64::INFINITY,
+        }
+    }
+
+    /// Whether no constant force makes the switch on every device (forces are strictly
+    /// between the bounds).
+    pub fn is_empty(&self) -> bool {
+        self.width_un() <= 0.0
+    }
+}
+
+/// The robust windows of a set of devices and what they cover.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobustWindows {
+    /// One per transition, in the order of [`crate::analysis::Tristable::transitions`];
+    /// empty when no device is tristable.
+    pub windows: Vec<RobustWindow>,
+    /// Devices whose windows were intersected (the tristable ones).
+    pub tristable: usize,
+    /// Valid devices that are not tristable (no force switches them correctly).
+    pub not_tristable: usize,
+    /// Devices the solver failed on.
+    pub failed: usize,
+}
+
+impl RobustWindows {
+    /// Whether the windows hold for every device given (all tristable and solved); if
+    /// not, they hold for the tristable ones only, and no force is known to switch the
+    /// others.
+    pub fn covers_every_device(&self) -> bool {
+        self.tristable > 0 && self.not_tristable == 0 && self.failed == 0
+    }
+
+    /// The window of one transition.
+    pub fn get(&self, from: State, to: State) -> Option<&RobustWindow> {
+        self.windows.iter().find(|w| w.from == from && w.to == to)
+    }
+}
+
+/// Per transition, the forces that switch every tristable device of `outcomes`: the
+/// largest lower bound and the smallest upper bound of its windows.
+pub fn robust_windows<'a, I>(outcomes: I) -> RobustWindows
+where
+    I: IntoIterator<Item = &'a Result<Analysis, SolveError>>,
+{
+    let mut r = RobustWindows {
+        windows: Vec::new(),
+        tristable: 0,
+        not_tristable: 0,
+        failed: 0,
+    };
+    for o in outcomes {
+        let a = match o {
+            Err(_) => {
+                r.failed += 1;
+                continue;
+            }
+            Ok(a) => a,
+        };
+        let Some(t) = a.tristable else {
+            r.not_tristable += 1;
+            continue;
+        };
+        let ts = t.transitions();
+        if r.windows.is_empty() {
+            r.windows = ts
+                .iter()
+                .map(|t| RobustWindow {
+                    from: t.from,
+                    to: t.to,
+                    force_min_un: t.force_min_un(),
+                    force_max_un: t.force_max_un(),
+                })
+                .collect();
+        } else {
+            for (w, t) in r.windows.iter_mut().zip(&ts) {
+                w.force_min_un = match (w.force_min_un, t.force_min_un()) {
+                    (Some(a), Some(b)) => Some(a.max(b)),
+                    (a, b) => a.or(b),
+                };
+                w.force_max_un = match (w.force_max_un, t.force_max_un()) {
+                    (Some(a), Some(b)) => Some(a.min(b)),
+                    (a, b) => a.or(b),
+                };
+            }
+        }
+        r.tristable += 1;
+    }
+    r
+}
+
+/// Mean, spread and percentiles of a quantity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stats {
+    /// Number of values.
+    pub n: usize,
+    /// Mean.
+    pub mean: f64,
+    /// Sample standard deviation (0 for one value).
+    pub sd: f64,
+    /// Smallest.
+    pub min: f64,
+    /// 1st percentile.
+    pub p1: f64,
+    /// 5th percentile.
+    pub p5: f64,
+    /// Median.
+    pub p50: f64,
+    /// 95th percentile.
+    pub p95: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+impl Stats {
+    /// The statistics of `values` (finite ones), `None` when there are none.
+    pub fn of(values: &[f64]) -> Option<Stats> {
+        let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+        if v.is_empty() {
+            return None;
+        }
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        let mean = v.iter().sum::<f64>() / n as f64;
+        let sd = if n > 1 {
+            (v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1) as f64).sqrt()
+        } else {
+            0.0
+        };
+        // Linear interpolation between order statistics.
+        let q = |p: f64| {
+            let h = p * (n - 1) as f64;
+            let (i, f) = (h.floor() as usize, h - h.floor());
+            if i + 1 < n {
+                v[i] + f * (v[i + 1] - v[i])
+            } else {
+                v[n - 1]
+            }
+        };
+        Some(Stats {
+            n,
+            mean,
+            sd,
+            min: v[0],
+            p1: q(0.01),
+            p5: q(0.05),
+            p50: q(0.5),
+            p95: q(0.95),
+            p99: q(0.99),
+            max: v[n - 1],
+        })
+    }
+}
+
+/// A quantity reported over the tristable samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quantity {
+    /// Up position U, um.
+    UpUm,
+    /// Down position D, um.
+    DownUm,
+    /// Unstable position u+, um.
+    UnstableHighUm,
+    /// Unstable position u-, um.
+    UnstableLowUm,
+    /// Center -> up threshold (max F on [C, u+]), uN.
+    ThresholdCenterUp,
+    /// Center -> down threshold (min F on [u-, C]), uN.
+    ThresholdCenterDown,
+    /// Up -> center window: lower bound, uN.
+    UpCenterMin,
+    /// Up -> center window: upper bound, uN.
+    UpCenterMax,
+    /// Up -> center window width, uN.
+    UpCenterWidth,
+    /// Down -> center window: lower bound, uN.
+    DownCenterMin,
+    /// Down -> center window: upper bound, uN.
+    DownCenterMax,
+    /// Down -> center window width, uN.
+    DownCenterWidth,
+}
+
+impl Quantity {
+    /// All, in report order.
+    pub const ALL: [Quantity; 12] = [
+        Quantity::UpUm,
+        Quantity::DownUm,
+        Quantity::UnstableHighUm,
+        Quantity::UnstableLowUm,
+        Quantity::ThresholdCenterUp,
+        Quantity::ThresholdCenterDown,
+        Quantity::UpCenterMin,
+        Quantity::UpCenterMax,
+        Quantity::UpCenterWidth,
+        Quantity::DownCenterMin,
+        Quantity::DownCenterMax,
+        Quantity::DownCenterWidth,
+    ];
+
+    /// Name with unit.
+    pub fn name(self) -> &'static str {
+        match self {
+            Quantity::UpUm => "up position U (um)",
+            Quantity::DownUm => "down position D (um)",
+            Quantity::UnstableHighUm => "unstable u+ (um)",
+            Quantity::UnstableLowUm => "unstable u- (um)",
+            Quantity::ThresholdCenterUp => "center->up threshold (uN)",
+            Quantity::ThresholdCenterDown => "center->down threshold (uN)",
+            Quantity::UpCenterMin => "up->center window min (uN)",
+            Quantity::UpCenterMax => "up->center window max (uN)",
+            Quantity::UpCenterWidth => "up->center window width (uN)",
+            Quantity::DownCenterMin => "down->center window min (uN)",
+            Quantity::DownCenterMax => "down->center window max (uN)",
+            Quantity::DownCenterWidth => "down->center window width (uN)",
+        }
+    }
+
+    /// Its value for a tristable analysis.
+    pub fn of(self, a: &Analysis) -> Option<f64> {
+        let t = a.tristable?;
+        let ts = t.transitions();
+        let (uc, dc) = (&ts[2], &ts[3]);
+        Some(match self {
+            Quantity::UpUm => t.up_um,
+            Quantity::DownUm => t.down_um,
+            Quantity::UnstableHighUm => t.unstable_high_um,
+            Quantity::UnstableLowUm => t.unstable_low_um,
+            Quantity::ThresholdCenterUp => t.max_center_high.force_un,
+            Quantity::ThresholdCenterDown => t.min_low_center.force_un,
+            Quantity::UpCenterMin => uc.force_min_un()?,
+            Quantity::UpCenterMax => uc.force_max_un()?,
+            Quantity::UpCenterWidth => uc.width_un(),
+            Quantity::DownCenterMin => dc.force_min_un()?,
+            Quantity::DownCenterMax => dc.force_max_un()?,
+            Quantity::DownCenterWidth => dc.width_un(),
+        })
+    }
+}
+
+fn bound(v: Option<f64>) -> String {
+    v.map(|v| format!("{v:+.3}"))
+        .unwrap_or_else(|| "none".into())
+}
+
+impl Variation {
+    /// The values of a quantity over the tristable samples.
+    pub fn values(&self, q: Quantity) -> Vec<f64> {
+        self.samples
+            .iter()
+            .filter_map(|s| s.outcome.as_ref().ok().and_then(|a| q.of(a)))
+            .collect()
+    }
+
+    /// The robust windows of the samples.
+    pub fn robust_windows(&self) -> RobustWindows {
+        robust_windows(self.samples.iter().map(|s| &s.outcome))
+    }
+
+    /// Number of samples of each status, in [`CellStatus::ALL`] order.
+    pub fn counts(&self) -> Vec<(CellStatus, usize)> {
+        CellStatus::ALL
+            .iter()
+            .map(|&st| {
+                (
+                    st,
+                    self.samples
+                        .iter()
+                        .filter(|s| CellStatus::of(&s.outcome) == st)
+                        .count(),
+                )
+            })
+            .collect()
+    }
+
+    /// The person's summary. Deterministic: the same design, tolerances, seed and count
+    /// give the same text.
+    pub fn summary(&self) -> String {
+        let mut s = String::new();
+        let n = self.samples.len();
+        let _ = writeln!(
+            s,
+            "Monte Carlo of \"{}\": {n} devices, seed {}, root search grid {} um",
+            self.design.name, self.options.seed, self.options.grid_step_um
+        );
+        let _ = writeln!(
+            s,
+            "Tolerances ({}; a bare part key perturbs each part independently):",
+            self.tolerances.distribution.meaning()
+        );
+        for t in &self.tolerances.items {
+            let _ = writeln!(
+                s,
+                "  {:<22} {} {}   (nominal {})",
+                t.param.to_string(),
+                t.amount,
+                t.param.unit(),
+                t.param.get(&self.design)
+            );
+        }
+        let counts = self.counts();
+        let tri = counts[0].1;
+        let _ = writeln!(
+            s,
+            "Tristable: {tri} of {n} ({:.2} %)",
+            100.0 * tri as f64 / n.max(1) as f64
+        );
+        for (st, k) in counts.iter().skip(1) {
+            if *k > 0 {
+                let _ = writeln!(s, "  {}: {k}", st.as_str().replace('_', " "));
+            }
+        }
+        if let Some(first) = self.samples.iter().find(|s| s.outcome.is_err()) {
+            if let Err(e) = &first.outcome {
+                let _ = writeln!(s, "  first solver failure, sample {}: {e}", first.index);
+            }
+        }
+        let _ = writeln!(
+            s,
+            "\nOver the {tri} tristable devices (forces: whole device, uN, positive upwards):"
+        );
+        let _ = writeln!(
+            s,
+            "  {:<31} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+            "quantity", "nominal", "mean", "sd", "min", "p1", "p5", "p50", "p95", "max"
+        );
+        for q in Quantity::ALL {
+            let nominal = self
+                .nominal
+                .as_ref()
+                .ok()
+                .and_then(|a| q.of(a))
+                .map(|v| format!("{v:+.3}"))
+                .unwrap_or_else(|| "-".into());
+            match Stats::of(&self.values(q)) {
+                Some(st) => {
+                    let _ = writeln!(
+                        s,
+                        "  {:<31} {nominal:>9} {:>+9.3} {:>9.3} {:>+9.3} {:>+9.3} {:>+9.3} {:>+9.3} {:>+9.3} {:>+9.3}",
+                        q.name(),
+                        st.mean,
+                        st.sd,
+                        st.min,
+                        st.p1,
+                        st.p5,
+                        st.p50,
+                        st.p95,
+                        st.max
+                    );
+                }
+                None => {
+                    let _ = writeln!(s, "  {:<31} {nominal:>9} (no tristable device)", q.name());
+                }
+            }
+        }
+        let rw = self.robust_windows();
+        let nominal_ts = self
+            .nominal
+            .as_ref()
+            .ok()
+            .map(|a| a.transitions())
+            .unwrap_or_default();
+        let _ = writeln!(
+            s,
+            "\nRobust windows: the constant forces that make each switch on every one of the {} tristable devices",
+            rw.tristable
+        );
+        let _ = writeln!(
+            s,
+            "  {:<16} {:>21}   {:>21}   {:>9}",
+            "transition", "robust (uN)", "nominal (uN)", "width"
+        );
+        for w in &rw.windows {
+            let nom = nominal_ts
+                .iter()
+                .find(|t| t.from == w.from && t.to == w.to)
+                .map(|t| format!("{} .. {}", bound(t.force_min_un()), bound(t.force_max_un())))
+                .unwrap_or_else(|| "-".into());
+            let width = if w.is_empty() {
+                "EMPTY".to_string()
+            } else if w.width_un().is_finite() {
+                format!("{:.3}", w.width_un())
+            } else {
+                "open".to_string()
+            };
+            let _ = writeln!(
+                s,
+                "  {:<16} {:>21}   {:>21}   {:>9}",
+                format!("{} -> {}", w.from, w.to),
+                format!("{} .. {}", bound(w.force_min_un), bound(w.force_max_un)),
+                nom,
+                width
+            );
+        }
+        for w in rw.windows.iter().filter(|w| w.is_empty()) {
+            let _ = writeln!(
+                s,
+                "  {} -> {}: the robust window is EMPTY: no single constant force makes this switch on every device",
+                w.from, w.to
+            );
+        }
+        if rw.windows.is_empty() {
+            let _ = writeln!(s, "  none: no sampled device is tristable");
+        } else if !rw.covers_every_device() {
+            let _ = writeln!(
+                s,
+                "  these hold for the tristable devices only: {} devices are not tristable and {} failed to solve, and no force is known to switch those",
+                rw.not_tristable, rw.failed
+            );
+        }
+        s
+    }
+
+    /// Per-sample CSV: `index`, the drawn values (one column per drawn parameter), then
+    /// the columns of [`CSV_COLUMNS`].
+    pub fn write_csv(&self, w: &mut dyn Write) -> io::Result<()> {
+        let names: Vec<String> = self.targets.iter().map(|(p, _)| p.to_string()).collect();
+        writeln!(w, "index,{},{CSV_COLUMNS}", names.join(","))?;
+        for s in &self.samples {
+            let vals: Vec<String> = s.values.iter().map(|v| format!("{v:.9}")).collect();
+            writeln!(
+                w,
+                "{},{},{}",
+                s.index,
+                vals.join(","),
+                csv_fields(&s.outcome)
+            )?;
+        }
+        Ok(())
+    }
+
+    /// Histograms of the stable positions, thresholds and windows, with the nominal
+    /// values and the robust windows marked.
+    pub fn figure(&self) -> Figure {
+        let rw = self.robust_windows();
+        let nominal = |q: Quantity| self.nominal.as_ref().ok().and_then(|a| q.of(a));
+        let hist_panel = |x_label: &str, qs: &[(Quantity, &str, f64)]| -> Panel {
+            let sets: Vec<Vec<f64>> = qs
+                .iter()
+                .map(|(q, _, sign)| self.values(*q).iter().map(|v| v * sign).collect())
+                .collect();
+            let all: Vec<f64> = sets.iter().flatten().copied().collect();
+            let mut p = Panel::new(x_label, "devices").legend(LegendPlace::Above);
+            let (lo, hi) = all
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                    (a.min(v), b.max(v))
+                });
+            if !(lo.is_finite() && hi.is_finite()) {
+                return p;
+            }
+            let bins = 40usize;
+            let width = if hi > lo {
+                (hi - lo) / bins as f64
+            } else {
+                lo.abs().max(1.0) * 1e-3
+            };
+            for (((q, label, sign), set), colour) in qs.iter().zip(&sets).zip(palette::CYCLE) {
+                let mut counts = vec![0usize; bins];
+                for v in set {
+                    let i = (((v - lo) / width).floor() as usize).min(bins - 1);
+                    counts[i] += 1;
+                }
+                let pts: Vec<(f64, f64)> = counts
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, c)| **c > 0)
+                    .map(|(i, c)| (lo + (i as f64 + 0.5) * width, *c as f64))
+                    .collect();
+                p = p.series(Series::bars(*label, pts, width * 0.92, colour));
+                if let Some(v) = nominal(*q) {
+                    p = p.rule(Rule::vertical(v * sign, colour));
+                }
+            }
+            p
+        };
+        let window_panel = |from: State, to: State, qmin: Quantity, qmax: Quantity| {
+            let mut p = hist_panel(
+                &format!("{from} \u{2192} {to} window bounds, whole-device force (\u{b5}N)"),
+                &[(qmin, "lower bound", 1.0), (qmax, "upper bound", 1.0)],
+            );
+            if let Some(w) = rw.get(from, to) {
+                if let (Some(a), Some(b)) = (w.force_min_un, w.force_max_un) {
+                    if a < b {
+                        p = p.band(Band::vertical(a, b, palette::GREEN).label("robust window"));
+                    } else {
+                        p = p.rule(Rule::vertical(a, palette::RED).label("robust window EMPTY"));
+                    }
+                }
+            }
+            p
+        };
+        let counts = self.counts();
+        Figure::new(format!(
+            "Process variation of \"{}\": {} devices",
+            self.design.name,
+            self.samples.len()
+        ))
+        .subtitle(format!(
+            "{}; seed {}.\nTristable: {} of {}. Dashed lines: the nominal device.",
+            self.tolerances.distribution.meaning(),
+            self.options.seed,
+            counts[0].1,
+            self.samples.len()
+        ))
+        .footer("dttm variation")
+        .size(960.0, 200.0)
+        .panel(hist_panel(
+            "stable position (\u{b5}m); down shown as \u{2212}D",
+            &[
+                (Quantity::UpUm, "up U", 1.0),
+                (Quantity::DownUm, "down \u{2212}D", -1.0),
+            ],
+        ))
+        .panel(hist_panel(
+            "switching threshold from center, whole-device force (\u{b5}N); down shown negated",
+            &[
+                (Quantity::ThresholdCenterUp, "center \u{2192} up", 1.0),
+                (
+                    Quantity::ThresholdCenterDown,
+                    "center \u{2192} down (negated)",
+                    -1.0,
+                ),
+            ],
+        ))
+        .panel(window_panel(
+            State::Up,
+            State::Center,
+            Quantity::UpCenterMin,
+            Quantity::UpCenterMax,
+        ))
+        .panel(window_panel(
+            State::Down,
+            State::Center,
+            Quantity::DownCenterMin,
+            Quantity::DownCenterMax,
+        ))
+        .panel(hist_panel(
+            "return window width (\u{b5}N)",
+            &[
+                (Quantity::UpCenterWidth, "up \u{2192} center", 1.0),
+                (Quantity::DownCenterWidth, "down \u{2192} center", 1.0),
+            ],
+        ))
+    }
+}
+
+impl fmt::Display for RobustWindow {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} -> {}: {} .. {} uN{}",
+            self.from,
+            self.to,
+            bound(self.force_min_un),
+            bound(self.force_max_un),
+            if self.is_empty() { " (EMPTY)" } else { "" }
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn streams_are_reproducible_and_distinct() {
+        let a: Vec<u64> = (0..4).map(|_| Rng::for_sample(7, 3).next_u64()).collect();
+        assert!(a.windows(2).all(|w| w[0] == w[1]));
+        assert_ne!(
+            Rng::for_sample(7, 3).next_u64(),
+            Rng::for_sample(7, 4).next_u64()
+        );
+        let mut r = Rng::for_sample(1, 0);
+        let z: Vec<f64> = (0..20000).map(|_| r.normal_truncated(4.0)).collect();
+        let st = Stats::of(&z).unwrap();
+        assert!(st.mean.abs() < 0.03 && (st.sd - 1.0).abs() < 0.03, "{st:?}");
+        assert!(st.max <= 4.0 && st.min >= -4.0);
+    }
+
+    #[test]
+    fn stats_percentiles() {
+        let st = Stats::of(&[1.0, 2.0, 3.0, 4.0, 5.0]).unwrap();
+        assert_eq!((st.min, st.p50, st.max, st.mean), (1.0, 3.0, 5.0, 3.0));
+        assert!((st.p5 - 1.2).abs() < 1e-12);
+        assert!(Stats::of(&[f64::NAN]).is_none());
+    }
+
+    #[test]
+    fn tolerances_from_a_table_and_their_checks() {
+        let t: toml::Table =
+            "over_etch_um = 0.02\ntheta1o_deg = 0.05\n[upper]\ntheta1o_deg = 0.1\n"
+                .parse()
+                .unwrap();
+        let tol = Tolerances::from_table(&t).unwrap();
+        let targets = tol.targets();
+        assert_eq!(targets.len(), 3);
+        assert_eq!(
+            targets[1],
+            (Param::parse("upper.theta1o_deg").unwrap(), 0.1)
+        );
+        assert_eq!(
+            targets[2],
+            (Param::parse("lower.theta1o_deg").unwrap(), 0.05)
+        );
+        let d = Design::paper_2009();
+        tol.check(&d).unwrap();
+        let mut bad = Tolerances::default();
+        assert_eq!(bad.add("hc_um", -1.0).unwrap_err().0, "tolerances.hc_um");
+        bad.add("ws_um", 0.2).unwrap();
+        let (key, reason) = bad.check(&d).unwrap_err();
+        assert_eq!(key, "tolerances.ws_um");
+        assert!(reason.contains("upper.ws_um"), "{reason}");
+    }
+}
