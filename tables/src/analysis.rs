@@ -4,8 +4,12 @@
 //! the force is refined to 1e-6 um (safeguarded Newton with the exact stiffness), and
 //! every extreme of the force between two equilibria is refined to where the stiffness
 //! vanishes. All forces are whole-device forces in uN, positive upwards.
+//!
+//! Every function runs on either model through [`ForceModel`] (`analyse(&Device)` for the
+//! paper's PRBM, `analyse(&BeamDevice)` or `analyse(&Model)` likewise).
 
-use crate::model::{Device, DevicePoint, SolveError, MAX_STEP_UM};
+use crate::force_model::{CurvePoint, ForceModel};
+use crate::model::{SolveError, MAX_STEP_UM};
 use std::fmt;
 
 /// Grid spacing used to find sign changes of the force and its extremes, um.
@@ -243,22 +247,26 @@ impl Analysis {
 
 /// The default displacement range searched for equilibria: two and a half times the
 /// height of the as-fabricated tips above their anchors, at least 10 um.
-pub fn default_range_um(device: &Device) -> (f64, f64) {
+pub fn default_range_um<M: ForceModel + ?Sized>(device: &M) -> (f64, f64) {
     let h = |g: &crate::design::PartGeometry| {
         g.lc_um * g.theta1o_deg.to_radians().sin().abs()
             + g.ls_um * g.theta2o_deg.to_radians().sin().abs()
     };
-    let span = (2.5 * h(&device.design.upper).max(h(&device.design.lower))).max(10.0);
+    let design = device.design();
+    let span = (2.5 * h(&design.upper).max(h(&design.lower))).max(10.0);
     (-span, span)
 }
 
 /// Analyses a device over its default range.
-pub fn analyse(device: &Device) -> Result<Analysis, SolveError> {
+pub fn analyse<M: ForceModel + ?Sized>(device: &M) -> Result<Analysis, SolveError> {
     analyse_range(device, default_range_um(device))
 }
 
 /// Analyses a device over `[lo, hi]` (which must contain 0).
-pub fn analyse_range(device: &Device, range: (f64, f64)) -> Result<Analysis, SolveError> {
+pub fn analyse_range<M: ForceModel + ?Sized>(
+    device: &M,
+    range: (f64, f64),
+) -> Result<Analysis, SolveError> {
     analyse_on_grid(device, range, GRID_STEP_UM)
 }
 
@@ -272,8 +280,8 @@ pub const COARSE_GRID_STEP_UM: f64 = 0.25;
 /// [`GRID_STEP_UM`], an interval whose cubic (Hermite, from the force and stiffness at its
 /// ends) comes near zero is searched again at [`GRID_STEP_UM`], so that a close pair of
 /// equilibria is not stepped over.
-pub fn analyse_on_grid(
-    device: &Device,
+pub fn analyse_on_grid<M: ForceModel + ?Sized>(
+    device: &M,
     (lo, hi): (f64, f64),
     step_um: f64,
 ) -> Result<Analysis, SolveError> {
@@ -298,43 +306,43 @@ pub fn analyse_on_grid(
     }
     let i0 = pts
         .iter()
-        .position(|p| p.x_um == 0.0)
+        .position(|p| p.x_um() == 0.0)
         .expect("the grid holds x = 0");
 
     let mut equilibria = Vec::new();
     for w in pts.windows(2) {
         let (a, b) = (&w[0], &w[1]);
-        if a.x_um == 0.0 {
+        if a.x_um() == 0.0 {
             continue; // zero handled on its own below
         }
-        if b.x_um == 0.0 {
+        if b.x_um() == 0.0 {
             continue;
         }
-        if a.force_un == 0.0 || (a.force_un > 0.0) != (b.force_un > 0.0) {
+        if a.force_un() == 0.0 || (a.force_un() > 0.0) != (b.force_un() > 0.0) {
             equilibria.push(refine_root(device, a, b)?);
         }
     }
     let c = &pts[i0];
     equilibria.push(Equilibrium {
         x_um: 0.0,
-        kind: if c.stiffness_un_per_um > 0.0 {
+        kind: if c.stiffness_un_per_um() > 0.0 {
             Stability::Stable
         } else {
             Stability::Unstable
         },
-        stiffness_un_per_um: c.stiffness_un_per_um,
-        energy_pj: c.energy_pj,
-        force_un: c.force_un,
+        stiffness_un_per_um: c.stiffness_un_per_um(),
+        energy_pj: c.energy_pj(),
+        force_un: c.force_un(),
     });
     equilibria.sort_by(|p, q| p.x_um.total_cmp(&q.x_um));
 
     let peak = pts
         .iter()
-        .max_by(|p, q| p.force_un.abs().total_cmp(&q.force_un.abs()))
+        .max_by(|p, q| p.force_un().abs().total_cmp(&q.force_un().abs()))
         .expect("grid is not empty");
     let peak_force = Extreme {
-        x_um: peak.x_um,
-        force_un: peak.force_un,
+        x_um: peak.x_um(),
+        force_un: peak.force_un(),
     };
 
     let (tristable, why) = match classify(&equilibria) {
@@ -367,18 +375,18 @@ pub fn analyse_on_grid(
 /// Inserts points at [`GRID_STEP_UM`] into every interval of a coarse grid whose Hermite
 /// cubic comes within a tenth of the smaller end force of zero (or crosses it), where a
 /// close pair of zeros could hide.
-fn densify_near_zeros(
-    device: &Device,
-    pts: Vec<DevicePoint>,
-) -> Result<Vec<DevicePoint>, SolveError> {
+fn densify_near_zeros<M: ForceModel + ?Sized>(
+    device: &M,
+    pts: Vec<M::Point>,
+) -> Result<Vec<M::Point>, SolveError> {
     let mut out = Vec::with_capacity(pts.len());
     for (i, a) in pts.iter().enumerate() {
-        out.push(*a);
+        out.push(a.clone());
         let Some(b) = pts.get(i + 1) else { break };
-        let h = b.x_um - a.x_um;
-        let suspicious = (a.force_un > 0.0) == (b.force_un > 0.0) && {
-            let (fa, fb) = (a.force_un, b.force_un);
-            let (sa, sb) = (a.stiffness_un_per_um * h, b.stiffness_un_per_um * h);
+        let h = b.x_um() - a.x_um();
+        let suspicious = (a.force_un() > 0.0) == (b.force_un() > 0.0) && {
+            let (fa, fb) = (a.force_un(), b.force_un());
+            let (sa, sb) = (a.stiffness_un_per_um() * h, b.stiffness_un_per_um() * h);
             let floor = 0.1 * fa.abs().min(fb.abs());
             (1..16).any(|k| {
                 let t = k as f64 / 16.0;
@@ -392,14 +400,14 @@ fn densify_near_zeros(
         };
         if suspicious {
             let n = (h.abs() / GRID_STEP_UM).ceil() as usize;
-            let mut cur = *a;
+            let mut cur = a.clone();
             for k in 1..n {
-                let x = a.x_um + h * k as f64 / n as f64;
+                let x = a.x_um() + h * k as f64 / n as f64;
                 if x == 0.0 {
                     continue;
                 }
                 cur = device.solve_from(&cur, x)?;
-                out.push(cur);
+                out.push(cur.clone());
             }
         }
     }
@@ -443,70 +451,74 @@ fn classify(eq: &[Equilibrium]) -> Result<[f64; 5], String> {
 }
 
 /// Safeguarded Newton on F between two grid points whose forces differ in sign.
-fn refine_root(
-    device: &Device,
-    a: &DevicePoint,
-    b: &DevicePoint,
+fn refine_root<M: ForceModel + ?Sized>(
+    device: &M,
+    a: &M::Point,
+    b: &M::Point,
 ) -> Result<Equilibrium, SolveError> {
-    let (mut lo, mut hi) = if a.force_un <= 0.0 {
-        (*a, *b)
+    let (mut lo, mut hi) = if a.force_un() <= 0.0 {
+        (a.clone(), b.clone())
     } else {
-        (*b, *a)
+        (b.clone(), a.clone())
     };
     // lo has F <= 0, hi has F > 0 (positions in either order).
-    let mut cur = if a.force_un.abs() < b.force_un.abs() {
-        *a
+    let mut cur = if a.force_un().abs() < b.force_un().abs() {
+        a.clone()
     } else {
-        *b
+        b.clone()
     };
     for _ in 0..100 {
-        if cur.force_un == 0.0 || (hi.x_um - lo.x_um).abs() < ROOT_TOL_UM * 0.1 {
+        if cur.force_un() == 0.0 || (hi.x_um() - lo.x_um()).abs() < ROOT_TOL_UM * 0.1 {
             break;
         }
-        let newton = cur.x_um - cur.force_un / cur.stiffness_un_per_um;
-        let (l, h) = (lo.x_um.min(hi.x_um), lo.x_um.max(hi.x_um));
+        let newton = cur.x_um() - cur.force_un() / cur.stiffness_un_per_um();
+        let (l, h) = (lo.x_um().min(hi.x_um()), lo.x_um().max(hi.x_um()));
         let mut next = if newton.is_finite() && newton > l && newton < h {
             newton
         } else {
             0.5 * (l + h)
         };
-        if (next - cur.x_um).abs() < ROOT_TOL_UM * 0.01 {
+        if (next - cur.x_um()).abs() < ROOT_TOL_UM * 0.01 {
             // Converged by Newton: confirm with one more evaluation then stop.
-            next = cur.x_um - cur.force_un / cur.stiffness_un_per_um;
+            next = cur.x_um() - cur.force_un() / cur.stiffness_un_per_um();
             cur = near(device, &cur, next)?;
             break;
         }
         let p = near(device, &cur, next)?;
-        if p.force_un <= 0.0 {
-            lo = p;
+        if p.force_un() <= 0.0 {
+            lo = p.clone();
         } else {
-            hi = p;
+            hi = p.clone();
         }
         cur = p;
     }
     Ok(Equilibrium {
-        x_um: cur.x_um,
-        kind: if cur.stiffness_un_per_um > 0.0 {
+        x_um: cur.x_um(),
+        kind: if cur.stiffness_un_per_um() > 0.0 {
             Stability::Stable
         } else {
             Stability::Unstable
         },
-        stiffness_un_per_um: cur.stiffness_un_per_um,
-        energy_pj: cur.energy_pj,
-        force_un: cur.force_un,
+        stiffness_un_per_um: cur.stiffness_un_per_um(),
+        energy_pj: cur.energy_pj(),
+        force_un: cur.force_un(),
     })
 }
 
 /// The device at `x`, continued from a nearby converged point.
-fn near(device: &Device, from: &DevicePoint, x: f64) -> Result<DevicePoint, SolveError> {
-    debug_assert!((x - from.x_um).abs() <= 2.0 * MAX_STEP_UM + 1.0);
+fn near<M: ForceModel + ?Sized>(
+    device: &M,
+    from: &M::Point,
+    x: f64,
+) -> Result<M::Point, SolveError> {
+    debug_assert!((x - from.x_um()).abs() <= 2.0 * MAX_STEP_UM + 1.0);
     device.solve_from(from, x)
 }
 
 /// The extreme (max when `max`, else min) of F on [a, b], refined where dF/dx = 0.
-fn extreme(
-    device: &Device,
-    pts: &[DevicePoint],
+fn extreme<M: ForceModel + ?Sized>(
+    device: &M,
+    pts: &[M::Point],
     a: f64,
     b: f64,
     max: bool,
@@ -515,59 +527,62 @@ fn extreme(
     let inside = pts
         .iter()
         .enumerate()
-        .filter(|(_, p)| p.x_um > a && p.x_um < b);
-    let best = inside.max_by(|(_, p), (_, q)| (sign * p.force_un).total_cmp(&(sign * q.force_un)));
+        .filter(|(_, p)| p.x_um() > a && p.x_um() < b);
+    let best =
+        inside.max_by(|(_, p), (_, q)| (sign * p.force_un()).total_cmp(&(sign * q.force_un())));
     let Some((i, _)) = best else {
         // No grid point inside: the interval is narrower than the grid; take its middle.
         let mid = device.at(0.5 * (a + b))?;
         return Ok(Extreme {
-            x_um: mid.x_um,
-            force_un: mid.force_un,
+            x_um: mid.x_um(),
+            force_un: mid.force_un(),
         });
     };
     // Bracket the zero of the stiffness between the neighbours of the grid extreme.
-    let l = if i > 0 { pts[i - 1] } else { pts[i] };
+    let l = if i > 0 { &pts[i - 1] } else { &pts[i] };
     let r = if i + 1 < pts.len() {
-        pts[i + 1]
+        &pts[i + 1]
     } else {
-        pts[i]
+        &pts[i]
     };
-    let (mut lo, mut hi) = (l, r);
-    if (lo.stiffness_un_per_um > 0.0) == (hi.stiffness_un_per_um > 0.0) {
-        let p = pts[i];
+    let (mut lo, mut hi) = (l.clone(), r.clone());
+    if (lo.stiffness_un_per_um() > 0.0) == (hi.stiffness_un_per_um() > 0.0) {
+        let p = &pts[i];
         return Ok(Extreme {
-            x_um: p.x_um,
-            force_un: p.force_un,
+            x_um: p.x_um(),
+            force_un: p.force_un(),
         });
     }
-    let mut cur = pts[i];
+    let mut cur = pts[i].clone();
     for _ in 0..80 {
-        if (hi.x_um - lo.x_um).abs() < 1e-9 {
+        if (hi.x_um() - lo.x_um()).abs() < 1e-9 {
             break;
         }
-        let mid = 0.5 * (lo.x_um + hi.x_um);
+        let mid = 0.5 * (lo.x_um() + hi.x_um());
         let p = device.solve_from(&cur, mid)?;
-        if (p.stiffness_un_per_um > 0.0) == (lo.stiffness_un_per_um > 0.0) {
-            lo = p;
+        if (p.stiffness_un_per_um() > 0.0) == (lo.stiffness_un_per_um() > 0.0) {
+            lo = p.clone();
         } else {
-            hi = p;
+            hi = p.clone();
         }
         cur = p;
     }
-    let best = [lo, hi, cur, pts[i]]
+    let best = [lo, hi, cur, pts[i].clone()]
         .into_iter()
-        .max_by(|p, q| (sign * p.force_un).total_cmp(&(sign * q.force_un)))
+        .max_by(|p, q| (sign * p.force_un()).total_cmp(&(sign * q.force_un())))
         .expect("non-empty");
     Ok(Extreme {
-        x_um: best.x_um,
-        force_un: best.force_un,
+        x_um: best.x_um(),
+        force_un: best.force_un(),
     })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::beam::BeamDevice;
     use crate::design::Design;
+    use crate::model::Device;
 
     #[test]
     fn paper_device_is_tristable_near_the_paper_positions() {
@@ -577,6 +592,20 @@ mod tests {
         assert!((t.up_um - 21.1).abs() < 0.2, "{t:?}");
         assert!((t.down_um + 21.1).abs() < 0.2, "{t:?}");
         assert!(t.center_um.abs() < 1e-9);
+        for e in &a.equilibria {
+            assert!(e.force_un.abs() < 1e-6, "{e:?}");
+        }
+    }
+
+    #[test]
+    fn the_beam_model_runs_through_the_same_analysis() {
+        let a = analyse(&BeamDevice::new(&Design::paper_2009())).unwrap();
+        let t = a.tristable.expect("tristable under the beam model too");
+        assert!(
+            (t.up_um - 18.08).abs() < 0.05 && (t.down_um + 18.08).abs() < 0.05,
+            "{t:?}"
+        );
+        assert!((t.max_center_high.force_un - 32.5).abs() < 0.2, "{t:?}");
         for e in &a.equilibria {
             assert!(e.force_un.abs() < 1e-6, "{e:?}");
         }

@@ -12,8 +12,9 @@
 
 use crate::analysis::{analyse, Analysis, Extreme};
 use crate::codegen::{generate, ident_for, TableGenError, TableOptions};
-use crate::design::{Design, DesignError};
-use crate::model::{Device, SolveError};
+use crate::design::{Design, DesignError, ModelKind};
+use crate::force_model::{CurvePoint, ForceModel, Model};
+use crate::model::SolveError;
 use crate::report;
 use clap::{Args, Parser, Subcommand};
 use serde_json::{json, Value};
@@ -75,6 +76,14 @@ struct DesignArg {
     /// Design file (TOML, DESIGN.md section 5); default: the paper's device.
     #[arg(long, value_name = "FILE")]
     design: Option<PathBuf>,
+    /// The model: `prbm` (the paper's pseudo-rigid-body model) or `beam` (co-rotational
+    /// beam elements) [default: the design file's `[model] kind`, else prbm].
+    #[arg(long, value_name = "MODEL", value_parser = parse_model_kind)]
+    model: Option<ModelKind>,
+}
+
+fn parse_model_kind(s: &str) -> Result<ModelKind, String> {
+    ModelKind::parse(s).ok_or_else(|| format!("must be `prbm` or `beam`, found {s:?}"))
 }
 
 #[derive(Debug, Args)]
@@ -209,8 +218,8 @@ where
         }
     };
     let result = match cli.command {
-        Command::Report(a) => report_cmd(&a, out),
-        Command::Curve(a) => curve_cmd(&a, out),
+        Command::Report(a) => report_cmd(&a, out, err),
+        Command::Curve(a) => curve_cmd(&a, out, err),
         Command::Check(a) => check_cmd(&a, out, err),
         Command::Table(a) => table_cmd(&a, out, err),
         Command::Map(a) => explore_cmds::map_cmd(&a, out, err),
@@ -228,11 +237,25 @@ where
     }
 }
 
+/// The design of `--design` (or the paper's), its model set by `--model` when given.
 fn load(d: &DesignArg) -> Result<Design, DesignError> {
-    match &d.design {
-        Some(path) => Design::from_file(path),
-        None => Ok(Design::paper_2009()),
+    let mut design = match &d.design {
+        Some(path) => Design::from_file(path)?,
+        None => Design::paper_2009(),
+    };
+    if let Some(kind) = d.model {
+        design.model_kind = kind;
     }
+    Ok(design)
+}
+
+/// The model a loaded design names, its warnings written to `err`.
+fn model_of(design: &Design, err: &mut dyn Write) -> Model {
+    let model = Model::new(design);
+    for w in model.warnings() {
+        let _ = writeln!(err, "dttm: warning: {w}");
+    }
+    model
 }
 
 /// The sentence printed when a valid design is not tristable.
@@ -266,9 +289,9 @@ fn default_plot_path(design: &Design) -> PathBuf {
 /// Number of points the report's curves are drawn with.
 const REPORT_CURVE_POINTS: usize = 801;
 
-fn report_cmd(a: &ReportArgs, out: &mut dyn Write) -> Outcome {
+fn report_cmd(a: &ReportArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome {
     let design = load(&a.design)?;
-    let device = Device::new(&design);
+    let device = model_of(&design, err);
     let analysis = analyse(&device)?;
     let (lo, hi) = report::plot_range_um(&analysis);
     let curve = device.curve(lo, hi, REPORT_CURVE_POINTS)?;
@@ -295,7 +318,7 @@ fn write_file(path: &Path, bytes: &[u8], what: &str) -> Result<(), Failure> {
         .map_err(|e| Failure::Io(format!("cannot write {what} to {}: {e}", path.display())))
 }
 
-fn curve_cmd(a: &CurveArgs, out: &mut dyn Write) -> Outcome {
+fn curve_cmd(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome {
     if !a.from_um.is_finite() {
         return Err(Failure::Usage(format!(
             "--from-um must be a finite number of um, found {}",
@@ -327,14 +350,17 @@ fn curve_cmd(a: &CurveArgs, out: &mut dyn Write) -> Outcome {
         )));
     }
     let design = load(&a.design)?;
-    let curve = Device::new(&design).curve(a.from_um, a.to_um, a.points)?;
+    let curve = model_of(&design, err).curve(a.from_um, a.to_um, a.points)?;
     let mut buf = io::BufWriter::new(out);
     writeln!(buf, "x_um,force_uN,energy_pJ,stiffness_uN_per_um")?;
     for p in &curve {
         writeln!(
             buf,
             "{:.6},{:.9},{:.9},{:.9}",
-            p.x_um, p.force_un, p.energy_pj, p.stiffness_un_per_um
+            p.x_um(),
+            p.force_un(),
+            p.energy_pj(),
+            p.stiffness_un_per_um()
         )?;
     }
     buf.flush()?;
@@ -374,6 +400,7 @@ pub fn check_json(design: &Design, analysis: &Analysis) -> Value {
         .collect();
     json!({
         "design": design.name,
+        "model": design.model_kind.as_str(),
         "fingerprint": format!("{:016x}", design.fingerprint()),
         "forces": "whole device, uN, positive upwards",
         "tristable": analysis.tristable.is_some(),
@@ -388,7 +415,7 @@ pub fn check_json(design: &Design, analysis: &Analysis) -> Value {
 
 fn check_cmd(a: &CheckArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome {
     let design = load(&a.design)?;
-    let analysis = analyse(&Device::new(&design))?;
+    let analysis = analyse(&model_of(&design, err))?;
     if a.json {
         let doc = check_json(&design, &analysis);
         let text = serde_json::to_string_pretty(&doc)
@@ -402,9 +429,10 @@ fn check_cmd(a: &CheckArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
         };
         writeln!(
             out,
-            "design \"{}\" (fingerprint {:016x}): {tri}",
+            "design \"{}\" (fingerprint {:016x}, {} model): {tri}",
             design.name,
-            design.fingerprint()
+            design.fingerprint(),
+            design.model_kind
         )?;
         writeln!(out, "equilibria (x um, kind, stiffness uN/um):")?;
         for e in &analysis.equilibria {
@@ -462,6 +490,8 @@ fn table_cmd(a: &TableArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
         }
     }
     let design = load(&a.design)?;
+    // The generator solves the model the design names (here set by --model).
+    let _ = model_of(&design, err);
     let defaults = TableOptions::default();
     let opts = TableOptions {
         ident: a.ident.clone().unwrap_or_else(|| ident_for(&design.name)),

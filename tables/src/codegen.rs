@@ -15,8 +15,10 @@
 //! ```
 
 use crate::analysis::{self, Analysis, State, Tristable};
+use crate::design::ModelKind;
 use crate::design::{Design, DesignError};
-use crate::model::{Device, DevicePoint, SolveError};
+use crate::force_model::{CurvePoint, ForceModel, Model};
+use crate::model::SolveError;
 use std::fmt::{self, Write as _};
 use std::path::{Path, PathBuf};
 
@@ -191,7 +193,8 @@ pub fn generate(design: &Design, opts: &TableOptions) -> Result<GeneratedTable, 
             opts.intervals
         )));
     }
-    let device = Device::new(design);
+    // The model the design names (`[model] kind`; `dttm table --model` sets it).
+    let device = Model::new(design);
     let analysis = analysis::analyse(&device)?;
     let Some(tri) = analysis.tristable else {
         return Err(TableGenError::NotTristable(
@@ -230,15 +233,11 @@ pub fn generate(design: &Design, opts: &TableOptions) -> Result<GeneratedTable, 
             fit_interval(chunk, end)
         })
         .collect();
-    let nodes: Vec<DevicePoint> = samples
-        .iter()
-        .step_by(FIT_POINTS_PER_INTERVAL)
-        .copied()
-        .collect();
+    let nodes: Vec<&_> = samples.iter().step_by(FIT_POINTS_PER_INTERVAL).collect();
     // Energies: integrate the emitted force polynomials from the solver's energy at the
     // first node, so that the table's energy is exactly the integral of its force.
     let mut energies = Vec::with_capacity(n + 1);
-    let mut e = nodes[0].energy_pj;
+    let mut e = nodes[0].energy_pj();
     energies.push(e as f32);
     for c in &coeffs {
         let c: [f64; 4] = c.map(f64::from);
@@ -264,7 +263,7 @@ pub fn generate(design: &Design, opts: &TableOptions) -> Result<GeneratedTable, 
     let (worst_x, worst) = worst_error(&table, &dense);
     table.max_error_un = worst;
     table.worst_x_um = worst_x;
-    table.peak_force_un = dense.iter().map(|p| p.force_un.abs()).fold(0.0, f64::max);
+    table.peak_force_un = dense.iter().map(|p| p.force_un().abs()).fold(0.0, f64::max);
     table.source = source(design, &table, &tri, &opts.crate_path);
     Ok(table)
 }
@@ -273,14 +272,14 @@ pub fn generate(design: &Design, opts: &TableOptions) -> Result<GeneratedTable, 
 /// the table is continuous) and fits the points in between by least squares, which
 /// on this curve's sharp centre region is several times closer than the Hermite cubic.
 /// `chunk` starts at the interval's first node; `end` is its last node.
-fn fit_interval(chunk: &[DevicePoint], end: &DevicePoint) -> [f32; 4] {
-    let (x0, f0) = (chunk[0].x_um, chunk[0].force_un);
-    let (x1, f1) = (end.x_um, end.force_un);
+fn fit_interval<P: CurvePoint>(chunk: &[P], end: &P) -> [f32; 4] {
+    let (x0, f0) = (chunk[0].x_um(), chunk[0].force_un());
+    let (x1, f1) = (end.x_um(), end.force_un());
     // p(t) = f0 + (f1 - f0) t + t (1 - t) (alpha + beta t): normal equations in alpha, beta.
     let (mut saa, mut sab, mut sbb, mut sa, mut sb) = (0.0, 0.0, 0.0, 0.0, 0.0);
     for p in &chunk[1..] {
-        let t = (p.x_um - x0) / (x1 - x0);
-        let r = p.force_un - f0 - (f1 - f0) * t;
+        let t = (p.x_um() - x0) / (x1 - x0);
+        let r = p.force_un() - f0 - (f1 - f0) * t;
         let u = t * (1.0 - t);
         let v = u * t;
         saa += u * u;
@@ -304,15 +303,15 @@ fn fit_interval(chunk: &[DevicePoint], end: &DevicePoint) -> [f32; 4] {
 }
 
 /// The largest |table - solver| force over `points`, and where.
-pub fn worst_error(table: &GeneratedTable, points: &[DevicePoint]) -> (f64, f64) {
+pub fn worst_error<P: CurvePoint>(table: &GeneratedTable, points: &[P]) -> (f64, f64) {
     let mut worst = (table.range_um.0, 0.0);
     for p in points {
-        let err = match table.force_un(p.x_um) {
-            Some(f) => (f64::from(f) - p.force_un).abs(),
+        let err = match table.force_un(p.x_um()) {
+            Some(f) => (f64::from(f) - p.force_un()).abs(),
             None => f64::INFINITY,
         };
         if err > worst.1 || err.is_nan() {
-            worst = (p.x_um, err);
+            worst = (p.x_um(), err);
         }
     }
     worst
@@ -365,8 +364,9 @@ fn source(design: &Design, t: &GeneratedTable, tri: &Tristable, krate: &str) -> 
     );
     let _ = writeln!(
         s,
-        "/// Tables of the `{}` device (model: PRBM; whole-device forces in uN).",
-        design.name
+        "/// Tables of the `{}` device (model: {}; whole-device forces in uN).",
+        design.name,
+        design.model_kind.describe()
     );
     let _ = writeln!(
         s,
@@ -375,7 +375,11 @@ fn source(design: &Design, t: &GeneratedTable, tri: &Tristable, krate: &str) -> 
     );
     let _ = writeln!(s, "    name: {:?},", design.name);
     let _ = writeln!(s, "    fingerprint: {:#018x},", design.fingerprint());
-    let _ = writeln!(s, "    model: {m}::ModelKind::Prbm,");
+    let kind = match design.model_kind {
+        ModelKind::Prbm => "Prbm",
+        ModelKind::Beam => "Beam",
+    };
+    let _ = writeln!(s, "    model: {m}::ModelKind::{kind},");
     let _ = writeln!(s, "    force: {m}::ForceTable {{");
     let _ = writeln!(s, "        x_min_um: {},", lit(t.x_min_um));
     let _ = writeln!(s, "        step_um: {},", lit(t.step_um));

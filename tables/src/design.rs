@@ -120,6 +120,52 @@ impl PartGeometry {
     }
 }
 
+/// Which model computes a design's force curve: `[model] kind` in a design file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum ModelKind {
+    /// The paper's pseudo-rigid-body model ([`crate::model`]), the default.
+    #[default]
+    Prbm,
+    /// The co-rotational beam model ([`crate::beam`]).
+    Beam,
+}
+
+impl ModelKind {
+    /// Both, the paper's first.
+    pub const ALL: [ModelKind; 2] = [ModelKind::Prbm, ModelKind::Beam];
+
+    /// `"prbm"` or `"beam"`, as in design files and on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ModelKind::Prbm => "prbm",
+            ModelKind::Beam => "beam",
+        }
+    }
+
+    /// Parses `prbm` or `beam`.
+    pub fn parse(s: &str) -> Option<ModelKind> {
+        match s {
+            "prbm" => Some(ModelKind::Prbm),
+            "beam" => Some(ModelKind::Beam),
+            _ => None,
+        }
+    }
+
+    /// A person's name for it.
+    pub fn describe(self) -> &'static str {
+        match self {
+            ModelKind::Prbm => "pseudo-rigid-body model (the paper's)",
+            ModelKind::Beam => "co-rotational beam model",
+        }
+    }
+}
+
+impl fmt::Display for ModelKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// A complete, validated device description.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Design {
@@ -131,6 +177,8 @@ pub struct Design {
     pub gamma: f64,
     /// Torsional stiffness coefficient K_Theta of the PRBM.
     pub k_theta: f64,
+    /// The model the tools use unless told otherwise (`[model] kind`, default PRBM).
+    pub model_kind: ModelKind,
     /// In-plane over-etch removed from each side of every width, um.
     pub over_etch_um: f64,
     /// The upper part A.
@@ -268,7 +316,22 @@ impl Design {
             ));
         }
         let model = section("model", true)?.expect("required");
-        only_keys(model, "model", &["gamma", "k_theta"])?;
+        only_keys(model, "model", &["gamma", "k_theta", "kind"])?;
+        let model_kind = match model.get("kind") {
+            None => ModelKind::Prbm,
+            Some(toml::Value::String(s)) => ModelKind::parse(s).ok_or_else(|| {
+                err(
+                    "model.kind",
+                    format!("must be \"prbm\" or \"beam\", found {s:?}"),
+                )
+            })?,
+            Some(other) => {
+                return Err(err(
+                    "model.kind",
+                    format!("must be \"prbm\" or \"beam\", found {}", other.type_str()),
+                ))
+            }
+        };
         let gamma = number(model, "model", "gamma")?;
         if !(gamma > 0.0 && gamma < 1.0) {
             return Err(err(
@@ -327,6 +390,7 @@ impl Design {
             youngs_modulus_gpa,
             gamma,
             k_theta,
+            model_kind,
             over_etch_um,
             upper,
             lower,
@@ -426,6 +490,10 @@ impl Design {
             "name = {:?}\n\n[material]\nyoungs_modulus_gpa = {:?}\n\n[model]\ngamma = {:?}\nk_theta = {:?}\n\n[process]\nover_etch_um = {:?}\n",
             self.name, self.youngs_modulus_gpa, self.gamma, self.k_theta, self.over_etch_um
         );
+        if self.model_kind != ModelKind::Prbm {
+            let at = s.find("\n\n[process]").expect("written above");
+            s.insert_str(at, &format!("\nkind = {:?}", self.model_kind.as_str()));
+        }
         let mut part = |sect: &str, g: &PartGeometry| {
             s.push_str(&format!("\n[{sect}]\n"));
             for key in PART_KEYS {
@@ -457,6 +525,7 @@ mod tests {
         let mut d = Design::paper_2009();
         d.lower.a_um = 7.0;
         d.lower_is_mirror = false;
+        d.model_kind = ModelKind::Beam;
         let back = Design::from_toml_str(&d.to_toml(), Path::new("x.toml")).unwrap();
         assert_eq!(back, d);
         assert_ne!(back.fingerprint(), Design::paper_2009().fingerprint());
@@ -482,6 +551,9 @@ mod tests {
         assert_eq!(e.key, "upper.ws_um");
         let e = refused(&good.replace("youngs_modulus_gpa = 164.0", "youngs_modulus_gpa = inf"));
         assert_eq!(e.key, "material.youngs_modulus_gpa");
+        let e = refused(&good.replace("k_theta = 1.45", "k_theta = 1.45\nkind = \"fem\""));
+        assert_eq!(e.key, "model.kind");
+        assert!(e.to_string().contains("\"fem\""), "{e}");
         let e = refused("name = \"x\"\n");
         assert_eq!(e.key, "material");
     }

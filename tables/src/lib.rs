@@ -9,6 +9,8 @@
 //! - [`analysis`]: equilibria to 1e-6 um, tristability, switching thresholds and windows.
 //! - [`beam`]: the independent check of the PRBM: each part as co-rotational beam
 //!   elements (the frame as its own members), solved by Newton along the displacement.
+//! - [`force_model`]: one interface over both models ([`force_model::ForceModel`]), and
+//!   the run-time choice between them ([`force_model::Model`], `[model] kind`).
 //! - [`codegen`]: the Rust source of a device's tables for `dttm-core` (build scripts).
 //! - [`explore`]: design exploration: maps over two parameters, Monte Carlo over process
 //!   tolerances with robust switching windows, calibration to a measured device.
@@ -29,6 +31,7 @@ pub mod cli;
 pub mod codegen;
 pub mod design;
 pub mod explore;
+pub mod force_model;
 pub mod model;
 pub mod plot;
 pub mod report;

@@ -7,7 +7,7 @@
 
 use crate::analysis::{Analysis, Extreme, Stability, State, Transition};
 use crate::design::Design;
-use crate::model::DevicePoint;
+use crate::force_model::CurvePoint;
 use crate::plot::{palette, Band, Figure, LegendPlace, Marker, Panel, Series, Shape, Side};
 use std::fmt::Write as _;
 
@@ -84,6 +84,7 @@ pub fn summary(design: &Design, analysis: &Analysis) -> String {
         design.name,
         design.fingerprint()
     );
+    let _ = writeln!(s, "Model: {}", design.model_kind.describe());
     let _ = writeln!(
         s,
         "All forces are whole-device forces (both halves: twice the half model of the paper's"
@@ -317,13 +318,13 @@ pub fn plot_range_um(analysis: &Analysis) -> (f64, f64) {
 
 /// The report's figure: force (top) and energy (bottom) against displacement, sharing x,
 /// with equilibria (stable filled, unstable open) and the threshold extremes labelled.
-pub fn figure(design: &Design, analysis: &Analysis, curve: &[DevicePoint]) -> Figure {
-    let force: Vec<(f64, f64)> = curve.iter().map(|p| (p.x_um, p.force_un)).collect();
-    let energy: Vec<(f64, f64)> = curve.iter().map(|p| (p.x_um, p.energy_pj)).collect();
+pub fn figure<P: CurvePoint>(design: &Design, analysis: &Analysis, curve: &[P]) -> Figure {
+    let force: Vec<(f64, f64)> = curve.iter().map(|p| (p.x_um(), p.force_un())).collect();
+    let energy: Vec<(f64, f64)> = curve.iter().map(|p| (p.x_um(), p.energy_pj())).collect();
     let (lo, hi) = curve
         .first()
         .zip(curve.last())
-        .map(|(a, b)| (a.x_um, b.x_um))
+        .map(|(a, b)| (a.x_um(), b.x_um()))
         .unwrap_or_else(|| plot_range_um(analysis));
 
     let mut fp = Panel::new(

@@ -16,7 +16,8 @@ use crate::analysis::{
     analyse_on_grid, default_range_um, Analysis, Stability, COARSE_GRID_STEP_UM,
 };
 use crate::design::Design;
-use crate::model::{Device, SolveError};
+use crate::force_model::Model;
+use crate::model::SolveError;
 use crate::plot::{palette, ticks, Figure, LegendPlace, Marker, Panel, Series, Side};
 use std::fmt;
 use std::io::{self, Write};
@@ -284,7 +285,7 @@ pub fn map_design(
     let cells = par_map(
         &designs,
         |(xv, yv, d)| {
-            let device = Device::new(d);
+            let device = Model::new(d); // the model the design names (`--model` sets it)
             Cell {
                 x: *xv,
                 y: *yv,

@@ -30,7 +30,8 @@ use super::par_map;
 use super::params::{Param, Parts, Scalar};
 use crate::analysis::{analyse_on_grid, default_range_um, Analysis, State, COARSE_GRID_STEP_UM};
 use crate::design::{Design, DesignError, PART_KEYS};
-use crate::model::{Device, SolveError};
+use crate::force_model::Model;
+use crate::model::SolveError;
 use crate::plot::{palette, Band, Figure, LegendPlace, Panel, Rule, Series};
 use std::fmt::{self, Write as _};
 use std::io::{self, Write};
@@ -454,7 +455,7 @@ fn analyse_design(d: &Design, grid_step_um: f64) -> Result<Analysis, SolveError>
             reason: format!("the sampled device is invalid: {key}: {reason}"),
         });
     }
-    let device = Device::new(d);
+    let device = Model::new(d); // the model the design names (`--model` sets it)
     analyse_on_grid(&device, default_range_um(&device), grid_step_um)
 }
 

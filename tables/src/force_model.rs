@@ -1,0 +1,250 @@
+//! One interface over the two models of a device: the paper's pseudo-rigid-body model
+//! ([`crate::model::Device`]) and the beam model ([`crate::beam::BeamDevice`]).
+//!
+//! [`ForceModel`] is what [`crate::analysis`], the table generator and the tools need: the
+//! whole-device force, stiffness and energy at a set of displacements on the branch of
+//! minima continuous with the as-fabricated state, and a cheap continuation from a
+//! solved point. Both models keep the same promise: every point is a converged minimum,
+//! or the error says where the model stopped. [`Model`] picks one at run time, from a
+//! design's `[model] kind` or from `--model`.
+
+use crate::beam::{BeamDevice, BeamPoint};
+use crate::design::Design;
+pub use crate::design::ModelKind;
+use crate::model::{linspace, Device, DevicePoint, PartName, SolveError};
+
+/// The whole device at one displacement, whichever model solved it.
+pub trait CurvePoint: Clone {
+    /// Shuttle displacement, um (positive upwards).
+    fn x_um(&self) -> f64;
+    /// Whole-device force needed to hold the shuttle there, uN.
+    fn force_un(&self) -> f64;
+    /// Whole-device stiffness dF/dx, uN/um.
+    fn stiffness_un_per_um(&self) -> f64;
+    /// Whole-device energy, pJ.
+    fn energy_pj(&self) -> f64;
+}
+
+/// A model of the whole device: force, stiffness and energy along the displacement.
+pub trait ForceModel {
+    /// A solved point, carrying what a continuation from it needs.
+    type Point: CurvePoint;
+
+    /// The design it models.
+    fn design(&self) -> &Design;
+
+    /// Which model it is.
+    fn kind(&self) -> ModelKind;
+
+    /// The whole device at each of `xs` (any order), on the branch of minima continuous
+    /// with the as-fabricated state at x = 0.
+    fn solve(&self, xs: &[f64]) -> Result<Vec<Self::Point>, SolveError>;
+
+    /// The whole device at `x`, continued from a point this model solved.
+    fn solve_from(&self, from: &Self::Point, x: f64) -> Result<Self::Point, SolveError>;
+
+    /// The whole device at one displacement.
+    fn at(&self, x: f64) -> Result<Self::Point, SolveError> {
+        let mut v = self.solve(&[x])?;
+        Ok(v.remove(0))
+    }
+
+    /// `n` evenly spaced points from `from` to `to` inclusive.
+    fn curve(&self, from: f64, to: f64, n: usize) -> Result<Vec<Self::Point>, SolveError> {
+        self.solve(&linspace(from, to, n))
+    }
+}
+
+impl CurvePoint for DevicePoint {
+    fn x_um(&self) -> f64 {
+        self.x_um
+    }
+    fn force_un(&self) -> f64 {
+        self.force_un
+    }
+    fn stiffness_un_per_um(&self) -> f64 {
+        self.stiffness_un_per_um
+    }
+    fn energy_pj(&self) -> f64 {
+        self.energy_pj
+    }
+}
+
+impl CurvePoint for BeamPoint {
+    fn x_um(&self) -> f64 {
+        self.x_um
+    }
+    fn force_un(&self) -> f64 {
+        self.force_un
+    }
+    fn stiffness_un_per_um(&self) -> f64 {
+        self.stiffness_un_per_um
+    }
+    fn energy_pj(&self) -> f64 {
+        self.energy_pj
+    }
+}
+
+impl ForceModel for Device {
+    type Point = DevicePoint;
+    fn design(&self) -> &Design {
+        &self.design
+    }
+    fn kind(&self) -> ModelKind {
+        ModelKind::Prbm
+    }
+    fn solve(&self, xs: &[f64]) -> Result<Vec<DevicePoint>, SolveError> {
+        Device::solve(self, xs)
+    }
+    fn solve_from(&self, from: &DevicePoint, x: f64) -> Result<DevicePoint, SolveError> {
+        Device::solve_from(self, from, x)
+    }
+}
+
+impl ForceModel for BeamDevice {
+    type Point = BeamPoint;
+    fn design(&self) -> &Design {
+        &self.design
+    }
+    fn kind(&self) -> ModelKind {
+        ModelKind::Beam
+    }
+    fn solve(&self, xs: &[f64]) -> Result<Vec<BeamPoint>, SolveError> {
+        BeamDevice::solve(self, xs)
+    }
+    fn solve_from(&self, from: &BeamPoint, x: f64) -> Result<BeamPoint, SolveError> {
+        BeamDevice::solve_from(self, from, x)
+    }
+}
+
+/// Either model, chosen at run time.
+#[derive(Debug, Clone, PartialEq)]
+#[allow(clippy::large_enum_variant)] // one per tool run: size does not matter
+pub enum Model {
+    /// The paper's pseudo-rigid-body model.
+    Prbm(Device),
+    /// The co-rotational beam model.
+    Beam(BeamDevice),
+}
+
+/// A point solved by a [`Model`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum ModelPoint {
+    /// From the PRBM.
+    Prbm(DevicePoint),
+    /// From the beam model.
+    Beam(Box<BeamPoint>),
+}
+
+impl Model {
+    /// The model that a design's `[model] kind` names.
+    pub fn new(design: &Design) -> Model {
+        Model::of_kind(design, design.model_kind)
+    }
+
+    /// A given model of a design.
+    pub fn of_kind(design: &Design, kind: ModelKind) -> Model {
+        match kind {
+            ModelKind::Prbm => Model::Prbm(Device::new(design)),
+            ModelKind::Beam => Model::Beam(BeamDevice::new(design)),
+        }
+    }
+
+    /// What a person should know about the design under this model (for the beam model,
+    /// a `b_um` that disagrees with the geometry).
+    pub fn warnings(&self) -> Vec<String> {
+        match self {
+            Model::Prbm(_) => Vec::new(),
+            Model::Beam(b) => b.warnings(),
+        }
+    }
+}
+
+impl CurvePoint for ModelPoint {
+    fn x_um(&self) -> f64 {
+        match self {
+            ModelPoint::Prbm(p) => p.x_um,
+            ModelPoint::Beam(p) => p.x_um,
+        }
+    }
+    fn force_un(&self) -> f64 {
+        match self {
+            ModelPoint::Prbm(p) => p.force_un,
+            ModelPoint::Beam(p) => p.force_un,
+        }
+    }
+    fn stiffness_un_per_um(&self) -> f64 {
+        match self {
+            ModelPoint::Prbm(p) => p.stiffness_un_per_um,
+            ModelPoint::Beam(p) => p.stiffness_un_per_um,
+        }
+    }
+    fn energy_pj(&self) -> f64 {
+        match self {
+            ModelPoint::Prbm(p) => p.energy_pj,
+            ModelPoint::Beam(p) => p.energy_pj,
+        }
+    }
+}
+
+impl ForceModel for Model {
+    type Point = ModelPoint;
+    fn design(&self) -> &Design {
+        match self {
+            Model::Prbm(d) => &d.design,
+            Model::Beam(d) => &d.design,
+        }
+    }
+    fn kind(&self) -> ModelKind {
+        match self {
+            Model::Prbm(_) => ModelKind::Prbm,
+            Model::Beam(_) => ModelKind::Beam,
+        }
+    }
+    fn solve(&self, xs: &[f64]) -> Result<Vec<ModelPoint>, SolveError> {
+        Ok(match self {
+            Model::Prbm(d) => d.solve(xs)?.into_iter().map(ModelPoint::Prbm).collect(),
+            Model::Beam(d) => d
+                .solve(xs)?
+                .into_iter()
+                .map(|p| ModelPoint::Beam(Box::new(p)))
+                .collect(),
+        })
+    }
+    fn solve_from(&self, from: &ModelPoint, x: f64) -> Result<ModelPoint, SolveError> {
+        match (self, from) {
+            (Model::Prbm(d), ModelPoint::Prbm(p)) => Ok(ModelPoint::Prbm(d.solve_from(p, x)?)),
+            (Model::Beam(d), ModelPoint::Beam(p)) => {
+                Ok(ModelPoint::Beam(Box::new(d.solve_from(p, x)?)))
+            }
+            _ => Err(SolveError {
+                x_um: x,
+                part: PartName::Upper,
+                reason: "a point of the other model cannot be continued".into(),
+            }),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn both_models_through_one_interface() {
+        let mut design = Design::paper_2009();
+        for kind in [ModelKind::Prbm, ModelKind::Beam] {
+            design.model_kind = kind;
+            let m = Model::new(&design);
+            assert_eq!(m.kind(), kind);
+            let p = m.solve(&[-3.0, 3.0]).unwrap();
+            assert!((p[0].force_un() + p[1].force_un()).abs() < 1e-7);
+            let q = m.solve_from(&p[1], 3.5).unwrap();
+            assert!(q.force_un() > 0.0 && q.x_um() == 3.5);
+        }
+        let other = Model::of_kind(&design, ModelKind::Prbm).at(1.0).unwrap();
+        assert!(Model::of_kind(&design, ModelKind::Beam)
+            .solve_from(&other, 1.5)
+            .is_err());
+    }
+}
