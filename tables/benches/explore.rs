@@ -36,7 +36,7 @@ fn map_100x100(c: &mut Criterion) {
     g.finish();
 }
 
-/// The tolerance set of the README: over-etch 0.02 um, E 5 GPa, h_c and h_s 0.1 um,
+/// A sensible tolerance set: over-etch 0.02 um, E 5 GPa, h_c and h_s 0.1 um,
 /// theta1o and theta2o 0.05 deg (standard deviations; each part drawn on its own).
 fn variation_10000(c: &mut Criterion) {
     let design = Design::paper_2009();

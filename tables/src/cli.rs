@@ -69,6 +69,8 @@ enum Command {
     Map(explore_cmds::MapArgs),
     /// Monte Carlo over process tolerances: distributions, tristable share, robust windows.
     Variation(explore_cmds::VariationArgs),
+    /// Fits the unknown parameters (frame, E, over-etch) to a device's measured positions.
+    Calibrate(explore_cmds::CalibrateArgs),
 }
 
 #[derive(Debug, Args)]
@@ -224,6 +226,7 @@ where
         Command::Table(a) => table_cmd(&a, out, err),
         Command::Map(a) => explore_cmds::map_cmd(&a, out, err),
         Command::Variation(a) => explore_cmds::variation_cmd(&a, out, err),
+        Command::Calibrate(a) => explore_cmds::calibrate_cmd(&a, out),
     };
     let _ = out.flush();
     match result {

@@ -5,7 +5,9 @@
 use dttm_tables::analysis::{analyse, analyse_on_grid, default_range_um, COARSE_GRID_STEP_UM};
 use dttm_tables::cli;
 use dttm_tables::design::{Design, PAPER_2009_TOML};
+use dttm_tables::explore::calibrate::{calibrate, FitOptions, Measurements};
 use dttm_tables::explore::map::{map_default, Axis, CellStatus};
+use dttm_tables::explore::params::Param;
 use dttm_tables::explore::variation::{self, Tolerances, VariationOptions};
 use dttm_tables::model::Device;
 use std::path::{Path, PathBuf};
@@ -399,4 +401,138 @@ fn bad_tolerances_are_refused_naming_the_key() {
     let r = dttm(&["variation", "--plot", s(&plot)]);
     assert_eq!(r.code, 2);
     assert!(r.err.contains("no tolerances"), "{}", r.err);
+}
+
+// ---- calibrate ------------------------------------------------------------------------
+
+/// Positions and thresholds of a design, from the full analysis.
+fn measured(d: &Design) -> Measurements {
+    let t = analyse(&Device::new(d)).unwrap().tristable.unwrap();
+    Measurements {
+        up_um: Some(t.up_um),
+        down_um: Some(t.down_um),
+        threshold_up_un: Some(t.max_center_high.force_un),
+        threshold_down_un: Some(-t.min_low_center.force_un),
+    }
+}
+
+#[test]
+fn calibrate_recovers_the_frame_arm_from_positions() {
+    let mut truth = Design::paper_2009();
+    Param::parse("a_um").unwrap().set(&mut truth, 7.0);
+    let m = Measurements {
+        threshold_up_un: None,
+        threshold_down_un: None,
+        ..measured(&truth)
+    };
+    let fit = calibrate(&Design::paper_2009(), &m, &FitOptions::default()).unwrap();
+    assert!(fit.converged);
+    assert_eq!(fit.fitted.len(), 1);
+    let a = fit.fitted[0].value;
+    assert!((a - 7.0).abs() < 0.01, "{a}");
+    for r in &fit.residuals {
+        assert!(r.residual().abs() < 1e-3, "{r:?}");
+    }
+}
+
+#[test]
+fn calibrate_recovers_frame_and_modulus_from_positions_and_thresholds() {
+    let mut truth = Design::paper_2009();
+    Param::parse("a_um").unwrap().set(&mut truth, 6.5);
+    truth.youngs_modulus_gpa = 150.0;
+    let fit = calibrate(
+        &Design::paper_2009(),
+        &measured(&truth),
+        &FitOptions::default(),
+    )
+    .unwrap();
+    assert!(fit.converged && fit.fixed.is_empty(), "{}", fit.summary());
+    let (a, e) = (fit.fitted[0].value, fit.fitted[1].value);
+    assert!((a - 6.5).abs() < 0.01, "{a}");
+    assert!((e - 150.0).abs() < 0.5, "{e}");
+}
+
+#[test]
+fn calibrate_on_the_papers_measured_positions() {
+    let out = temp_path("cal", "toml");
+    let r = dttm(&[
+        "calibrate",
+        "--up-um",
+        "19.6",
+        "--down-um",
+        "-19.7",
+        "--out",
+        s(&out),
+    ]);
+    assert_eq!(r.code, 0, "{}", r.err);
+    assert!(r.out.contains("converged"), "{}", r.out);
+    // The symmetric model cannot split 19.6 from 19.7: both residuals are 0.05 um.
+    let fitted = Design::from_file(&out).unwrap();
+    assert_eq!(fitted.name, "paper-2009-calibrated");
+    let t = analyse(&Device::new(&fitted)).unwrap().tristable.unwrap();
+    assert!((t.up_um - 19.6).abs() < 0.06, "{t:?}");
+    assert!((t.down_um + 19.7).abs() < 0.06, "{t:?}");
+    assert!(fitted.upper.a_um > 5.0 && fitted.upper.a_um < 20.0);
+    assert!(fitted.lower_is_mirror);
+    let fit = calibrate(
+        &Design::paper_2009(),
+        &Measurements {
+            up_um: Some(19.6),
+            down_um: Some(-19.7),
+            ..Measurements::default()
+        },
+        &FitOptions::default(),
+    )
+    .unwrap();
+    for r in &fit.residuals {
+        assert!(r.residual().abs() < 0.06, "{r:?}");
+    }
+}
+
+#[test]
+fn calibrate_reports_what_it_cannot_identify() {
+    let r = dttm(&[
+        "calibrate",
+        "--up-um",
+        "19.6",
+        "--down-um",
+        "-19.7",
+        "--fit",
+        "a_um,over_etch_um,youngs_modulus_gpa",
+    ]);
+    assert_eq!(r.code, 0, "{}", r.err);
+    assert!(r.out.contains("Fixed"), "{}", r.out);
+    assert!(r.out.contains("not identifiable"), "{}", r.out);
+    assert!(r.out.contains("positions do not depend on E"), "{}", r.out);
+    // E alone from positions: nothing to fit.
+    let r = dttm(&[
+        "calibrate",
+        "--up-um",
+        "19.6",
+        "--fit",
+        "youngs_modulus_gpa",
+    ]);
+    assert_eq!(r.code, 2);
+    assert!(r.err.contains("no parameter can be fitted"), "{}", r.err);
+}
+
+#[test]
+fn calibrate_refuses_bad_input() {
+    for (args, needle) in [
+        (vec!["calibrate"], "no measurement"),
+        (vec!["calibrate", "--up-um", "-3"], "positive"),
+        (vec!["calibrate", "--down-um", "3"], "negative"),
+        (
+            vec!["calibrate", "--up-um", "19", "--fit", "nope_um"],
+            "nope_um",
+        ),
+        (
+            vec!["calibrate", "--up-um", "19", "--position-sd-um", "0"],
+            "standard deviation",
+        ),
+    ] {
+        let r = dttm(&args);
+        assert_eq!(r.code, 2, "{args:?}: {}", r.err);
+        assert!(r.err.contains(needle), "{args:?}: {}", r.err);
+    }
 }

@@ -312,3 +312,87 @@ pub(super) fn variation_cmd(
         Err(e) => Err(Failure::Solve(e.clone())),
     }
 }
+
+#[derive(Debug, Args)]
+pub(super) struct CalibrateArgs {
+    #[command(flatten)]
+    design: DesignArg,
+    /// Measured up stable position, um (positive).
+    #[arg(long, value_name = "UM", allow_negative_numbers = true)]
+    up_um: Option<f64>,
+    /// Measured down stable position, um (negative).
+    #[arg(long, value_name = "UM", allow_negative_numbers = true)]
+    down_um: Option<f64>,
+    /// Measured force that switches center -> up, uN (whole device).
+    #[arg(
+        long = "threshold-up-un",
+        value_name = "UN",
+        allow_negative_numbers = true
+    )]
+    threshold_up_un: Option<f64>,
+    /// Measured force that switches center -> down, uN (either sign: its magnitude).
+    #[arg(
+        long = "threshold-down-un",
+        value_name = "UN",
+        allow_negative_numbers = true
+    )]
+    threshold_down_un: Option<f64>,
+    /// Parameters to fit, comma separated, by priority (1 to 3) [default: a_um, and
+    /// youngs_modulus_gpa when a threshold is given].
+    #[arg(long, value_name = "NAMES")]
+    fit: Option<String>,
+    /// Standard deviation of a position measurement, um.
+    #[arg(long, value_name = "UM", default_value_t = 0.1)]
+    position_sd_um: f64,
+    /// Standard deviation of a force measurement, uN.
+    #[arg(long, value_name = "UN", default_value_t = 1.0)]
+    force_sd_un: f64,
+    /// Write the fitted design file here.
+    #[arg(long, value_name = "FILE")]
+    out: Option<PathBuf>,
+    /// Grid step of the search for equilibria, um.
+    #[arg(long, value_name = "UM", default_value_t = COARSE_GRID_STEP_UM)]
+    grid_step_um: f64,
+}
+
+pub(super) fn calibrate_cmd(a: &CalibrateArgs, out: &mut dyn Write) -> Outcome {
+    use crate::explore::calibrate::{calibrate, CalibrateError, FitOptions, Measurements};
+    use crate::explore::params::Param;
+    check_grid_step(a.grid_step_um)?;
+    let params = match &a.fit {
+        None => Vec::new(),
+        Some(list) => list
+            .split(',')
+            .filter(|s| !s.trim().is_empty())
+            .map(Param::parse)
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|m| Failure::Usage(format!("--fit: {m}")))?,
+    };
+    let design = load(&a.design)?;
+    let m = Measurements {
+        up_um: a.up_um,
+        down_um: a.down_um,
+        threshold_up_un: a.threshold_up_un,
+        threshold_down_un: a.threshold_down_un.map(f64::abs),
+    };
+    let opts = FitOptions {
+        params,
+        position_sd_um: a.position_sd_um,
+        force_sd_un: a.force_sd_un,
+        grid_step_um: a.grid_step_um,
+        ..FitOptions::default()
+    };
+    let fit = calibrate(&design, &m, &opts).map_err(|e| match e {
+        CalibrateError::Input(m) => Failure::Usage(m),
+        CalibrateError::NotIdentifiable(_) => Failure::Usage(e.to_string()),
+        CalibrateError::Start(m) => Failure::NotTristable(m),
+    })?;
+    if let Some(path) = &a.out {
+        write_file(path, fit.design_file().as_bytes(), "the fitted design")?;
+    }
+    out.write_all(fit.summary().as_bytes())?;
+    if let Some(path) = &a.out {
+        writeln!(out, "Fitted design written to {}", path.display())?;
+    }
+    Ok(EXIT_OK)
+}

@@ -1,1 +1,807 @@
-//! Calibration (in progress).
+//! The parameters the paper leaves unknown, fitted to a real device (`dttm calibrate`).
+//!
+//! From measured stable positions (and optionally the center -> up and center -> down
+//! thresholds) the fit moves one to three parameters of the design — by default the frame
+//! arm `a_um` (the frame stiffness K5 of eq. (11)), and Young's modulus too when a force
+//! is measured — to minimise the weighted squared residuals
+//! `sum ((model - measured) / sigma)^2`, with `sigma` the measurement's standard
+//! deviation (0.1 um for positions, 1 uN for forces unless told).
+//!
+//! The optimiser is Levenberg-Marquardt with a central finite-difference Jacobian in
+//! scaled variables, steps clamped to each parameter's bounds, a trial point that is not
+//! tristable rejected like one that raises the cost.
+//!
+//! **Identifiability.** Before fitting, the Jacobian at the nominal design is examined
+//! column by column, in the order the parameters were asked for: a parameter the
+//! measurements do not depend on (Young's modulus from positions alone), or whose effect
+//! is parallel to that of parameters already kept (`a_um` and `over_etch_um` from the two
+//! positions of a symmetric design: both only scale |U| = |D|), or beyond the number of
+//! measurements, is *fixed* at its nominal value, and the fit says so and why.
+
+use super::params::{Param, Scalar};
+use crate::analysis::{analyse_on_grid, default_range_um, Analysis, COARSE_GRID_STEP_UM};
+use crate::design::Design;
+use crate::model::Device;
+use std::fmt::{self, Write as _};
+
+/// What was measured on the device. Positions in um (up positive, down negative);
+/// thresholds as magnitudes in uN (whole device).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Measurements {
+    /// The up stable position U, um (> 0).
+    pub up_um: Option<f64>,
+    /// The down stable position D, um (< 0).
+    pub down_um: Option<f64>,
+    /// The force that switches center -> up (max F on [C, u+]), uN.
+    pub threshold_up_un: Option<f64>,
+    /// The magnitude of the force that switches center -> down, uN.
+    pub threshold_down_un: Option<f64>,
+}
+
+/// One kind of observation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Observable {
+    /// Up position, um.
+    UpUm,
+    /// Down position, um.
+    DownUm,
+    /// Center -> up threshold, uN.
+    ThresholdUpUn,
+    /// Center -> down threshold magnitude, uN.
+    ThresholdDownUn,
+}
+
+impl Observable {
+    /// Name with unit.
+    pub fn name(self) -> &'static str {
+        match self {
+            Observable::UpUm => "up position (um)",
+            Observable::DownUm => "down position (um)",
+            Observable::ThresholdUpUn => "center->up threshold (uN)",
+            Observable::ThresholdDownUn => "center->down threshold, magnitude (uN)",
+        }
+    }
+
+    /// Its model value for a tristable analysis.
+    pub fn of(self, a: &Analysis) -> Option<f64> {
+        let t = a.tristable?;
+        Some(match self {
+            Observable::UpUm => t.up_um,
+            Observable::DownUm => t.down_um,
+            Observable::ThresholdUpUn => t.max_center_high.force_un,
+            Observable::ThresholdDownUn => -t.min_low_center.force_un,
+        })
+    }
+
+    fn is_force(self) -> bool {
+        matches!(
+            self,
+            Observable::ThresholdUpUn | Observable::ThresholdDownUn
+        )
+    }
+}
+
+impl Measurements {
+    /// The observations given, with their values.
+    pub fn observations(&self) -> Vec<(Observable, f64)> {
+        [
+            (Observable::UpUm, self.up_um),
+            (Observable::DownUm, self.down_um),
+            (Observable::ThresholdUpUn, self.threshold_up_un),
+            (Observable::ThresholdDownUn, self.threshold_down_un),
+        ]
+        .into_iter()
+        .filter_map(|(o, v)| v.map(|v| (o, v)))
+        .collect()
+    }
+
+    /// Whether any force was measured.
+    pub fn has_force(&self) -> bool {
+        self.threshold_up_un.is_some() || self.threshold_down_un.is_some()
+    }
+}
+
+/// How the fit is made.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitOptions {
+    /// The parameters to fit, in order of priority; empty: `a_um`, plus
+    /// `youngs_modulus_gpa` when a force is measured.
+    pub params: Vec<Param>,
+    /// Standard deviation of a position measurement, um.
+    pub position_sd_um: f64,
+    /// Standard deviation of a force measurement, uN.
+    pub force_sd_un: f64,
+    /// Root search grid, um.
+    pub grid_step_um: f64,
+    /// Most Levenberg-Marquardt iterations.
+    pub max_iterations: usize,
+}
+
+impl Default for FitOptions {
+    fn default() -> Self {
+        FitOptions {
+            params: Vec::new(),
+            position_sd_um: 0.1,
+            force_sd_un: 1.0,
+            grid_step_um: COARSE_GRID_STEP_UM,
+            max_iterations: 100,
+        }
+    }
+}
+
+/// A fitted parameter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FittedParam {
+    /// Which.
+    pub param: Param,
+    /// The design's value.
+    pub nominal: f64,
+    /// The fitted value.
+    pub value: f64,
+    /// Its standard deviation from the measurement standard deviations (linearised).
+    pub sd: Option<f64>,
+    /// The bounds it was kept within.
+    pub bounds: (f64, f64),
+}
+
+impl FittedParam {
+    /// Whether it ended on a bound (the data would move it further).
+    pub fn at_bound(&self) -> bool {
+        let span = self.bounds.1 - self.bounds.0;
+        (self.value - self.bounds.0).abs() < 1e-9 * span
+            || (self.value - self.bounds.1).abs() < 1e-9 * span
+    }
+}
+
+/// A parameter asked for but held at its nominal value.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FixedParam {
+    /// Which.
+    pub param: Param,
+    /// The value it is held at.
+    pub value: f64,
+    /// Why it could not be fitted.
+    pub why: String,
+}
+
+/// One measurement against the fitted model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Residual {
+    /// What.
+    pub observable: Observable,
+    /// Measured value.
+    pub measured: f64,
+    /// The fitted model's value.
+    pub model: f64,
+    /// The nominal design's value.
+    pub nominal: f64,
+    /// Its standard deviation.
+    pub sigma: f64,
+}
+
+impl Residual {
+    /// Model minus measured.
+    pub fn residual(&self) -> f64 {
+        self.model - self.measured
+    }
+}
+
+/// The outcome of a calibration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fit {
+    /// The fitted design (named `<name>-calibrated`).
+    pub design: Design,
+    /// The parameters fitted.
+    pub fitted: Vec<FittedParam>,
+    /// The parameters held, and why.
+    pub fixed: Vec<FixedParam>,
+    /// Every measurement against the fitted model.
+    pub residuals: Vec<Residual>,
+    /// Weighted sum of squared residuals.
+    pub cost: f64,
+    /// Levenberg-Marquardt iterations used.
+    pub iterations: usize,
+    /// Whether the optimiser met its stopping test (not the iteration limit).
+    pub converged: bool,
+    /// The fitted design's analysis.
+    pub analysis: Analysis,
+}
+
+/// Why a calibration could not be made.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CalibrateError {
+    /// Bad input: no measurement, a position of the wrong sign, a parameter that does
+    /// not apply.
+    Input(String),
+    /// The starting design is not tristable or does not solve.
+    Start(String),
+    /// Nothing can be fitted (every parameter was fixed).
+    NotIdentifiable(Vec<FixedParam>),
+}
+
+impl fmt::Display for CalibrateError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            CalibrateError::Input(m) | CalibrateError::Start(m) => f.write_str(m),
+            CalibrateError::NotIdentifiable(fixed) => {
+                write!(f, "no parameter can be fitted from these measurements: ")?;
+                let parts: Vec<String> = fixed
+                    .iter()
+                    .map(|x| format!("{} ({})", x.param, x.why))
+                    .collect();
+                f.write_str(&parts.join("; "))
+            }
+        }
+    }
+}
+
+impl std::error::Error for CalibrateError {}
+
+/// The bounds a parameter is fitted within: lengths from a tenth to ten times nominal,
+/// angles within ±44 deg, the over-etch from 0 to just under half the narrowest width,
+/// E from 50 to 400 GPa, gamma in (0.5, 0.95), K_Theta in (0.5, 5).
+pub fn default_bounds(p: &Param, design: &Design) -> (f64, f64) {
+    let v = p.get(design);
+    match p {
+        Param::Scalar(Scalar::YoungsModulusGpa) => (50.0, 400.0),
+        Param::Scalar(Scalar::OverEtchUm) => {
+            let narrowest = [&design.upper, &design.lower]
+                .iter()
+                .flat_map(|g| [g.wc_um, g.ws_um, g.wf_um])
+                .fold(f64::INFINITY, f64::min);
+            (0.0, 0.45 * narrowest)
+        }
+        Param::Scalar(Scalar::Gamma) => (0.5, 0.95),
+        Param::Scalar(Scalar::KTheta) => (0.5, 5.0),
+        Param::Part { key, .. } if key.ends_with("_deg") => (-44.0, 44.0),
+        Param::Part { key, .. } if *key == "ln_um" => {
+            (v - 10.0 * v.abs().max(1.0), v + 10.0 * v.abs().max(1.0))
+        }
+        Param::Part { .. } => (v / 10.0, v * 10.0),
+    }
+}
+
+/// Evaluates the observables of a design, `Err` when it is not tristable or fails.
+struct Problem<'a> {
+    design: &'a Design,
+    params: Vec<Param>,
+    bounds: Vec<(f64, f64)>,
+    scale: Vec<f64>,
+    obs: Vec<(Observable, f64, f64)>, // observable, measured, sigma
+    grid_step_um: f64,
+}
+
+impl Problem<'_> {
+    fn design_at(&self, p: &[f64]) -> Result<Design, String> {
+        let mut d = self.design.clone();
+        for (param, v) in self.params.iter().zip(p) {
+            param.set(&mut d, *v);
+        }
+        d.validate().map_err(|(k, r)| format!("{k}: {r}"))?;
+        Ok(d)
+    }
+
+    fn analyse(&self, p: &[f64]) -> Result<(Design, Analysis), String> {
+        let d = self.design_at(p)?;
+        let device = Device::new(&d);
+        let a = analyse_on_grid(&device, default_range_um(&device), self.grid_step_um)
+            .map_err(|e| e.to_string())?;
+        if a.tristable.is_none() {
+            return Err(format!(
+                "not tristable: {}",
+                a.not_tristable_because.as_deref().unwrap_or("")
+            ));
+        }
+        Ok((d, a))
+    }
+
+    /// Weighted residuals.
+    fn residuals(&self, p: &[f64]) -> Result<Vec<f64>, String> {
+        let (_, a) = self.analyse(p)?;
+        Ok(self
+            .obs
+            .iter()
+            .map(|(o, m, s)| (o.of(&a).expect("tristable") - m) / s)
+            .collect())
+    }
+
+    /// Jacobian of the weighted residuals in scaled variables (per unit of `scale`).
+    fn jacobian(&self, p: &[f64]) -> Result<Vec<Vec<f64>>, String> {
+        let mut cols = Vec::with_capacity(p.len());
+        for i in 0..p.len() {
+            let h = 1e-3 * self.scale[i];
+            let (lo, hi) = self.bounds[i];
+            let (a, b) = ((p[i] - h).max(lo), (p[i] + h).min(hi));
+            let at = |v: f64| {
+                let mut q = p.to_vec();
+                q[i] = v;
+                self.residuals(&q)
+            };
+            let col = match (at(a), at(b)) {
+                (Ok(ra), Ok(rb)) => diff(&ra, &rb, (b - a) / self.scale[i]),
+                (Err(_), Ok(rb)) => diff(&self.residuals(p)?, &rb, (b - p[i]) / self.scale[i]),
+                (Ok(ra), Err(_)) => diff(&ra, &self.residuals(p)?, (p[i] - a) / self.scale[i]),
+                (Err(e), Err(_)) => return Err(e),
+            };
+            cols.push(col);
+        }
+        Ok(cols)
+    }
+}
+
+fn diff(a: &[f64], b: &[f64], h: f64) -> Vec<f64> {
+    a.iter().zip(b).map(|(x, y)| (y - x) / h).collect()
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Solves the small dense system `a x = b` (Gaussian elimination, partial pivoting).
+fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
+    let n = b.len();
+    for c in 0..n {
+        let piv = (c..n).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
+        if a[piv][c].abs() < 1e-300 {
+            return None;
+        }
+        a.swap(c, piv);
+        b.swap(c, piv);
+        let (top, rest) = a.split_at_mut(c + 1);
+        let pivot_row = &top[c];
+        for (r, row) in rest.iter_mut().enumerate() {
+            let f = row[c] / pivot_row[c];
+            for (x, p) in row[c..].iter_mut().zip(&pivot_row[c..]) {
+                *x -= f * p;
+            }
+            b[c + 1 + r] -= f * b[c];
+        }
+    }
+    let mut x = vec![0.0; n];
+    for r in (0..n).rev() {
+        let s: f64 = (r + 1..n).map(|k| a[r][k] * x[k]).sum();
+        x[r] = (b[r] - s) / a[r][r];
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+/// Fits the design's unknown parameters to the measurements (see the module docs).
+pub fn calibrate(
+    design: &Design,
+    m: &Measurements,
+    opts: &FitOptions,
+) -> Result<Fit, CalibrateError> {
+    let given = m.observations();
+    if given.is_empty() {
+        return Err(CalibrateError::Input(
+            "no measurement given: at least one of the up or down position".into(),
+        ));
+    }
+    for (o, v) in &given {
+        if !v.is_finite() {
+            return Err(CalibrateError::Input(format!(
+                "the measured {} is not a finite number",
+                o.name()
+            )));
+        }
+    }
+    if m.up_um.is_some_and(|v| v <= 0.0) {
+        return Err(CalibrateError::Input(
+            "the up position must be positive (um above the center)".into(),
+        ));
+    }
+    if m.down_um.is_some_and(|v| v >= 0.0) {
+        return Err(CalibrateError::Input(
+            "the down position must be negative (um below the center)".into(),
+        ));
+    }
+    for s in [opts.position_sd_um, opts.force_sd_un] {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(CalibrateError::Input(format!(
+                "a measurement standard deviation must be positive, found {s}"
+            )));
+        }
+    }
+    let mut params = opts.params.clone();
+    if params.is_empty() {
+        params.push(Param::parse("a_um").expect("known"));
+        if m.has_force() {
+            params.push(Param::Scalar(Scalar::YoungsModulusGpa));
+        }
+    }
+    if params.len() > 3 {
+        return Err(CalibrateError::Input(format!(
+            "at most 3 parameters can be fitted, {} were asked for",
+            params.len()
+        )));
+    }
+    for (i, p) in params.iter().enumerate() {
+        p.applies_to(design).map_err(CalibrateError::Input)?;
+        if params[..i].contains(p) {
+            return Err(CalibrateError::Input(format!("{p} is asked for twice")));
+        }
+    }
+    let obs: Vec<(Observable, f64, f64)> = given
+        .iter()
+        .map(|&(o, v)| {
+            let s = if o.is_force() {
+                opts.force_sd_un
+            } else {
+                opts.position_sd_um
+            };
+            (o, v, s)
+        })
+        .collect();
+    let bounds: Vec<(f64, f64)> = params.iter().map(|p| default_bounds(p, design)).collect();
+    let start: Vec<f64> = params
+        .iter()
+        .zip(&bounds)
+        .map(|(p, (lo, hi))| p.get(design).clamp(*lo, *hi))
+        .collect();
+    let scale: Vec<f64> = params
+        .iter()
+        .zip(&bounds)
+        .zip(&start)
+        .map(|((_, (lo, hi)), v)| (0.1 * v.abs()).max(0.01 * (hi - lo)))
+        .collect();
+    let all = Problem {
+        design,
+        params: params.clone(),
+        bounds: bounds.clone(),
+        scale: scale.clone(),
+        obs: obs.clone(),
+        grid_step_um: opts.grid_step_um,
+    };
+    let (_, nominal_analysis) = all.analyse(&start).map_err(|e| {
+        CalibrateError::Start(format!(
+            "the starting design \"{}\" cannot be fitted from: {e}",
+            design.name
+        ))
+    })?;
+
+    // Identifiability: keep a parameter only when its column adds a direction.
+    let cols = all.jacobian(&start).map_err(CalibrateError::Start)?;
+    let biggest = cols.iter().map(|c| dot(c, c).sqrt()).fold(0.0f64, f64::max);
+    let mut basis: Vec<Vec<f64>> = Vec::new();
+    let mut kept: Vec<usize> = Vec::new();
+    let mut fixed = Vec::new();
+    for (i, c) in cols.iter().enumerate() {
+        let norm = dot(c, c).sqrt();
+        // A change of the parameter by its scale (a tenth of its value) that moves the
+        // measurements by less than a thousandth of their sigma carries no information.
+        let why = if norm <= 1e-6 * biggest || norm < 1e-3 {
+            Some(format!(
+                "the measurements do not depend on it{}",
+                if matches!(params[i], Param::Scalar(Scalar::YoungsModulusGpa)) {
+                    " (positions do not depend on E: measure a force)"
+                } else {
+                    ""
+                }
+            ))
+        } else if kept.len() >= obs.len() {
+            Some(format!(
+                "more parameters than measurements ({} measured)",
+                obs.len()
+            ))
+        } else {
+            let mut r = c.clone();
+            for b in &basis {
+                let k = dot(&r, b);
+                for (x, y) in r.iter_mut().zip(b) {
+                    *x -= k * y;
+                }
+            }
+            let left = dot(&r, &r).sqrt();
+            if left < 0.02 * norm {
+                let names: Vec<String> = kept.iter().map(|&k| params[k].to_string()).collect();
+                Some(format!(
+                    "its effect on these measurements is that of {} (they move together): not identifiable",
+                    names.join(" and ")
+                ))
+            } else {
+                basis.push(r.iter().map(|x| x / left).collect());
+                kept.push(i);
+                None
+            }
+        };
+        if let Some(why) = why {
+            fixed.push(FixedParam {
+                param: params[i],
+                value: start[i],
+                why,
+            });
+        }
+    }
+    if kept.is_empty() {
+        return Err(CalibrateError::NotIdentifiable(fixed));
+    }
+    // The design with the fixed parameters at their (clamped) start values.
+    let mut base = design.clone();
+    for f in &fixed {
+        f.param.set(&mut base, f.value);
+    }
+    let prob = Problem {
+        design: &base,
+        params: kept.iter().map(|&i| params[i]).collect(),
+        bounds: kept.iter().map(|&i| bounds[i]).collect(),
+        scale: kept.iter().map(|&i| scale[i]).collect(),
+        obs: obs.clone(),
+        grid_step_um: opts.grid_step_um,
+    };
+    let mut p: Vec<f64> = kept.iter().map(|&i| start[i]).collect();
+    let mut r = prob.residuals(&p).map_err(CalibrateError::Start)?;
+    let mut cost = dot(&r, &r);
+    let mut lambda = 1e-3;
+    let mut converged = false;
+    let mut iterations = 0;
+    let n = p.len();
+    let mut jac = prob.jacobian(&p).map_err(CalibrateError::Start)?;
+    while iterations < opts.max_iterations {
+        iterations += 1;
+        // Normal equations in scaled variables.
+        let a: Vec<Vec<f64>> = (0..n)
+            .map(|i| (0..n).map(|j| dot(&jac[i], &jac[j])).collect())
+            .collect();
+        let g: Vec<f64> = (0..n).map(|i| dot(&jac[i], &r)).collect();
+        if cost < 1e-20 || g.iter().all(|x| x.abs() < 1e-12) {
+            converged = true;
+            break;
+        }
+        // Active set: a parameter on a bound that the descent direction pushes outward is
+        // held for this step; the others move.
+        let free: Vec<usize> = (0..n)
+            .filter(|&i| {
+                let (lo, hi) = prob.bounds[i];
+                !((p[i] <= lo && g[i] > 0.0) || (p[i] >= hi && g[i] < 0.0))
+            })
+            .collect();
+        if free.is_empty() {
+            converged = true;
+            break;
+        }
+        let mut accepted = false;
+        let mut small_step = false;
+        while lambda < 1e12 {
+            let damped: Vec<Vec<f64>> = free
+                .iter()
+                .map(|&i| {
+                    free.iter()
+                        .map(|&j| {
+                            if i == j {
+                                a[i][j] * (1.0 + lambda) + 1e-12
+                            } else {
+                                a[i][j]
+                            }
+                        })
+                        .collect()
+                })
+                .collect();
+            let Some(sub) = solve(damped, free.iter().map(|&i| -g[i]).collect()) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let mut step = vec![0.0; n];
+            for (k, &i) in free.iter().enumerate() {
+                step[i] = sub[k];
+            }
+            let trial: Vec<f64> = (0..n)
+                .map(|i| (p[i] + step[i] * prob.scale[i]).clamp(prob.bounds[i].0, prob.bounds[i].1))
+                .collect();
+            let moved = (0..n)
+                .map(|i| ((trial[i] - p[i]) / prob.scale[i]).abs())
+                .fold(0.0f64, f64::max);
+            if moved < 1e-9 {
+                small_step = true;
+                break;
+            }
+            match prob.residuals(&trial) {
+                Ok(rt) if dot(&rt, &rt) < cost => {
+                    let new_cost = dot(&rt, &rt);
+                    let gain = cost - new_cost;
+                    p = trial;
+                    r = rt;
+                    cost = new_cost;
+                    lambda = (lambda / 3.0).max(1e-9);
+                    accepted = true;
+                    small_step = moved < 1e-7 || gain < 1e-14 * cost.max(1e-300);
+                    break;
+                }
+                _ => lambda *= 4.0,
+            }
+        }
+        if small_step || !accepted {
+            converged = true;
+            break;
+        }
+        jac = prob.jacobian(&p).map_err(CalibrateError::Start)?;
+    }
+    let (mut fitted_design, analysis) = prob.analyse(&p).map_err(CalibrateError::Start)?;
+    fitted_design.name = format!("{}-calibrated", design.name);
+
+    // Linearised standard deviations: (J^T J)^-1 in scaled variables.
+    let a: Vec<Vec<f64>> = (0..n)
+        .map(|i| (0..n).map(|j| dot(&jac[i], &jac[j])).collect())
+        .collect();
+    let sds: Vec<Option<f64>> = (0..n)
+        .map(|i| {
+            let mut e = vec![0.0; n];
+            e[i] = 1.0;
+            solve(a.clone(), e)
+                .map(|col| col[i])
+                .filter(|v| *v > 0.0)
+                .map(|v| v.sqrt() * prob.scale[i])
+        })
+        .collect();
+    let fitted = (0..n)
+        .map(|i| FittedParam {
+            param: prob.params[i],
+            nominal: prob.params[i].get(design),
+            value: p[i],
+            sd: sds[i],
+            bounds: prob.bounds[i],
+        })
+        .collect();
+    let residuals = obs
+        .iter()
+        .map(|&(o, measured, sigma)| Residual {
+            observable: o,
+            measured,
+            model: o.of(&analysis).expect("tristable"),
+            nominal: o.of(&nominal_analysis).expect("tristable"),
+            sigma,
+        })
+        .collect();
+    Ok(Fit {
+        design: fitted_design,
+        fitted,
+        fixed,
+        residuals,
+        cost,
+        iterations,
+        converged,
+        analysis,
+    })
+}
+
+impl Fit {
+    /// The person's summary.
+    pub fn summary(&self) -> String {
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "Calibration of \"{}\": {} parameter(s) fitted to {} measurement(s), {} ({} iterations)",
+            self.design.name.trim_end_matches("-calibrated"),
+            self.fitted.len(),
+            self.residuals.len(),
+            if self.converged {
+                "converged"
+            } else {
+                "NOT converged (iteration limit)"
+            },
+            self.iterations
+        );
+        let _ = writeln!(s, "Fitted:");
+        for f in &self.fitted {
+            let _ = writeln!(
+                s,
+                "  {:<20} {:>11.5} {:<4} (nominal {}, \u{b1}{} 1 sd from the measurement sds; bounds {} .. {}){}",
+                f.param.to_string(),
+                f.value,
+                f.param.unit(),
+                f.nominal,
+                f.sd.map(|v| format!("{v:.3}")).unwrap_or_else(|| "?".into()),
+                f.bounds.0,
+                f.bounds.1,
+                if f.at_bound() {
+                    "  AT A BOUND: the data would move it further"
+                } else {
+                    ""
+                }
+            );
+        }
+        if !self.fixed.is_empty() {
+            let _ = writeln!(s, "Fixed (not fitted):");
+            for f in &self.fixed {
+                let _ = writeln!(
+                    s,
+                    "  {:<20} {:>11.5} {:<4} {}",
+                    f.param.to_string(),
+                    f.value,
+                    f.param.unit(),
+                    f.why
+                );
+            }
+        }
+        let _ = writeln!(s, "Residuals (model - measured):");
+        let _ = writeln!(
+            s,
+            "  {:<40} {:>10} {:>10} {:>10} {:>10} {:>8}",
+            "measurement", "measured", "nominal", "fitted", "residual", "/sigma"
+        );
+        for r in &self.residuals {
+            let _ = writeln!(
+                s,
+                "  {:<40} {:>+10.4} {:>+10.4} {:>+10.4} {:>+10.4} {:>+8.3}",
+                r.observable.name(),
+                r.measured,
+                r.nominal,
+                r.model,
+                r.residual(),
+                r.residual() / r.sigma
+            );
+        }
+        let rms = (self
+            .residuals
+            .iter()
+            .map(|r| r.residual().powi(2))
+            .sum::<f64>()
+            / self.residuals.len().max(1) as f64)
+            .sqrt();
+        let _ = writeln!(
+            s,
+            "  weighted sum of squares {:.4e}; rms residual {rms:.4}",
+            self.cost
+        );
+        if let Some(t) = self.analysis.tristable {
+            let _ = writeln!(
+                s,
+                "Fitted device: stable at {:+.3} / 0 / {:+.3} um, unstable at {:+.3} / {:+.3} um, center->up threshold {:+.3} uN",
+                t.down_um, t.up_um, t.unstable_low_um, t.unstable_high_um, t.max_center_high.force_un
+            );
+        }
+        s
+    }
+
+    /// The fitted design as a design file, with a header saying how it was made.
+    pub fn design_file(&self) -> String {
+        let mut s = String::from("# Calibrated by `dttm calibrate`.\n");
+        for r in &self.residuals {
+            let _ = writeln!(
+                s,
+                "# measured {} = {} (fitted model {:.4})",
+                r.observable.name(),
+                r.measured,
+                r.model
+            );
+        }
+        for f in &self.fitted {
+            let _ = writeln!(s, "# fitted {} = {} (was {})", f.param, f.value, f.nominal);
+        }
+        for f in &self.fixed {
+            let _ = writeln!(s, "# held {} = {}: {}", f.param, f.value, f.why);
+        }
+        s.push_str(&self.design.to_toml());
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn small_systems_solve() {
+        let x = solve(vec![vec![2.0, 1.0], vec![1.0, 3.0]], vec![3.0, 5.0]).unwrap();
+        assert!((x[0] - 0.8).abs() < 1e-12 && (x[1] - 1.4).abs() < 1e-12);
+        assert!(solve(vec![vec![0.0, 0.0], vec![0.0, 0.0]], vec![1.0, 1.0]).is_none());
+    }
+
+    #[test]
+    fn bad_measurements_are_refused() {
+        let d = Design::paper_2009();
+        let o = FitOptions::default();
+        let m = Measurements::default();
+        assert!(matches!(
+            calibrate(&d, &m, &o),
+            Err(CalibrateError::Input(_))
+        ));
+        let m = Measurements {
+            up_um: Some(-3.0),
+            ..Measurements::default()
+        };
+        assert!(calibrate(&d, &m, &o)
+            .unwrap_err()
+            .to_string()
+            .contains("positive"));
+    }
+}
