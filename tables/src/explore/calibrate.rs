@@ -21,7 +21,7 @@
 use super::params::{Param, Scalar};
 use crate::analysis::{analyse_on_grid, default_range_um, Analysis, COARSE_GRID_STEP_UM};
 use crate::design::Design;
-use crate::model::Device;
+use crate::force_model::Model;
 use std::fmt::{self, Write as _};
 
 /// What was measured on the device. Positions in um (up positive, down negative);
@@ -283,7 +283,7 @@ impl Problem<'_> {
 
     fn analyse(&self, p: &[f64]) -> Result<(Design, Analysis), String> {
         let d = self.design_at(p)?;
-        let device = Device::new(&d);
+        let device = Model::new(&d); // the model the design names
         let a = analyse_on_grid(&device, default_range_um(&device), self.grid_step_um)
             .map_err(|e| e.to_string())?;
         if a.tristable.is_none() {
