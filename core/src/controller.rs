@@ -548,12 +548,20 @@ pub enum ControllerState {
     Fault(Fault),
 }
 
-/// The usable forces of one transition: `weak_un` is the edge nearest zero force.
+/// The usable forces of one transition: `weak_un` is the edge nearest zero force. A NaN
+/// `weak_un` marks a transition the configuration cannot make (no `Option`: 8 bytes a
+/// transition instead of 12).
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct ForceRange {
     weak_un: f32,
     strong_un: f32,
 }
+
+/// The range of a transition that cannot be made.
+const NO_RANGE: ForceRange = ForceRange {
+    weak_un: f32::NAN,
+    strong_un: f32::NAN,
+};
 
 impl ForceRange {
     fn at(&self, level: f32) -> f32 {
@@ -561,22 +569,22 @@ impl ForceRange {
     }
 }
 
+/// One leg of a switch, with what its steps need worked out when it is planned.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Leg {
     from: State,
     to: State,
-    force_un: f32,
-    pnr_um: f32,
     upwards: bool,
+    /// The point of no return is the upper unstable zero u+ (else u-).
+    pnr_high: bool,
+    force_un: f32,
+    /// The drive is released beyond this position: the point of no return moved on by
+    /// `PASS_FRACTION` of the distance from it to `to`'s stable point.
+    release_um: f32,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Dwell {
-    since_us: u64,
-    min_um: f32,
-    max_um: f32,
-}
-
+/// A running switch. It lives in the controller (with a `running` flag, not in an
+/// `Option`) and is changed in place: no step moves it in or out.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Job {
     target: State,
@@ -592,30 +600,94 @@ struct Job {
     total: u8,
     /// Where in the usable force range the next leg drives, 0 (weak) ..= 1 (strong).
     level: f32,
-    dwell: Option<Dwell>,
-    /// Settling after a failed drive: no braking; the pending reason.
-    failed: Option<Fault>,
+    /// The settle dwell: the readings since `dwell_since_us` lay within
+    /// `dwell_min_um ..= dwell_max_um`; a NaN `dwell_min_um` means no dwell is open.
+    dwell_since_us: u64,
+    dwell_min_um: f32,
+    dwell_max_um: f32,
+    /// Settling after a drive that timed out (no braking): the leg `(from, to)` that made
+    /// no progress, the pending reason.
+    no_progress: Option<(State, State)>,
     /// The shuttle has been seen past the leg's point of no return: braking may act.
     armed: bool,
 }
 
+impl Job {
+    /// A job towards `target` commanded at `now_us`, locating the shuttle first.
+    const fn new(target: State, now_us: u64) -> Job {
+        Job {
+            target,
+            aim: target,
+            leg: None,
+            phase: Phase::Locating,
+            phase_since_us: now_us,
+            started_us: now_us,
+            failures: 0,
+            total: 0,
+            level: 0.0,
+            dwell_since_us: 0,
+            dwell_min_um: f32::NAN,
+            dwell_max_um: f32::NAN,
+            no_progress: None,
+            armed: false,
+        }
+    }
+
+    /// Enter `phase` at `now_us` with no settle dwell open.
+    fn enter(&mut self, phase: Phase, now_us: u64) {
+        self.phase = phase;
+        self.phase_since_us = now_us;
+        self.dwell_min_um = f32::NAN;
+    }
+}
+
+/// The largest braking forces, uN (magnitudes): [`BRAKE_FRACTION`] of the threshold that
+/// would pull the basin's state away, capped by the actuator less half its resolution.
+/// Where no state lies beyond (braking up in up, down in down) only the actuator caps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct BrakeLimits {
+    up_in_down_un: f32,
+    up_in_center_un: f32,
+    down_in_center_un: f32,
+    down_in_up_un: f32,
+}
+
+/// The outputs of a step that commands nothing and needs no further step.
+const IDLE_OUTPUTS: Outputs = Outputs {
+    force_un: 0.0,
+    done: None,
+    next_step_at_us: u64::MAX,
+};
+
 /// The switching controller of one device.
+///
+/// Its size is a budget (1 KiB on the Cortex-M4F image, `controller_state_ram`): most of
+/// it is the event log ([`EVENT_CAPACITY`] entries of 24 bytes); everything else is kept
+/// without `Option` wrappers where a sentinel does (NaN ranges, a reading count).
 #[derive(Debug, Clone)]
 pub struct Controller {
     table: &'static DeviceTable,
     cfg: ControllerConfig,
     /// Usable force ranges, in the table's window order (C->U, C->D, U->C, D->C, U->D,
-    /// D->U); `None` where not needed and not possible.
-    ranges: [Option<ForceRange>; 6],
+    /// D->U); [`NO_RANGE`] where not needed and not possible.
+    ranges: [ForceRange; 6],
     direct: bool,
+    /// The plausible readings: the table's range widened by `RANGE_SLACK_FRACTION`.
+    plausible_lo_um: f32,
+    plausible_hi_um: f32,
+    brake: BrakeLimits,
     known: Option<State>,
     fault: Option<Fault>,
-    job: Option<Job>,
-    last: Option<Reading>,
-    prev: Option<Reading>,
+    /// The switch in progress; meaningful only while `running`.
+    job: Job,
+    running: bool,
+    /// The newest accepted reading and the one before; `readings` of them (0 ..= 2) are
+    /// valid.
+    last: Reading,
+    prev: Reading,
+    readings: u8,
     events: Deque<Event, EVENT_CAPACITY>,
     dropped: u32,
-    plausible_um: (f32, f32),
 }
 
 /// Index of a transition in the table's window order.
@@ -763,6 +835,76 @@ fn usable_range(w: &SwitchWindow, cfg: &ControllerConfig) -> Result<ForceRange, 
     })
 }
 
+/// |force| that pulls `s` out of its basin upwards (or downwards); infinity if none.
+fn leave_threshold(table: &DeviceTable, s: State, upwards: bool) -> f32 {
+    let next = match (s, upwards) {
+        (State::Down, true) => Some(State::Center),
+        (State::Center, true) => Some(State::Up),
+        (State::Center, false) => Some(State::Down),
+        (State::Up, false) => Some(State::Center),
+        _ => None,
+    };
+    let w = next.and_then(|n| table.window(s, n));
+    let t = match (w, upwards) {
+        (Some(w), true) => w.force_min_un,
+        (Some(w), false) => w.force_max_un,
+        (None, _) => None,
+    };
+    match t {
+        Some(t) if t.is_finite() => math::abs(t),
+        _ => f32::INFINITY,
+    }
+}
+
+fn brake_limits(table: &DeviceTable, l: &ActuatorLimits) -> BrakeLimits {
+    let half_res = 0.5 * l.resolution_un;
+    let up = |s| {
+        math::min(
+            l.max_up_un - half_res,
+            BRAKE_FRACTION * leave_threshold(table, s, true),
+        )
+    };
+    let down = |s| {
+        math::min(
+            l.max_down_un - half_res,
+            BRAKE_FRACTION * leave_threshold(table, s, false),
+        )
+    };
+    BrakeLimits {
+        up_in_down_un: up(State::Down),
+        up_in_center_un: up(State::Center),
+        down_in_center_un: down(State::Center),
+        down_in_up_un: down(State::Up),
+    }
+}
+
+/// `x as f32`, out of line: the branch that needs it is never hot.
+#[cold]
+#[inline(never)]
+fn wide_to_f32(x: u64) -> f32 {
+    x as f32
+}
+
+/// The smaller of two numbers neither of which is NaN (cheaper than [`math::min`]).
+#[inline(always)]
+fn min_num(a: f32, b: f32) -> f32 {
+    if b < a {
+        b
+    } else {
+        a
+    }
+}
+
+/// The larger of two numbers neither of which is NaN.
+#[inline(always)]
+fn max_num(a: f32, b: f32) -> f32 {
+    if b > a {
+        b
+    } else {
+        a
+    }
+}
+
 impl Controller {
     /// A controller for `table`, at rest in `initial` (closed loop: the first reading of
     /// every switch tells where the shuttle really is).
@@ -776,14 +918,14 @@ impl Controller {
         initial: State,
     ) -> Result<Controller, ConfigError> {
         check_config(table, &cfg)?;
-        let mut ranges = [None; 6];
+        let mut ranges = [NO_RANGE; 6];
         for (slot, w) in ranges.iter_mut().zip(table.windows.iter()) {
             let needed = match (w.from, w.to) {
                 (State::Up, State::Down) | (State::Down, State::Up) => cfg.route == Route::Direct,
                 _ => true,
             };
             match usable_range(w, &cfg) {
-                Ok(r) => *slot = Some(r),
+                Ok(r) => *slot = r,
                 Err(reason) if needed => {
                     return Err(ConfigError {
                         transition: Some((w.from, w.to)),
@@ -815,7 +957,7 @@ impl Controller {
             let present = table.window(from, to).is_some()
                 && window_index(from, to)
                     .and_then(|i| ranges.get(i))
-                    .is_some_and(|r| r.is_some());
+                    .is_some_and(|r| !r.weak_un.is_nan());
             if !present {
                 return Err(ConfigError {
                     transition: Some((from, to)),
@@ -827,19 +969,30 @@ impl Controller {
         let lo = table.force.x_min_um;
         let hi = table.force.x_max_um();
         let slack = RANGE_SLACK_FRACTION * (hi - lo);
+        let brake = brake_limits(table, &cfg.limits);
         Ok(Controller {
             table,
             cfg,
             ranges,
             direct,
+            plausible_lo_um: lo - slack,
+            plausible_hi_um: hi + slack,
+            brake,
             known: Some(initial),
             fault: None,
-            job: None,
-            last: None,
-            prev: None,
+            job: Job::new(initial, 0),
+            running: false,
+            last: Reading {
+                x_um: 0.0,
+                at_us: 0,
+            },
+            prev: Reading {
+                x_um: 0.0,
+                at_us: 0,
+            },
+            readings: 0,
             events: Deque::new(),
             dropped: 0,
-            plausible_um: (lo - slack, hi + slack),
         })
     }
 
@@ -878,7 +1031,8 @@ impl Controller {
 
     /// What the controller is doing.
     pub fn state(&self) -> ControllerState {
-        if let Some(job) = &self.job {
+        if self.running {
+            let job = &self.job;
             let (from, to) = match job.leg {
                 Some(l) => (l.from, l.to),
                 None => (self.known.unwrap_or(job.target), job.aim),
@@ -916,7 +1070,7 @@ impl Controller {
 
     /// Forget any switch and fault: the shuttle is known to rest in `state`.
     pub fn reset(&mut self, state: State) {
-        self.job = None;
+        self.running = false;
         self.fault = None;
         self.known = Some(state);
     }
@@ -926,40 +1080,28 @@ impl Controller {
     ///
     /// [`reset`]: Controller::reset
     pub fn command(&mut self, target: State, now_us: u64) -> Result<(), CommandError> {
-        if self.job.is_some() {
+        if self.running {
             return Err(CommandError::Busy);
         }
-        let mut job = Job {
-            target,
-            aim: target,
-            leg: None,
-            phase: Phase::Locating,
-            phase_since_us: now_us,
-            started_us: now_us,
-            failures: 0,
-            total: 0,
-            level: 0.0,
-            dwell: None,
-            failed: None,
-            armed: false,
-        };
         match self.cfg.mode {
             Mode::ClosedLoop => {
                 self.fault = None;
-                self.job = Some(job);
+                self.job = Job::new(target, now_us);
+                self.running = true;
             }
             Mode::OpenLoop => {
                 let Some(from) = self.known else {
                     return Err(CommandError::UnknownState);
                 };
                 self.fault = None;
-                if let Some(leg) = self.plan_leg(from, target, &mut job) {
-                    self.start_leg(&mut job, leg, now_us);
+                self.job = Job::new(target, now_us);
+                self.running = true;
+                if let Some(leg) = self.plan_leg(from, target) {
+                    self.start_leg(leg, now_us);
                 } else {
                     // Already there (no leg): the next step reports it.
-                    job.phase = Phase::Settling;
+                    self.job.phase = Phase::Settling;
                 }
-                self.job = Some(job);
             }
         }
         Ok(())
@@ -968,7 +1110,7 @@ impl Controller {
     /// End a running switch with `fault` (a driver saw the sensor or actuator fail).
     /// The next force to command is 0.
     pub fn abort(&mut self, fault: Fault, now_us: u64) {
-        if self.job.take().is_some() {
+        if self.running {
             self.fail(fault, now_us);
         }
     }
@@ -976,25 +1118,19 @@ impl Controller {
     /// One control step at `now_us` with the newest reading (if any): the force to
     /// command now and, once, the outcome of the switch.
     pub fn step(&mut self, now_us: u64, inputs: Inputs) -> Outputs {
-        let Some(mut job) = self.job.take() else {
+        if !self.running {
             if let Some(r) = inputs.position {
                 if self.check_reading(r, now_us).is_ok() {
                     self.accept(r);
                 }
             }
-            return Outputs {
-                force_un: 0.0,
-                done: None,
-                next_step_at_us: u64::MAX,
-            };
-        };
-        let out = match self.cfg.mode {
-            Mode::OpenLoop => self.step_open(&mut job, now_us),
-            Mode::ClosedLoop => self.step_closed(&mut job, now_us, inputs),
-        };
-        if out.done.is_none() {
-            self.job = Some(job);
+            return IDLE_OUTPUTS;
         }
+        // The job is changed in place; `fail` and `finish` end it.
+        let out = match self.cfg.mode {
+            Mode::OpenLoop => self.step_open(now_us),
+            Mode::ClosedLoop => self.step_closed(now_us, inputs),
+        };
         Outputs {
             force_un: self.clamp(out.force_un),
             ..out
@@ -1003,55 +1139,53 @@ impl Controller {
 
     // ---- open loop ----
 
-    fn step_open(&mut self, job: &mut Job, now_us: u64) -> Outputs {
-        let elapsed = now_us.saturating_sub(job.phase_since_us);
-        match job.phase {
+    fn step_open(&mut self, now_us: u64) -> Outputs {
+        let elapsed = now_us.saturating_sub(self.job.phase_since_us);
+        match self.job.phase {
             Phase::Driving => {
-                let force = job.leg.map_or(0.0, |l| l.force_un);
+                let force = self.job.leg.map_or(0.0, |l| l.force_un);
                 if elapsed >= u64::from(self.cfg.hold_us) {
                     self.log(Event::Released {
                         x_um: None,
                         at_us: now_us,
                     });
-                    job.phase = Phase::Settling;
-                    job.phase_since_us = now_us;
+                    self.job.phase = Phase::Settling;
+                    self.job.phase_since_us = now_us;
                     return self.waiting(now_us.saturating_add(u64::from(self.cfg.settle_us)));
                 }
                 Outputs {
                     force_un: force,
                     done: None,
-                    next_step_at_us: job
+                    next_step_at_us: self
+                        .job
                         .phase_since_us
                         .saturating_add(u64::from(self.cfg.hold_us)),
                 }
             }
             Phase::Settling | Phase::Locating => {
-                if elapsed < u64::from(self.cfg.settle_us) && job.leg.is_some() {
+                if elapsed < u64::from(self.cfg.settle_us) && self.job.leg.is_some() {
                     return self.waiting(
-                        job.phase_since_us
+                        self.job
+                            .phase_since_us
                             .saturating_add(u64::from(self.cfg.settle_us)),
                     );
                 }
-                let reached = job.leg.map_or(job.target, |l| l.to);
+                let reached = self.job.leg.map_or(self.job.target, |l| l.to);
                 self.log(Event::Unverified {
                     state: reached,
                     at_us: now_us,
                 });
                 self.known = Some(reached);
-                match self.plan_leg(reached, job.target, job) {
+                match self.plan_leg(reached, self.job.target) {
                     Some(leg) => {
-                        self.start_leg(job, leg, now_us);
+                        self.start_leg(leg, now_us);
                         Outputs {
                             force_un: leg.force_un,
                             done: None,
                             next_step_at_us: now_us.saturating_add(u64::from(self.cfg.hold_us)),
                         }
                     }
-                    None => Outputs {
-                        force_un: 0.0,
-                        done: Some(Ok(reached)),
-                        next_step_at_us: u64::MAX,
-                    },
+                    None => self.finish(reached),
                 }
             }
         }
@@ -1059,36 +1193,36 @@ impl Controller {
 
     // ---- closed loop ----
 
-    fn step_closed(&mut self, job: &mut Job, now_us: u64, inputs: Inputs) -> Outputs {
+    fn step_closed(&mut self, now_us: u64, inputs: Inputs) -> Outputs {
         if let Some(r) = inputs.position {
             if let Err(f) = self.check_reading(r, now_us) {
                 return self.fail(f, now_us);
             }
             self.accept(r);
         }
-        let fresh = match self.last {
-            Some(r) => r.at_us >= job.started_us || self.age_ok(r.at_us, now_us),
-            None => false,
-        };
-        let since = match self.last {
-            Some(r) if fresh => r.at_us,
-            _ => job.started_us,
+        let reading = self.last;
+        let fresh = self.readings > 0
+            && (reading.at_us >= self.job.started_us || self.age_ok(reading.at_us, now_us));
+        let since = if fresh {
+            reading.at_us
+        } else {
+            self.job.started_us
         };
         if now_us.saturating_sub(since) > u64::from(self.cfg.stale_after_us) {
             return self.fail(Fault::SensorStale, now_us);
         }
         let next = now_us.saturating_add(u64::from(self.cfg.period_us));
-        let Some(reading) = self.last.filter(|_| fresh) else {
+        if !fresh {
             // No reading yet since the command: wait (released).
             return self.waiting(next);
-        };
+        }
         let x = reading.x_um;
-        match job.phase {
+        match self.job.phase {
             Phase::Locating => {
                 let found = self.classify(x);
                 self.known = Some(found);
                 let near = self.near_stable(found, x);
-                if found == job.target && near {
+                if found == self.job.target && near {
                     self.log(Event::Verified {
                         state: found,
                         x_um: x,
@@ -1097,33 +1231,29 @@ impl Controller {
                     return self.finish(found);
                 }
                 if near {
-                    if let Some(leg) = self.plan_leg(found, job.target, job) {
-                        self.start_leg(job, leg, now_us);
+                    if let Some(leg) = self.plan_leg(found, self.job.target) {
+                        self.start_leg(leg, now_us);
                         return self.driving(leg.force_un, next);
                     }
                 }
                 // Moving or off its stable point: let it settle first.
-                job.phase = Phase::Settling;
-                job.phase_since_us = now_us;
-                job.dwell = None;
-                job.aim = found;
+                self.job.enter(Phase::Settling, now_us);
+                self.job.aim = found;
                 self.waiting(next)
             }
             Phase::Driving => {
-                let Some(leg) = job.leg else {
-                    job.phase = Phase::Settling;
-                    job.phase_since_us = now_us;
+                let Some(leg) = self.job.leg else {
+                    self.job.phase = Phase::Settling;
+                    self.job.phase_since_us = now_us;
                     return self.waiting(next);
                 };
-                let pass = PASS_FRACTION
-                    * math::abs(self.table.equilibria.position_um(leg.to) - leg.pnr_um);
                 // Released when past the point of no return, or when it will be past it
                 // before the next step (at 2 us a snapping shuttle moves several um).
                 let ahead = x + self.velocity().unwrap_or(0.0) * self.cfg.period_us as f32;
                 let passed = if leg.upwards {
-                    x > leg.pnr_um + pass || ahead > leg.pnr_um + pass
+                    x > leg.release_um || ahead > leg.release_um
                 } else {
-                    x < leg.pnr_um - pass || ahead < leg.pnr_um - pass
+                    x < leg.release_um || ahead < leg.release_um
                 };
                 if passed {
                     self.log(Event::PointOfNoReturn {
@@ -1134,34 +1264,26 @@ impl Controller {
                         x_um: Some(x),
                         at_us: now_us,
                     });
-                    job.phase = Phase::Settling;
-                    job.phase_since_us = now_us;
-                    job.dwell = None;
-                    job.failed = None;
-                    job.armed = if leg.upwards {
-                        x > leg.pnr_um
-                    } else {
-                        x < leg.pnr_um
-                    };
-                    let brake = if job.armed {
-                        self.brake_force(job.aim)
+                    let armed = self.past_pnr(&leg, x);
+                    let job = &mut self.job;
+                    job.enter(Phase::Settling, now_us);
+                    job.no_progress = None;
+                    job.armed = armed;
+                    let brake = if armed {
+                        self.brake_force(self.job.aim)
                     } else {
                         0.0
                     };
                     return self.driving(brake, next);
                 }
-                if now_us.saturating_sub(job.phase_since_us) >= u64::from(self.cfg.timeout_us) {
+                if now_us.saturating_sub(self.job.phase_since_us) >= u64::from(self.cfg.timeout_us)
+                {
                     self.log(Event::Released {
                         x_um: Some(x),
                         at_us: now_us,
                     });
-                    job.phase = Phase::Settling;
-                    job.phase_since_us = now_us;
-                    job.dwell = None;
-                    job.failed = Some(Fault::NoProgress {
-                        from: leg.from,
-                        to: leg.to,
-                    });
+                    self.job.enter(Phase::Settling, now_us);
+                    self.job.no_progress = Some((leg.from, leg.to));
                     return self.waiting(next);
                 }
                 self.driving(leg.force_un, next)
@@ -1169,43 +1291,29 @@ impl Controller {
             Phase::Settling => {
                 let dwell_us = u64::from(math::max_u32(self.cfg.settle_us / DWELL_DIVISOR, 1));
                 let tol = self.cfg.verify_tolerance_um;
-                let dwell = match job.dwell {
-                    Some(d) => {
-                        let d = Dwell {
-                            since_us: d.since_us,
-                            min_um: math::min(d.min_um, x),
-                            max_um: math::max(d.max_um, x),
-                        };
-                        if d.max_um - d.min_um > tol {
-                            Dwell {
-                                since_us: reading.at_us,
-                                min_um: x,
-                                max_um: x,
-                            }
-                        } else {
-                            d
-                        }
-                    }
-                    None => Dwell {
-                        since_us: reading.at_us,
-                        min_um: x,
-                        max_um: x,
-                    },
-                };
-                job.dwell = Some(dwell);
-                let still = reading.at_us.saturating_sub(dwell.since_us) >= dwell_us;
+                let job = &mut self.job;
+                // `x` is never NaN here, so a NaN minimum means no dwell is open.
+                let min_um = min_num(job.dwell_min_um, x);
+                let max_um = max_num(job.dwell_max_um, x);
+                if job.dwell_min_um.is_nan() || max_um - min_um > tol {
+                    job.dwell_since_us = reading.at_us;
+                    job.dwell_min_um = x;
+                    job.dwell_max_um = x;
+                } else {
+                    job.dwell_min_um = min_um;
+                    job.dwell_max_um = max_um;
+                }
+                let still = reading.at_us.saturating_sub(job.dwell_since_us) >= dwell_us;
                 let timed_out =
                     now_us.saturating_sub(job.phase_since_us) >= u64::from(self.cfg.settle_us);
                 if !(still || timed_out) {
-                    if let Some(leg) = job.leg {
-                        job.armed |= if leg.upwards {
-                            x > leg.pnr_um
-                        } else {
-                            x < leg.pnr_um
-                        };
-                    }
-                    let f = if job.failed.is_none() && job.leg.is_some() && job.armed {
-                        self.brake_force(job.aim)
+                    let Some(leg) = self.job.leg else {
+                        return self.waiting(next);
+                    };
+                    let armed = self.job.armed || self.past_pnr(&leg, x);
+                    self.job.armed = armed;
+                    let f = if self.job.no_progress.is_none() && armed {
+                        self.brake_force(self.job.aim)
                     } else {
                         0.0
                     };
@@ -1215,39 +1323,40 @@ impl Controller {
                     x_um: x,
                     at_us: now_us,
                 });
-                self.judge(job, x, now_us)
+                self.judge(x, now_us)
             }
         }
     }
 
     /// The shuttle has settled at `x`: verified, next leg, retry or fault.
-    fn judge(&mut self, job: &mut Job, x: f32, now_us: u64) -> Outputs {
+    fn judge(&mut self, x: f32, now_us: u64) -> Outputs {
         let next = now_us.saturating_add(u64::from(self.cfg.period_us));
         let found = self.classify(x);
         self.known = Some(found);
         let near = self.near_stable(found, x);
-        if near && (found == job.target || found == job.aim) {
+        if near && (found == self.job.target || found == self.job.aim) {
             self.log(Event::Verified {
                 state: found,
                 x_um: x,
                 at_us: now_us,
             });
-            if found == job.target {
+            if found == self.job.target {
                 return self.finish(found);
             }
-            job.failures = 0;
-            return match self.plan_leg(found, job.target, job) {
+            self.job.failures = 0;
+            return match self.plan_leg(found, self.job.target) {
                 Some(leg) => {
-                    self.start_leg(job, leg, now_us);
+                    self.start_leg(leg, now_us);
                     self.driving(leg.force_un, next)
                 }
                 None => self.finish(found),
             };
         }
-        let reason = match job.failed {
-            Some(f) => f,
-            None if found != job.aim => Fault::WrongState {
-                expected: job.aim,
+        let aim = self.job.aim;
+        let reason = match self.job.no_progress {
+            Some((from, to)) => Fault::NoProgress { from, to },
+            None if found != aim => Fault::WrongState {
+                expected: aim,
                 found,
             },
             None => Fault::NotAtStablePoint {
@@ -1255,22 +1364,24 @@ impl Controller {
                 x_um: x,
             },
         };
+        let job = &mut self.job;
         job.failures = job.failures.saturating_add(1);
         job.total = job.total.saturating_add(1);
         let total_limit = self.cfg.max_tries.saturating_mul(TOTAL_TRIES_FACTOR);
         if job.failures >= self.cfg.max_tries || job.total >= total_limit {
+            let tries = job.failures;
             return self.fail(
                 Fault::TriesExhausted {
-                    target: job.aim,
+                    target: aim,
                     found,
-                    tries: job.failures,
+                    tries,
                 },
                 now_us,
             );
         }
         // Step the force: weaker after overshooting the aim, stronger otherwise.
         let step = 1.0 / f32::from(math::max_u8(self.cfg.max_tries, 1));
-        if let Some(leg) = job.leg {
+        if let Some(leg) = self.job.leg {
             let overshot = match reason {
                 Fault::WrongState { found, .. } => {
                     let xf = self.table.equilibria.position_um(found);
@@ -1283,35 +1394,34 @@ impl Controller {
                 }
                 _ => false,
             };
+            let job = &mut self.job;
             job.level = if overshot {
                 math::max(job.level - step, 0.0)
             } else {
                 math::min(job.level + step, 1.0)
             };
         }
-        job.failed = None;
+        self.job.no_progress = None;
         let leg = if near {
-            self.plan_leg(found, job.target, job)
+            self.plan_leg(found, self.job.target)
         } else {
             None
         };
         self.log(Event::Retry {
-            try_no: job.failures.saturating_add(1),
+            try_no: self.job.failures.saturating_add(1),
             force_un: leg.map_or(0.0, |l| l.force_un),
             after: reason,
             at_us: now_us,
         });
         match leg {
             Some(leg) => {
-                self.start_leg(job, leg, now_us);
+                self.start_leg(leg, now_us);
                 self.driving(leg.force_un, next)
             }
             None => {
                 // Off a stable point: settle again before driving.
-                job.leg = None;
-                job.phase = Phase::Settling;
-                job.phase_since_us = now_us;
-                job.dwell = None;
+                self.job.leg = None;
+                self.job.enter(Phase::Settling, now_us);
                 self.waiting(next)
             }
         }
@@ -1320,9 +1430,12 @@ impl Controller {
     // ---- helpers ----
 
     fn range(&self, from: State, to: State) -> Option<ForceRange> {
-        window_index(from, to)
-            .and_then(|i| self.ranges.get(i))
-            .and_then(|r| *r)
+        let r = *self.ranges.get(window_index(from, to)?)?;
+        if r.weak_un.is_nan() {
+            None
+        } else {
+            Some(r)
+        }
     }
 
     fn initial_level(&self, from: State, to: State) -> f32 {
@@ -1339,7 +1452,7 @@ impl Controller {
 
     /// The next leg from `from` towards `target`, at the job's force level (reset when
     /// the aim changes).
-    fn plan_leg(&self, from: State, target: State, job: &mut Job) -> Option<Leg> {
+    fn plan_leg(&mut self, from: State, target: State) -> Option<Leg> {
         if from == target {
             return None;
         }
@@ -1348,35 +1461,42 @@ impl Controller {
             _ => target,
         };
         let r = self.range(from, to)?;
-        if job.aim != to || job.leg.is_none() && job.failures == 0 {
-            if job.aim != to {
-                job.failures = 0;
+        if self.job.aim != to || self.job.leg.is_none() && self.job.failures == 0 {
+            if self.job.aim != to {
+                self.job.failures = 0;
             }
-            job.aim = to;
-            job.level = self.initial_level(from, to);
+            self.job.aim = to;
+            self.job.level = self.initial_level(from, to);
         }
         let e = &self.table.equilibria;
         let upwards = e.position_um(to) > e.position_um(from);
-        let pnr_um = match (upwards, to) {
-            (true, State::Up) | (false, State::Center) => e.unstable_high_um,
-            _ => e.unstable_low_um,
+        let pnr_high = matches!((upwards, to), (true, State::Up) | (false, State::Center));
+        let pnr_um = if pnr_high {
+            e.unstable_high_um
+        } else {
+            e.unstable_low_um
         };
+        let pass = PASS_FRACTION * math::abs(e.position_um(to) - pnr_um);
         Some(Leg {
             from,
             to,
-            force_un: self.clamp(r.at(job.level)),
-            pnr_um,
             upwards,
+            pnr_high,
+            force_un: self.clamp(r.at(self.job.level)),
+            release_um: if upwards {
+                pnr_um + pass
+            } else {
+                pnr_um - pass
+            },
         })
     }
 
-    fn start_leg(&mut self, job: &mut Job, leg: Leg, now_us: u64) {
+    fn start_leg(&mut self, leg: Leg, now_us: u64) {
+        let job = &mut self.job;
         job.leg = Some(leg);
         job.aim = leg.to;
-        job.phase = Phase::Driving;
-        job.phase_since_us = now_us;
-        job.dwell = None;
-        job.failed = None;
+        job.enter(Phase::Driving, now_us);
+        job.no_progress = None;
         job.armed = false;
         self.log(Event::SwitchStarted {
             from: leg.from,
@@ -1386,14 +1506,38 @@ impl Controller {
         });
     }
 
+    /// Whether `x` lies beyond the leg's point of no return.
+    fn past_pnr(&self, leg: &Leg, x: f32) -> bool {
+        let e = &self.table.equilibria;
+        let pnr_um = if leg.pnr_high {
+            e.unstable_high_um
+        } else {
+            e.unstable_low_um
+        };
+        if leg.upwards {
+            x > pnr_um
+        } else {
+            x < pnr_um
+        }
+    }
+
     /// The shuttle's speed from the last two readings, um/us.
     fn velocity(&self) -> Option<f32> {
-        let (last, prev) = (self.last?, self.prev?);
-        let dt = last.at_us.saturating_sub(prev.at_us);
+        if self.readings < 2 {
+            return None;
+        }
+        let dt = self.last.at_us.saturating_sub(self.prev.at_us);
         if dt == 0 {
             return None;
         }
-        Some((last.x_um - prev.x_um) / dt as f32)
+        // The same rounding as `dt as f32`, without the software u64 conversion (tens of
+        // instructions on a 32-bit MCU) for the gaps that fit in 32 bits.
+        let dt_us = if dt <= u64::from(u32::MAX) {
+            dt as u32 as f32
+        } else {
+            wide_to_f32(dt)
+        };
+        Some((self.last.x_um - self.prev.x_um) / dt_us)
     }
 
     /// Closed loop braking once past the point of no return (see the module docs); 0
@@ -1403,10 +1547,10 @@ impl Controller {
         if self.cfg.brake_gain_un_us_per_um <= 0.0 {
             return 0.0;
         }
-        let (Some(last), Some(v)) = (self.last, self.velocity()) else {
+        let Some(v) = self.velocity() else {
             return 0.0;
         };
-        let x = last.x_um;
+        let x = self.last.x_um;
         let tol = self.cfg.verify_tolerance_um;
         let v_min = tol / (4.0 * self.cfg.period_us as f32);
         let d = x - self.table.equilibria.position_um(aim);
@@ -1415,42 +1559,24 @@ impl Controller {
         }
         let here = self.classify(x);
         let l = &self.cfg.limits;
-        let half_res = 0.5 * l.resolution_un;
-        // Oppose the velocity: the brake only ever takes energy out.
+        let b = &self.brake;
+        // Oppose the velocity: the brake only ever takes energy out. `want` and the caps
+        // are finite (a finite gain, a finite speed, limits checked by `new`).
         let want = self.cfg.brake_gain_un_us_per_um * math::abs(v);
         if v > 0.0 {
-            let cap = self.leave_threshold(here, false);
-            -math::min(
-                want,
-                math::min(l.max_down_un - half_res, BRAKE_FRACTION * cap),
-            )
+            let cap = match here {
+                State::Center => b.down_in_center_un,
+                State::Up => b.down_in_up_un,
+                State::Down => l.max_down_un - 0.5 * l.resolution_un,
+            };
+            -min_num(want, cap)
         } else {
-            let cap = self.leave_threshold(here, true);
-            math::min(
-                want,
-                math::min(l.max_up_un - half_res, BRAKE_FRACTION * cap),
-            )
-        }
-    }
-
-    /// |force| that pulls `s` out of its basin upwards (or downwards); infinity if none.
-    fn leave_threshold(&self, s: State, upwards: bool) -> f32 {
-        let next = match (s, upwards) {
-            (State::Down, true) => Some(State::Center),
-            (State::Center, true) => Some(State::Up),
-            (State::Center, false) => Some(State::Down),
-            (State::Up, false) => Some(State::Center),
-            _ => None,
-        };
-        let w = next.and_then(|n| self.table.window(s, n));
-        let t = match (w, upwards) {
-            (Some(w), true) => w.force_min_un,
-            (Some(w), false) => w.force_max_un,
-            (None, _) => None,
-        };
-        match t {
-            Some(t) if t.is_finite() => math::abs(t),
-            _ => f32::INFINITY,
+            let cap = match here {
+                State::Center => b.up_in_center_un,
+                State::Down => b.up_in_down_un,
+                State::Up => l.max_up_un - 0.5 * l.resolution_un,
+            };
+            min_num(want, cap)
         }
     }
 
@@ -1467,8 +1593,7 @@ impl Controller {
         if r.x_um.is_nan() {
             return Err(Fault::SensorNotFinite);
         }
-        let (lo, hi) = self.plausible_um;
-        if !(r.x_um >= lo && r.x_um <= hi) {
+        if !(r.x_um >= self.plausible_lo_um && r.x_um <= self.plausible_hi_um) {
             return Err(Fault::SensorOutOfRange);
         }
         if r.at_us > now_us {
@@ -1485,16 +1610,14 @@ impl Controller {
     }
 
     fn accept(&mut self, r: Reading) {
-        match self.last {
-            Some(l) if r.at_us <= l.at_us => {
-                if r.at_us == l.at_us {
-                    self.last = Some(r);
-                }
+        if self.readings > 0 && r.at_us <= self.last.at_us {
+            if r.at_us == self.last.at_us {
+                self.last = r;
             }
-            _ => {
-                self.prev = self.last;
-                self.last = Some(r);
-            }
+        } else {
+            self.prev = self.last;
+            self.last = r;
+            self.readings = if self.readings == 0 { 1 } else { 2 };
         }
     }
 
@@ -1502,8 +1625,8 @@ impl Controller {
         if f.is_nan() {
             return 0.0;
         }
-        math::min(
-            math::max(f, -self.cfg.limits.max_down_un),
+        min_num(
+            max_num(f, -self.cfg.limits.max_down_un),
             self.cfg.limits.max_up_un,
         )
     }
@@ -1524,7 +1647,7 @@ impl Controller {
         });
         self.fault = Some(fault);
         self.known = None;
-        self.job = None;
+        self.running = false;
         Outputs {
             force_un: 0.0,
             done: Some(Err(fault)),
@@ -1534,7 +1657,7 @@ impl Controller {
 
     fn finish(&mut self, s: State) -> Outputs {
         self.known = Some(s);
-        self.job = None;
+        self.running = false;
         Outputs {
             force_un: 0.0,
             done: Some(Ok(s)),
