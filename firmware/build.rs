@@ -1,9 +1,11 @@
 //! Puts memory.x where the linker finds it, and computes with the full host solver the
-//! reference values that the image compares its table lookups with.
+//! reference values that the image compares its table lookups (and its math backend's
+//! square roots) with.
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
 const REFERENCE_POINTS: usize = 300;
+const SQRT_POINTS: usize = 256;
 
 fn main() {
     let out = PathBuf::from(std::env::var_os("OUT_DIR").expect("OUT_DIR"));
@@ -33,5 +35,16 @@ fn main() {
     let _ = writeln!(s, "];");
     let _ = writeln!(s, "/// Largest |force| over the table's range, uN.");
     let _ = writeln!(s, "pub const PEAK_FORCE_UN: f32 = {:?};", table.peak_force_un as f32);
+    // Square roots for the math backend's accuracy: 256 inputs spread logarithmically
+    // over 1e-4 ..= 1e6 (a comb drive's force / k lies well inside), each with its
+    // correctly rounded root (f64 root rounded to f32).
+    let _ = writeln!(s, "/// (x, sqrt(x) correctly rounded) for the math backend's accuracy.");
+    let _ = writeln!(s, "pub static SQRT_REFERENCE: [(f32, f32); {SQRT_POINTS}] = [");
+    for i in 0..SQRT_POINTS {
+        let x = 10f64.powf(-4.0 + 10.0 * i as f64 / (SQRT_POINTS - 1) as f64) as f32;
+        let r = (x as f64).sqrt() as f32;
+        let _ = writeln!(s, "    ({x:?}, {r:?}),");
+    }
+    let _ = writeln!(s, "];");
     std::fs::write(out.join("reference.rs"), s).expect("write reference.rs");
 }

@@ -16,6 +16,19 @@
 //! - [`memory`]: N cells of mechanical ternary memory with verified writes, a queue an
 //!   interrupt can fill, and a journal that reports a write cut short by power loss.
 //!
+//! - [`math`]: the square root of the selected math backend (the rest of the crate's
+//!   arithmetic is exact or plain `f32`).
+//!
+//! # Features
+//!
+//! - `libm` (default) or `micromath`: the math backend of the few transcendental calls
+//!   (today one: the square root that turns a comb-drive force into a duty cycle).
+//!   `libm` is correctly rounded; `micromath` is a few instructions and about 6 % off.
+//!   With both enabled `micromath` wins (features stay additive); with neither the crate
+//!   refuses to build (`compile_error!`). A firmware that wants micromath depends on
+//!   dttm-core with `default-features = false, features = ["micromath"]`.
+//! - `defmt`: derives `defmt::Format` on the public types.
+//!
 //! Non-test code denies `clippy::{panic, unwrap_used, expect_used, indexing_slicing}`.
 //!
 //! A firmware crate makes tables for its own design in its build script with
@@ -43,7 +56,7 @@
 
 pub mod controller;
 pub mod hardware;
-mod math;
+pub mod math;
 pub mod memory;
 pub mod table;
 

@@ -25,7 +25,7 @@ use dttm_core::hardware::ForceActuator;
 use dttm_core::memory::{CellBank, Journal, TritMemory, WriteRequest};
 use dttm_core::table::{DeviceTable, State};
 use plant::{Actuator, Delay, Sensor, Shuttle, World};
-use host::{check, metric, metric_u};
+use host::{check, metric, metric_u, Line};
 
 mod reference {
     include!(concat!(env!("OUT_DIR"), "/reference.rs"));
@@ -138,6 +138,7 @@ fn main() -> ! {
 
     ok &= switching(ipt);
     ok &= memory();
+    ok &= math_backend(ipt);
 
     metric_u("table_bytes", dev.force.size_bytes() as u32, "bytes");
     // What a firmware keeps in static RAM to control one device.
@@ -324,4 +325,65 @@ fn memory() -> bool {
         ok &= check("memory_word_survives_restart", mem.read_word(&mut bank) == Ok(word));
     }
     ok
+}
+
+/// Instructions per call of `op` over the reference inputs, less the same loop calling
+/// `baseline` (as in `per_op`).
+fn per_input(ipt: f32, xs: &[(f32, f32)], op: fn(f32) -> f32, baseline: fn(f32) -> f32) -> f32 {
+    let run = |f: fn(f32) -> f32| {
+        let f = black_box(f);
+        let t0 = host::ticks();
+        let mut acc = 0.0f32;
+        for _ in 0..16 {
+            for &(x, _) in xs.iter() {
+                acc += f(black_box(x));
+            }
+        }
+        let t1 = host::ticks();
+        black_box(acc);
+        host::elapsed(t0, t1) as f32 * ipt
+    };
+    let with = run(op);
+    let without = run(baseline);
+    (with - without) / (16 * xs.len()) as f32
+}
+
+fn backend_sqrt(x: f32) -> f32 {
+    dttm_core::math::sqrtf(x)
+}
+
+fn sqrt_baseline(x: f32) -> f32 {
+    x + 1.0
+}
+
+/// dttm-core's math backend: which one, its square root's cost per call and its largest
+/// relative error against correctly rounded roots computed at build time; its special
+/// values (NaN for negatives and NaN, 0 for 0, infinity for infinity).
+fn math_backend(ipt: f32) -> bool {
+    let backend = dttm_core::math::BACKEND;
+    let xs = &reference::SQRT_REFERENCE;
+    let mut worst = 0.0f32;
+    for &(x, r) in xs.iter() {
+        let e = ((backend_sqrt(black_box(x)) - r) / r).abs();
+        if !(e <= worst) {
+            worst = e;
+        }
+    }
+    // The backend's name is part of the metrics' names: `sqrt_libm_...`, `sqrt_micromath_...`.
+    let named = |what: &str, v: f32, unit: &str| {
+        Line::new().s("metric sqrt_").s(backend).s("_").s(what).s(" ").f(v).s(" ").s(unit).emit();
+    };
+    metric_u("sqrt_reference_points", xs.len() as u32, "points");
+    named("max_relative_error", 100.0 * worst, "%");
+    let cost = per_input(ipt, xs, backend_sqrt, sqrt_baseline);
+    named("instructions_per_call", cost, "instr");
+    let sq = |x: f32| backend_sqrt(black_box(x));
+    let specials = sq(-1.0).is_nan()
+        && sq(f32::NAN).is_nan()
+        && sq(0.0) == 0.0
+        && sq(f32::INFINITY) == f32::INFINITY;
+    // Correctly rounded for libm; within 7 % for micromath (its documented ~5 % deviation
+    // on average, about 6 % at worst).
+    let bound = if backend == "libm" { 0.0 } else { 0.07 };
+    check("sqrt_special_values", specials) & check("sqrt_within_backend_bound", worst <= bound)
 }
