@@ -119,3 +119,23 @@ fn curve_under_the_beam_model() {
     assert!(lines[0].starts_with("x_um,force_uN,energy_pJ"));
     assert_eq!(lines.len(), 12);
 }
+
+#[test]
+fn compare_reports_both_models_and_the_prbm_error() {
+    let plot = std::env::temp_dir().join(format!("dttm-compare-{}.svg", std::process::id()));
+    let (code, out, err) = dttm(&["compare", "--plot", plot.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        out.contains("PRBM: tristable") && out.contains("beam: tristable"),
+        "{out}"
+    );
+    let up = out.lines().find(|l| l.starts_with("stable up")).unwrap();
+    assert!(
+        up.contains("+20.95") && up.contains("+18.07") || up.contains("+18.08"),
+        "{up}"
+    );
+    assert!(up.contains("+15.9 %"), "{up}");
+    let svg = std::fs::read_to_string(&plot).unwrap();
+    assert!(svg.contains("PRBM (paper)") && svg.contains("beam model"));
+    std::fs::remove_file(&plot).ok();
+}

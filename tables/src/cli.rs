@@ -65,6 +65,9 @@ enum Command {
     Check(CheckArgs),
     /// The Rust source of dttm-core's lookup tables for a design.
     Table(TableArgs),
+    /// The paper's PRBM against the beam model: both curves on one plot, and a table of
+    /// the differences in equilibria, thresholds and windows (the PRBM's error in %).
+    Compare(CompareArgs),
     /// Tristability over a grid of two design parameters: CSV per cell, SVG and PNG heat map.
     Map(explore_cmds::MapArgs),
     /// Monte Carlo over process tolerances: distributions, tristable share, robust windows.
@@ -93,6 +96,16 @@ struct ReportArgs {
     #[command(flatten)]
     design: DesignArg,
     /// Where to write the SVG plot [default: dttm-report-<name>.svg in the current directory].
+    #[arg(long, value_name = "PATH")]
+    plot: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+struct CompareArgs {
+    /// Design file (TOML, DESIGN.md section 5); default: the paper's device.
+    #[arg(long, value_name = "FILE")]
+    design: Option<PathBuf>,
+    /// Where to write the SVG plot [default: dttm-compare-<name>.svg in the current directory].
     #[arg(long, value_name = "PATH")]
     plot: Option<PathBuf>,
 }
@@ -224,6 +237,7 @@ where
         Command::Curve(a) => curve_cmd(&a, out, err),
         Command::Check(a) => check_cmd(&a, out, err),
         Command::Table(a) => table_cmd(&a, out, err),
+        Command::Compare(a) => compare_cmd(&a, out, err),
         Command::Map(a) => explore_cmds::map_cmd(&a, out, err),
         Command::Variation(a) => explore_cmds::variation_cmd(&a, out, err),
         Command::Calibrate(a) => explore_cmds::calibrate_cmd(&a, out),
@@ -310,6 +324,64 @@ fn report_cmd(a: &ReportArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outco
         path.display()
     )?;
     Ok(if analysis.tristable.is_some() {
+        EXIT_OK
+    } else {
+        EXIT_NOT_TRISTABLE
+    })
+}
+
+fn compare_cmd(a: &CompareArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome {
+    let design = load(&DesignArg {
+        design: a.design.clone(),
+        model: None,
+    })?;
+    let prbm = Model::of_kind(&design, ModelKind::Prbm);
+    let beam = Model::of_kind(&design, ModelKind::Beam);
+    for w in beam.warnings() {
+        let _ = writeln!(err, "dttm: warning: {w}");
+    }
+    let solve = |m: &Model| -> Result<_, Failure> {
+        let analysis = analyse(m).map_err(|e| {
+            Failure::Solve(SolveError {
+                reason: format!("{} (the {} model)", e.reason, m.kind()),
+                ..e
+            })
+        })?;
+        Ok(analysis)
+    };
+    let (pa, ba) = (solve(&prbm)?, solve(&beam)?);
+    let (l1, h1) = report::plot_range_um(&pa);
+    let (l2, h2) = report::plot_range_um(&ba);
+    let (lo, hi) = (l1.min(l2), h1.max(h2));
+    let pc = prbm.curve(lo, hi, REPORT_CURVE_POINTS)?;
+    let bc = beam.curve(lo, hi, REPORT_CURVE_POINTS)?;
+    let subtitle = match (&pa.tristable, &ba.tristable) {
+        (Some(p), Some(b)) => format!(
+            "Stable up/down: PRBM {:+.2}/{:+.2} µm, beam {:+.2}/{:+.2} µm. Center -> up \
+             threshold: PRBM {:.2} µN, beam {:.2} µN.",
+            p.up_um,
+            p.down_um,
+            b.up_um,
+            b.down_um,
+            p.max_center_high.force_un,
+            b.max_center_high.force_un
+        ),
+        _ => "At least one model finds the design not tristable.".to_string(),
+    };
+    let svg = crate::compare::figure(&design, &pc, &bc, &subtitle).to_svg();
+    let path = a.plot.clone().unwrap_or_else(|| {
+        let p = default_plot_path(&design);
+        PathBuf::from(p.to_string_lossy().replace("dttm-report-", "dttm-compare-"))
+    });
+    write_file(&path, svg.as_bytes(), "the plot")?;
+    out.write_all(crate::compare::table_text(&design, &pa, &ba).as_bytes())?;
+    writeln!(out)?;
+    writeln!(
+        out,
+        "Plot (both models' force and energy against displacement): {}",
+        path.display()
+    )?;
+    Ok(if pa.tristable.is_some() && ba.tristable.is_some() {
         EXIT_OK
     } else {
         EXIT_NOT_TRISTABLE

@@ -11,6 +11,7 @@
 //!   elements (the frame as its own members), solved by Newton along the displacement.
 //! - [`force_model`]: one interface over both models ([`force_model::ForceModel`]), and
 //!   the run-time choice between them ([`force_model::Model`], `[model] kind`).
+//! - [`compare`]: the PRBM against the beam model on one design (`dttm compare`).
 //! - [`codegen`]: the Rust source of a device's tables for `dttm-core` (build scripts).
 //! - [`explore`]: design exploration: maps over two parameters, Monte Carlo over process
 //!   tolerances with robust switching windows, calibration to a measured device.
@@ -29,6 +30,7 @@ pub mod beam;
 #[cfg(feature = "cli")]
 pub mod cli;
 pub mod codegen;
+pub mod compare;
 pub mod design;
 pub mod explore;
 pub mod force_model;
