@@ -561,18 +561,23 @@ impl DesignMap {
         .panel(panel)
     }
 
-    /// The heat map as a raster, `px` pixels a cell (y increasing upwards), no text: the
-    /// SVG of [`DesignMap::figure`] carries the axes and the legend.
+    /// The heat map as a picture: `px` pixels a cell (y increasing upwards), with tick
+    /// labels, the axis names and a legend of the colours, in a small pixel font.
     pub fn raster(&self, px: u32) -> Raster {
+        const INK: [u8; 3] = [0x22, 0x28, 0x31];
+        const GREY: [u8; 3] = [0x6b, 0x72, 0x80];
         let px = px.max(1);
         let scale = self.colour_scale();
         let (nx, ny) = (self.x.n as u32, self.y.n as u32);
-        let border = 1;
+        let (pw, ph) = (nx * px, ny * px);
+        let (left, top, bottom, legend_w) = (96u32, 40u32, 56u32, 190u32);
         let mut r = Raster::filled(
-            nx * px + 2 * border,
-            ny * px + 2 * border,
-            [0x22, 0x28, 0x31],
+            left + pw + 24 + legend_w,
+            top + ph + bottom,
+            [255, 255, 255],
         );
+        // Frame, one pixel outside the cells.
+        r.fill_rect(left - 1, top - 1, pw + 2, ph + 2, INK);
         for (i, c) in self.cells.iter().enumerate() {
             let (ix, iy) = ((i % self.x.n) as u32, (i / self.x.n) as u32);
             // Rows of the picture run top to bottom; the y axis upwards.
@@ -587,12 +592,113 @@ impl DesignMap {
                 nx - 1 - ix
             };
             r.fill_rect(
-                border + col * px,
-                border + row * px,
+                left + col * px,
+                top + row * px,
                 px,
                 px,
                 rgb_of(self.colour_of(c, &scale)),
             );
+        }
+        // Ticks: cell centres map linearly onto the picture.
+        let place = |a: &Axis, v: f64, len: u32| -> Option<u32> {
+            let (lo, hi) = (a.from.min(a.to), a.from.max(a.to));
+            let half = a.step().abs() / 2.0;
+            let t = (v - (lo - half)) / (hi - lo + 2.0 * half);
+            (0.0..=1.0)
+                .contains(&t)
+                .then(|| (t * len as f64).round() as u32)
+        };
+        let (xlo, xhi) = (self.x.from.min(self.x.to), self.x.from.max(self.x.to));
+        let xt = ticks(xlo, xhi, 5.0);
+        for &v in &xt.values {
+            if let Some(p) = place(&self.x, v, pw) {
+                let x = left + p.min(pw - 1);
+                r.fill_rect(x, top + ph + 1, 1, 5, INK);
+                let label = xt.label(v);
+                let w = Raster::text_width(&label, 2);
+                r.text(x.saturating_sub(w / 2), top + ph + 10, &label, 2, GREY);
+            }
+        }
+        let (ylo, yhi) = (self.y.from.min(self.y.to), self.y.from.max(self.y.to));
+        let yt = ticks(ylo, yhi, 5.0);
+        for &v in &yt.values {
+            if let Some(p) = place(&self.y, v, ph) {
+                let y = top + ph - p.min(ph - 1) - 1;
+                r.fill_rect(left - 6, y, 5, 1, INK);
+                let label = yt.label(v);
+                let w = Raster::text_width(&label, 2);
+                r.text(
+                    (left - 10).saturating_sub(w),
+                    y.saturating_sub(7),
+                    &label,
+                    2,
+                    GREY,
+                );
+            }
+        }
+        let xl = self.x.label();
+        let w = Raster::text_width(&xl, 2);
+        r.text(
+            left + (pw.saturating_sub(w)) / 2,
+            top + ph + 34,
+            &xl,
+            2,
+            INK,
+        );
+        r.text(8, 12, &format!("y: {}", self.y.label()), 2, INK);
+        // Legend: the window bands, then the other colours present.
+        let (lx, mut ly) = (left + pw + 24, top);
+        r.text(lx, ly, "window (un):", 2, INK);
+        ly += 24;
+        let mut lo = 0.0;
+        for (i, (&edge, &colour)) in scale.edges.iter().zip(&scale.colours).enumerate() {
+            r.fill_rect(lx, ly, 18, 14, rgb_of(colour));
+            let label = if i == 0 {
+                format!("<={}", short(edge))
+            } else {
+                format!("{}-{}", short(lo), short(edge))
+            };
+            lo = edge;
+            r.text(lx + 26, ly, &label, 2, INK);
+            ly += 22;
+        }
+        ly += 8;
+        for (st, n) in self.counts() {
+            let shown = self.cells.iter().any(|c| {
+                c.status() == st
+                    && scale
+                        .colours
+                        .iter()
+                        .all(|k| *k != self.colour_of(c, &scale))
+            });
+            if n == 0 || !shown {
+                continue;
+            }
+            let label = match st {
+                CellStatus::Tristable => "shut",
+                CellStatus::SolverError => "failed",
+                st => st.as_str(),
+            };
+            r.fill_rect(lx, ly, 18, 14, rgb_of(status_colour(st)));
+            r.text(lx + 26, ly, label, 2, INK);
+            ly += 22;
+        }
+        // The nominal design: a small open square.
+        let (vx, vy) = (
+            self.x.param.get(&self.design),
+            self.y.param.get(&self.design),
+        );
+        if let (Some(a), Some(b)) = (place(&self.x, vx, pw), place(&self.y, vy, ph)) {
+            let (cx, cy) = (left + a.min(pw - 1), top + ph - b.min(ph - 1) - 1);
+            for (dx, dy, w, h) in [(0, 0, 9, 2), (0, 7, 9, 2), (0, 0, 2, 9), (7, 0, 2, 9)] {
+                r.fill_rect(
+                    (cx + dx).saturating_sub(4),
+                    (cy + dy).saturating_sub(4),
+                    w,
+                    h,
+                    [255, 255, 255],
+                );
+            }
         }
         r
     }
