@@ -162,6 +162,11 @@ pub struct ControllerConfig {
     /// `gain * period_us` well below the moving mass in ng, or the sampled brake can
     /// reverse the shuttle within one period and pump energy instead of taking it out.
     pub brake_gain_un_us_per_um: f32,
+    /// Closed loop: the drive force rises linearly to the leg's force over this time, us
+    /// (0: a step). A step flings the underdamped shuttle through the point of no return
+    /// with far more kinetic energy than the switch needs; a ramp of a few of its periods
+    /// lets it follow its force curve up to the threshold and snap from there.
+    pub ramp_us: u32,
 }
 
 impl ControllerConfig {
@@ -169,9 +174,17 @@ impl ControllerConfig {
     /// a margin of 10 % of the narrowest bounded window (at least four times the table's
     /// error), hold 300 us (about five ring-down times of a Q ~ 10, tens-of-kHz shuttle),
     /// settle 500 us, timeout 300 us, 3 tries, stale after 20 us, a tolerance of 10 % of
-    /// the shortest distance from a stable point to its basin's edge, a 2 us period and
-    /// a braking gain of 2 uN per um/us (a fifth of the velocity per period for a 20 ng
-    /// shuttle).
+    /// the shortest distance from a stable point to its basin's edge, a 1 us period, a
+    /// braking gain of 5 uN per um/us (a quarter of the velocity per period for a 20 ng
+    /// shuttle, on the first swing after the release only) and a 30 us ramp (about two of
+    /// the paper device's periods at center).
+    ///
+    /// The period, gain and ramp were chosen on the host simulator (dttm-firmware-sim):
+    /// the paper's 20 ng shuttle crosses its center well in about 3 us, and at a 2 us
+    /// period no gain/ramp pair switched reliably to center on every device (66-99 %);
+    /// at 1 us every one of 6 000 random closed-loop switches ended verified on nominal
+    /// devices, on both corners of the tolerances and on randomly drawn ones. At about
+    /// 250 instructions a step, a 1 us period wants a core of 250 MHz or more.
     pub fn default_for(table: &DeviceTable, limits: ActuatorLimits, mode: Mode) -> Self {
         let mut narrowest = f32::INFINITY;
         for w in table.windows.iter() {
@@ -209,8 +222,9 @@ impl ControllerConfig {
             max_tries: 3,
             stale_after_us: 20,
             verify_tolerance_um: tolerance,
-            period_us: 2,
-            brake_gain_un_us_per_um: 2.0,
+            period_us: 1,
+            brake_gain_un_us_per_um: 5.0,
+            ramp_us: 30,
         }
     }
 }
@@ -610,6 +624,8 @@ struct Job {
     no_progress: Option<(State, State)>,
     /// The shuttle has been seen past the leg's point of no return: braking may act.
     armed: bool,
+    /// After the release the shuttle has turned back once: braking is over for this leg.
+    turned: bool,
 }
 
 impl Job {
@@ -630,6 +646,7 @@ impl Job {
             dwell_max_um: f32::NAN,
             no_progress: None,
             armed: false,
+            turned: false,
         }
     }
 
@@ -1233,7 +1250,7 @@ impl Controller {
                 if near {
                     if let Some(leg) = self.plan_leg(found, self.job.target) {
                         self.start_leg(leg, now_us);
-                        return self.driving(leg.force_un, next);
+                        return self.driving(self.ramped(leg.force_un, 0), next);
                     }
                 }
                 // Moving or off its stable point: let it settle first.
@@ -1286,7 +1303,8 @@ impl Controller {
                     self.job.no_progress = Some((leg.from, leg.to));
                     return self.waiting(next);
                 }
-                self.driving(leg.force_un, next)
+                let driven_us = now_us.saturating_sub(self.job.phase_since_us);
+                self.driving(self.ramped(leg.force_un, driven_us), next)
             }
             Phase::Settling => {
                 let dwell_us = u64::from(math::max_u32(self.cfg.settle_us / DWELL_DIVISOR, 1));
@@ -1312,7 +1330,17 @@ impl Controller {
                     };
                     let armed = self.job.armed || self.past_pnr(&leg, x);
                     self.job.armed = armed;
-                    let f = if self.job.no_progress.is_none() && armed {
+                    // Brake only on the first swing after the release: once the shuttle
+                    // turns back, a brake sampled every period lags the fast swing in
+                    // the well and would pump energy in instead of taking it out.
+                    if armed && !self.job.turned {
+                        if let Some(v) = self.velocity() {
+                            if (leg.upwards && v < 0.0) || (!leg.upwards && v > 0.0) {
+                                self.job.turned = true;
+                            }
+                        }
+                    }
+                    let f = if self.job.no_progress.is_none() && armed && !self.job.turned {
                         self.brake_force(self.job.aim)
                     } else {
                         0.0
@@ -1347,7 +1375,7 @@ impl Controller {
             return match self.plan_leg(found, self.job.target) {
                 Some(leg) => {
                     self.start_leg(leg, now_us);
-                    self.driving(leg.force_un, next)
+                    self.driving(self.ramped(leg.force_un, 0), next)
                 }
                 None => self.finish(found),
             };
@@ -1416,7 +1444,7 @@ impl Controller {
         match leg {
             Some(leg) => {
                 self.start_leg(leg, now_us);
-                self.driving(leg.force_un, next)
+                self.driving(self.ramped(leg.force_un, 0), next)
             }
             None => {
                 // Off a stable point: settle again before driving.
@@ -1498,12 +1526,26 @@ impl Controller {
         job.enter(Phase::Driving, now_us);
         job.no_progress = None;
         job.armed = false;
+        job.turned = false;
         self.log(Event::SwitchStarted {
             from: leg.from,
             to: leg.to,
             force_un: leg.force_un,
             at_us: now_us,
         });
+    }
+
+    /// Closed loop: the drive force `driven_us` into a leg, ramped linearly up to
+    /// `force_un` over `ramp_us` so that the shuttle follows its curve up to the
+    /// threshold instead of being flung at the point of no return by a step.
+    fn ramped(&self, force_un: f32, driven_us: u64) -> f32 {
+        let ramp = self.cfg.ramp_us;
+        if self.cfg.mode != Mode::ClosedLoop || ramp == 0 || driven_us >= u64::from(ramp) {
+            return force_un;
+        }
+        // driven_us < ramp_us <= u32::MAX here.
+        let t = driven_us as u32 as f32 + self.cfg.period_us as f32;
+        force_un * math::min(1.0, t / ramp as f32)
     }
 
     /// Whether `x` lies beyond the leg's point of no return.

@@ -1,6 +1,7 @@
-//! Closed-loop braking: in the Q = 10 plant, up -> center released at the point of no
-//! return alone runs on through center into down on every try (and the retries end in a
-//! fault); with the default braking it verifies on the first try. The brake never
+//! Closed-loop braking: in the Q = 10 plant, up -> center driven by a step of force and
+//! released at the point of no return alone runs on through center into down on every
+//! try (and the retries end in a fault); with the default ramp and braking it verifies on
+//! the first try. The brake never
 //! exceeds 80 % of the threshold that would pull the target state away.
 mod common;
 
@@ -9,9 +10,10 @@ use dttm_core::controller::{Controller, ControllerConfig, Event, Fault, Mode};
 use dttm_core::devices::PAPER_2009;
 use dttm_core::table::State;
 
-fn up_to_center(gain: f32) -> (Run, Vec<Event>, Plant) {
+fn up_to_center(gain: f32, ramp_us: u32) -> (Run, Vec<Event>, Plant) {
     let mut cfg = ControllerConfig::default_for(&PAPER_2009, limits(), Mode::ClosedLoop);
     cfg.brake_gain_un_us_per_um = gain;
+    cfg.ramp_us = ramp_us;
     let mut ctrl = Controller::new(&PAPER_2009, cfg, State::Up).unwrap();
     let mut plant = Plant::at(State::Up);
     let mut now = 0;
@@ -28,35 +30,32 @@ fn up_to_center(gain: f32) -> (Run, Vec<Event>, Plant) {
 }
 
 #[test]
-fn without_braking_up_to_center_overshoots_into_down() {
-    let (run, events, _) = up_to_center(0.0);
-    assert!(
-        matches!(
-            run.done,
-            Some(Err(Fault::TriesExhausted {
-                target: State::Center,
-                ..
-            }))
-        ),
-        "{:?}",
-        run.done
-    );
-    let first_retry = events.iter().find_map(|e| match e {
+fn a_step_without_braking_up_to_center_overshoots_into_down() {
+    let (run, events, _) = up_to_center(0.0, 0);
+    // It never ends verified in center: the overshoot carries the shuttle into down
+    // (a retry after `WrongState { found: Down }`) or on beyond the plausible range.
+    assert!(matches!(run.done, Some(Err(_))), "{:?}", run.done);
+    let first_trouble = events.iter().find_map(|e| match e {
         Event::Retry { after, .. } => Some(*after),
+        Event::Fault { fault, .. } => Some(*fault),
         _ => None,
     });
-    assert_eq!(
-        first_retry,
-        Some(Fault::WrongState {
-            expected: State::Center,
-            found: State::Down
-        })
+    assert!(
+        matches!(
+            first_trouble,
+            Some(Fault::WrongState {
+                expected: State::Center,
+                found: State::Down
+            }) | Some(Fault::SensorOutOfRange)
+        ),
+        "{first_trouble:?}"
     );
 }
 
 #[test]
 fn with_braking_up_to_center_verifies_first_time() {
-    let (run, events, plant) = up_to_center(2.0);
+    let d = ControllerConfig::default_for(&PAPER_2009, limits(), Mode::ClosedLoop);
+    let (run, events, plant) = up_to_center(d.brake_gain_un_us_per_um, d.ramp_us);
     assert_eq!(run.done, Some(Ok(State::Center)));
     assert_eq!(plant.state(), State::Center);
     assert!(!events.iter().any(|e| matches!(e, Event::Retry { .. })));

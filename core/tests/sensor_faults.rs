@@ -22,9 +22,9 @@ fn fault_after(
     let mut ctrl = controller();
     let limits = ctrl.config().limits;
     let mut plant = Plant::at(State::Center);
-    let mut now = 100;
-    ctrl.command(State::Up, now).unwrap();
+    ctrl.command(State::Up, 100).unwrap();
     for i in 0..10_000 {
+        let now = 100 + i as u64 * PERIOD_US;
         let inputs = if i < good_steps {
             perfect(&plant, now)
         } else {
@@ -51,7 +51,6 @@ fn fault_after(
             i - good_steps
         );
         plant.advance(out.force_un, PERIOD_US as f32);
-        now += PERIOD_US;
     }
     unreachable!()
 }

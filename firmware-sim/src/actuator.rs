@@ -17,7 +17,7 @@
 //! - 10-bit PWM: a duty step of 1/1023 is 0.117 V; near full scale one step is
 //!   2 F_max / 1023 = 0.112 uN, the resolution reported to the controller.
 //! - Amplifier bandwidth 250 kHz (tau = 0.64 us): several times the shuttle's 58 kHz, so
-//!   the controller can act within a period; slow enough that the 2 us control period
+//!   the controller can act within a period; slow enough that the 1 us control period
 //!   sees it.
 //!
 //! Promises: a command beyond the limits or not finite is refused with an error (and the

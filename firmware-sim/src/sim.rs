@@ -54,7 +54,8 @@ pub struct SimConfig {
     pub seed: u64,
     /// Integration step, us.
     pub dt_us: f64,
-    /// Control period, us.
+    /// Control period, us (default 1, dttm-core's default: at 2 us the controller cannot
+    /// brake the paper's shuttle reliably, see `ControllerConfig::default_for`).
     pub period_us: u64,
     /// Idle time between two switches, us.
     pub gap_us: u64,
@@ -79,7 +80,7 @@ impl SimConfig {
             faults: Vec::new(),
             seed: 1,
             dt_us: DEFAULT_DT_US,
-            period_us: 2,
+            period_us: 1,
             gap_us: 20,
             max_switch_us: 20_000,
             record_trace: false,

@@ -25,30 +25,15 @@ fn consistent(o: &SwitchOutcome) {
 }
 
 #[test]
-fn closed_loop_switches_on_the_nominal_device_are_verified_or_honest_faults() {
+fn closed_loop_switches_on_the_nominal_device_are_all_verified() {
     let mut sim = Simulation::new(SimConfig::paper(Mode::ClosedLoop)).unwrap();
-    // Away from center the switches always work.
-    let out = sim.run_sequence(&[State::Up]);
-    assert_eq!(out[0].verdict, Verdict::Verified, "{:?}", out[0]);
-    assert_eq!(sim.true_state(), State::Up);
-    // Random sequences: the controller may give up (an honest fault: about 3 in 10 000
-    // on this device with the controller of this writing), but it never claims a false state or exceeds the limits.
-    let mut sim = Simulation::new(SimConfig::paper(Mode::ClosedLoop)).unwrap();
-    let out = sim.run_sequence(&random_targets(8, 3, State::Center));
+    let out = sim.run_sequence(&random_targets(24, 3, State::Center));
     for o in &out {
         consistent(o);
-        assert!(
-            matches!(o.verdict, Verdict::Verified | Verdict::FaultReported),
-            "{o:?}"
-        );
+        assert_eq!(o.verdict, Verdict::Verified, "{o:?}");
+        assert_eq!(o.tries, 1, "{o:?}");
         assert!(o.peak_command_un <= 57.38, "{o:?}");
     }
-    let verified = out
-        .iter()
-        .filter(|o| o.verdict == Verdict::Verified)
-        .count();
-    eprintln!("{verified} of {} random switches verified", out.len());
-    assert!(verified >= 1);
     assert_eq!(sim.actuator().violations, 0);
     assert_eq!(
         sim.plant().curve.fallback_evals,

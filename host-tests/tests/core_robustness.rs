@@ -166,6 +166,8 @@ proptest! {
             verify_tolerance_um: tol,
             period_us: period,
             brake_gain_un_us_per_um: gain,
+            // Any ramp is valid (0 is a step); derived from the period to vary it.
+            ramp_us: period.wrapping_mul(7),
         };
         let positive = |v: f32| v.is_finite() && v > 0.0;
         let non_negative = |v: f32| v.is_finite() && v >= 0.0;

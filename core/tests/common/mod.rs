@@ -11,7 +11,7 @@ pub const MASS_NG: f32 = 20.0;
 /// Quality factor at the center state.
 pub const Q: f32 = 10.0;
 /// Control period of the tests, us.
-pub const PERIOD_US: u64 = 2;
+pub const PERIOD_US: u64 = 1;
 
 pub fn limits() -> ActuatorLimits {
     ActuatorLimits {
