@@ -14,6 +14,9 @@ use std::fmt;
 
 /// Grid spacing used to find sign changes of the force and its extremes, um.
 pub const GRID_STEP_UM: f64 = 0.05;
+/// Largest |force| at a located equilibrium, uN; a larger residual means the force
+/// jumps there.
+pub const ROOT_FORCE_TOL_UN: f64 = 1e-6;
 /// Equilibria are located to this accuracy, um.
 pub const ROOT_TOL_UM: f64 = 1e-6;
 
@@ -491,6 +494,20 @@ fn refine_root<M: ForceModel + ?Sized>(
             hi = p.clone();
         }
         cur = p;
+    }
+    // A sign change of a force that jumps (a part snapping between two grid points) is
+    // no equilibrium: say so rather than report one. 1e-6 uN is far above the residual
+    // of a true root (about 1e-12 uN) and far below any jump.
+    if cur.force_un().abs() > ROOT_FORCE_TOL_UN {
+        return Err(SolveError {
+            x_um: cur.x_um(),
+            part: crate::model::PartName::Upper,
+            reason: format!(
+                "the force changes sign by a jump of {:.3e} uN here, not through zero \
+                 (a part snaps): no equilibrium",
+                cur.force_un().abs()
+            ),
+        });
     }
     Ok(Equilibrium {
         x_um: cur.x_um(),

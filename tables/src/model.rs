@@ -17,6 +17,11 @@
 use crate::design::{Design, PartGeometry};
 use std::fmt;
 
+/// How far a continuation step's angle change may lie from what the tangents at its two
+/// ends predict before the step is halved (and, below 1e-6 um, the branch declared
+/// lost), rad. On a smooth branch the mismatch is O(step^3), far below this.
+pub const BRANCH_TOL_RAD: f64 = 1e-3;
+
 /// The largest step between two solved points of a continuation, um.
 pub const MAX_STEP_UM: f64 = 0.25;
 
@@ -564,6 +569,15 @@ fn continuation(part: &Part, xs: &[f64]) -> Result<Vec<PartState>, (f64, String)
         .collect())
 }
 
+/// How far the angle change of a step lies from what the tangents at its two ends
+/// predict, rad.
+fn branch_mismatch(cur: &Cursor, s: &PartState, dx: f64) -> f64 {
+    let m = |i: usize| {
+        (s.theta[i] - cur.theta[i] - 0.5 * (cur.dtheta_dx[i] + s.dtheta_dx[i]) * dx).abs()
+    };
+    m(0).max(m(1))
+}
+
 /// Advances a converged cursor to `x`, in sub-steps of at most [`MAX_STEP_UM`] with a
 /// first-order predictor, halving a step where Newton fails or the angles jump.
 fn march(part: &Part, cur: &mut Cursor, x: f64) -> Result<PartState, (f64, String)> {
@@ -586,10 +600,11 @@ fn march(part: &Part, cur: &mut Cursor, x: f64) -> Result<PartState, (f64, Strin
             cur.theta[1] + cur.dtheta_dx[1] * dx,
         ];
         match part.relax(guess, target) {
-            Ok(s)
-                if (s.theta[0] - cur.theta[0]).abs() < 0.1
-                    && (s.theta[1] - cur.theta[1]).abs() < 0.1 =>
-            {
+            // The step must be consistent with the tangents at both of its ends (the
+            // trapezoid rule): on one smooth branch the mismatch is O(step^3) and
+            // vanishes as the step is halved; a minimum on another branch (a part
+            // snapping) keeps it however small the step, and is refused.
+            Ok(s) if branch_mismatch(cur, &s, dx) < BRANCH_TOL_RAD => {
                 *cur = Cursor::from_state(target, &s);
                 if target == x {
                     return Ok(s);
