@@ -42,6 +42,18 @@ else
 fi
 elf="target/$target/release/dttm-firmware"
 
+# dttm-core with its `defmt` feature must build for the target too (the image itself
+# prints over semihosting without defmt: see the README for why it does not link defmt).
+core_args=(build --release --target "$target" -p dttm-core --features defmt
+           --manifest-path "$here/../core/Cargo.toml")
+if [ "$mode" = rustup ]; then
+    CARGO_TARGET_DIR="$here/target/core-defmt" cargo "${core_args[@]}"
+else
+    RUSTC=/usr/bin/rustc RUSTC_BOOTSTRAP=1 CARGO_TARGET_DIR="$here/target/core-defmt" \
+        cargo "${core_args[@]}" -Z build-std=core
+fi
+echo "check dttm_core_defmt_builds_for_target ok"
+
 out="$(mktemp)"
 python3 "$here/sizes.py" "$elf" "target/$target/release/footprint" "target/$target/release/bare" | tee "$out"
 
