@@ -17,7 +17,10 @@
 //!   resolution away from each edge (the middle of a bounded window; for an unbounded
 //!   one the threshold plus margin plus half the resolution, capped by the actuator),
 //!   for `hold_us`; then it releases and waits
-//!   `settle_us`. The state reached is *assumed*: the log records
+//!   `settle_us`. When the table carries robust windows
+//!   ([`DeviceTable::robust_windows`], the forces that switched every device of a sampled
+//!   population) open loop uses those instead of the nominal device's, and refuses a
+//!   transition whose robust window is empty ([`ConfigReason::RobustWindowEmpty`]). The state reached is *assumed*: the log records
 //!   [`Event::Unverified`]. In an underdamped device (Q ~ 10) a held step of force can
 //!   overshoot a narrow window (up -> center) into the far state; only a sensor tells.
 //! - [`Mode::ClosedLoop`] (position sensor): every switch starts by locating the shuttle
@@ -73,11 +76,13 @@ use core::fmt;
 
 use heapless::Deque;
 
+use crate::calibration::{CalibratedEquilibria, CalibrationError};
 use crate::math;
-use crate::table::{DeviceTable, State, SwitchWindow};
+use crate::table::{DeviceTable, Equilibria, State, SwitchWindow};
 
-/// Entries the event log keeps before it drops the oldest.
-pub const EVENT_CAPACITY: usize = 32;
+/// Entries the event log keeps before it drops the oldest (31, not 32: the 24 bytes of
+/// the 32nd pay for the calibrated equilibria within the controller's 1 KiB budget).
+pub const EVENT_CAPACITY: usize = 31;
 
 /// Fraction of the distance from the point of no return to the target's stable point
 /// that the shuttle must pass beyond the point of no return before the release.
@@ -274,6 +279,15 @@ pub enum ConfigReason {
     /// The device table is inconsistent (equilibria out of order, a window that admits
     /// zero force, a missing transition).
     BadTable,
+    /// Open loop with robust windows: the transition's robust window is empty, so no
+    /// single constant force switches every device of the population the table was made
+    /// for (its bounds cross: `force_min_un >= force_max_un`).
+    RobustWindowEmpty {
+        /// The largest lower bound over the population, uN.
+        force_min_un: f32,
+        /// The smallest upper bound, uN.
+        force_max_un: f32,
+    },
 }
 
 /// A refused configuration: which transition (if the reason concerns one) and why.
@@ -311,6 +325,13 @@ impl fmt::Display for ConfigError {
                 "force window is {width_un} uN wide, narrower than resolution + 2 * margin = {needed_un} uN"
             ),
             ConfigReason::BadTable => f.write_str("the device table is inconsistent"),
+            ConfigReason::RobustWindowEmpty {
+                force_min_un,
+                force_max_un,
+            } => write!(
+                f,
+                "the robust window is empty ({force_min_un} .. {force_max_un} uN): no single constant force switches every device of the table's population open-loop"
+            ),
         }
     }
 }
@@ -685,6 +706,9 @@ const IDLE_OUTPUTS: Outputs = Outputs {
 pub struct Controller {
     table: &'static DeviceTable,
     cfg: ControllerConfig,
+    /// The equilibria it classifies, releases and verifies with: the table's, or a
+    /// calibration's ([`Controller::calibrate`]).
+    equilibria: Equilibria,
     /// Usable force ranges, in the table's window order (C->U, C->D, U->C, D->C, U->D,
     /// D->U); [`NO_RANGE`] where not needed and not possible.
     ranges: [ForceRange; 6],
@@ -799,14 +823,27 @@ fn check_config(table: &DeviceTable, cfg: &ControllerConfig) -> Result<(), Confi
     Ok(())
 }
 
-/// The usable force range of a window, or why there is none.
-fn usable_range(w: &SwitchWindow, cfg: &ControllerConfig) -> Result<ForceRange, ConfigReason> {
+/// The usable force range of a window, or why there is none; `robust`: the window is a
+/// robust one (an empty one is refused as such).
+fn usable_range(
+    w: &SwitchWindow,
+    cfg: &ControllerConfig,
+    robust: bool,
+) -> Result<ForceRange, ConfigReason> {
     let l = &cfg.limits;
     let lo = w.force_min_un;
     let hi = w.force_max_un;
     let finite_or_none = |b: Option<f32>| b.is_none_or(|x| x.is_finite());
     if !finite_or_none(lo) || !finite_or_none(hi) {
         return Err(ConfigReason::BadTable);
+    }
+    if let (true, Some(a), Some(b)) = (robust, lo, hi) {
+        if a >= b {
+            return Err(ConfigReason::RobustWindowEmpty {
+                force_min_un: a,
+                force_max_un: b,
+            });
+        }
     }
     // A stable state is never left at zero force.
     if lo.unwrap_or(f32::NEG_INFINITY) < 0.0 && hi.unwrap_or(f32::INFINITY) > 0.0 {
@@ -850,6 +887,18 @@ fn usable_range(w: &SwitchWindow, cfg: &ControllerConfig) -> Result<ForceRange, 
             strong_un: lo_u,
         }
     })
+}
+
+/// Whether the robust windows list the nominal windows' transitions in the same order
+/// (the controller indexes both alike).
+fn robust_matches_nominal(table: &DeviceTable) -> bool {
+    match &table.robust_windows {
+        None => true,
+        Some(r) => r
+            .iter()
+            .zip(table.windows.iter())
+            .all(|(a, b)| a.from == b.from && a.to == b.to),
+    }
 }
 
 /// |force| that pulls `s` out of its basin upwards (or downwards); infinity if none.
@@ -936,12 +985,25 @@ impl Controller {
     ) -> Result<Controller, ConfigError> {
         check_config(table, &cfg)?;
         let mut ranges = [NO_RANGE; 6];
-        for (slot, w) in ranges.iter_mut().zip(table.windows.iter()) {
+        // Open loop switches with the robust windows when the table has them; closed
+        // loop drives by the nominal curve and measures where the shuttle went.
+        let robust = cfg.mode == Mode::OpenLoop && table.robust_windows.is_some();
+        let windows = match cfg.mode {
+            Mode::OpenLoop => table.open_loop_windows(),
+            Mode::ClosedLoop => &table.windows,
+        };
+        if robust && !robust_matches_nominal(table) {
+            return Err(ConfigError {
+                transition: None,
+                reason: ConfigReason::BadTable,
+            });
+        }
+        for (slot, w) in ranges.iter_mut().zip(windows.iter()) {
             let needed = match (w.from, w.to) {
                 (State::Up, State::Down) | (State::Down, State::Up) => cfg.route == Route::Direct,
                 _ => true,
             };
-            match usable_range(w, &cfg) {
+            match usable_range(w, &cfg, robust) {
                 Ok(r) => *slot = r,
                 Err(reason) if needed => {
                     return Err(ConfigError {
@@ -990,6 +1052,7 @@ impl Controller {
         Ok(Controller {
             table,
             cfg,
+            equilibria: table.equilibria,
             ranges,
             direct,
             plausible_lo_um: lo - slack,
@@ -1021,6 +1084,48 @@ impl Controller {
     /// The device's tables.
     pub fn table(&self) -> &'static DeviceTable {
         self.table
+    }
+
+    /// The equilibria the controller classifies with, releases at (the unstable points
+    /// are the points of no return) and verifies against: the table's until
+    /// [`Controller::calibrate`].
+    pub fn equilibria(&self) -> &Equilibria {
+        &self.equilibria
+    }
+
+    /// Classify, release and verify with calibrated equilibria from now on (see
+    /// [`crate::calibration`]). Refused while a switch runs, and when the equilibria are
+    /// not finite, or two neighbours of D < u- < C < u+ < U lie no more than
+    /// `verify_tolerance_um` apart (out of order, or a basin too narrow to verify in).
+    /// The force windows stay the table's.
+    pub fn calibrate(&mut self, c: &CalibratedEquilibria) -> Result<(), CalibrationError> {
+        if self.running {
+            return Err(CalibrationError::Busy);
+        }
+        let e = c.equilibria;
+        let order = [
+            e.down_um,
+            e.unstable_low_um,
+            e.center_um,
+            e.unstable_high_um,
+            e.up_um,
+        ];
+        let mut ok = order.iter().all(|x| x.is_finite());
+        for pair in order.windows(2) {
+            if let [a, b] = pair {
+                ok &= *b - *a > self.cfg.verify_tolerance_um;
+            }
+        }
+        if !ok {
+            return Err(CalibrationError::Unusable);
+        }
+        self.equilibria = e;
+        Ok(())
+    }
+
+    /// Back to the table's equilibria.
+    pub fn clear_calibration(&mut self) {
+        self.equilibria = self.table.equilibria;
     }
 
     /// Whether up <-> down goes in one push (the resolved [`Route`]).
@@ -1412,8 +1517,8 @@ impl Controller {
         if let Some(leg) = self.job.leg {
             let overshot = match reason {
                 Fault::WrongState { found, .. } => {
-                    let xf = self.table.equilibria.position_um(found);
-                    let xt = self.table.equilibria.position_um(leg.to);
+                    let xf = self.equilibria.position_um(found);
+                    let xt = self.equilibria.position_um(leg.to);
                     if leg.upwards {
                         xf > xt
                     } else {
@@ -1472,7 +1577,11 @@ impl Controller {
             // steps it up.
             return 0.0;
         }
-        match self.table.window(from, to) {
+        let w = match window_index(from, to) {
+            Some(i) => self.table.open_loop_windows().get(i),
+            None => None,
+        };
+        match w {
             Some(w) if w.force_min_un.is_some() && w.force_max_un.is_some() => 0.5,
             _ => 0.0,
         }
@@ -1496,7 +1605,7 @@ impl Controller {
             self.job.aim = to;
             self.job.level = self.initial_level(from, to);
         }
-        let e = &self.table.equilibria;
+        let e = &self.equilibria;
         let upwards = e.position_um(to) > e.position_um(from);
         let pnr_high = matches!((upwards, to), (true, State::Up) | (false, State::Center));
         let pnr_um = if pnr_high {
@@ -1550,7 +1659,7 @@ impl Controller {
 
     /// Whether `x` lies beyond the leg's point of no return.
     fn past_pnr(&self, leg: &Leg, x: f32) -> bool {
-        let e = &self.table.equilibria;
+        let e = &self.equilibria;
         let pnr_um = if leg.pnr_high {
             e.unstable_high_um
         } else {
@@ -1595,7 +1704,7 @@ impl Controller {
         let x = self.last.x_um;
         let tol = self.cfg.verify_tolerance_um;
         let v_min = tol / (4.0 * self.cfg.period_us as f32);
-        let d = x - self.table.equilibria.position_um(aim);
+        let d = x - self.equilibria.position_um(aim);
         if math::abs(d) <= tol || math::abs(v) <= v_min {
             return 0.0;
         }
@@ -1624,11 +1733,11 @@ impl Controller {
 
     fn classify(&self, x: f32) -> State {
         // `x` is finite here (checked on entry); the fallback keeps this total.
-        self.table.classify(x).unwrap_or(State::Center)
+        self.equilibria.classify(x).unwrap_or(State::Center)
     }
 
     fn near_stable(&self, s: State, x: f32) -> bool {
-        math::abs(x - self.table.equilibria.position_um(s)) <= self.cfg.verify_tolerance_um
+        math::abs(x - self.equilibria.position_um(s)) <= self.cfg.verify_tolerance_um
     }
 
     fn check_reading(&self, r: Reading, now_us: u64) -> Result<(), Fault> {

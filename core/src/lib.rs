@@ -10,6 +10,9 @@
 //! - [`controller`]: the switching state machine, a pure `step(now, inputs) -> outputs`
 //!   that picks forces inside the switching windows (open loop) or drives to the point
 //!   of no return, releases, brakes and verifies with a position sensor (closed loop).
+//! - [`calibration`]: the device's real stable points from the settled positions of
+//!   verified switches, and the basin edges moved with them by a bounded rule, for the
+//!   controller to classify with ([`controller::Controller::calibrate`]).
 //! - [`hardware`]: the two traits the controller's drivers use ([`hardware::ForceActuator`],
 //!   [`hardware::PositionSensor`]), a comb-drive pair over embedded-hal PWM channels and a
 //!   blocking [`hardware::switch_to`].
@@ -54,6 +57,7 @@
     )
 )]
 
+pub mod calibration;
 pub mod controller;
 pub mod hardware;
 pub mod math;

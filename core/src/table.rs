@@ -269,12 +269,37 @@ pub struct DeviceTable {
     pub peak_force_un: f32,
     /// Worst |table - solver| force found by the generator on a dense check, uN.
     pub max_table_error_un: f32,
+    /// The robust windows, in the order of `windows`: per transition, the constant forces
+    /// that made that switch on every device of a sampled population (a Monte Carlo over
+    /// process tolerances, `dttm table --robust`; the generated file's header names the
+    /// tolerances, the sample count and the seed). `None` for a table of the nominal
+    /// device only. An empty robust window (`width_un() <= 0`) means no single constant
+    /// force switches the whole population: open loop refuses that transition.
+    pub robust_windows: Option<[SwitchWindow; 6]>,
 }
 
 impl DeviceTable {
     /// The window of the transition from `from` to `to`; `None` when `from == to`.
     pub fn window(&self, from: State, to: State) -> Option<&SwitchWindow> {
         self.windows.iter().find(|w| w.from == from && w.to == to)
+    }
+
+    /// The robust window of the transition from `from` to `to`, when the table has
+    /// robust windows; `None` otherwise or when `from == to`.
+    pub fn robust_window(&self, from: State, to: State) -> Option<&SwitchWindow> {
+        self.robust_windows
+            .as_ref()?
+            .iter()
+            .find(|w| w.from == from && w.to == to)
+    }
+
+    /// The windows an open-loop controller switches with: the robust ones when the table
+    /// has them, else the nominal device's.
+    pub fn open_loop_windows(&self) -> &[SwitchWindow; 6] {
+        match &self.robust_windows {
+            Some(r) => r,
+            None => &self.windows,
+        }
     }
 
     /// The state whose basin holds `x_um`.

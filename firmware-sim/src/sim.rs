@@ -212,6 +212,9 @@ pub struct SwitchOutcome {
     pub faults: Vec<FaultKind>,
     /// Times power came back during this switch.
     pub restarts: u32,
+    /// Closed loop: the settled reading of the last `Event::Verified` of this switch, um
+    /// (what a calibration records).
+    pub verified_x_um: Option<f32>,
 }
 
 /// One trace point (every control period).
@@ -649,6 +652,7 @@ impl Simulation {
         let mut tries = 1u32;
         let mut restarts = 0u32;
         let mut verified_event = false;
+        let mut verified_x_um = None;
         let mut reported: Option<Result<State, Fault>> = None;
         if !self.powered {
             // Still off from a power loss before this switch: wait for power.
@@ -672,7 +676,10 @@ impl Simulation {
                 while let Some(ev) = self.ctrl.pop_event() {
                     match ev {
                         Event::Retry { .. } => tries += 1,
-                        Event::Verified { .. } => verified_event = true,
+                        Event::Verified { x_um, .. } => {
+                            verified_event = true;
+                            verified_x_um = Some(x_um);
+                        }
                         _ => {}
                     }
                 }
@@ -719,7 +726,24 @@ impl Simulation {
             tries,
             faults: std::mem::take(&mut self.pending_faults),
             restarts,
+            verified_x_um,
         }
+    }
+
+    /// Puts the shuttle at rest on the simulated device's stable point of `s`, releases
+    /// the actuator and tells the controller it rests there (as after a verified switch),
+    /// so that the next switch measures one transition alone. Ends any running switch.
+    pub fn place_at_rest(&mut self, s: State) {
+        let x = match s {
+            State::Down => self.truth.down_um,
+            State::Center => self.truth.center_um,
+            State::Up => self.truth.up_um,
+        };
+        self.plant.state.x_um = x;
+        self.plant.state.v_um_per_us = 0.0;
+        let _ = ForceActuator::set_force_un(&mut self.actuator, 0.0);
+        self.ctrl.reset(s);
+        while self.ctrl.pop_event().is_some() {}
     }
 
     /// Switches to each target in turn, idling `gap_us` between switches.
@@ -821,31 +845,63 @@ impl Summary {
 /// makes them (dttm-tables' generator), and kept for the rest of the process (the
 /// controller holds `&'static` tables). Made once per design.
 pub fn firmware_table_for(design: &Design) -> Result<&'static DeviceTable, String> {
+    firmware_table_with(design, None)
+}
+
+/// As [`firmware_table_for`], with the robust windows of `robust` beside the nominal
+/// curve (as `dttm table --robust` emits them). Made once per design and provenance.
+pub fn firmware_table_with(
+    design: &Design,
+    robust: Option<&dttm_tables::codegen::RobustSpec>,
+) -> Result<&'static DeviceTable, String> {
     use dttm_core::table::{Equilibria, ForceTable, ModelKind, SwitchWindow};
     use std::sync::{Mutex, OnceLock};
-    static MADE: OnceLock<Mutex<Vec<(u64, &'static DeviceTable)>>> = OnceLock::new();
+    type Made = Mutex<Vec<(u64, String, &'static DeviceTable)>>;
+    static MADE: OnceLock<Made> = OnceLock::new();
     let key = design.fingerprint();
+    let prov = robust.map(|r| r.provenance.clone()).unwrap_or_default();
     let made = MADE.get_or_init(|| Mutex::new(Vec::new()));
-    if let Some((_, t)) = made
+    if let Some((_, _, t)) = made
         .lock()
         .expect("table list")
         .iter()
-        .find(|(k, _)| *k == key)
+        .find(|(k, p, _)| *k == key && *p == prov)
     {
         return Ok(t);
     }
-    let g = dttm_tables::codegen::generate(design, &dttm_tables::codegen::TableOptions::default())
-        .map_err(|e| e.to_string())?;
+    let opts = dttm_tables::codegen::TableOptions {
+        robust: robust.cloned(),
+        ..dttm_tables::codegen::TableOptions::default()
+    };
+    let g = dttm_tables::codegen::generate(design, &opts).map_err(|e| e.to_string())?;
     let tri = g.analysis.tristable.ok_or("the design is not tristable")?;
     let coeffs: &'static [[f32; 4]] = Box::leak(g.coeffs.clone().into_boxed_slice());
     let energy: &'static [f32] = Box::leak(g.energies.clone().into_boxed_slice());
     let name: &'static str = Box::leak(design.name.clone().into_boxed_str());
+    let window = |from, to, lo: Option<f64>, hi: Option<f64>| SwitchWindow {
+        from: to_core(from),
+        to: to_core(to),
+        force_min_un: lo.map(|v| v as f32),
+        force_max_un: hi.map(|v| v as f32),
+    };
     let tr = tri.transitions();
-    let win = |i: usize| SwitchWindow {
-        from: to_core(tr[i].from),
-        to: to_core(tr[i].to),
-        force_min_un: tr[i].force_min_un().map(|v| v as f32),
-        force_max_un: tr[i].force_max_un().map(|v| v as f32),
+    let win = |i: usize| {
+        window(
+            tr[i].from,
+            tr[i].to,
+            tr[i].force_min_un(),
+            tr[i].force_max_un(),
+        )
+    };
+    let robust_windows = match robust {
+        None => None,
+        Some(r) => {
+            let ws = dttm_tables::codegen::robust_in_table_order(&tri, &r.windows)
+                .map_err(|e| e.to_string())?;
+            let rw =
+                |i: usize| window(ws[i].from, ws[i].to, ws[i].force_min_un, ws[i].force_max_un);
+            Some([rw(0), rw(1), rw(2), rw(3), rw(4), rw(5)])
+        }
     };
     let peak = [
         tri.max_center_high,
@@ -877,10 +933,62 @@ pub fn firmware_table_for(design: &Design) -> Result<&'static DeviceTable, Strin
         windows: [win(0), win(1), win(2), win(3), win(4), win(5)],
         peak_force_un: peak as f32,
         max_table_error_un: g.max_error_un as f32,
+        robust_windows,
     };
     let t: &'static DeviceTable = Box::leak(Box::new(table));
-    made.lock().expect("table list").push((key, t));
+    made.lock().expect("table list").push((key, prov, t));
     Ok(t)
+}
+
+/// The robust windows of the simulator's own population ([`Variation::population`]: the
+/// corners of `tolerances` and `samples` uniform draws from `seed`), in *commanded*
+/// force: each device's windows divided by its comb-drive gain (the same draws make its
+/// comb gap and finger thickness, so a command `f` puts `gain * f` on that shuttle). The
+/// force curves are analysed by the same coarse-grid analysis as `dttm variation`, and
+/// intersected by `dttm_tables::explore::variation::robust_windows`.
+pub fn robust_spec_for(
+    nominal: &Design,
+    tolerances: crate::variation::Tolerances,
+    samples: usize,
+    seed: u64,
+) -> Result<dttm_tables::codegen::RobustSpec, String> {
+    use dttm_tables::analysis::{analyse_on_grid, default_range_um, COARSE_GRID_STEP_UM};
+    use dttm_tables::force_model::Model;
+    use dttm_tables::model::{PartName, SolveError};
+    let population = Variation::population(tolerances, samples, seed);
+    // A device the solver fails on (or an invalid draw) is kept and counted as failed,
+    // as `dttm variation` does: the windows then hold for the solved devices only.
+    let outcomes: Vec<_> = population
+        .iter()
+        .map(|v| {
+            let inst = v.apply(nominal).map_err(|reason| SolveError {
+                x_um: 0.0,
+                part: PartName::Upper,
+                reason,
+            })?;
+            let device = Model::new(&inst.design);
+            let mut a = analyse_on_grid(&device, default_range_um(&device), COARSE_GRID_STEP_UM)?;
+            if let Some(t) = a.tristable.as_mut() {
+                for e in [
+                    &mut t.max_down_low,
+                    &mut t.min_low_center,
+                    &mut t.max_center_high,
+                    &mut t.min_high_up,
+                ] {
+                    e.force_un /= inst.comb_gain;
+                }
+            }
+            Ok(a)
+        })
+        .collect();
+    let windows = dttm_tables::explore::variation::robust_windows(outcomes.iter());
+    Ok(dttm_tables::codegen::RobustSpec {
+        windows,
+        provenance: format!(
+            "dttm-sim population: the 8 corners and {samples} uniform draws (seed {seed}) within over-etch +/-{} um, E +/-{} GPa, film thickness +/-{} um (one draw per die), windows divided by each device's comb-drive gain",
+            tolerances.over_etch_um, tolerances.youngs_modulus_gpa, tolerances.thickness_um
+        ),
+    })
 }
 
 /// Shared table handle (for callers that want to pre-build a device's table).

@@ -57,6 +57,8 @@ pub enum Variation {
     SoftCorner(Tolerances),
     /// The opposite corner: highest thresholds.
     StiffCorner(Tolerances),
+    /// Exactly these deviations (a corner of the box, for instance).
+    Fixed(Draw),
 }
 
 /// Deviations of one device from the nominal, each in [-1, 1] of its tolerance.
@@ -106,6 +108,10 @@ impl Variation {
                 "stiff corner (over-etch -{} um, E +{} GPa, thickness +{} um)",
                 t.over_etch_um, t.youngs_modulus_gpa, t.thickness_um
             ),
+            Variation::Fixed(d) => format!(
+                "over-etch {:+} um, E {:+} GPa, thickness {:+} um",
+                d.d_over_etch_um, d.d_youngs_modulus_gpa, d.d_thickness_um
+            ),
         }
     }
 
@@ -138,7 +144,33 @@ impl Variation {
                 d_youngs_modulus_gpa: t.youngs_modulus_gpa,
                 d_thickness_um: t.thickness_um,
             },
+            Variation::Fixed(d) => d,
         }
+    }
+
+    /// The population robust tables are made for (`dttm-sim --robust`): the eight
+    /// corners of the tolerance box, then `samples` devices drawn uniformly within it
+    /// exactly as [`Variation::Random`] draws them, from seeds of their own stream of
+    /// `seed` (so they are not the devices a run with small seeds simulates).
+    pub fn population(tolerances: Tolerances, samples: usize, seed: u64) -> Vec<Variation> {
+        let t = tolerances;
+        let mut out = Vec::with_capacity(8 + samples);
+        for corner in 0..8u8 {
+            let sign = |bit: u8| if corner & bit != 0 { 1.0 } else { -1.0 };
+            out.push(Variation::Fixed(Draw {
+                d_over_etch_um: sign(1) * t.over_etch_um,
+                d_youngs_modulus_gpa: sign(2) * t.youngs_modulus_gpa,
+                d_thickness_um: sign(4) * t.thickness_um,
+            }));
+        }
+        let mut seeds = Rng::fork(seed, 0x0b05_7000);
+        for _ in 0..samples {
+            out.push(Variation::Random {
+                tolerances: t,
+                seed: seeds.next_u64(),
+            });
+        }
+        out
     }
 
     /// The simulated device made from `nominal`. Errs (naming the key) when the draw

@@ -155,6 +155,24 @@ struct TableArgs {
     /// Write the source to this file instead of stdout.
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
+    /// Emit robust windows beside the nominal curve (`DeviceTable::robust_windows`, used
+    /// by dttm-core's open loop): a Monte Carlo over the tolerances (the design file's
+    /// [tolerances] and --tol, as for `dttm variation`) intersects the force windows of
+    /// every sampled device.
+    #[arg(long)]
+    robust: bool,
+    /// With --robust: a tolerance KEY=VALUE (repeatable; see `dttm variation --help`).
+    #[arg(long = "tol", value_name = "KEY=VALUE", requires = "robust")]
+    tol: Vec<String>,
+    /// With --robust: shape of the deviations [default: the file's, else normal].
+    #[arg(long, value_name = "normal|uniform", requires = "robust")]
+    distribution: Option<String>,
+    /// With --robust: number of sampled devices.
+    #[arg(long, value_name = "N", default_value_t = 1000)]
+    samples: usize,
+    /// With --robust: seed of the random streams.
+    #[arg(long, value_name = "S", default_value_t = 1)]
+    seed: u64,
 }
 
 /// Why a subcommand stopped; each maps to one exit status.
@@ -568,11 +586,17 @@ fn table_cmd(a: &TableArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
     // The generator solves the model the design names (here set by --model).
     let _ = model_of(&design, err);
     let defaults = TableOptions::default();
+    let robust = if a.robust {
+        Some(robust_spec(a, &design, err)?)
+    } else {
+        None
+    };
     let opts = TableOptions {
         ident: a.ident.clone().unwrap_or_else(|| ident_for(&design.name)),
         crate_path: a.crate_path.clone().unwrap_or(defaults.crate_path),
         intervals: a.intervals.unwrap_or(defaults.intervals),
         range_um: None,
+        robust,
     };
     let table = generate(&design, &opts).map_err(|e| match e {
         TableGenError::Design(e) => Failure::Design(e),
@@ -581,9 +605,7 @@ fn table_cmd(a: &TableArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
             "design \"{}\" is not tristable: {why}; no table was made",
             design.name
         )),
-        TableGenError::Options(why) => {
-            Failure::Usage(format!("bad table options (--intervals): {why}"))
-        }
+        TableGenError::Options(why) => Failure::Usage(format!("bad table options: {why}")),
         TableGenError::Io(why) => Failure::Io(why),
     })?;
     match &a.out {
@@ -608,6 +630,56 @@ fn table_cmd(a: &TableArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
             .unwrap_or_default()
     );
     Ok(EXIT_OK)
+}
+
+/// `dttm table --robust`: the Monte Carlo behind the robust windows.
+fn robust_spec(
+    a: &TableArgs,
+    design: &Design,
+    err: &mut dyn Write,
+) -> Result<crate::codegen::RobustSpec, Failure> {
+    use crate::explore::variation::{run, VariationOptions};
+    if a.samples == 0 || a.samples > explore_cmds::MAX_SAMPLES {
+        return Err(Failure::Usage(format!(
+            "--samples must be between 1 and {}, found {}",
+            explore_cmds::MAX_SAMPLES,
+            a.samples
+        )));
+    }
+    let tol = explore_cmds::load_tolerances(&a.design, &a.tol, a.distribution.as_deref())?;
+    let options = VariationOptions {
+        samples: a.samples,
+        seed: a.seed,
+        ..VariationOptions::default()
+    };
+    let v = run(design, &tol, &options, &|| {}).map_err(|(key, reason)| {
+        Failure::Usage(format!("design \"{}\": key `{key}`: {reason}", design.name))
+    })?;
+    let windows = v.robust_windows();
+    let items: Vec<String> = tol
+        .items
+        .iter()
+        .map(|t| format!("{} {} {}", t.param, t.amount, t.param.unit()))
+        .collect();
+    let provenance = format!(
+        "tolerances ({}): {}; {} samples, seed {}",
+        tol.distribution.meaning(),
+        items.join(", "),
+        a.samples,
+        a.seed
+    );
+    let _ = writeln!(
+        err,
+        "dttm: robust windows over {} of {} sampled devices (tristable); {provenance}",
+        windows.tristable, a.samples
+    );
+    for w in &windows.windows {
+        let _ = writeln!(err, "dttm:   {w}");
+    }
+    Ok(crate::codegen::RobustSpec {
+        windows,
+        provenance,
+    })
 }
 
 #[cfg(test)]

@@ -17,6 +17,7 @@
 use crate::analysis::{self, Analysis, State, Tristable};
 use crate::design::ModelKind;
 use crate::design::{Design, DesignError};
+use crate::explore::variation::{RobustWindow, RobustWindows};
 use crate::force_model::{CurvePoint, ForceModel, Model};
 use crate::model::SolveError;
 use std::fmt::{self, Write as _};
@@ -41,6 +42,20 @@ pub struct TableOptions {
     pub intervals: usize,
     /// Table range, um; `None`: from the stable positions, half their distance beyond each.
     pub range_um: Option<(f64, f64)>,
+    /// Robust windows to emit beside the nominal curve (`DeviceTable::robust_windows`),
+    /// and what made them; `None`: a table of the nominal device only.
+    pub robust: Option<RobustSpec>,
+}
+
+/// Robust windows for a table, and the population they hold for.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobustSpec {
+    /// The intersection of the windows of every sampled device
+    /// ([`crate::explore::variation::robust_windows`]).
+    pub windows: RobustWindows,
+    /// Which tolerances, how many samples and which seed made them, in one line; the
+    /// generated header repeats it.
+    pub provenance: String,
 }
 
 impl Default for TableOptions {
@@ -50,6 +65,7 @@ impl Default for TableOptions {
             crate_path: "::dttm_core".into(),
             intervals: DEFAULT_INTERVALS,
             range_um: None,
+            robust: None,
         }
     }
 }
@@ -208,6 +224,9 @@ pub fn generate(design: &Design, opts: &TableOptions) -> Result<GeneratedTable, 
             tri.down_um, tri.up_um
         )));
     }
+    if let Some(r) = &opts.robust {
+        robust_in_table_order(&tri, &r.windows)?;
+    }
     let ident = if opts.ident.is_empty() {
         ident_for(&design.name)
     } else {
@@ -264,8 +283,32 @@ pub fn generate(design: &Design, opts: &TableOptions) -> Result<GeneratedTable, 
     table.max_error_un = worst;
     table.worst_x_um = worst_x;
     table.peak_force_un = dense.iter().map(|p| p.force_un().abs()).fold(0.0, f64::max);
-    table.source = source(design, &table, &tri, &opts.crate_path);
+    table.source = source(design, &table, &tri, &opts.crate_path, opts.robust.as_ref());
     Ok(table)
+}
+
+/// The robust windows in the order of the nominal device's transitions (the order of
+/// `DeviceTable::windows`), or why they cannot go into its table.
+pub fn robust_in_table_order(
+    tri: &Tristable,
+    robust: &RobustWindows,
+) -> Result<Vec<RobustWindow>, TableGenError> {
+    if robust.tristable == 0 {
+        return Err(TableGenError::Options(
+            "no sampled device is tristable: there are no robust windows".into(),
+        ));
+    }
+    tri.transitions()
+        .iter()
+        .map(|t| {
+            robust.get(t.from, t.to).copied().ok_or_else(|| {
+                TableGenError::Options(format!(
+                    "the robust windows lack the transition {} -> {}",
+                    t.from, t.to
+                ))
+            })
+        })
+        .collect()
 }
 
 /// The cubic of one interval: it passes through the solver's force at both nodes (so
@@ -341,7 +384,13 @@ fn state_path(s: State) -> &'static str {
     }
 }
 
-fn source(design: &Design, t: &GeneratedTable, tri: &Tristable, krate: &str) -> String {
+fn source(
+    design: &Design,
+    t: &GeneratedTable,
+    tri: &Tristable,
+    krate: &str,
+    robust: Option<&RobustSpec>,
+) -> String {
     let mut s = String::new();
     let m = format!("{krate}::table");
     let _ = writeln!(
@@ -350,6 +399,27 @@ fn source(design: &Design, t: &GeneratedTable, tri: &Tristable, krate: &str) -> 
         env!("CARGO_PKG_VERSION"),
         design.name
     );
+    if let Some(r) = robust {
+        let _ = writeln!(
+            s,
+            "// Robust windows (open loop switches with them): the constant forces that switch every one of the {} tristable sampled devices; {}.",
+            r.windows.tristable, r.provenance
+        );
+        if !r.windows.covers_every_device() {
+            let _ = writeln!(
+                s,
+                "// They hold for the tristable samples only: {} sampled devices are not tristable and {} failed to solve.",
+                r.windows.not_tristable, r.windows.failed
+            );
+        }
+        for w in r.windows.windows.iter().filter(|w| w.is_empty()) {
+            let _ = writeln!(
+                s,
+                "// {} -> {}: the robust window is EMPTY (no single constant force switches every sampled device; open loop refuses it).",
+                w.from, w.to
+            );
+        }
+    }
     let _ = writeln!(
         s,
         "// {} intervals over [{:.4}, {:.4}] um, {} bytes; worst |table - solver| = {:.3e} uN at x = {:.4} um ({:.4} % of the peak {:.3} uN).",
@@ -438,6 +508,26 @@ fn source(design: &Design, t: &GeneratedTable, tri: &Tristable, krate: &str) -> 
     .fold(0.0, f64::max);
     let _ = writeln!(s, "    peak_force_un: {},", lit(peak));
     let _ = writeln!(s, "    max_table_error_un: {},", lit(t.max_error_un));
+    // Checked by `generate`: the robust windows exist in the nominal transitions' order.
+    match robust.and_then(|r| robust_in_table_order(tri, &r.windows).ok()) {
+        None => {
+            let _ = writeln!(s, "    robust_windows: None,");
+        }
+        Some(ws) => {
+            let _ = writeln!(s, "    robust_windows: Some([");
+            for w in ws {
+                let _ = writeln!(
+                    s,
+                    "        {m}::SwitchWindow {{ from: {m}::State::{}, to: {m}::State::{}, force_min_un: {}, force_max_un: {} }},",
+                    state_path(w.from),
+                    state_path(w.to),
+                    opt_lit(w.force_min_un),
+                    opt_lit(w.force_max_un)
+                );
+            }
+            let _ = writeln!(s, "    ]),");
+        }
+    }
     let _ = writeln!(s, "}};");
     s
 }
@@ -489,6 +579,93 @@ mod tests {
             generate(&d, &TableOptions::default()),
             Err(TableGenError::NotTristable(_))
         ));
+    }
+
+    #[test]
+    fn robust_windows_are_emitted_beside_the_nominal_curve() {
+        use crate::explore::variation::{run, Tolerances, VariationOptions};
+        let d = Design::paper_2009();
+        let plain = generate(&d, &TableOptions::default()).unwrap();
+        assert!(plain.source.contains("    robust_windows: None,\n"));
+        let mut tol = Tolerances::default();
+        tol.add("over_etch_um", 0.01).unwrap();
+        tol.add("youngs_modulus_gpa", 2.0).unwrap();
+        let opts = VariationOptions {
+            samples: 24,
+            seed: 42,
+            ..VariationOptions::default()
+        };
+        let v = run(&d, &tol, &opts, &|| {}).unwrap();
+        let windows = v.robust_windows();
+        assert_eq!(windows.tristable, 24);
+        let spec = RobustSpec {
+            windows: windows.clone(),
+            provenance: "over_etch_um 0.01 um, youngs_modulus_gpa 2 GPa; 24 samples, seed 42"
+                .into(),
+        };
+        let t = generate(
+            &d,
+            &TableOptions {
+                robust: Some(spec),
+                ..TableOptions::default()
+            },
+        )
+        .unwrap();
+        assert!(
+            t.source.contains("    robust_windows: Some(["),
+            "{}",
+            t.source
+        );
+        assert!(t.source.contains("24 samples, seed 42"));
+        assert!(t
+            .source
+            .contains("every one of the 24 tristable sampled devices"));
+        // The nominal curve and windows are unchanged; each robust window is emitted in
+        // the table's order with its f32 bounds.
+        assert!(t
+            .source
+            .starts_with(&plain.source[..plain.source.find('\n').unwrap()]));
+        let tri = t.analysis.tristable.unwrap();
+        let ordered = robust_in_table_order(&tri, &windows).unwrap();
+        let robust_part = &t.source[t.source.find("robust_windows: Some").unwrap()..];
+        for w in &ordered {
+            let line = format!(
+                "::dttm_core::table::SwitchWindow {{ from: ::dttm_core::table::State::{}, to: ::dttm_core::table::State::{}, force_min_un: {}, force_max_un: {} }},",
+                state_path(w.from),
+                state_path(w.to),
+                opt_lit(w.force_min_un),
+                opt_lit(w.force_max_un)
+            );
+            assert!(robust_part.contains(&line), "missing {line}");
+        }
+        // Robust windows lie inside the nominal ones.
+        let up_center = windows.get(State::Up, State::Center).unwrap();
+        let nominal = &tri.transitions()[2];
+        assert!(up_center.force_min_un.unwrap() >= nominal.force_min_un().unwrap());
+        assert!(up_center.force_max_un.unwrap() <= nominal.force_max_un().unwrap());
+    }
+
+    #[test]
+    fn robust_windows_of_no_tristable_device_are_refused() {
+        let d = Design::paper_2009();
+        let spec = RobustSpec {
+            windows: RobustWindows {
+                windows: Vec::new(),
+                tristable: 0,
+                not_tristable: 3,
+                failed: 0,
+            },
+            provenance: String::new(),
+        };
+        let e = generate(
+            &d,
+            &TableOptions {
+                robust: Some(spec),
+                ..TableOptions::default()
+            },
+        )
+        .unwrap_err();
+        assert!(matches!(e, TableGenError::Options(_)), "{e}");
     }
 
     #[test]

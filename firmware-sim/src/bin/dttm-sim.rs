@@ -10,13 +10,16 @@ use dttm_core::controller::Mode;
 use dttm_core::table::State;
 use dttm_firmware_sim::fault::FaultSpec;
 use dttm_firmware_sim::sim::{
-    firmware_table_for, random_targets, SimConfig, Simulation, Summary, SwitchOutcome,
+    firmware_table_for, firmware_table_with, random_targets, robust_spec_for, SimConfig,
+    Simulation, Summary, SwitchOutcome,
 };
 use dttm_firmware_sim::trace;
 use dttm_firmware_sim::variation::{Tolerances, Variation};
+use dttm_tables::codegen::RobustSpec;
 use dttm_tables::design::Design;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::OnceLock;
 use std::time::Instant;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -98,6 +101,25 @@ struct Args {
     /// Write no trace files.
     #[arg(long)]
     no_trace: bool,
+    /// Give the firmware a robust table: robust windows (used by open loop) made at start
+    /// for the population the simulator draws from (the corners of the --tol-* box and
+    /// --robust-samples uniform draws, each device's windows divided by its comb gain).
+    #[arg(long)]
+    robust: bool,
+    /// With --robust: uniform draws besides the 8 corners.
+    #[arg(long, default_value_t = 400)]
+    robust_samples: usize,
+    /// With --robust: seed of the population's draws.
+    #[arg(long, default_value_t = 7)]
+    robust_seed: u64,
+    /// With --random: also print the success rate of each transition.
+    #[arg(long)]
+    by_transition: bool,
+    /// With --random: start every switch at rest in the state the random sequence's
+    /// previous target names (the shuttle put there, the controller told so), so that a
+    /// failed switch does not change which transitions the next ones make.
+    #[arg(long)]
+    from_rest: bool,
 }
 
 fn parse_state(s: &str) -> Result<State, String> {
@@ -143,6 +165,9 @@ fn base_config(a: &Args) -> Result<SimConfig, String> {
         cfg.firmware = firmware_table_for(&d).map_err(|e| format!("{}: {e}", path.display()))?;
         cfg.nominal = d;
     }
+    if a.robust {
+        cfg.firmware = firmware_table_with(&cfg.nominal, Some(robust_spec(a)?))?;
+    }
     cfg.seed = a.seed;
     if a.no_stops {
         cfg.plant.stop_um = None;
@@ -156,6 +181,28 @@ fn base_config(a: &Args) -> Result<SimConfig, String> {
         })
         .collect();
     Ok(cfg)
+}
+
+fn base_nominal(a: &Args) -> Result<Design, String> {
+    match &a.design {
+        Some(path) => Design::from_file(path).map_err(|e| e.to_string()),
+        None => Ok(Design::paper_2009()),
+    }
+}
+
+/// The robust windows of `--robust`, made once per process.
+fn robust_spec(a: &Args) -> Result<&'static RobustSpec, String> {
+    static SPEC: OnceLock<Result<RobustSpec, String>> = OnceLock::new();
+    SPEC.get_or_init(|| {
+        robust_spec_for(
+            &base_nominal(a)?,
+            tolerances(a),
+            a.robust_samples,
+            a.robust_seed,
+        )
+    })
+    .as_ref()
+    .map_err(Clone::clone)
 }
 
 fn outcome_line(o: &SwitchOutcome) -> String {
@@ -275,7 +322,12 @@ fn run_sequence(a: &Args) -> Result<bool, String> {
 }
 
 /// N random switches on one kind of device; returns the summary.
-fn random_run(a: &Args, m: ModeArg, v: VaryArg, n: usize) -> Result<(Summary, u64), String> {
+fn random_run(
+    a: &Args,
+    m: ModeArg,
+    v: VaryArg,
+    n: usize,
+) -> Result<(Summary, u64, Vec<SwitchOutcome>), String> {
     let mut total = Vec::with_capacity(n);
     let mut violations = 0;
     let devices = if v == VaryArg::Random {
@@ -291,13 +343,60 @@ fn random_run(a: &Args, m: ModeArg, v: VaryArg, n: usize) -> Result<(Summary, u6
         cfg.seed = a.seed.wrapping_add(d as u64);
         let mut sim = Simulation::new(cfg).map_err(|e| e.to_string())?;
         let targets = random_targets(share, a.seed.wrapping_add(1000 + d as u64), State::Center);
-        total.extend(sim.run_sequence(&targets));
+        if a.from_rest {
+            let mut at = State::Center;
+            for (i, &t) in targets.iter().enumerate() {
+                if i > 0 && sim.config().gap_us > 0 {
+                    sim.idle(sim.config().gap_us);
+                }
+                sim.place_at_rest(at);
+                total.push(sim.switch_to(t));
+                at = t;
+            }
+        } else {
+            total.extend(sim.run_sequence(&targets));
+        }
         violations += sim.actuator().violations;
     }
-    Ok((Summary::of(&total), violations))
+    Ok((Summary::of(&total), violations, total))
+}
+
+/// Success rate of each transition (from the true start state to the target).
+fn print_by_transition(outcomes: &[SwitchOutcome]) {
+    for from in State::ALL {
+        for to in State::ALL {
+            let these: Vec<&SwitchOutcome> = outcomes
+                .iter()
+                .filter(|o| o.from == from && o.to == to)
+                .collect();
+            if these.is_empty() || from == to {
+                continue;
+            }
+            let ok = these.iter().filter(|o| o.verdict.is_success()).count();
+            println!(
+                "  {:>6} -> {:<6} {:>6} switches {:>7.2} % reached",
+                from.as_str(),
+                to.as_str(),
+                these.len(),
+                100.0 * ok as f64 / these.len() as f64
+            );
+        }
+    }
 }
 
 fn run_random(a: &Args, n: usize) -> Result<bool, String> {
+    if a.robust {
+        let spec = robust_spec(a)?;
+        println!(
+            "robust table: {} of {} devices tristable; {}",
+            spec.windows.tristable,
+            a.robust_samples + 8,
+            spec.provenance
+        );
+        for w in &spec.windows.windows {
+            println!("  {w}");
+        }
+    }
     let combos: Vec<(ModeArg, VaryArg)> = if a.matrix {
         let mut v = Vec::new();
         for m in [ModeArg::Open, ModeArg::Closed] {
@@ -314,6 +413,33 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
     } else {
         vec![(a.mode, a.vary)]
     };
+    if a.by_transition {
+        // The forces open loop plans with this firmware table (robust or nominal).
+        let mut cfg = base_config(a)?;
+        cfg.mode = Mode::OpenLoop;
+        let planned = dttm_core::controller::Controller::new(
+            cfg.firmware,
+            cfg.controller_config(),
+            State::Center,
+        );
+        match planned {
+            Ok(c) => {
+                let f = |from, to| {
+                    c.planned_force_un(from, to)
+                        .map_or("-".to_string(), |f| format!("{f:+.3}"))
+                };
+                println!(
+                    "open-loop forces ({} windows): center->up {} uN, center->down {} uN, up->center {} uN, down->center {} uN",
+                    if cfg.firmware.robust_windows.is_some() { "robust" } else { "nominal" },
+                    f(State::Center, State::Up),
+                    f(State::Center, State::Down),
+                    f(State::Up, State::Center),
+                    f(State::Down, State::Center)
+                );
+            }
+            Err(e) => println!("open loop refuses this table: {e}"),
+        }
+    }
     let mut all_ok = true;
     println!(
         "{:<7} {:<8} {:>8} {:>10} {:>9} {:>7} {:>7} {:>8} {:>10} {:>8}",
@@ -330,7 +456,7 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
     );
     for (m, v) in combos {
         let t0 = Instant::now();
-        let (s, violations) = random_run(a, m, v, n)?;
+        let (s, violations, outcomes) = random_run(a, m, v, n)?;
         let dev = match v {
             VaryArg::None => "nominal",
             VaryArg::Soft => "soft",
@@ -352,6 +478,9 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
         );
         if violations > 0 {
             println!("  the controller asked beyond the actuator's limits {violations} times");
+        }
+        if a.by_transition {
+            print_by_transition(&outcomes);
         }
         all_ok &= s.successes == s.switches && violations == 0;
     }

@@ -224,24 +224,15 @@ pub(super) struct VariationArgs {
     grid_step_um: f64,
 }
 
-/// Most samples `variation` accepts.
-const MAX_SAMPLES: usize = 10_000_000;
-
-pub(super) fn variation_cmd(
-    a: &VariationArgs,
-    out: &mut dyn Write,
-    err: &mut dyn Write,
-) -> Outcome {
-    use crate::explore::variation::{run, Distribution, Tolerances, VariationOptions};
-    check_grid_step(a.grid_step_um)?;
-    if a.samples == 0 || a.samples > MAX_SAMPLES {
-        return Err(Failure::Usage(format!(
-            "--samples must be between 1 and {MAX_SAMPLES}, found {}",
-            a.samples
-        )));
-    }
-    let design = load(&a.design)?;
-    let mut tol = match &a.design.design {
+/// The tolerances of a study: the design file's `[tolerances]`, then each `--tol`
+/// (adding or replacing), then `--distribution`; at least one is required.
+pub(super) fn load_tolerances(
+    design: &DesignArg,
+    tol_options: &[String],
+    distribution: Option<&str>,
+) -> Result<crate::explore::variation::Tolerances, Failure> {
+    use crate::explore::variation::{Distribution, Tolerances};
+    let mut tol = match &design.design {
         Some(path) => {
             let text = std::fs::read_to_string(path).map_err(|e| {
                 Failure::Usage(format!("{}: cannot read the file: {e}", path.display()))
@@ -250,11 +241,11 @@ pub(super) fn variation_cmd(
         }
         None => Tolerances::default(),
     };
-    for t in &a.tol {
+    for t in tol_options {
         tol.add_option(t)
             .map_err(|(key, reason)| Failure::Usage(format!("--tol: key `{key}`: {reason}")))?;
     }
-    if let Some(d) = &a.distribution {
+    if let Some(d) = distribution {
         tol.distribution = Distribution::parse(d).ok_or_else(|| {
             Failure::Usage(format!(
                 "--distribution must be normal or uniform, found {d:?}"
@@ -268,6 +259,27 @@ pub(super) fn variation_cmd(
                 .to_string(),
         ));
     }
+    Ok(tol)
+}
+
+/// Most samples `variation` accepts.
+pub(super) const MAX_SAMPLES: usize = 10_000_000;
+
+pub(super) fn variation_cmd(
+    a: &VariationArgs,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Outcome {
+    use crate::explore::variation::{run, VariationOptions};
+    check_grid_step(a.grid_step_um)?;
+    if a.samples == 0 || a.samples > MAX_SAMPLES {
+        return Err(Failure::Usage(format!(
+            "--samples must be between 1 and {MAX_SAMPLES}, found {}",
+            a.samples
+        )));
+    }
+    let design = load(&a.design)?;
+    let tol = load_tolerances(&a.design, &a.tol, a.distribution.as_deref())?;
     let options = VariationOptions {
         samples: a.samples,
         seed: a.seed,
