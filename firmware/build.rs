@@ -12,6 +12,11 @@ fn main() {
     std::fs::copy("memory.x", out.join("memory.x")).expect("copy memory.x");
     println!("cargo:rustc-link-search={}", out.display());
     println!("cargo:rerun-if-changed=memory.x");
+    // The defmt mode: defmt's linker script (defmt's build script puts it on the search
+    // path) for the test image only; the footprint probes do not log.
+    if std::env::var_os("CARGO_FEATURE_DEFMT").is_some() {
+        println!("cargo:rustc-link-arg-bin=dttm-firmware=-Tdefmt.x");
+    }
 
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../designs/paper-2009.toml");
     println!("cargo:rerun-if-changed={path}");

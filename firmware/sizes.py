@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Prints the flash and static RAM of the test image, and dttm-core's share.
 
-Usage: sizes.py IMAGE FOOTPRINT BARE. Flash = .vector_table + .text + .rodata (+ .data's
+Usage: sizes.py IMAGE [FOOTPRINT BARE] (the image's own sizes only without the two
+probes: run.sh's defmt mode). Flash = .vector_table + .text + .rodata (+ .data's
 load image); static RAM = .data + .bss + .uninit. dttm-core's share (its code, the
 paper device's tables and metadata) is FOOTPRINT - BARE: two minimal images, the same
 skeleton with and without a controller, a lookup and a classification (LTO inlines
@@ -56,10 +57,12 @@ def sizes(path):
     return flash, ram, core_flash, core_ram
 
 
-def main(image, footprint, bare):
+def main(image, footprint=None, bare=None):
     flash, ram, _, _ = sizes(image)
     print(f"metric image_flash {flash} bytes")
     print(f"metric image_static_ram {ram} bytes")
+    if footprint is None or bare is None:
+        return
     fp_flash, fp_ram, _, _ = sizes(footprint)
     b_flash, b_ram, _, _ = sizes(bare)
     core_flash = fp_flash - b_flash

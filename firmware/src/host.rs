@@ -7,6 +7,7 @@
 
 use core::arch::asm;
 
+#[cfg(not(feature = "defmt"))]
 const SYS_WRITE0: u32 = 0x04;
 const SYS_EXIT: u32 = 0x18;
 const ADP_STOPPED_APPLICATION_EXIT: u32 = 0x20026;
@@ -104,7 +105,19 @@ impl Line {
         self.byte(b'0' + (frac % 10) as u8)
     }
 
+    /// The defmt mode: prints the line as a defmt frame (text written with SYS_WRITE0
+    /// would land in the same semihosting stream as defmt-semihosting's binary frames)
+    /// and clears it.
+    #[cfg(feature = "defmt")]
+    pub fn emit(&mut self) {
+        let end = self.len.min(self.buf.len());
+        let text = self.buf.get(..end).and_then(|b| core::str::from_utf8(b).ok());
+        defmt::println!("{=str}", text.unwrap_or("(line not UTF-8)"));
+        self.len = 0;
+    }
+
     /// Writes the line (with a newline) to the host's standard output and clears it.
+    #[cfg(not(feature = "defmt"))]
     pub fn emit(&mut self) {
         let end = self.len.min(self.buf.len() - 2);
         if let Some(nl) = self.buf.get_mut(end) {

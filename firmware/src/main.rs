@@ -8,6 +8,13 @@
 //!
 //! The panic handler calls a symbol that exists nowhere: if any panic path survives in
 //! dttm-core or in this image, the image does not link.
+//!
+//! With the `defmt` feature (`FEATURES=defmt firmware/run.sh`) the image is built in its
+//! defmt mode instead: it logs every controller event of the switching sequence with
+//! `defmt::info!`, prints its `metric`/`target`/`check` lines with `defmt::println!`
+//! (everything leaves as defmt frames over semihosting, which run.sh decodes with
+//! defmt-print), and has an ordinary panic handler (defmt and defmt-semihosting keep
+//! panic paths of their own): the link-time panic-freedom check is the default mode's.
 #![no_std]
 #![no_main]
 
@@ -31,6 +38,27 @@ mod reference {
     include!(concat!(env!("OUT_DIR"), "/reference.rs"));
 }
 
+// The defmt mode's global logger, and the critical section its lock takes.
+#[cfg(feature = "defmt")]
+use {cortex_m as _, defmt_semihosting as _};
+
+/// The defmt mode's panic handler: logs where (once: a panic inside the logger ends the
+/// run without logging again) and ends the emulation with a failure.
+#[cfg(feature = "defmt")]
+#[panic_handler]
+fn panic(info: &core::panic::PanicInfo) -> ! {
+    use core::sync::atomic::{AtomicBool, Ordering};
+    static PANICKED: AtomicBool = AtomicBool::new(false);
+    if !PANICKED.swap(true, Ordering::Relaxed) {
+        match info.location() {
+            Some(l) => defmt::error!("panicked at {=str}:{=u32}", l.file(), l.line()),
+            None => defmt::error!("panicked"),
+        }
+    }
+    host::exit(false)
+}
+
+#[cfg(not(feature = "defmt"))]
 #[panic_handler]
 fn panic(_: &core::panic::PanicInfo) -> ! {
     extern "C" {
@@ -221,6 +249,7 @@ fn switching(ipt: f32) -> bool {
                 max_force = f.abs();
             }
             let _ = act.set_force_un(f);
+            log_events(&mut ctrl);
             if let Some(done) = out.done {
                 verified = done == Ok(target) && PAPER_2009.classify(shuttles[0].x_um()) == Ok(target);
                 break;
@@ -234,6 +263,11 @@ fn switching(ipt: f32) -> bool {
         };
         all &= check(name, verified);
     }
+    log_events(&mut ctrl);
+    #[cfg(feature = "defmt")]
+    if ctrl.events_dropped() > 0 {
+        defmt::warn!("{=u32} controller events dropped", ctrl.events_dropped());
+    }
     let per_step = if steps > 0 {
         (step_ticks as f32 / steps as f32 - pair) * ipt
     } else {
@@ -246,6 +280,18 @@ fn switching(ipt: f32) -> bool {
     metric("switching_peak_force", max_force, "uN");
     all &= check("forces_within_limits", max_force <= LIMITS.max_up_un && max_force <= LIMITS.max_down_un);
     all
+}
+
+/// The defmt mode: logs (and so takes out of the controller's queue) every event the
+/// controller has recorded. Nothing in the default mode, where the events stay queued.
+#[inline(always)]
+fn log_events(ctrl: &mut Controller) {
+    #[cfg(feature = "defmt")]
+    while let Some(e) = ctrl.pop_event() {
+        defmt::info!("{}", e);
+    }
+    #[cfg(not(feature = "defmt"))]
+    let _ = ctrl;
 }
 
 /// A non-volatile journal kept in RAM (it survives the simulated power loss below
