@@ -23,7 +23,11 @@ unsafe fn semihost(op: u32, arg: u32) -> u32 {
 
 /// Ends the emulation: status 0 when `ok`, else 1.
 pub fn exit(ok: bool) -> ! {
-    let reason = if ok { ADP_STOPPED_APPLICATION_EXIT } else { ADP_STOPPED_RUN_TIME_ERROR };
+    let reason = if ok {
+        ADP_STOPPED_APPLICATION_EXIT
+    } else {
+        ADP_STOPPED_RUN_TIME_ERROR
+    };
     loop {
         // SAFETY: on 32-bit ARM, SYS_EXIT takes the reason code itself.
         unsafe {
@@ -41,7 +45,10 @@ pub struct Line {
 impl Line {
     /// An empty line.
     pub const fn new() -> Line {
-        Line { buf: [0; 160], len: 0 }
+        Line {
+            buf: [0; 160],
+            len: 0,
+        }
     }
 
     fn byte(&mut self, b: u8) -> &mut Self {
@@ -111,7 +118,10 @@ impl Line {
     #[cfg(feature = "defmt")]
     pub fn emit(&mut self) {
         let end = self.len.min(self.buf.len());
-        let text = self.buf.get(..end).and_then(|b| core::str::from_utf8(b).ok());
+        let text = self
+            .buf
+            .get(..end)
+            .and_then(|b| core::str::from_utf8(b).ok());
         defmt::println!("{=str}", text.unwrap_or("(line not UTF-8)"));
         self.len = 0;
     }
@@ -136,12 +146,26 @@ impl Line {
 
 /// Prints `metric NAME VALUE UNIT`.
 pub fn metric(name: &str, value: f32, unit: &str) {
-    Line::new().s("metric ").s(name).s(" ").f(value).s(" ").s(unit).emit();
+    Line::new()
+        .s("metric ")
+        .s(name)
+        .s(" ")
+        .f(value)
+        .s(" ")
+        .s(unit)
+        .emit();
 }
 
 /// Prints `metric NAME VALUE UNIT` for an integer value.
 pub fn metric_u(name: &str, value: u32, unit: &str) {
-    Line::new().s("metric ").s(name).s(" ").u(value).s(" ").s(unit).emit();
+    Line::new()
+        .s("metric ")
+        .s(name)
+        .s(" ")
+        .u(value)
+        .s(" ")
+        .s(unit)
+        .emit();
 }
 
 /// Prints `target NAME VALUE <= LIMIT UNIT met|MISSED` for a budget (a missed budget is
@@ -164,7 +188,11 @@ pub fn target(name: &str, value: f32, limit: f32, unit: &str) -> bool {
 
 /// Prints `check NAME ok|FAIL` and returns `ok`.
 pub fn check(name: &str, ok: bool) -> bool {
-    Line::new().s("check ").s(name).s(if ok { " ok" } else { " FAIL" }).emit();
+    Line::new()
+        .s("check ")
+        .s(name)
+        .s(if ok { " ok" } else { " FAIL" })
+        .emit();
     ok
 }
 

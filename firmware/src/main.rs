@@ -21,18 +21,16 @@
 mod host;
 mod plant;
 
+use core::cell::Cell;
 use core::hint::black_box;
 use cortex_m_rt::entry;
+use dttm_core::controller::{ActuatorLimits, Controller, ControllerConfig, Inputs, Mode, Reading};
 use dttm_core::devices::PAPER_2009;
-use core::cell::Cell;
-use dttm_core::controller::{
-    ActuatorLimits, Controller, ControllerConfig, Inputs, Mode, Reading,
-};
 use dttm_core::hardware::ForceActuator;
 use dttm_core::memory::{CellBank, Journal, TritMemory, WriteRequest};
 use dttm_core::table::{DeviceTable, State};
-use plant::{Actuator, Delay, Sensor, Shuttle, World};
 use host::{check, metric, metric_u, Line};
+use plant::{Actuator, Delay, Sensor, Shuttle, World};
 
 mod reference {
     include!(concat!(env!("OUT_DIR"), "/reference.rs"));
@@ -86,7 +84,11 @@ const REPEAT: u32 = 4096;
 /// Both are called through `black_box`ed function pointers, so neither is inlined into
 /// the loop nor has its table loads hoisted out of it: the difference is what one call
 /// of the operation costs inside a function of the firmware, loads of the table included.
-fn per_op(ipt: f32, op: fn(&DeviceTable, f32) -> f32, baseline: fn(&DeviceTable, f32) -> f32) -> f32 {
+fn per_op(
+    ipt: f32,
+    op: fn(&DeviceTable, f32) -> f32,
+    baseline: fn(&DeviceTable, f32) -> f32,
+) -> f32 {
     let run = |f: fn(&DeviceTable, f32) -> f32| {
         let f = black_box(f);
         let dev = black_box(&PAPER_2009);
@@ -143,9 +145,17 @@ fn main() -> ! {
             Err(_) => all_answered = false,
         }
     }
-    metric_u("table_reference_points", reference::REFERENCE.len() as u32, "points");
+    metric_u(
+        "table_reference_points",
+        reference::REFERENCE.len() as u32,
+        "points",
+    );
     metric("table_worst_error", worst, "uN");
-    metric("table_worst_error_of_peak", 100.0 * worst / reference::PEAK_FORCE_UN, "%");
+    metric(
+        "table_worst_error_of_peak",
+        100.0 * worst / reference::PEAK_FORCE_UN,
+        "%",
+    );
     ok &= check("table_matches_host_solver", all_answered && worst <= limit);
     ok &= check("table_rejects_nan", dev.force.force_un(f32::NAN).is_err());
     ok &= check("classify_rejects_nan", dev.classify(f32::NAN).is_err());
@@ -200,7 +210,10 @@ fn switching(ipt: f32) -> bool {
         return check("controller_configures", false);
     };
     let shuttles = [Shuttle::at(&PAPER_2009, State::Center)];
-    let world = World { shuttles: &shuttles, now_us: Cell::new(0) };
+    let world = World {
+        shuttles: &shuttles,
+        now_us: Cell::new(0),
+    };
     let mut act = Actuator(&shuttles[0]);
     let period = ctrl.config().period_us;
 
@@ -237,7 +250,10 @@ fn switching(ipt: f32) -> bool {
         while world.now_us.get() < deadline {
             let now = world.now_us.get();
             let inputs = Inputs {
-                position: Some(Reading { x_um: shuttles[0].x_um(), at_us: now }),
+                position: Some(Reading {
+                    x_um: shuttles[0].x_um(),
+                    at_us: now,
+                }),
             };
             let a = host::ticks();
             let out = ctrl.step(now, inputs);
@@ -251,7 +267,8 @@ fn switching(ipt: f32) -> bool {
             let _ = act.set_force_un(f);
             log_events(&mut ctrl);
             if let Some(done) = out.done {
-                verified = done == Ok(target) && PAPER_2009.classify(shuttles[0].x_um()) == Ok(target);
+                verified =
+                    done == Ok(target) && PAPER_2009.classify(shuttles[0].x_um()) == Ok(target);
                 break;
             }
             world.pass(period);
@@ -276,9 +293,16 @@ fn switching(ipt: f32) -> bool {
     metric_u("controller_steps", steps, "steps");
     metric("instructions_per_controller_step", per_step, "instr");
     host::target("instructions_per_controller_step", per_step, 300.0, "instr");
-    metric("switching_virtual_time", world.now_us.get() as f32 / 1000.0, "ms");
+    metric(
+        "switching_virtual_time",
+        world.now_us.get() as f32 / 1000.0,
+        "ms",
+    );
     metric("switching_peak_force", max_force, "uN");
-    all &= check("forces_within_limits", max_force <= LIMITS.max_up_un && max_force <= LIMITS.max_down_un);
+    all &= check(
+        "forces_within_limits",
+        max_force <= LIMITS.max_up_un && max_force <= LIMITS.max_down_un,
+    );
     all
 }
 
@@ -332,11 +356,28 @@ impl<'a> CellBank for Bank<'a> {
 fn memory() -> bool {
     let s = || Shuttle::at(&PAPER_2009, State::Center);
     let shuttles = [s(), s(), s(), s(), s(), s()];
-    let world = World { shuttles: &shuttles, now_us: Cell::new(0) };
+    let world = World {
+        shuttles: &shuttles,
+        now_us: Cell::new(0),
+    };
     let [s0, s1, s2, s3, s4, s5] = &shuttles;
     let mut bank = Bank {
-        acts: [Actuator(s0), Actuator(s1), Actuator(s2), Actuator(s3), Actuator(s4), Actuator(s5)],
-        sensors: [Sensor(s0), Sensor(s1), Sensor(s2), Sensor(s3), Sensor(s4), Sensor(s5)],
+        acts: [
+            Actuator(s0),
+            Actuator(s1),
+            Actuator(s2),
+            Actuator(s3),
+            Actuator(s4),
+            Actuator(s5),
+        ],
+        sensors: [
+            Sensor(s0),
+            Sensor(s1),
+            Sensor(s2),
+            Sensor(s3),
+            Sensor(s4),
+            Sensor(s5),
+        ],
     };
     let nv = Cell::new(None);
     let Some(ctrl) = closed_loop_controller(State::Center) else {
@@ -346,18 +387,34 @@ fn memory() -> bool {
         return check("memory_starts", false);
     };
     let mut ok = check("memory_starts_clean", interrupted.is_none());
-    let word = [State::Up, State::Down, State::Center, State::Up, State::Down, State::Up];
+    let word = [
+        State::Up,
+        State::Down,
+        State::Center,
+        State::Up,
+        State::Down,
+        State::Up,
+    ];
     let mut delay = Delay(&world);
     let mut clock = || world.now_us.get();
-    let written = mem.write_word(&mut bank, &word, &mut delay, &mut clock).is_ok();
+    let written = mem
+        .write_word(&mut bank, &word, &mut delay, &mut clock)
+        .is_ok();
     ok &= check("memory_word_written", written);
     let read = mem.read_word(&mut bank);
     ok &= check("memory_word_read_back", read == Ok(word));
-    metric("memory_word_virtual_time", world.now_us.get() as f32 / 1000.0, "ms");
+    metric(
+        "memory_word_virtual_time",
+        world.now_us.get() as f32 / 1000.0,
+        "ms",
+    );
 
     // Power lost in the middle of a write: the journal holds the open entry, the
     // shuttles keep their positions; the next start reports the write as interrupted.
-    nv.set(Some(WriteRequest { cell: 2, target: State::Down }));
+    nv.set(Some(WriteRequest {
+        cell: 2,
+        target: State::Down,
+    }));
     let Some(ctrl) = closed_loop_controller(State::Center) else {
         return check("memory_restart", false);
     };
@@ -368,7 +425,10 @@ fn memory() -> bool {
     );
     ok &= check("memory_reports_interrupted_write", reported);
     if let Ok((mut mem, _)) = restarted {
-        ok &= check("memory_word_survives_restart", mem.read_word(&mut bank) == Ok(word));
+        ok &= check(
+            "memory_word_survives_restart",
+            mem.read_word(&mut bank) == Ok(word),
+        );
     }
     ok
 }
@@ -417,7 +477,16 @@ fn math_backend(ipt: f32) -> bool {
     }
     // The backend's name is part of the metrics' names: `sqrt_libm_...`, `sqrt_micromath_...`.
     let named = |what: &str, v: f32, unit: &str| {
-        Line::new().s("metric sqrt_").s(backend).s("_").s(what).s(" ").f(v).s(" ").s(unit).emit();
+        Line::new()
+            .s("metric sqrt_")
+            .s(backend)
+            .s("_")
+            .s(what)
+            .s(" ")
+            .f(v)
+            .s(" ")
+            .s(unit)
+            .emit();
     };
     metric_u("sqrt_reference_points", xs.len() as u32, "points");
     named("max_relative_error", 100.0 * worst, "%");

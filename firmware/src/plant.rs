@@ -44,7 +44,13 @@ impl Shuttle {
         let f = &self.table.force;
         let lo = f.x_min_um;
         let hi = f.x_max_um();
-        let edge = if x < lo { lo } else if x > hi { hi } else { x };
+        let edge = if x < lo {
+            lo
+        } else if x > hi {
+            hi
+        } else {
+            x
+        };
         let f0 = f.force_un(edge).unwrap_or(0.0);
         let k0 = f.stiffness_un_per_um(edge).unwrap_or(0.0);
         f0 + k0 * (x - edge)
@@ -118,7 +124,8 @@ impl World<'_> {
         for s in self.shuttles {
             s.advance(us);
         }
-        self.now_us.set(self.now_us.get().saturating_add(u64::from(us)));
+        self.now_us
+            .set(self.now_us.get().saturating_add(u64::from(us)));
     }
 }
 

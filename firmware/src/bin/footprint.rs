@@ -35,7 +35,11 @@ fn output(i: usize, v: u32) {
 
 #[entry]
 fn main() -> ! {
-    let limits = ActuatorLimits { max_up_un: 45.0, max_down_un: 45.0, resolution_un: 0.2 };
+    let limits = ActuatorLimits {
+        max_up_un: 45.0,
+        max_down_un: 45.0,
+        resolution_un: 0.2,
+    };
     let cfg = ControllerConfig::default_for(&PAPER_2009, limits, Mode::ClosedLoop);
     let Ok(mut ctrl) = Controller::new(&PAPER_2009, cfg, State::Center) else {
         loop {
@@ -53,7 +57,15 @@ fn main() -> ! {
             };
             let _ = ctrl.command(target, now);
         }
-        let out = ctrl.step(now, Inputs { position: Some(Reading { x_um: x, at_us: now }) });
+        let out = ctrl.step(
+            now,
+            Inputs {
+                position: Some(Reading {
+                    x_um: x,
+                    at_us: now,
+                }),
+            },
+        );
         output(0, out.force_un.to_bits());
         output(1, PAPER_2009.force.force_un(x).unwrap_or(0.0).to_bits());
         output(2, PAPER_2009.classify(x).map_or(9, |s| s as u32));
