@@ -39,7 +39,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::design::{Design, PartGeometry};
-use crate::model::{PartName, SolveError};
+use crate::model::{check_finite, part_error, solve_both_parts, PartName, SolveError};
 
 /// The largest step between two solved points of a continuation, um.
 pub const MAX_STEP_UM: f64 = 0.25;
@@ -915,41 +915,9 @@ impl BeamDevice {
     /// The whole device at each of `xs` (any order), on the branch of minima continuous
     /// with the as-fabricated state at x = 0.
     pub fn solve(&self, xs: &[f64]) -> Result<Vec<BeamPoint>, SolveError> {
-        for &x in xs {
-            if !x.is_finite() {
-                return Err(SolveError {
-                    x_um: x,
-                    part: PartName::Upper,
-                    reason: "the displacement is not a finite number".into(),
-                });
-            }
-        }
-        let neg: Vec<f64> = xs.iter().map(|x| -x).collect();
-        let (up, lo) = if self.upper == self.lower {
-            // The mirrored lower part is the upper part at -x: one continuation serves both.
-            let mut both = xs.to_vec();
-            both.extend_from_slice(&neg);
-            let mut all = self.upper.chain.continuation(&both).map_err(|(x, r)| {
-                let r = format!(
-                    "{r} (the lower part, its mirror, fails likewise at x = {:+.6} um)",
-                    -x
-                );
-                part_error(PartName::Upper, (x, r))
-            })?;
-            let lo = all.split_off(xs.len());
-            (all, lo)
-        } else {
-            (
-                self.upper
-                    .chain
-                    .continuation(xs)
-                    .map_err(|e| part_error(PartName::Upper, e))?,
-                self.lower
-                    .chain
-                    .continuation(&neg)
-                    .map_err(|e| part_error(PartName::Lower, e))?,
-            )
-        };
+        let (up, lo) = solve_both_parts(xs, &self.upper, &self.lower, |p: &BeamPart, xs| {
+            p.chain.continuation(xs)
+        })?;
         Ok(xs
             .iter()
             .zip(up.into_iter().zip(lo))
@@ -959,13 +927,7 @@ impl BeamDevice {
 
     /// The whole device at `x`, continued from a converged point `from`.
     pub fn solve_from(&self, from: &BeamPoint, x: f64) -> Result<BeamPoint, SolveError> {
-        if !x.is_finite() {
-            return Err(SolveError {
-                x_um: x,
-                part: PartName::Upper,
-                reason: "the displacement is not a finite number".into(),
-            });
-        }
+        check_finite(x)?;
         let u = self
             .upper
             .chain
@@ -988,14 +950,6 @@ impl BeamDevice {
     pub fn curve(&self, from: f64, to: f64, n: usize) -> Result<Vec<BeamPoint>, SolveError> {
         self.solve(&crate::model::linspace(from, to, n))
     }
-}
-
-fn part_error(part: PartName, (x, reason): (f64, String)) -> SolveError {
-    let x_um = match part {
-        PartName::Upper => x,
-        PartName::Lower => -x,
-    };
-    SolveError { x_um, part, reason }
 }
 
 fn combine(x: f64, u: ChainState, l: ChainState) -> BeamPoint {

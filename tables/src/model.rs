@@ -421,32 +421,7 @@ impl Device {
     /// The whole device at each of the displacements `xs` (in any order), every point on
     /// the branch of minima that is continuous with the as-fabricated state at x = 0.
     pub fn solve(&self, xs: &[f64]) -> Result<Vec<DevicePoint>, SolveError> {
-        for &x in xs {
-            if !x.is_finite() {
-                return Err(SolveError {
-                    x_um: x,
-                    part: PartName::Upper,
-                    reason: "the displacement is not a finite number".into(),
-                });
-            }
-        }
-        // The upper part is asked at x, the lower one (mirrored) at -x.
-        let neg: Vec<f64> = xs.iter().map(|x| -x).collect();
-        let (up, lo) = if self.upper == self.lower {
-            // A mirrored lower part is the upper part at -x: one continuation over both
-            // sets of points (which coincide on a symmetric grid) serves both.
-            let mut both = xs.to_vec();
-            both.extend_from_slice(&neg);
-            let mut all =
-                continuation(&self.upper, &both).map_err(|e| part_error(PartName::Upper, e))?;
-            let lo = all.split_off(xs.len());
-            (all, lo)
-        } else {
-            (
-                continuation(&self.upper, xs).map_err(|e| part_error(PartName::Upper, e))?,
-                continuation(&self.lower, &neg).map_err(|e| part_error(PartName::Lower, e))?,
-            )
-        };
+        let (up, lo) = solve_both_parts(xs, &self.upper, &self.lower, continuation)?;
         Ok(xs
             .iter()
             .zip(up.iter().zip(lo.iter()))
@@ -457,13 +432,7 @@ impl Device {
     /// The whole device at `x`, continued from a converged point `from` (in steps of at
     /// most [`MAX_STEP_UM`]): cheap when `x` is near `from`.
     pub fn solve_from(&self, from: &DevicePoint, x: f64) -> Result<DevicePoint, SolveError> {
-        if !x.is_finite() {
-            return Err(SolveError {
-                x_um: x,
-                part: PartName::Upper,
-                reason: "the displacement is not a finite number".into(),
-            });
-        }
+        check_finite(x)?;
         let mut cur = Cursor::from_state(from.x_um, &from.upper);
         let u = march(&self.upper, &mut cur, x).map_err(|e| part_error(PartName::Upper, e))?;
         let mut cur = Cursor::from_state(-from.x_um, &from.lower);
@@ -493,7 +462,56 @@ pub fn linspace(a: f64, b: f64, n: usize) -> Vec<f64> {
     }
 }
 
-fn part_error(part: PartName, (x, reason): (f64, String)) -> SolveError {
+/// A displacement that is not a finite number is refused with a solver error.
+pub(crate) fn check_finite(x: f64) -> Result<(), SolveError> {
+    if x.is_finite() {
+        Ok(())
+    } else {
+        Err(SolveError {
+            x_um: x,
+            part: PartName::Upper,
+            reason: "the displacement is not a finite number".into(),
+        })
+    }
+}
+
+/// Both parts of one half at each of `xs`, for either model: the upper part solved at x,
+/// the lower one (in its mirrored frame) at -x, each by `solve_part` (a continuation from
+/// x = 0 returning its states in the order asked). A lower part equal to the upper one
+/// (a mirrored design) is the upper part at -x, so one continuation over both sets of
+/// points (which coincide on a symmetric grid) serves both.
+pub(crate) fn solve_both_parts<P: PartialEq, S>(
+    xs: &[f64],
+    upper: &P,
+    lower: &P,
+    solve_part: impl Fn(&P, &[f64]) -> Result<Vec<S>, (f64, String)>,
+) -> Result<(Vec<S>, Vec<S>), SolveError> {
+    for &x in xs {
+        check_finite(x)?;
+    }
+    let neg: Vec<f64> = xs.iter().map(|x| -x).collect();
+    if upper == lower {
+        let mut both = xs.to_vec();
+        both.extend_from_slice(&neg);
+        let mut all = solve_part(upper, &both).map_err(|(x, r)| {
+            let r = format!(
+                "{r} (the lower part, its mirror, fails likewise at x = {:+.6} um)",
+                -x
+            );
+            part_error(PartName::Upper, (x, r))
+        })?;
+        let lo = all.split_off(xs.len());
+        Ok((all, lo))
+    } else {
+        Ok((
+            solve_part(upper, xs).map_err(|e| part_error(PartName::Upper, e))?,
+            solve_part(lower, &neg).map_err(|e| part_error(PartName::Lower, e))?,
+        ))
+    }
+}
+
+/// A part's failure at `x` in its own frame, as a whole-device solver error.
+pub(crate) fn part_error(part: PartName, (x, reason): (f64, String)) -> SolveError {
     let x_um = match part {
         PartName::Upper => x,
         PartName::Lower => -x,
