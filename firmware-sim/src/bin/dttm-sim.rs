@@ -330,6 +330,7 @@ fn random_run(
 ) -> Result<(Summary, u64, Vec<SwitchOutcome>), String> {
     let mut total = Vec::with_capacity(n);
     let mut violations = 0;
+    let progress = progress_bar(n, m, v);
     let devices = if v == VaryArg::Random {
         a.devices.max(1)
     } else {
@@ -343,22 +344,50 @@ fn random_run(
         cfg.seed = a.seed.wrapping_add(d as u64);
         let mut sim = Simulation::new(cfg).map_err(|e| e.to_string())?;
         let targets = random_targets(share, a.seed.wrapping_add(1000 + d as u64), State::Center);
-        if a.from_rest {
-            let mut at = State::Center;
-            for (i, &t) in targets.iter().enumerate() {
-                if i > 0 && sim.config().gap_us > 0 {
-                    sim.idle(sim.config().gap_us);
-                }
-                sim.place_at_rest(at);
-                total.push(sim.switch_to(t));
-                at = t;
+        // As `Simulation::run_sequence`, a switch at a time for the progress bar.
+        let mut at = State::Center;
+        for (i, &t) in targets.iter().enumerate() {
+            if i > 0 && sim.config().gap_us > 0 {
+                sim.idle(sim.config().gap_us);
             }
-        } else {
-            total.extend(sim.run_sequence(&targets));
+            if a.from_rest {
+                sim.place_at_rest(at);
+            }
+            total.push(sim.switch_to(t));
+            at = t;
+            if let Some(p) = &progress {
+                p.inc(1);
+            }
         }
         violations += sim.actuator().violations;
     }
+    if let Some(p) = progress {
+        p.finish_and_clear();
+    }
     Ok((Summary::of(&total), violations, total))
+}
+
+/// A progress bar on standard error when it is a terminal (random runs take minutes).
+fn progress_bar(n: usize, m: ModeArg, v: VaryArg) -> Option<indicatif::ProgressBar> {
+    use std::io::IsTerminal;
+    if !std::io::stderr().is_terminal() {
+        return None;
+    }
+    let pb = indicatif::ProgressBar::new(n as u64);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "{msg} [{bar:40.cyan/blue}] {pos}/{len} switches ({elapsed}, about {eta} left)",
+    ) {
+        pb.set_style(style.progress_chars("=> "));
+    }
+    let dev = match v {
+        VaryArg::None => "nominal",
+        VaryArg::Soft => "soft-corner",
+        VaryArg::Stiff => "stiff-corner",
+        VaryArg::Random => "random",
+    };
+    let mode = if m == ModeArg::Open { "open" } else { "closed" };
+    pb.set_message(format!("{mode} loop, {dev} devices"));
+    Some(pb)
 }
 
 /// Success rate of each transition (from the true start state to the target).
