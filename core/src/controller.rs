@@ -1391,10 +1391,9 @@ impl Controller {
                     job.enter(Phase::Settling, now_us);
                     job.no_progress = None;
                     job.armed = armed;
-                    let brake = if armed {
-                        self.brake_force(self.job.aim)
-                    } else {
-                        0.0
+                    let brake = match (armed, self.velocity()) {
+                        (true, Some(v)) => self.brake_force(self.job.aim, v),
+                        _ => 0.0,
                     };
                     return self.driving(brake, next);
                 }
@@ -1438,17 +1437,21 @@ impl Controller {
                     // Brake only on the first swing after the release: once the shuttle
                     // turns back, a brake sampled every period lags the fast swing in
                     // the well and would pump energy in instead of taking it out.
-                    if armed && !self.job.turned {
-                        if let Some(v) = self.velocity() {
-                            if (leg.upwards && v < 0.0) || (!leg.upwards && v > 0.0) {
-                                self.job.turned = true;
-                            }
+                    let v = if armed && !self.job.turned {
+                        self.velocity()
+                    } else {
+                        None
+                    };
+                    if let Some(v) = v {
+                        if (leg.upwards && v < 0.0) || (!leg.upwards && v > 0.0) {
+                            self.job.turned = true;
                         }
                     }
-                    let f = if self.job.no_progress.is_none() && armed && !self.job.turned {
-                        self.brake_force(self.job.aim)
-                    } else {
-                        0.0
+                    let f = match v {
+                        Some(v) if self.job.no_progress.is_none() && !self.job.turned => {
+                            self.brake_force(self.job.aim, v)
+                        }
+                        _ => 0.0,
                     };
                     return self.driving(f, next);
                 }
@@ -1693,14 +1696,12 @@ impl Controller {
 
     /// Closed loop braking once past the point of no return (see the module docs); 0
     /// when not needed. Acts in whichever basin the shuttle is in, capped by what would
-    /// pull that basin's state away, and not within the tolerance of `aim`'s point.
-    fn brake_force(&self, aim: State) -> f32 {
+    /// pull that basin's state away, and not within the tolerance of `aim`'s point. `v` is
+    /// the shuttle's velocity from the last two readings, um/us (the caller has it).
+    fn brake_force(&self, aim: State, v: f32) -> f32 {
         if self.cfg.brake_gain_un_us_per_um <= 0.0 {
             return 0.0;
         }
-        let Some(v) = self.velocity() else {
-            return 0.0;
-        };
         let x = self.last.x_um;
         let tol = self.cfg.verify_tolerance_um;
         let v_min = tol / (4.0 * self.cfg.period_us as f32);

@@ -305,8 +305,9 @@ fn not_tristable_sentence(design: &Design, analysis: &Analysis) -> String {
     )
 }
 
-/// A file name made of the design name: letters, digits, `-`, `_` and `.` kept.
-fn default_plot_path(design: &Design) -> PathBuf {
+/// `PREFIX-NAME.EXT` in the current directory, from the design name with letters, digits,
+/// `-`, `_` and `.` kept and anything else made `_`.
+fn default_path(prefix: &str, design: &Design, ext: &str) -> PathBuf {
     let safe: String = design
         .name
         .chars()
@@ -318,7 +319,7 @@ fn default_plot_path(design: &Design) -> PathBuf {
             }
         })
         .collect();
-    PathBuf::from(format!("dttm-report-{safe}.svg"))
+    PathBuf::from(format!("{prefix}-{safe}.{ext}"))
 }
 
 /// Number of points the report's curves are drawn with.
@@ -331,7 +332,10 @@ fn report_cmd(a: &ReportArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outco
     let (lo, hi) = report::plot_range_um(&analysis);
     let curve = device.curve(lo, hi, REPORT_CURVE_POINTS)?;
     let svg = report::figure(&design, &analysis, &curve).to_svg();
-    let path = a.plot.clone().unwrap_or_else(|| default_plot_path(&design));
+    let path = a
+        .plot
+        .clone()
+        .unwrap_or_else(|| default_path("dttm-report", &design, "svg"));
     write_file(&path, svg.as_bytes(), "the plot")?;
 
     out.write_all(report::summary(&design, &analysis).as_bytes())?;
@@ -387,10 +391,10 @@ fn compare_cmd(a: &CompareArgs, out: &mut dyn Write, err: &mut dyn Write) -> Out
         _ => "At least one model finds the design not tristable.".to_string(),
     };
     let svg = crate::compare::figure(&design, &pc, &bc, &subtitle).to_svg();
-    let path = a.plot.clone().unwrap_or_else(|| {
-        let p = default_plot_path(&design);
-        PathBuf::from(p.to_string_lossy().replace("dttm-report-", "dttm-compare-"))
-    });
+    let path = a
+        .plot
+        .clone()
+        .unwrap_or_else(|| default_path("dttm-compare", &design, "svg"));
     write_file(&path, svg.as_bytes(), "the plot")?;
     out.write_all(crate::compare::table_text(&design, &pa, &ba).as_bytes())?;
     writeln!(out)?;
@@ -700,12 +704,12 @@ mod tests {
     fn plot_path_is_made_of_the_name() {
         let mut d = Design::paper_2009();
         assert_eq!(
-            default_plot_path(&d),
+            default_path("dttm-report", &d, "svg"),
             PathBuf::from("dttm-report-paper-2009.svg")
         );
         d.name = "a/b c".into();
         assert_eq!(
-            default_plot_path(&d),
+            default_path("dttm-report", &d, "svg"),
             PathBuf::from("dttm-report-a_b_c.svg")
         );
     }

@@ -2,38 +2,15 @@
 //! exit statuses, messages, the JSON contract of DESIGN.md section 5, the CSV, the plot.
 #![cfg(feature = "cli")]
 
-use dttm_tables::cli;
 use dttm_tables::design::PAPER_2009_TOML;
 use serde_json::Value;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-struct Ran {
-    code: i32,
-    out: String,
-    err: String,
-}
+mod common;
+use common::dttm;
 
-fn dttm(args: &[&str]) -> Ran {
-    let mut argv = vec!["dttm"];
-    argv.extend_from_slice(args);
-    let (mut out, mut err) = (Vec::new(), Vec::new());
-    let code = cli::run(argv, &mut out, &mut err);
-    Ran {
-        code,
-        out: String::from_utf8(out).expect("stdout is UTF-8"),
-        err: String::from_utf8(err).expect("stderr is UTF-8"),
-    }
-}
-
-/// A path in the temp directory that no other test (or test run) uses.
 fn temp_path(tag: &str, ext: &str) -> PathBuf {
-    static N: AtomicUsize = AtomicUsize::new(0);
-    let n = N.fetch_add(1, Ordering::Relaxed);
-    std::env::temp_dir().join(format!(
-        "dttm-cli-test-{}-{n}-{tag}.{ext}",
-        std::process::id()
-    ))
+    common::temp_path("cli", tag, ext)
 }
 
 /// Writes the paper's design with one textual replacement into a fresh temp file.

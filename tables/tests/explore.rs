@@ -3,7 +3,6 @@
 #![cfg(feature = "cli")]
 
 use dttm_tables::analysis::{analyse, analyse_on_grid, default_range_um, COARSE_GRID_STEP_UM};
-use dttm_tables::cli;
 use dttm_tables::design::{Design, PAPER_2009_TOML};
 use dttm_tables::explore::calibrate::{calibrate, FitOptions, Measurements};
 use dttm_tables::explore::map::{map_default, Axis, CellStatus};
@@ -11,34 +10,12 @@ use dttm_tables::explore::params::Param;
 use dttm_tables::explore::variation::{self, Tolerances, VariationOptions};
 use dttm_tables::model::Device;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-struct Ran {
-    code: i32,
-    out: String,
-    err: String,
-}
+mod common;
+use common::dttm;
 
-fn dttm(args: &[&str]) -> Ran {
-    let mut argv = vec!["dttm"];
-    argv.extend_from_slice(args);
-    let (mut out, mut err) = (Vec::new(), Vec::new());
-    let code = cli::run(argv, &mut out, &mut err);
-    Ran {
-        code,
-        out: String::from_utf8(out).expect("stdout is UTF-8"),
-        err: String::from_utf8(err).expect("stderr is UTF-8"),
-    }
-}
-
-/// A path in the temp directory that no other test (or test run) uses.
 fn temp_path(tag: &str, ext: &str) -> PathBuf {
-    static N: AtomicUsize = AtomicUsize::new(0);
-    let n = N.fetch_add(1, Ordering::Relaxed);
-    std::env::temp_dir().join(format!(
-        "dttm-explore-test-{}-{n}-{tag}.{ext}",
-        std::process::id()
-    ))
+    common::temp_path("explore", tag, ext)
 }
 
 /// Writes the paper's design with some text appended into a fresh temp file.

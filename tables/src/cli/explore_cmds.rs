@@ -4,9 +4,8 @@
 //! A progress bar is drawn on the terminal (with indicatif) only when stderr is one; the
 //! outputs and the exit statuses are those of the parent module.
 
-use super::{load, write_file, DesignArg, Failure, Outcome, EXIT_OK};
+use super::{default_path, load, write_file, DesignArg, Failure, Outcome, EXIT_OK};
 use crate::analysis::COARSE_GRID_STEP_UM;
-use crate::design::Design;
 use crate::explore::map::{map_design, Axis, DesignMap};
 use clap::Args;
 use std::io::{IsTerminal, Write};
@@ -40,22 +39,6 @@ impl Progress {
             pb.finish_and_clear();
         }
     }
-}
-
-/// A file name made of a prefix and the design name.
-fn default_path(prefix: &str, design: &Design, ext: &str) -> PathBuf {
-    let safe: String = design
-        .name
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.') {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect();
-    PathBuf::from(format!("{prefix}-{safe}.{ext}"))
 }
 
 fn check_grid_step(step: f64) -> Result<(), Failure> {
