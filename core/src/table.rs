@@ -250,6 +250,40 @@ pub enum ModelKind {
     Beam,
 }
 
+/// The moving structure's dynamics (the design file's `[dynamics]`) and what follows from
+/// them for a controller, worked out by the table generator (`dttm-tables`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Dynamics {
+    /// Moving mass, ng.
+    pub mass_ng: f32,
+    /// Viscous damping coefficient, uN us/um (uN per um/us).
+    pub damping_un_us_per_um: f32,
+    /// The time a shuttle released at rest just past a point of no return takes to cross
+    /// the center well (the shorter of the two sides), us: the fastest thing a closed
+    /// loop has to follow.
+    pub center_crossing_us: f32,
+    /// The longest control period at which the closed loop can switch this device, us;
+    /// `Controller::new` refuses a longer one.
+    pub max_period_us: f32,
+}
+
+/// For a design whose parts snap (DESIGN.md section 7): the return path, the curve a
+/// shuttle follows in from an outer stable state with its parts on the branches they
+/// have there, and its points of no return. `None` in a table whose loading and return
+/// paths are one curve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReturnPath {
+    /// Whole-device force on the return path: above center, in from up; below center, in
+    /// from down.
+    pub force: ForceTable,
+    /// The point of no return on the way from down to center, um (the return path's
+    /// unstable zero, or the snap where its force changes sign through a jump).
+    pub unstable_low_um: f32,
+    /// The point of no return on the way from up to center, um.
+    pub unstable_high_um: f32,
+}
+
 /// Everything the firmware knows about one device, generated at build time.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DeviceTable {
@@ -276,6 +310,12 @@ pub struct DeviceTable {
     /// device only. An empty robust window (`width_un() <= 0`) means no single constant
     /// force switches the whole population: open loop refuses that transition.
     pub robust_windows: Option<[SwitchWindow; 6]>,
+    /// The shuttle's dynamics, when the design file gives them (`None`: unknown; the
+    /// controller then refuses no period for its length).
+    pub dynamics: Option<Dynamics>,
+    /// The return path, for a design whose parts snap; `None` when it is the loading
+    /// path (`force`).
+    pub return_path: Option<ReturnPath>,
 }
 
 impl DeviceTable {
@@ -299,6 +339,27 @@ impl DeviceTable {
         match &self.robust_windows {
             Some(r) => r,
             None => &self.windows,
+        }
+    }
+
+    /// The point of no return of the leg `from -> to`, um: leaving center, the loading
+    /// path's unstable zero; leaving an outer state, the return path's (the loading
+    /// path's when the two are one). `None` for `from == to`. A direct up <-> down push
+    /// ends at the loading path's far unstable zero.
+    pub fn point_of_no_return_um(&self, from: State, to: State) -> Option<f32> {
+        let e = &self.equilibria;
+        let r = self.return_path.as_ref();
+        match (from, to) {
+            (State::Center, State::Up) => Some(e.unstable_high_um),
+            (State::Center, State::Down) | (State::Up, State::Down) => Some(e.unstable_low_um),
+            (State::Up, State::Center) => {
+                Some(r.map_or(e.unstable_high_um, |r| r.unstable_high_um))
+            }
+            (State::Down, State::Center) => {
+                Some(r.map_or(e.unstable_low_um, |r| r.unstable_low_um))
+            }
+            (State::Down, State::Up) => Some(e.unstable_high_um),
+            _ => None,
         }
     }
 

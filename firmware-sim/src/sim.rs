@@ -934,6 +934,8 @@ pub fn firmware_table_with(
         peak_force_un: peak as f32,
         max_table_error_un: g.max_error_un as f32,
         robust_windows,
+        dynamics: None,
+        return_path: None,
     };
     let t: &'static DeviceTable = Box::leak(Box::new(table));
     made.lock().expect("table list").push((key, prov, t));

@@ -528,6 +528,8 @@ fn source(
             let _ = writeln!(s, "    ]),");
         }
     }
+    let _ = writeln!(s, "    dynamics: None,");
+    let _ = writeln!(s, "    return_path: None,");
     let _ = writeln!(s, "}};");
     s
 }
