@@ -187,6 +187,29 @@ pub struct Design {
     pub lower: PartGeometry,
     /// True when the file had no `[lower]`: the lower part is the mirror of the upper.
     pub lower_is_mirror: bool,
+    /// The moving structure's mass and damping (`[dynamics]`); `None` when the file
+    /// gives none (the dynamics are then unknown). Not part of the fingerprint: they do
+    /// not change the force-deflection curve.
+    pub dynamics: Option<DynamicsSpec>,
+}
+
+/// The design file's `[dynamics]`: what the shuttle's motion needs beyond its force curve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DynamicsSpec {
+    /// Moving mass (shuttle, beams, comb fingers), ng.
+    pub mass_ng: f64,
+    /// How the file gives the damping.
+    pub damping: Damping,
+}
+
+/// Viscous damping, as a design file may give it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Damping {
+    /// A damping coefficient c (`damping_un_us_per_um`), uN us/um (1e-6 N s/m).
+    Coefficient(f64),
+    /// The quality factor of small oscillations about the center state
+    /// (`quality_factor`): c = sqrt(k_center m) / Q.
+    QualityFactor(f64),
 }
 
 /// The paper's device as shipped in `designs/paper-2009.toml` (compiled in, so that the
@@ -395,6 +418,7 @@ impl Design {
             upper,
             lower,
             lower_is_mirror,
+            dynamics: None,
         };
         design
             .validate()
