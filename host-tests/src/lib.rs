@@ -16,3 +16,5 @@ pub fn paper_with_frame_arm(a_um: f64) -> Design {
     d.lower.a_um = a_um;
     d
 }
+
+pub mod foreign;

@@ -1,0 +1,534 @@
+//! Closed loop (position sensor): locate, drive to the release point, release, brake,
+//! come to rest, judge by the rest.
+//!
+//! - **Locating.** Every command starts from where the readings say the shuttle is, also
+//!   after a fault or a [`super::Controller::reset`]: the first fresh reading within
+//!   `verify_tolerance_um` of a stable point the controller knows (and not moving) starts
+//!   the leg at once (a command to where it already rests ends verified); otherwise the
+//!   controller waits for the shuttle to come to rest and judges that rest first.
+//! - **Driving.** Each leg drives with the weakest usable force of its window (the
+//!   threshold plus margin plus half the resolution), ramped over `ramp_us`, until the
+//!   shuttle passes the
+//!   leg's release point, or will pass it before the next step at its measured speed (a
+//!   snapping shuttle moves several um per period); then it releases. The release point
+//!   is learned ([`super::learning`]): at first the table's point of no return (the
+//!   return path's when leaving an outer state of a design whose parts snap) plus 5 % of
+//!   the way on, later beyond every release that fell back. A drive that reaches no
+//!   release point within `timeout_us` releases and counts as no progress.
+//! - **Settling.** From the release until the shuttle first turns back, the controller
+//!   brakes: away from the target's stable point it applies `-gain * v` (v from the last
+//!   two readings), capped at 80 % of the table's threshold that would pull the state of
+//!   the basin the shuttle is in away, and by the actuator. A force against the velocity
+//!   only takes energy out, so the brake cannot carry the shuttle over a barrier; a
+//!   proportional (not bang-bang) brake keeps the sampled loop from reversing the shuttle
+//!   within a period and pumping energy in, and once the shuttle turns back the brake
+//!   stops for good (sampled every period it would lag the fast swing in the well). The
+//!   shuttle is **still** when its readings stayed within `verify_tolerance_um` of each
+//!   other for `settle_us / 5`; its rest position is the middle of those readings.
+//! - **Judging a rest.** The rest belongs to the state whose learned stable point is
+//!   nearest (the device's own ordering D < C < U), and counts only within a band of the
+//!   state's table position ([`super::REST_BAND_FRACTION`]); it teaches the controller
+//!   that state's stable point. In the leg's target: verified, and the next leg starts
+//!   (through center) or the switch ends. Back where the leg started after a release: the
+//!   release fell back; the release point moves beyond the farthest point reached and
+//!   the leg is tried again (not a failed try while the release can still move). Anywhere
+//!   else (beyond the target, off every band, not still within `settle_us`, no progress):
+//!   a failed try, retried from where the shuttle rests with the force stepped within
+//!   the window by `1 / max_tries` of its usable range: stronger after no progress or
+//!   falling short, weaker after an overshoot. After `max_tries` failed tries of a leg
+//!   (or three times that many tries over the whole command) the switch ends in
+//!   [`Fault::TriesExhausted`].
+//! - **Readings.** A reading that is NaN, outside the table's range widened by 25 % of
+//!   its span on each side (the outer wells are soft: a legitimate overshoot can leave
+//!   the table's range), time-stamped in the future, or older than `stale_after_us` (or
+//!   none at all for that long) is a fault at once ([`Fault::SensorNotFinite`],
+//!   [`Fault::SensorOutOfRange`], [`Fault::SensorFromFuture`], [`Fault::SensorStale`]),
+//!   never a position; the force is released at the same step.
+
+use super::{
+    driving, math, max_num, min_num, waiting, wide_to_f32, Activity, After, ClosedPhase,
+    Controller, Dwell, Event, Fault, Inputs, Job, Leg, Outputs, Reading, State, DWELL_DIVISOR,
+    NO_DWELL, TOTAL_TRIES_FACTOR,
+};
+
+/// A reading this close to a known stable point starts a leg at once only if the shuttle
+/// moves less than `verify_tolerance_um` in this many us at its measured speed.
+const SLOW_US: f32 = 10.0;
+
+/// How a failed try changes the force of the next.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Force {
+    Stronger,
+    Weaker,
+    Same,
+}
+
+impl Controller {
+    pub(super) fn step_closed(
+        &mut self,
+        job: Job,
+        phase: ClosedPhase,
+        now_us: u64,
+        inputs: Inputs,
+    ) -> Outputs {
+        if let Some(r) = inputs.position {
+            if let Err(f) = self.check_reading(r, now_us) {
+                return self.fail(f, now_us);
+            }
+            self.accept(r);
+        }
+        let reading = self.last;
+        let fresh = self.readings > 0
+            && (reading.at_us >= job.started_us || self.age_ok(reading.at_us, now_us));
+        let since = if fresh { reading.at_us } else { job.started_us };
+        if now_us.saturating_sub(since) > u64::from(self.cfg.stale_after_us) {
+            return self.fail(Fault::SensorStale, now_us);
+        }
+        if !fresh {
+            // No reading yet since the command: wait (released).
+            return waiting(self.next(now_us));
+        }
+        match phase {
+            ClosedPhase::Locating => self.locate(job, reading.x_um, now_us),
+            ClosedPhase::Driving { leg, since_us } => {
+                self.drive(job, leg, since_us, reading.x_um, now_us)
+            }
+            ClosedPhase::Settling {
+                after,
+                since_us,
+                dwell,
+            } => self.settle(job, after, since_us, dwell, reading, now_us),
+        }
+    }
+
+    fn next(&self, now_us: u64) -> u64 {
+        now_us.saturating_add(u64::from(self.cfg.period_us))
+    }
+
+    /// The command's first fresh reading, at `x`.
+    fn locate(&mut self, mut job: Job, x: f32, now_us: u64) -> Outputs {
+        let (s, _) = self.learned.rest_state(&self.table.equilibria, x);
+        let tol = self.cfg.verify_tolerance_um;
+        let near = math::abs(x - self.learned.equilibria.position_um(s)) <= tol;
+        let slow = self
+            .velocity()
+            .is_none_or(|v| math::abs(v) * SLOW_US <= tol);
+        if near && slow {
+            job.known = Some(s);
+            if s == job.target {
+                self.log(Event::Verified {
+                    state: s,
+                    x_um: x,
+                    at_us: now_us,
+                });
+                return self.finish(s);
+            }
+            return self.start_leg(job, s, now_us);
+        }
+        // Moving or off its stable points: let it come to rest first.
+        self.settle_anew(job, now_us)
+    }
+
+    /// Waits for the shuttle to rest, with no leg to follow.
+    fn settle_anew(&mut self, job: Job, now_us: u64) -> Outputs {
+        self.activity = Activity::Closed {
+            job,
+            phase: ClosedPhase::Settling {
+                after: After::Locating,
+                since_us: now_us,
+                dwell: NO_DWELL,
+            },
+        };
+        waiting(self.next(now_us))
+    }
+
+    /// Plans the next leg from `from` and starts driving it; ends the switch when `from`
+    /// is the target.
+    fn start_leg(&mut self, mut job: Job, from: State, now_us: u64) -> Outputs {
+        match self.plan_leg(&mut job, from) {
+            Some(leg) => self.begin(job, leg, now_us),
+            None => self.finish(from),
+        }
+    }
+
+    /// Starts driving `leg` at `now_us`.
+    fn begin(&mut self, job: Job, leg: Leg, now_us: u64) -> Outputs {
+        self.log_leg_start(&leg, now_us);
+        self.activity = Activity::Closed {
+            job,
+            phase: ClosedPhase::Driving {
+                leg,
+                since_us: now_us,
+            },
+        };
+        driving(self.ramped(leg.force_un, 0), self.next(now_us))
+    }
+
+    fn drive(&mut self, job: Job, leg: Leg, since_us: u64, x: f32, now_us: u64) -> Outputs {
+        let next = self.next(now_us);
+        let v = self.velocity();
+        // Released when past the release point, or when it will be past it before the
+        // next step (a snapping shuttle moves several um per period).
+        let ahead = x + v.unwrap_or(0.0) * self.cfg.period_us as f32;
+        let passed = if leg.upwards {
+            x > leg.release_um || ahead > leg.release_um
+        } else {
+            x < leg.release_um || ahead < leg.release_um
+        };
+        if passed {
+            self.log(Event::PointOfNoReturn {
+                x_um: x,
+                at_us: now_us,
+            });
+            self.log(Event::Released {
+                x_um: Some(x),
+                at_us: now_us,
+            });
+            let brake = match v {
+                Some(v) => self.brake_force(&leg, v, x),
+                None => 0.0,
+            };
+            self.activity = Activity::Closed {
+                job,
+                phase: ClosedPhase::Settling {
+                    after: After::Released {
+                        leg,
+                        reach_um: x,
+                        braking: true,
+                    },
+                    since_us: now_us,
+                    dwell: NO_DWELL,
+                },
+            };
+            return driving(brake, next);
+        }
+        let driven_us = now_us.saturating_sub(since_us);
+        if driven_us >= u64::from(self.cfg.timeout_us) {
+            self.log(Event::Released {
+                x_um: Some(x),
+                at_us: now_us,
+            });
+            self.activity = Activity::Closed {
+                job,
+                phase: ClosedPhase::Settling {
+                    after: After::TimedOut { leg },
+                    since_us: now_us,
+                    dwell: NO_DWELL,
+                },
+            };
+            return waiting(next);
+        }
+        driving(self.ramped(leg.force_un, driven_us), next)
+    }
+
+    fn settle(
+        &mut self,
+        job: Job,
+        mut after: After,
+        since_us: u64,
+        dwell: Dwell,
+        reading: Reading,
+        now_us: u64,
+    ) -> Outputs {
+        let x = reading.x_um;
+        let tol = self.cfg.verify_tolerance_um;
+        let dwell_us = u64::from(math::max_u32(self.cfg.settle_us / DWELL_DIVISOR, 1));
+        // `x` is never NaN here, so a NaN minimum means no dwell is open.
+        let lo = min_num(dwell.min_um, x);
+        let hi = max_num(dwell.max_um, x);
+        let dwell = if dwell.min_um.is_nan() || hi - lo > tol {
+            Dwell {
+                since_us: reading.at_us,
+                min_um: x,
+                max_um: x,
+            }
+        } else {
+            Dwell {
+                since_us: dwell.since_us,
+                min_um: lo,
+                max_um: hi,
+            }
+        };
+        let still = reading.at_us.saturating_sub(dwell.since_us) >= dwell_us;
+        let timed_out = now_us.saturating_sub(since_us) >= u64::from(self.cfg.settle_us);
+        if !(still || timed_out) {
+            let mut force = 0.0;
+            if let After::Released {
+                leg,
+                reach_um,
+                braking,
+            } = &mut after
+            {
+                let beyond = if leg.upwards {
+                    x > *reach_um
+                } else {
+                    x < *reach_um
+                };
+                if beyond {
+                    *reach_um = x;
+                }
+                if *braking {
+                    if let Some(v) = self.velocity() {
+                        // Brake on the first swing after the release only (see the
+                        // module docs).
+                        let back = if leg.upwards { v < 0.0 } else { v > 0.0 };
+                        if back {
+                            *braking = false;
+                        } else {
+                            force = self.brake_force(leg, v, x);
+                        }
+                    }
+                }
+            }
+            self.activity = Activity::Closed {
+                job,
+                phase: ClosedPhase::Settling {
+                    after,
+                    since_us,
+                    dwell,
+                },
+            };
+            return driving(force, self.next(now_us));
+        }
+        if !still {
+            self.log(Event::Settled {
+                x_um: x,
+                at_us: now_us,
+            });
+            let (found, _) = self.learned.rest_state(&self.table.equilibria, x);
+            let mut job = job;
+            job.known = None;
+            return self.failed(
+                job,
+                Fault::NotAtRest { x_um: x },
+                found,
+                Force::Same,
+                now_us,
+            );
+        }
+        let rest = 0.5 * (dwell.min_um + dwell.max_um);
+        self.log(Event::Settled {
+            x_um: rest,
+            at_us: now_us,
+        });
+        self.judge(job, after, rest, now_us)
+    }
+
+    /// The shuttle came to rest at `rest` after `after`: verified, next leg, moved
+    /// release, retry or fault.
+    fn judge(&mut self, mut job: Job, after: After, rest: f32, now_us: u64) -> Outputs {
+        let (found, in_band) = self.learned.rest_state(&self.table.equilibria, rest);
+        if !in_band {
+            job.known = None;
+            let reason = Fault::NotAtStablePoint {
+                state: found,
+                x_um: rest,
+            };
+            return self.failed(job, reason, found, Force::Same, now_us);
+        }
+        job.known = Some(found);
+        self.learned.record_rest(found, rest);
+        let leg = match after {
+            After::Released { leg, .. } | After::TimedOut { leg } => leg,
+            After::Locating => {
+                if found == job.target {
+                    return self.verified(found, rest, now_us);
+                }
+                return self.start_leg(job, found, now_us);
+            }
+        };
+        if found == leg.to {
+            job.failures = 0;
+            if found == job.target {
+                return self.verified(found, rest, now_us);
+            }
+            self.log(Event::Verified {
+                state: found,
+                x_um: rest,
+                at_us: now_us,
+            });
+            return self.start_leg(job, found, now_us);
+        }
+        if found == leg.from {
+            if let After::Released { reach_um, .. } = after {
+                let moved = self
+                    .learned
+                    .fell_back(self.table, leg.from, leg.to, reach_um);
+                if let Some(release_um) = moved {
+                    self.log(Event::ReleaseMoved {
+                        from: leg.from,
+                        to: leg.to,
+                        release_um,
+                        at_us: now_us,
+                    });
+                    job.total = job.total.saturating_add(1);
+                    if job.total >= self.total_limit() {
+                        return self.exhausted(job, found, now_us);
+                    }
+                    return self.start_leg(job, found, now_us);
+                }
+                // The release cannot move on: push harder.
+                let reason = Fault::WrongState {
+                    expected: leg.to,
+                    found,
+                };
+                return self.failed(job, reason, found, Force::Stronger, now_us);
+            }
+            let reason = Fault::NoProgress {
+                from: leg.from,
+                to: leg.to,
+            };
+            return self.failed(job, reason, found, Force::Stronger, now_us);
+        }
+        // Beyond the target (an overshoot) or elsewhere.
+        let e = &self.learned.equilibria;
+        let overshot = if leg.upwards {
+            e.position_um(found) > e.position_um(leg.to)
+        } else {
+            e.position_um(found) < e.position_um(leg.to)
+        };
+        let force = if overshot {
+            Force::Weaker
+        } else {
+            Force::Stronger
+        };
+        let reason = Fault::WrongState {
+            expected: leg.to,
+            found,
+        };
+        self.failed(job, reason, found, force, now_us)
+    }
+
+    fn verified(&mut self, s: State, rest: f32, now_us: u64) -> Outputs {
+        self.log(Event::Verified {
+            state: s,
+            x_um: rest,
+            at_us: now_us,
+        });
+        self.finish(s)
+    }
+
+    fn total_limit(&self) -> u8 {
+        self.cfg.max_tries.saturating_mul(TOTAL_TRIES_FACTOR)
+    }
+
+    fn exhausted(&mut self, job: Job, found: State, now_us: u64) -> Outputs {
+        let fault = Fault::TriesExhausted {
+            target: job.aim,
+            found,
+            tries: job.failures,
+        };
+        self.fail(fault, now_us)
+    }
+
+    /// A failed try (`reason`), the shuttle resting in (or nearest) `found`: retried with
+    /// the force stepped as `force` says, or the switch ends in a fault.
+    fn failed(
+        &mut self,
+        mut job: Job,
+        reason: Fault,
+        found: State,
+        force: Force,
+        now_us: u64,
+    ) -> Outputs {
+        job.failures = job.failures.saturating_add(1);
+        job.total = job.total.saturating_add(1);
+        if job.failures >= self.cfg.max_tries || job.total >= self.total_limit() {
+            return self.exhausted(job, found, now_us);
+        }
+        let step = 1.0 / f32::from(math::max_u8(self.cfg.max_tries, 1));
+        job.level = match force {
+            Force::Stronger => math::min(job.level + step, 1.0),
+            Force::Weaker => math::max(job.level - step, 0.0),
+            Force::Same => job.level,
+        };
+        let leg = match job.known {
+            Some(s) => self.plan_leg(&mut job, s),
+            None => None,
+        };
+        self.log(Event::Retry {
+            try_no: job.failures.saturating_add(1),
+            force_un: leg.map_or(0.0, |l| l.force_un),
+            after: reason,
+            at_us: now_us,
+        });
+        match (leg, job.known) {
+            (Some(leg), _) => self.begin(job, leg, now_us),
+            // At rest in the target after all (a leg that ended there the wrong way).
+            (None, Some(s)) => self.finish(s),
+            // Off every stable point: rest (or free) first.
+            (None, None) => self.settle_anew(job, now_us),
+        }
+    }
+
+    /// The drive force `driven_us` into a leg, ramped linearly up to `force_un` over
+    /// `ramp_us` so that the shuttle follows its curve up to the threshold instead of
+    /// being flung at the point of no return by a step.
+    fn ramped(&self, force_un: f32, driven_us: u64) -> f32 {
+        let ramp = self.cfg.ramp_us;
+        if ramp == 0 || driven_us >= u64::from(ramp) {
+            return force_un;
+        }
+        // driven_us < ramp_us <= u32::MAX here.
+        let t = driven_us as u32 as f32 + self.cfg.period_us as f32;
+        force_un * math::min(1.0, t / ramp as f32)
+    }
+
+    /// The shuttle's speed from the last two readings, um/us.
+    pub(super) fn velocity(&self) -> Option<f32> {
+        if self.readings < 2 {
+            return None;
+        }
+        let dt = self.last.at_us.saturating_sub(self.prev.at_us);
+        if dt == 0 {
+            return None;
+        }
+        // The same rounding as `dt as f32`, without the software u64 conversion (tens of
+        // instructions on a 32-bit MCU) for the gaps that fit in 32 bits.
+        let dt_us = if dt <= u64::from(u32::MAX) {
+            dt as u32 as f32
+        } else {
+            wide_to_f32(dt)
+        };
+        Some((self.last.x_um - self.prev.x_um) / dt_us)
+    }
+
+    /// Braking on the first swing after `leg`'s release (see the module docs); 0 when
+    /// not needed: within the tolerance of the target's stable point, or too slow to
+    /// measure. Acts in whichever basin the shuttle is in, capped by what would pull that
+    /// basin's state away. `v` is the velocity from the last two readings, um/us.
+    fn brake_force(&self, leg: &Leg, v: f32, x: f32) -> f32 {
+        if self.brake_gain <= 0.0 {
+            return 0.0;
+        }
+        let tol = self.cfg.verify_tolerance_um;
+        let v_min = tol / (4.0 * self.cfg.period_us as f32);
+        let e = &self.learned.equilibria;
+        let d = x - e.position_um(leg.to);
+        if math::abs(d) <= tol || math::abs(v) <= v_min {
+            return 0.0;
+        }
+        // `x` is finite here (checked on entry); the fallback keeps this total.
+        let here = e.classify(x).unwrap_or(State::Center);
+        let l = &self.cfg.limits;
+        let b = &self.brake;
+        // Oppose the velocity: the brake only ever takes energy out. `want` and the caps
+        // are finite (a finite gain, a finite speed, limits checked by `new`).
+        let want = self.brake_gain * math::abs(v);
+        if v > 0.0 {
+            let cap = match here {
+                State::Center => b.down_in_center_un,
+                State::Up => b.down_in_up_un,
+                State::Down => l.max_down_un - 0.5 * l.resolution_un,
+            };
+            -min_num(want, cap)
+        } else {
+            let cap = match here {
+                State::Center => b.up_in_center_un,
+                State::Down => b.up_in_down_un,
+                State::Up => l.max_up_un - 0.5 * l.resolution_un,
+            };
+            min_num(want, cap)
+        }
+    }
+}

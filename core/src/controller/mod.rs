@@ -1,0 +1,778 @@
+//! The switching state machine: which force to apply, for how long, and whether the
+//! switch worked (DESIGN.md sections 4 and 7).
+//!
+//! [`Controller::step`] is a pure function of the controller's state, the time the caller
+//! passes in and the latest sensor reading; it returns the force to command and, once a
+//! switch has ended, its outcome. It owns no clock and touches no hardware: the blocking
+//! driver [`crate::hardware::switch_to`], the simulator and the firmware do the I/O.
+//!
+//! Promises: no call panics, allocates or blocks; every `f32` input (NaN and infinities
+//! included) has a defined answer; the commanded force always lies within the
+//! [`ActuatorLimits`] the controller was built with (a NaN never leaves it).
+//!
+//! # The state machine in the types
+//!
+//! What the controller does is one [`Activity`] (private), each with the data that only it
+//! has: at rest in a state, faulted, or running a [`Job`] in one of its phases. Open loop
+//! ([`open_loop`]): *holding* a force, then *waiting* out the settle time. Closed loop
+//! ([`closed_loop`]): *locating* the shuttle, *driving* a leg to its release point,
+//! *settling* (braking on the first swing, waiting for the shuttle to be still), and the
+//! judgement of the rest that starts the next leg, retries or ends the switch. What the
+//! closed loop learns on the way is kept across switches ([`learning`]).
+//!
+//! # Modes
+//!
+//! - [`Mode::OpenLoop`] (no sensor): each leg applies one force inside the transition's
+//!   window, kept [`ControllerConfig::force_margin_un`] plus half the actuator's
+//!   resolution away from each edge (the middle of a bounded window; for an unbounded
+//!   one the threshold plus margin plus half the resolution, capped by the actuator),
+//!   for `hold_us`; then it releases and waits `settle_us`. When the table carries
+//!   robust windows ([`DeviceTable::robust_windows`]) open loop uses those instead of the
+//!   nominal device's, and refuses a transition whose robust window is empty
+//!   ([`ConfigReason::RobustWindowEmpty`]). The state reached is *assumed*: the log
+//!   records [`Event::Unverified`]. In an underdamped device (Q ~ 10) a held step of
+//!   force can overshoot a narrow window (up -> center) into the far state; only a sensor
+//!   tells.
+//! - [`Mode::ClosedLoop`] (position sensor): see [`closed_loop`]. In short: locate the
+//!   shuttle from its readings; drive each leg with the weakest usable force of its
+//!   window, ramped, until the shuttle reaches the leg's release point; release; brake
+//!   on the first swing; and judge the switch by where the shuttle comes to **rest** (its
+//!   readings still, in the target's basin as the device's own ordering of states tells),
+//!   not by its distance to the table's stable point. The device's real stable points and
+//!   release points are learned from the switches it makes ([`learning`]). No fault
+//!   sticks: every command, also after a fault or a [`Controller::reset`], starts from
+//!   where the readings say the shuttle is.
+//!
+//! # Up <-> down
+//!
+//! [`Route::Direct`] pushes once beyond both thresholds; [`Route::ThroughCenter`] makes
+//! two switches. [`Route::Auto`] always goes through center, in both modes. The direct
+//! push must exceed the center-leaving threshold (35 uN for the paper's device) all the
+//! way from up to past u-: it does about 1 nJ of work against a barrier of 0.14 nJ, and
+//! an underdamped shuttle (Q ~ 10, a soft outer well) arrives in the far state fast
+//! enough to overshoot far beyond its stable point. Through center, each leg releases at
+//! its own point of no return, and the settle between the legs takes the energy out. The
+//! direct push is there for a stiffer or better damped design, by explicit choice.
+//!
+//! # Event log
+//!
+//! Events go into a fixed-capacity log of [`EVENT_CAPACITY`] entries; when it is full
+//! the oldest entry is dropped and counted ([`Controller::events_dropped`]).
+
+mod closed_loop;
+mod config;
+mod events;
+mod learning;
+mod open_loop;
+
+use heapless::Deque;
+
+use crate::calibration::{CalibratedEquilibria, CalibrationError};
+use crate::math;
+use crate::table::{DeviceTable, Equilibria, State};
+
+pub use config::{
+    ActuatorLimits, ConfigError, ConfigReason, ControllerConfig, Mode, Route, DEFAULT_PERIOD_US,
+};
+pub use events::{CommandError, Event, Fault, EVENT_CAPACITY};
+pub use learning::{
+    Learned, PASS_FRACTION, RELEASE_LIMIT_FRACTION, RELEASE_STEP_FRACTION, REST_BAND_FRACTION,
+};
+
+use config::ForceRange;
+use events::EventLog;
+
+/// Braking stays below this fraction of the threshold that would pull the target away.
+const BRAKE_FRACTION: f32 = 0.8;
+/// With a known mass, the braking gain is at most this fraction of mass / period: the
+/// sampled brake then at most halves the speed in one period.
+const BRAKE_GAIN_PER_MASS_PERIOD: f32 = 0.5;
+/// The plausible range of readings is the table's range widened by this fraction of
+/// its span on each side.
+const RANGE_SLACK_FRACTION: f32 = 0.25;
+/// The settle dwell is `settle_us / DWELL_DIVISOR`.
+const DWELL_DIVISOR: u32 = 5;
+/// Tries of one command, over all its legs and counting releases moved after a fall
+/// back, are limited to this many times `max_tries` (a guard against a plant that keeps
+/// changing its mind).
+const TOTAL_TRIES_FACTOR: u8 = 3;
+
+/// One position reading.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Reading {
+    /// Shuttle position, um.
+    pub x_um: f32,
+    /// When it was taken, us (the caller's clock).
+    pub at_us: u64,
+}
+
+/// What the caller hands to [`Controller::step`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Inputs {
+    /// The newest reading, or `None` (open loop, or no new reading since the last step).
+    pub position: Option<Reading>,
+}
+
+/// What [`Controller::step`] asks for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Outputs {
+    /// Force to command now, uN; always within the configured limits, 0.0 releases.
+    pub force_un: f32,
+    /// `Some` exactly once, at the step that ends a switch.
+    pub done: Option<Result<State, Fault>>,
+    /// The latest time the next step is needed, us (`u64::MAX` when idle); stepping
+    /// earlier is always fine.
+    pub next_step_at_us: u64,
+}
+
+/// Where a switch is (as [`Controller::state`] reports it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Phase {
+    /// Closed loop: waiting for a reading to learn the start state.
+    Locating,
+    /// Force applied (open loop: held; closed loop: until the release point).
+    Driving,
+    /// Force released (closed loop: braking), waiting for the shuttle to come to rest.
+    Settling,
+}
+
+/// What the controller is doing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ControllerState {
+    /// At rest in a state (measured in closed loop, assumed in open loop).
+    Idle(State),
+    /// A switch runs. `from -> to` is the current leg (while locating or settling without
+    /// a leg: the last known state, or the target, and the target).
+    Switching {
+        /// Leg start.
+        from: State,
+        /// Leg target.
+        to: State,
+        /// Phase.
+        phase: Phase,
+    },
+    /// The last switch failed; the state is unknown.
+    Fault(Fault),
+}
+
+/// One leg of a switch, with what its steps need worked out when it is planned.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Leg {
+    from: State,
+    to: State,
+    /// `to` lies above `from`.
+    upwards: bool,
+    force_un: f32,
+    /// The drive is released beyond this position (the learned release point).
+    release_um: f32,
+}
+
+/// A running switch: what holds over all its phases.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Job {
+    target: State,
+    /// Where the shuttle last rested, as far as this switch knows (`None` until a
+    /// closed-loop switch has located it after a fault).
+    known: Option<State>,
+    /// The state the current leg aims at (its `to`; the level and failures are its).
+    aim: State,
+    /// Failed tries towards `aim`.
+    failures: u8,
+    /// Tries of the whole command that did not end it (failures and moved releases).
+    total: u8,
+    /// Where in the usable force range the next leg drives, 0 (weak) ..= 1 (strong);
+    /// NaN until the first leg is planned.
+    level: f32,
+    started_us: u64,
+}
+
+/// Readings that stayed within a spread since `since_us`: the test of "still".
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Dwell {
+    since_us: u64,
+    min_um: f32,
+    max_um: f32,
+}
+
+/// No dwell open yet (the first reading opens one).
+const NO_DWELL: Dwell = Dwell {
+    since_us: 0,
+    min_um: f32::NAN,
+    max_um: f32::NAN,
+};
+
+/// What a closed-loop settle follows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum After {
+    /// Nothing: the shuttle was found moving or off its stable points when the command
+    /// came (or after a failed try that planned no leg); wait for it to rest.
+    Locating,
+    /// A leg released at its release point. `reach_um` is the farthest point along the
+    /// travel seen since; `braking` holds on the first swing only.
+    Released {
+        leg: Leg,
+        reach_um: f32,
+        braking: bool,
+    },
+    /// A leg drove for `timeout_us` without reaching its release point.
+    TimedOut { leg: Leg },
+}
+
+/// The phases of a closed-loop switch, each with its own data.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum ClosedPhase {
+    /// Waiting for the command's first fresh reading.
+    Locating,
+    /// Driving `leg` since `since_us`.
+    Driving { leg: Leg, since_us: u64 },
+    /// Force released since `since_us`; waiting for the shuttle to be still.
+    Settling {
+        after: After,
+        since_us: u64,
+        dwell: Dwell,
+    },
+}
+
+/// The phases of an open-loop switch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum OpenPhase {
+    /// Holding `leg`'s force since `since_us`.
+    Holding { leg: Leg, since_us: u64 },
+    /// Released since `since_us`: waiting `settle_us` before assuming `leg.to` (no leg:
+    /// the command asked for where the shuttle already is).
+    Waiting { leg: Option<Leg>, since_us: u64 },
+}
+
+/// What the controller is doing, with the data that only that activity has.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Activity {
+    /// At rest in a state.
+    Idle(State),
+    /// The last switch ended in a fault.
+    Faulted(Fault),
+    /// An open-loop switch.
+    Open { job: Job, phase: OpenPhase },
+    /// A closed-loop switch.
+    Closed { job: Job, phase: ClosedPhase },
+}
+
+/// The largest braking forces, uN (magnitudes): [`BRAKE_FRACTION`] of the threshold that
+/// would pull the basin's state away, capped by the actuator less half its resolution.
+/// Where no state lies beyond (braking up in up, down in down) only the actuator caps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct BrakeLimits {
+    up_in_down_un: f32,
+    up_in_center_un: f32,
+    down_in_center_un: f32,
+    down_in_up_un: f32,
+}
+
+/// The outputs of a step that commands nothing and needs no further step.
+const IDLE_OUTPUTS: Outputs = Outputs {
+    force_un: 0.0,
+    done: None,
+    next_step_at_us: u64::MAX,
+};
+
+/// The switching controller of one device.
+///
+/// Its size is a budget (1 KiB on the Cortex-M4F image, `controller_state_ram`): most of
+/// it is the event log ([`EVENT_CAPACITY`] entries of 24 bytes).
+#[derive(Debug, Clone)]
+pub struct Controller {
+    table: &'static DeviceTable,
+    cfg: ControllerConfig,
+    /// Usable force ranges, in the table's window order (C->U, C->D, U->C, D->C, U->D,
+    /// D->U); `config::NO_RANGE` where not needed and not possible.
+    ranges: [ForceRange; 6],
+    direct: bool,
+    /// The plausible readings: the table's range widened by `RANGE_SLACK_FRACTION`.
+    plausible_lo_um: f32,
+    plausible_hi_um: f32,
+    brake: BrakeLimits,
+    /// The braking gain in use (the configured one, bounded by the mass when known).
+    brake_gain: f32,
+    learned: Learned,
+    activity: Activity,
+    /// The newest accepted reading and the one before; `readings` of them (0 ..= 2) are
+    /// valid.
+    last: Reading,
+    prev: Reading,
+    readings: u8,
+    log: EventLog,
+}
+
+/// |force| that pulls `s` out of its basin upwards (or downwards); infinity if none.
+fn leave_threshold(table: &DeviceTable, s: State, upwards: bool) -> f32 {
+    let next = match (s, upwards) {
+        (State::Down, true) => Some(State::Center),
+        (State::Center, true) => Some(State::Up),
+        (State::Center, false) => Some(State::Down),
+        (State::Up, false) => Some(State::Center),
+        _ => None,
+    };
+    let w = next.and_then(|n| table.window(s, n));
+    let t = match (w, upwards) {
+        (Some(w), true) => w.force_min_un,
+        (Some(w), false) => w.force_max_un,
+        (None, _) => None,
+    };
+    match t {
+        Some(t) if t.is_finite() => math::abs(t),
+        _ => f32::INFINITY,
+    }
+}
+
+fn brake_limits(table: &DeviceTable, l: &ActuatorLimits) -> BrakeLimits {
+    let half_res = 0.5 * l.resolution_un;
+    let up = |s| {
+        math::min(
+            l.max_up_un - half_res,
+            BRAKE_FRACTION * leave_threshold(table, s, true),
+        )
+    };
+    let down = |s| {
+        math::min(
+            l.max_down_un - half_res,
+            BRAKE_FRACTION * leave_threshold(table, s, false),
+        )
+    };
+    BrakeLimits {
+        up_in_down_un: up(State::Down),
+        up_in_center_un: up(State::Center),
+        down_in_center_un: down(State::Center),
+        down_in_up_un: down(State::Up),
+    }
+}
+
+/// The smaller of two numbers neither of which is NaN (cheaper than [`math::min`]).
+#[inline(always)]
+fn min_num(a: f32, b: f32) -> f32 {
+    if b < a {
+        b
+    } else {
+        a
+    }
+}
+
+/// The larger of two numbers neither of which is NaN.
+#[inline(always)]
+fn max_num(a: f32, b: f32) -> f32 {
+    if b > a {
+        b
+    } else {
+        a
+    }
+}
+
+/// `x as f32`, out of line: the branch that needs it is never hot.
+#[cold]
+#[inline(never)]
+fn wide_to_f32(x: u64) -> f32 {
+    x as f32
+}
+
+impl Controller {
+    /// A controller for `table`, at rest in `initial` (closed loop: the first reading of
+    /// every switch tells where the shuttle really is).
+    ///
+    /// Refuses, naming the transition, a configuration in which a switch it needs is
+    /// impossible: the four switches to and from center always, up <-> down directly with
+    /// [`Route::Direct`]. Refuses bad numbers (NaN, infinite, negative, zero times), and
+    /// in closed loop a period longer than the table's dynamics allow
+    /// ([`ConfigReason::PeriodTooLong`]; a table without dynamics refuses no period for
+    /// its length).
+    pub fn new(
+        table: &'static DeviceTable,
+        cfg: ControllerConfig,
+        initial: State,
+    ) -> Result<Controller, ConfigError> {
+        config::check(table, &cfg)?;
+        let ranges = config::ranges(table, &cfg)?;
+        let lo = table.force.x_min_um;
+        let hi = table.force.x_max_um();
+        let slack = RANGE_SLACK_FRACTION * (hi - lo);
+        let mut brake_gain = cfg.brake_gain_un_us_per_um;
+        if let Some(d) = &table.dynamics {
+            // Checked by `config::check`: a finite positive mass.
+            let bound = BRAKE_GAIN_PER_MASS_PERIOD * d.mass_ng / cfg.period_us as f32;
+            brake_gain = min_num(brake_gain, bound);
+        }
+        let none = Reading {
+            x_um: 0.0,
+            at_us: 0,
+        };
+        Ok(Controller {
+            table,
+            cfg,
+            ranges,
+            direct: cfg.route == Route::Direct,
+            plausible_lo_um: lo - slack,
+            plausible_hi_um: hi + slack,
+            brake: brake_limits(table, &cfg.limits),
+            brake_gain,
+            learned: Learned::from(table, table.equilibria),
+            activity: Activity::Idle(initial),
+            last: none,
+            prev: none,
+            readings: 0,
+            log: EventLog::new(),
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ControllerConfig {
+        &self.cfg
+    }
+
+    /// The device's tables.
+    pub fn table(&self) -> &'static DeviceTable {
+        self.table
+    }
+
+    /// The equilibria the controller classifies and brakes with: the stable points where
+    /// the shuttle has come to rest (the table's until it has), the table's unstable
+    /// points (or a calibration's). The release points are [`Controller::learned`]'s.
+    pub fn equilibria(&self) -> &Equilibria {
+        &self.learned.equilibria
+    }
+
+    /// What the closed loop has learned of the device: stable points, rests counted,
+    /// release points and the releases that fell back (see [`learning`]).
+    pub fn learned(&self) -> &Learned {
+        &self.learned
+    }
+
+    /// Classify, release and verify with calibrated equilibria from now on (see
+    /// [`crate::calibration`]): the learned stable points become the calibration's, the
+    /// release points follow its unstable points, and what was learned before is
+    /// forgotten. Refused while a switch runs, and when the equilibria are not finite, or
+    /// two neighbours of D < u- < C < u+ < U lie no more than `verify_tolerance_um` apart
+    /// (out of order, or a basin too narrow to verify in). The force windows stay the
+    /// table's.
+    pub fn calibrate(&mut self, c: &CalibratedEquilibria) -> Result<(), CalibrationError> {
+        if self.running() {
+            return Err(CalibrationError::Busy);
+        }
+        let e = c.equilibria;
+        let order = [
+            e.down_um,
+            e.unstable_low_um,
+            e.center_um,
+            e.unstable_high_um,
+            e.up_um,
+        ];
+        let mut ok = order.iter().all(|x| x.is_finite());
+        for pair in order.windows(2) {
+            if let [a, b] = pair {
+                ok &= *b - *a > self.cfg.verify_tolerance_um;
+            }
+        }
+        if !ok {
+            return Err(CalibrationError::Unusable);
+        }
+        self.learned = Learned::from(self.table, e);
+        Ok(())
+    }
+
+    /// Back to the table's equilibria and release points (forgets what was learned too).
+    pub fn clear_calibration(&mut self) {
+        self.learned = Learned::from(self.table, self.table.equilibria);
+    }
+
+    /// Whether up <-> down goes in one push (the resolved [`Route`]).
+    pub fn goes_direct(&self) -> bool {
+        self.direct
+    }
+
+    /// The last known state (`None` after a fault, or while a closed-loop switch has not
+    /// yet located the shuttle).
+    pub fn known_state(&self) -> Option<State> {
+        match self.activity {
+            Activity::Idle(s) => Some(s),
+            Activity::Faulted(_) => None,
+            Activity::Open { job, .. } | Activity::Closed { job, .. } => job.known,
+        }
+    }
+
+    /// The force the first try of `from -> to` applies, uN; `None` for `from == to` or
+    /// a transition the configuration cannot make.
+    pub fn planned_force_un(&self, from: State, to: State) -> Option<f32> {
+        let r = self.range(from, to)?;
+        Some(self.clamp(r.at(self.initial_level(from, to))))
+    }
+
+    /// The usable forces of `from -> to` as `(weakest, strongest)`, uN: inside the window
+    /// by the margin plus half the resolution, within the actuator's reach.
+    pub fn force_range_un(&self, from: State, to: State) -> Option<(f32, f32)> {
+        self.range(from, to).map(|r| (r.weak_un, r.strong_un))
+    }
+
+    /// What the controller is doing.
+    pub fn state(&self) -> ControllerState {
+        let switching =
+            |from: State, to: State, phase| ControllerState::Switching { from, to, phase };
+        match self.activity {
+            Activity::Idle(s) => ControllerState::Idle(s),
+            Activity::Faulted(f) => ControllerState::Fault(f),
+            Activity::Open { job, phase } => match phase {
+                OpenPhase::Holding { leg, .. } => switching(leg.from, leg.to, Phase::Driving),
+                OpenPhase::Waiting { leg: Some(leg), .. } => {
+                    switching(leg.from, leg.to, Phase::Settling)
+                }
+                OpenPhase::Waiting { leg: None, .. } => {
+                    switching(job.target, job.target, Phase::Settling)
+                }
+            },
+            Activity::Closed { job, phase } => {
+                let from = job.known.unwrap_or(job.target);
+                match phase {
+                    ClosedPhase::Locating => switching(from, job.target, Phase::Locating),
+                    ClosedPhase::Driving { leg, .. } => switching(leg.from, leg.to, Phase::Driving),
+                    ClosedPhase::Settling { after, .. } => match after {
+                        After::Released { leg, .. } | After::TimedOut { leg } => {
+                            switching(leg.from, leg.to, Phase::Settling)
+                        }
+                        After::Locating => switching(from, job.target, Phase::Settling),
+                    },
+                }
+            }
+        }
+    }
+
+    /// The event log, oldest first; pop from the front to consume.
+    pub fn events(&mut self) -> &mut Deque<Event, EVENT_CAPACITY> {
+        &mut self.log.events
+    }
+
+    /// The oldest logged event, removed from the log.
+    pub fn pop_event(&mut self) -> Option<Event> {
+        self.log.events.pop_front()
+    }
+
+    /// Events dropped because the log was full (saturating).
+    pub fn events_dropped(&self) -> u32 {
+        self.log.dropped
+    }
+
+    /// Forget any switch and fault: the shuttle is known to rest in `state`. What the
+    /// closed loop has learned of the device is kept. (Closed loop: the next command
+    /// still starts from where the readings say the shuttle is.)
+    pub fn reset(&mut self, state: State) {
+        self.activity = Activity::Idle(state);
+    }
+
+    /// Start a switch to `target`. Closed loop: also after a fault (the readings tell
+    /// where the shuttle is). Open loop: refused after a fault until [`reset`].
+    ///
+    /// [`reset`]: Controller::reset
+    pub fn command(&mut self, target: State, now_us: u64) -> Result<(), CommandError> {
+        let known = match self.activity {
+            Activity::Open { .. } | Activity::Closed { .. } => return Err(CommandError::Busy),
+            Activity::Idle(s) => Some(s),
+            Activity::Faulted(_) => None,
+        };
+        let job = Job {
+            target,
+            known,
+            aim: target,
+            failures: 0,
+            total: 0,
+            level: f32::NAN,
+            started_us: now_us,
+        };
+        match self.cfg.mode {
+            Mode::ClosedLoop => {
+                self.activity = Activity::Closed {
+                    job,
+                    phase: ClosedPhase::Locating,
+                };
+            }
+            Mode::OpenLoop => {
+                let Some(from) = known else {
+                    return Err(CommandError::UnknownState);
+                };
+                self.start_open(job, from, now_us);
+            }
+        }
+        Ok(())
+    }
+
+    /// End a running switch with `fault` (a driver saw the sensor or actuator fail).
+    /// The next force to command is 0.
+    pub fn abort(&mut self, fault: Fault, now_us: u64) {
+        if self.running() {
+            self.fail(fault, now_us);
+        }
+    }
+
+    /// One control step at `now_us` with the newest reading (if any): the force to
+    /// command now and, once, the outcome of the switch.
+    pub fn step(&mut self, now_us: u64, inputs: Inputs) -> Outputs {
+        let out = match self.activity {
+            Activity::Idle(_) | Activity::Faulted(_) => {
+                if let Some(r) = inputs.position {
+                    if self.check_reading(r, now_us).is_ok() {
+                        self.accept(r);
+                    }
+                }
+                return IDLE_OUTPUTS;
+            }
+            Activity::Open { job, phase } => self.step_open(job, phase, now_us),
+            Activity::Closed { job, phase } => self.step_closed(job, phase, now_us, inputs),
+        };
+        Outputs {
+            force_un: self.clamp(out.force_un),
+            ..out
+        }
+    }
+
+    // ---- shared by both modes ----
+
+    fn running(&self) -> bool {
+        matches!(
+            self.activity,
+            Activity::Open { .. } | Activity::Closed { .. }
+        )
+    }
+
+    fn range(&self, from: State, to: State) -> Option<ForceRange> {
+        let r = *self.ranges.get(config::window_index(from, to)?)?;
+        if r.weak_un.is_nan() {
+            None
+        } else {
+            Some(r)
+        }
+    }
+
+    fn initial_level(&self, from: State, to: State) -> f32 {
+        if self.cfg.mode == Mode::ClosedLoop {
+            // The weakest force first: the least energy at the release; no progress
+            // steps it up.
+            return 0.0;
+        }
+        let w = match config::window_index(from, to) {
+            Some(i) => self.table.open_loop_windows().get(i),
+            None => None,
+        };
+        match w {
+            Some(w) if w.force_min_un.is_some() && w.force_max_un.is_some() => 0.5,
+            _ => 0.0,
+        }
+    }
+
+    /// The next leg from `from` towards `job.target`, at the job's force level (reset
+    /// when the aim changes); `None` when already there.
+    fn plan_leg(&self, job: &mut Job, from: State) -> Option<Leg> {
+        let target = job.target;
+        if from == target {
+            return None;
+        }
+        let to = match (from, target) {
+            (State::Up, State::Down) | (State::Down, State::Up) if !self.direct => State::Center,
+            _ => target,
+        };
+        let r = self.range(from, to)?;
+        if job.aim != to || job.level.is_nan() {
+            job.aim = to;
+            job.failures = 0;
+            job.level = self.initial_level(from, to);
+        }
+        Some(Leg {
+            from,
+            to,
+            upwards: learning::upwards(&self.learned.equilibria, from, to),
+            force_un: self.clamp(r.at(job.level)),
+            release_um: self.learned.release_um(from, to),
+        })
+    }
+
+    fn clamp(&self, f: f32) -> f32 {
+        if f.is_nan() {
+            return 0.0;
+        }
+        min_num(
+            max_num(f, -self.cfg.limits.max_down_un),
+            self.cfg.limits.max_up_un,
+        )
+    }
+
+    fn log(&mut self, e: Event) {
+        self.log.push(e);
+    }
+
+    /// Ends the switch in `fault`.
+    fn fail(&mut self, fault: Fault, now_us: u64) -> Outputs {
+        self.log(Event::Fault {
+            fault,
+            at_us: now_us,
+        });
+        self.activity = Activity::Faulted(fault);
+        Outputs {
+            force_un: 0.0,
+            done: Some(Err(fault)),
+            next_step_at_us: u64::MAX,
+        }
+    }
+
+    /// Ends the switch at rest in `s`.
+    fn finish(&mut self, s: State) -> Outputs {
+        self.activity = Activity::Idle(s);
+        Outputs {
+            force_un: 0.0,
+            done: Some(Ok(s)),
+            next_step_at_us: u64::MAX,
+        }
+    }
+
+    fn check_reading(&self, r: Reading, now_us: u64) -> Result<(), Fault> {
+        if r.x_um.is_nan() {
+            return Err(Fault::SensorNotFinite);
+        }
+        if !(r.x_um >= self.plausible_lo_um && r.x_um <= self.plausible_hi_um) {
+            return Err(Fault::SensorOutOfRange);
+        }
+        if r.at_us > now_us {
+            return Err(Fault::SensorFromFuture);
+        }
+        if !self.age_ok(r.at_us, now_us) {
+            return Err(Fault::SensorStale);
+        }
+        Ok(())
+    }
+
+    fn age_ok(&self, at_us: u64, now_us: u64) -> bool {
+        now_us.saturating_sub(at_us) <= u64::from(self.cfg.stale_after_us)
+    }
+
+    fn accept(&mut self, r: Reading) {
+        if self.readings > 0 && r.at_us <= self.last.at_us {
+            if r.at_us == self.last.at_us {
+                self.last = r;
+            }
+        } else {
+            self.prev = self.last;
+            self.last = r;
+            self.readings = if self.readings == 0 { 1 } else { 2 };
+        }
+    }
+}
+
+/// Outputs that command `force_un` until `next`.
+const fn driving(force_un: f32, next: u64) -> Outputs {
+    Outputs {
+        force_un,
+        done: None,
+        next_step_at_us: next,
+    }
+}
+
+/// Outputs that command nothing until `next`.
+const fn waiting(next: u64) -> Outputs {
+    driving(0.0, next)
+}

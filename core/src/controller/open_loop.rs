@@ -1,0 +1,83 @@
+//! Open loop (no sensor): each leg holds one force inside its window for `hold_us`, then
+//! waits `settle_us` and *assumes* it arrived ([`super::Event::Unverified`]).
+
+use super::{driving, waiting, Activity, Controller, Event, Job, OpenPhase, Outputs, State};
+
+impl Controller {
+    /// Starts an open-loop job from `from` (where the shuttle is assumed to rest).
+    pub(super) fn start_open(&mut self, mut job: Job, from: State, now_us: u64) {
+        let phase = match self.plan_leg(&mut job, from) {
+            Some(leg) => {
+                self.log_leg_start(&leg, now_us);
+                OpenPhase::Holding {
+                    leg,
+                    since_us: now_us,
+                }
+            }
+            // Already there: the next step reports it.
+            None => OpenPhase::Waiting {
+                leg: None,
+                since_us: now_us,
+            },
+        };
+        self.activity = Activity::Open { job, phase };
+    }
+
+    pub(super) fn log_leg_start(&mut self, leg: &super::Leg, now_us: u64) {
+        self.log(Event::SwitchStarted {
+            from: leg.from,
+            to: leg.to,
+            force_un: leg.force_un,
+            at_us: now_us,
+        });
+    }
+
+    pub(super) fn step_open(&mut self, mut job: Job, phase: OpenPhase, now_us: u64) -> Outputs {
+        let hold = u64::from(self.cfg.hold_us);
+        let settle = u64::from(self.cfg.settle_us);
+        match phase {
+            OpenPhase::Holding { leg, since_us } => {
+                if now_us.saturating_sub(since_us) < hold {
+                    return driving(leg.force_un, since_us.saturating_add(hold));
+                }
+                self.log(Event::Released {
+                    x_um: None,
+                    at_us: now_us,
+                });
+                self.activity = Activity::Open {
+                    job,
+                    phase: OpenPhase::Waiting {
+                        leg: Some(leg),
+                        since_us: now_us,
+                    },
+                };
+                waiting(now_us.saturating_add(settle))
+            }
+            OpenPhase::Waiting { leg, since_us } => {
+                if leg.is_some() && now_us.saturating_sub(since_us) < settle {
+                    return waiting(since_us.saturating_add(settle));
+                }
+                let reached = leg.map_or(job.target, |l| l.to);
+                self.log(Event::Unverified {
+                    state: reached,
+                    at_us: now_us,
+                });
+                job.known = Some(reached);
+                match self.plan_leg(&mut job, reached) {
+                    Some(next) => {
+                        self.log_leg_start(&next, now_us);
+                        self.activity = Activity::Open {
+                            job,
+                            phase: OpenPhase::Holding {
+                                leg: next,
+                                since_us: now_us,
+                            },
+                        };
+                        driving(next.force_un, now_us.saturating_add(hold))
+                    }
+                    None => self.finish(reached),
+                }
+            }
+        }
+    }
+}
