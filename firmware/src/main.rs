@@ -238,6 +238,7 @@ fn switching(ipt: f32) -> bool {
 
     let mut all = true;
     let mut step_ticks: u64 = 0;
+    let mut worst_ticks: u32 = 0;
     let mut steps: u32 = 0;
     let mut max_force = 0.0f32;
     for target in [State::Up, State::Down, State::Center, State::Up] {
@@ -258,7 +259,9 @@ fn switching(ipt: f32) -> bool {
             let a = host::ticks();
             let out = ctrl.step(now, inputs);
             let b = host::ticks();
-            step_ticks += u64::from(host::elapsed(a, b));
+            let t = host::elapsed(a, b);
+            step_ticks += u64::from(t);
+            worst_ticks = worst_ticks.max(t);
             steps += 1;
             let f = out.force_un;
             if f.abs() > max_force {
@@ -290,9 +293,18 @@ fn switching(ipt: f32) -> bool {
     } else {
         0.0
     };
+    // A firmware engineer budgets the worst step (it runs in the control interrupt).
+    let worst_step = (worst_ticks as f32 - pair) * ipt;
     metric_u("controller_steps", steps, "steps");
     metric("instructions_per_controller_step", per_step, "instr");
     host::target("instructions_per_controller_step", per_step, 300.0, "instr");
+    metric("instructions_per_controller_step_worst", worst_step, "instr");
+    host::target(
+        "instructions_per_controller_step_worst",
+        worst_step,
+        400.0,
+        "instr",
+    );
     metric(
         "switching_virtual_time",
         world.now_us.get() as f32 / 1000.0,

@@ -2,12 +2,23 @@
 //! model or design: `cargo run --release -p dttm-host-tests --example foreign -- DEVICE
 //! [PERIOD_US] [N] [SEED]`, DEVICE one of table, beam, measured, warp-out, warp-in.
 //! `TRACE=up,center` prints those switches step by step instead; `GAIN` (braking gain
-//! times the period) and `RAMP` (us) override the controller's defaults.
+//! times the period) and `RAMP` (us) override the controller's defaults; `WATCH=i` prints
+//! random switch i step by step.
 use dttm_core::controller::{ActuatorLimits, Controller, ControllerConfig, Mode};
 use dttm_core::devices::PAPER_2009;
 use dttm_core::table::State;
-use dttm_host_tests::foreign::{random_switches, Curve, Plant};
+use dttm_host_tests::foreign::{random_switches_traced, Curve, Plant};
 use dttm_tables::design::{Design, ModelKind};
+
+static PAPER_DYN: dttm_core::table::DeviceTable = dttm_core::table::DeviceTable {
+    dynamics: Some(dttm_core::table::Dynamics {
+        mass_ng: 20.0,
+        damping_un_us_per_um: 0.45,
+        center_crossing_us: 4.0,
+        max_period_us: 6.0,
+    }),
+    ..dttm_core::devices::PAPER_2009
+};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -40,7 +51,12 @@ fn main() {
         max_down_un: 57.0,
         resolution_un: 0.11,
     };
-    let mut cfg = ControllerConfig::default_for(&PAPER_2009, limits, Mode::ClosedLoop);
+    let table: &'static dttm_core::table::DeviceTable = if std::env::var("DYN").is_ok() {
+        &PAPER_DYN
+    } else {
+        &PAPER_2009
+    };
+    let mut cfg = ControllerConfig::default_for(table, limits, Mode::ClosedLoop);
     cfg.period_us = period as u32;
     if let Some(g) = std::env::var("GAIN")
         .ok()
@@ -54,7 +70,7 @@ fn main() {
     {
         cfg.ramp_us = r;
     }
-    let mut ctrl = match Controller::new(&PAPER_2009, cfg, State::Center) {
+    let mut ctrl = match Controller::new(table, cfg, State::Center) {
         Ok(c) => c,
         Err(e) => {
             println!("{device} period {period}: refused: {e}");
@@ -103,7 +119,10 @@ fn main() {
         }
         return;
     }
-    let t = random_switches(&mut ctrl, &mut plant, n, seed, period);
+    let watch = std::env::var("WATCH")
+        .ok()
+        .and_then(|s| s.parse::<usize>().ok());
+    let t = random_switches_traced(&mut ctrl, &mut plant, n, seed, period, watch);
     println!(
         "{device} period {period} us: {}/{} verified ({:.2} %), {} faults, {} false claims, {} missed, {} timeouts",
         t.verified, t.switches, t.success_pct(), t.faults, t.false_claims, t.missed, t.timeouts

@@ -116,7 +116,10 @@ impl Curve {
         let mut out = Vec::new();
         for i in 0..self.force_un.len() - 1 {
             let (a, b) = (self.force_un[i], self.force_un[i + 1]);
-            if a == 0.0 || a.signum() != b.signum() && b != 0.0 {
+            if a == 0.0 {
+                let x = self.x0_um + i as f64 * self.step_um;
+                out.push((x, self.eval(x).1 > 0.0));
+            } else if b != 0.0 && a.signum() != b.signum() {
                 let (mut lo, mut hi) = (
                     self.x0_um + i as f64 * self.step_um,
                     self.x0_um + (i + 1) as f64 * self.step_um,
@@ -278,6 +281,18 @@ pub fn switch(
     target: State,
     period_us: u64,
 ) -> (Outcome, u64) {
+    switch_traced(ctrl, plant, now_us, target, period_us, false)
+}
+
+/// [`switch`], printing every step and event to stderr when `trace`.
+pub fn switch_traced(
+    ctrl: &mut Controller,
+    plant: &mut Plant,
+    now_us: &mut u64,
+    target: State,
+    period_us: u64,
+    trace: bool,
+) -> (Outcome, u64) {
     let start = *now_us;
     if ctrl.command(target, *now_us).is_err() {
         return (Outcome::Timeout, 0);
@@ -293,6 +308,20 @@ pub fn switch(
             },
         );
         assert!(out.force_un.is_finite());
+        if trace {
+            eprintln!(
+                "{:7} x {:8.3} v {:7.3} f {:7.2} {:?}",
+                now_us,
+                plant.x_um,
+                plant.v_um_per_us,
+                out.force_un,
+                ctrl.state()
+            );
+            for e in ctrl.events().iter() {
+                eprintln!("        {e:?}");
+            }
+            ctrl.events().clear();
+        }
         if let Some(done) = out.done {
             let actual = plant.state();
             let o = match done {
@@ -320,6 +349,18 @@ pub fn random_switches(
     seed: u64,
     period_us: u64,
 ) -> Tally {
+    random_switches_traced(ctrl, plant, n, seed, period_us, None)
+}
+
+/// [`random_switches`], printing switch number `watch` step by step to stderr.
+pub fn random_switches_traced(
+    ctrl: &mut Controller,
+    plant: &mut Plant,
+    n: usize,
+    seed: u64,
+    period_us: u64,
+    watch: Option<usize>,
+) -> Tally {
     let mut rng = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
     let mut next = move || {
         rng ^= rng << 13;
@@ -333,7 +374,7 @@ pub fn random_switches(
         let from = plant.state();
         let others: Vec<State> = State::ALL.iter().copied().filter(|&s| s != from).collect();
         let target = others[(next() % 2) as usize];
-        let (o, _) = switch(ctrl, plant, &mut now, target, period_us);
+        let (o, _) = switch_traced(ctrl, plant, &mut now, target, period_us, watch == Some(i));
         t.switches += 1;
         match o {
             Outcome::Verified => t.verified += 1,

@@ -46,7 +46,7 @@
 //!   never a position; the force is released at the same step.
 
 use super::{
-    driving, math, max_num, min_num, waiting, wide_to_f32, Activity, After, ClosedPhase,
+    driving, math, max_num, min_num, waiting, wide_to_f32, Activity, After, Brake, ClosedPhase,
     Controller, Dwell, Event, Fault, Inputs, Job, Leg, Outputs, Reading, State, DWELL_DIVISOR,
     NO_DWELL, TOTAL_TRIES_FACTOR,
 };
@@ -54,6 +54,24 @@ use super::{
 /// A reading this close to a known stable point starts a leg at once only if the shuttle
 /// moves less than `verify_tolerance_um` in this many us at its measured speed.
 const SLOW_US: f32 = 10.0;
+
+/// Whether `x` lies beyond `mark` along the travel (upwards or downwards).
+#[inline(always)]
+fn beyond(upwards: bool, x: f32, mark: f32) -> bool {
+    if upwards {
+        x > mark
+    } else {
+        x < mark
+    }
+}
+
+/// An early release needs this many times the energy the table says the shuttle must
+/// still climb to the release point.
+const COAST_MARGIN: f32 = 1.5;
+
+/// While the shuttle falls in towards its target, the brake stays below this fraction of
+/// the pull of the device's curve there.
+const BRAKE_PULL_FRACTION: f32 = 0.5;
 
 /// How a failed try changes the force of the next.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -166,16 +184,15 @@ impl Controller {
 
     fn drive(&mut self, job: Job, leg: Leg, since_us: u64, x: f32, now_us: u64) -> Outputs {
         let next = self.next(now_us);
-        let v = self.velocity();
+        let v = self.velocity_ahead();
         // Released when past the release point, or when it will be past it before the
-        // next step (a snapping shuttle moves several um per period).
+        // next step at its speed (a snapping shuttle moves several um per period: the
+        // drive of one more period would fling it into the far well).
         let ahead = x + v.unwrap_or(0.0) * self.cfg.period_us as f32;
-        let passed = if leg.upwards {
-            x > leg.release_um || ahead > leg.release_um
-        } else {
-            x < leg.release_um || ahead < leg.release_um
-        };
-        if passed {
+        let past = beyond(leg.upwards, x, leg.release_um);
+        let early = !job.on_the_point
+            && (beyond(leg.upwards, ahead, leg.release_um) || self.coasts_over(&leg, x, v));
+        if past || early {
             self.log(Event::PointOfNoReturn {
                 x_um: x,
                 at_us: now_us,
@@ -184,23 +201,25 @@ impl Controller {
                 x_um: Some(x),
                 at_us: now_us,
             });
-            let brake = match v {
-                Some(v) => self.brake_force(&leg, v, x),
-                None => 0.0,
+            let (brake, force) = match (past, v) {
+                (true, Some(v)) => (Brake::On, self.brake_force(leg.to, v, x)),
+                (true, None) => (Brake::On, 0.0),
+                (false, _) => (Brake::Pending, 0.0),
             };
             self.activity = Activity::Closed {
                 job,
                 phase: ClosedPhase::Settling {
                     after: After::Released {
                         leg,
+                        early: !past,
                         reach_um: x,
-                        braking: true,
+                        brake,
                     },
                     since_us: now_us,
                     dwell: NO_DWELL,
                 },
             };
-            return driving(brake, next);
+            return driving(force, next);
         }
         let driven_us = now_us.saturating_sub(since_us);
         if driven_us >= u64::from(self.cfg.timeout_us) {
@@ -256,27 +275,43 @@ impl Controller {
             if let After::Released {
                 leg,
                 reach_um,
-                braking,
+                brake,
+                ..
             } = &mut after
             {
-                let beyond = if leg.upwards {
-                    x > *reach_um
-                } else {
-                    x < *reach_um
-                };
-                if beyond {
+                if beyond(leg.upwards, x, *reach_um) {
                     *reach_um = x;
                 }
-                if *braking {
-                    if let Some(v) = self.velocity() {
-                        // Brake on the first swing after the release only (see the
-                        // module docs).
-                        let back = if leg.upwards { v < 0.0 } else { v > 0.0 };
-                        if back {
-                            *braking = false;
-                        } else {
-                            force = self.brake_force(leg, v, x);
-                        }
+                if *brake == Brake::Pending && beyond(leg.upwards, x, leg.release_um) {
+                    *brake = Brake::On;
+                }
+                if let (Brake::On, Some(v)) = (*brake, self.velocity_ahead()) {
+                    // Brake on the first swing after the release only (see the module
+                    // docs).
+                    let back = if leg.upwards { v < 0.0 } else { v > 0.0 };
+                    if back {
+                        *brake = Brake::Off;
+                    } else {
+                        force = self.brake_force(leg.to, v, x);
+                    }
+                }
+            }
+            let ring_down = !matches!(
+                after,
+                After::Released {
+                    brake: Brake::On | Brake::Pending,
+                    ..
+                }
+            );
+            if ring_down {
+                // After the first swing: in an outer well (soft, slow: the sampled brake
+                // leads its swing by far less than a quarter period) the brake rings the
+                // shuttle down.
+                if let (Some(v), Ok(here)) =
+                    (self.velocity_ahead(), self.learned.equilibria.classify(x))
+                {
+                    if here != State::Center {
+                        force = self.brake_force(here, v, x);
                     }
                 }
             }
@@ -350,35 +385,7 @@ impl Controller {
             return self.start_leg(job, found, now_us);
         }
         if found == leg.from {
-            if let After::Released { reach_um, .. } = after {
-                let moved = self
-                    .learned
-                    .fell_back(self.table, leg.from, leg.to, reach_um);
-                if let Some(release_um) = moved {
-                    self.log(Event::ReleaseMoved {
-                        from: leg.from,
-                        to: leg.to,
-                        release_um,
-                        at_us: now_us,
-                    });
-                    job.total = job.total.saturating_add(1);
-                    if job.total >= self.total_limit() {
-                        return self.exhausted(job, found, now_us);
-                    }
-                    return self.start_leg(job, found, now_us);
-                }
-                // The release cannot move on: push harder.
-                let reason = Fault::WrongState {
-                    expected: leg.to,
-                    found,
-                };
-                return self.failed(job, reason, found, Force::Stronger, now_us);
-            }
-            let reason = Fault::NoProgress {
-                from: leg.from,
-                to: leg.to,
-            };
-            return self.failed(job, reason, found, Force::Stronger, now_us);
+            return self.back_where_it_started(job, after, leg, found, now_us);
         }
         // Beyond the target (an overshoot) or elsewhere.
         let e = &self.learned.equilibria;
@@ -388,6 +395,9 @@ impl Controller {
             e.position_um(found) < e.position_um(leg.to)
         };
         let force = if overshot {
+            if let After::Released { .. } = after {
+                self.move_back(&leg, now_us);
+            }
             Force::Weaker
         } else {
             Force::Stronger
@@ -397,6 +407,79 @@ impl Controller {
             found,
         };
         self.failed(job, reason, found, force, now_us)
+    }
+
+    /// A try of `leg` came to rest where it started: no progress, a release that fell
+    /// back (the release moves on), an early release that fell back (the next tries
+    /// release on the point), or a shuttle that went past the target's stable point
+    /// and came back (too much energy: a weaker force).
+    fn back_where_it_started(
+        &mut self,
+        mut job: Job,
+        after: After,
+        leg: Leg,
+        found: State,
+        now_us: u64,
+    ) -> Outputs {
+        let (reach_um, early) = match after {
+            After::Released {
+                reach_um, early, ..
+            } => (reach_um, early),
+            _ => {
+                let reason = Fault::NoProgress {
+                    from: leg.from,
+                    to: leg.to,
+                };
+                return self.failed(job, reason, found, Force::Stronger, now_us);
+            }
+        };
+        let reason = Fault::WrongState {
+            expected: leg.to,
+            found,
+        };
+        let target_um = self.learned.equilibria.position_um(leg.to);
+        if beyond(leg.upwards, reach_um, target_um) {
+            // Through the target's well and back over the barrier it came from.
+            job.on_the_point = false;
+            self.move_back(&leg, now_us);
+            return self.failed(job, reason, found, Force::Weaker, now_us);
+        }
+        if early {
+            // The early release was too early: the next tries release on the point.
+            job.on_the_point = true;
+            return self.failed(job, reason, found, Force::Same, now_us);
+        }
+        let moved = self
+            .learned
+            .fell_back(self.table, leg.from, leg.to, reach_um);
+        let Some(release_um) = moved else {
+            // The release cannot move on, or the shuttle came back from deeper than a
+            // point of no return can lie: push harder.
+            return self.failed(job, reason, found, Force::Stronger, now_us);
+        };
+        self.log(Event::ReleaseMoved {
+            from: leg.from,
+            to: leg.to,
+            release_um,
+            at_us: now_us,
+        });
+        job.total = job.total.saturating_add(1);
+        if job.total >= self.total_limit() {
+            return self.exhausted(job, found, now_us);
+        }
+        self.start_leg(job, found, now_us)
+    }
+
+    /// Too much energy on `leg`: a release that fall-backs had moved on moves back a step.
+    fn move_back(&mut self, leg: &Leg, now_us: u64) {
+        if let Some(release_um) = self.learned.overshot(self.table, leg.from, leg.to) {
+            self.log(Event::ReleaseMoved {
+                from: leg.from,
+                to: leg.to,
+                release_um,
+                at_us: now_us,
+            });
+        }
     }
 
     fn verified(&mut self, s: State, rest: f32, now_us: u64) -> Outputs {
@@ -493,19 +576,72 @@ impl Controller {
         Some((self.last.x_um - self.prev.x_um) / dt_us)
     }
 
+    /// Whether the shuttle at `x` moving at `v` has the kinetic energy to coast over the
+    /// leg's release point with no force: `1/2 m v^2` more than [`COAST_MARGIN`] times
+    /// the energy the table's curve climbs from `x` to the release point. Needs the
+    /// moving mass (the table's dynamics); without it, never.
+    fn coasts_over(&self, leg: &Leg, x: f32, v: Option<f32>) -> bool {
+        let (Some(d), Some(v)) = (&self.table.dynamics, v) else {
+            return false;
+        };
+        if !beyond(leg.upwards, v, 0.0) {
+            return false;
+        }
+        let curve = self.curve(leg.to);
+        let (Ok(e_here), Ok(e_release)) = (curve.energy_pj(x), curve.energy_pj(leg.release_um))
+        else {
+            return false;
+        };
+        0.5 * d.mass_ng * v * v > COAST_MARGIN * (e_release - e_here)
+    }
+
+    /// The curve the shuttle follows towards `aim`: the return path's on the way in from
+    /// an outer state of a design whose parts snap, else the loading path's.
+    fn curve(&self, aim: State) -> &crate::table::ForceTable {
+        match (&self.table.return_path, aim) {
+            (Some(r), State::Center) => &r.force,
+            _ => &self.table.force,
+        }
+    }
+
+    /// |force| of the table's curve at `x`, uN: the pull towards `aim` while the shuttle
+    /// falls in (the return path's curve on the way in from an outer state of a design
+    /// whose parts snap). 0 outside the table.
+    fn pull_un(&self, aim: State, x: f32) -> f32 {
+        self.curve(aim).force_un(x).map_or(0.0, math::abs)
+    }
+
+    /// The shuttle's mean velocity over the coming period, um/us: the last two readings'
+    /// velocity (the mean over the last period) carried on by the change since the pair
+    /// before (when the readings are evenly spaced; else the last velocity). The brake
+    /// acts over the coming period: braking on the last period's speed would lag the
+    /// shuttle by a whole period and push it back once it has turned.
+    fn velocity_ahead(&self) -> Option<f32> {
+        let v = self.velocity()?;
+        let dt = self.last.at_us.saturating_sub(self.prev.at_us);
+        if self.prev_v.is_nan() || dt != u64::from(self.cfg.period_us) {
+            return Some(v);
+        }
+        Some(v + (v - self.prev_v))
+    }
+
     /// Braking on the first swing after `leg`'s release (see the module docs); 0 when
     /// not needed: within the tolerance of the target's stable point, or too slow to
     /// measure. Acts in whichever basin the shuttle is in, capped by what would pull that
     /// basin's state away. `v` is the velocity from the last two readings, um/us.
-    fn brake_force(&self, leg: &Leg, v: f32, x: f32) -> f32 {
+    fn brake_force(&self, aim: State, v: f32, x: f32) -> f32 {
         if self.brake_gain <= 0.0 {
             return 0.0;
         }
         let tol = self.cfg.verify_tolerance_um;
         let v_min = tol / (4.0 * self.cfg.period_us as f32);
         let e = &self.learned.equilibria;
-        let d = x - e.position_um(leg.to);
-        if math::abs(d) <= tol || math::abs(v) <= v_min {
+        let d = x - e.position_um(aim);
+        // Too slow to measure, or turning within the coming period (the last period's
+        // velocity and the coming one's disagree): no brake, which would push the turned
+        // shuttle on.
+        let turning = self.velocity().is_some_and(|last| last * v <= 0.0);
+        if math::abs(v) <= v_min || turning {
             return 0.0;
         }
         // `x` is finite here (checked on entry); the fallback keeps this total.
@@ -514,7 +650,14 @@ impl Controller {
         let b = &self.brake;
         // Oppose the velocity: the brake only ever takes energy out. `want` and the caps
         // are finite (a finite gain, a finite speed, limits checked by `new`).
-        let want = self.brake_gain * math::abs(v);
+        let mut want = self.brake_gain * math::abs(v);
+        if d * v < 0.0 {
+            // Falling in towards `aim`: never more than a part of the pull of the
+            // device there (as the table knows it), so that the brake cannot stop the
+            // shuttle just past its point of no return and make it fall back.
+            let pull = self.pull_un(aim, x);
+            want = min_num(want, BRAKE_PULL_FRACTION * pull);
+        }
         if v > 0.0 {
             let cap = match here {
                 State::Center => b.down_in_center_un,

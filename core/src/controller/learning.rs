@@ -22,7 +22,12 @@
 //!   the release moves there plus [`RELEASE_STEP_FRACTION`] of that distance (at least
 //!   that step beyond the old release), never farther than [`RELEASE_LIMIT_FRACTION`] of
 //!   the way from the table's point of no return to the target's learned stable point.
-//!   The moved release is kept for every later switch of that leg.
+//!   The moved release is kept for every later switch of that leg. Only a release made at
+//!   the release point teaches this (one made a little before it, because the shuttle
+//!   would pass it within the period, says nothing of the device), and only a reach
+//!   within that limit (a shuttle that came back from deeper was sent back by something
+//!   else). A release that overshoots the target moves a moved release back one step,
+//!   so that it cannot only ever move on.
 //!
 //! What has been learned is [`Learned`], reported by [`super::Controller::learned`]; a
 //! calibration ([`super::Controller::calibrate`]) replaces it, and
@@ -44,7 +49,7 @@ pub const REST_BAND_FRACTION: f32 = 0.4;
 pub const RELEASE_STEP_FRACTION: f32 = 0.1;
 /// A release never lies farther than this fraction of the way from the table's point of
 /// no return to the target's stable point.
-pub const RELEASE_LIMIT_FRACTION: f32 = 0.6;
+pub const RELEASE_LIMIT_FRACTION: f32 = 0.3;
 /// The running mean of the rest positions weighs the n-th rest `1 / min(n, this)`.
 const REST_WINDOW: u16 = 8;
 
@@ -141,9 +146,11 @@ impl Learned {
         *slot += (x_um - *slot) * w;
     }
 
-    /// A release of `from -> to` fell back after reaching `reach_um`: moves the release
-    /// beyond it (see the module docs). Returns the new release, or `None` when it cannot
-    /// move (already at its limit).
+    /// A release of `from -> to` made at its release point fell back after reaching
+    /// `reach_um`: moves the release beyond it (see the module docs) and returns the new
+    /// release. `None` when it cannot move: at its limit already, or the reach lies
+    /// beyond the limit (the shuttle came back from deeper than any point of no return
+    /// of the device can lie: something else sent it back, nothing is learned).
     pub(super) fn fell_back(
         &mut self,
         table: &DeviceTable,
@@ -153,15 +160,17 @@ impl Learned {
     ) -> Option<f32> {
         let i = window_index(from, to)?;
         let pnr = table.point_of_no_return_um(from, to)?;
-        let target = self.equilibria.position_um(to);
-        let span = target - pnr;
+        let span = self.equilibria.position_um(to) - pnr;
         let step = RELEASE_STEP_FRACTION * span;
         let limit = pnr + RELEASE_LIMIT_FRACTION * span;
         let old = *self.release_um.get(i)?;
+        // `span` is signed: "beyond" means larger along the travel.
+        if (reach_um - limit) * span > 0.0 {
+            return None;
+        }
         if let Some(n) = self.fell_back.get_mut(i) {
             *n = n.saturating_add(1);
         }
-        // `span` is signed: beyond means larger along the travel.
         let mut new = old + step;
         if (reach_um + step - new) * span > 0.0 {
             new = reach_um + step;
@@ -171,6 +180,26 @@ impl Learned {
         }
         if (new - old) * span <= 0.0 || new.is_nan() {
             return None;
+        }
+        *self.release_um.get_mut(i)? = new;
+        Some(new)
+    }
+
+    /// A release of `from -> to` overshot the target: if an earlier fall-back had moved
+    /// the release on, moves it back one step (never before the first release), so that
+    /// the release cannot only ever move on. Returns the new release when it moved.
+    pub(super) fn overshot(&mut self, table: &DeviceTable, from: State, to: State) -> Option<f32> {
+        let i = window_index(from, to)?;
+        let first = first_release(table, &self.equilibria, from, to);
+        let pnr = table.point_of_no_return_um(from, to)?;
+        let step = RELEASE_STEP_FRACTION * (self.equilibria.position_um(to) - pnr);
+        let old = *self.release_um.get(i)?;
+        if (old - first) * step <= 0.0 {
+            return None;
+        }
+        let mut new = old - step;
+        if (new - first) * step < 0.0 {
+            new = first;
         }
         *self.release_um.get_mut(i)? = new;
         Some(new)

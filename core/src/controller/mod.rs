@@ -188,6 +188,10 @@ struct Job {
     /// Where in the usable force range the next leg drives, 0 (weak) ..= 1 (strong);
     /// NaN until the first leg is planned.
     level: f32,
+    /// Release only once past the release point: an early release of this leg (made
+    /// because the shuttle would pass the point within the period, or has the energy to
+    /// coast over it) fell back.
+    on_the_point: bool,
     started_us: u64,
 }
 
@@ -212,15 +216,29 @@ enum After {
     /// Nothing: the shuttle was found moving or off its stable points when the command
     /// came (or after a failed try that planned no leg); wait for it to rest.
     Locating,
-    /// A leg released at its release point. `reach_um` is the farthest point along the
-    /// travel seen since; `braking` holds on the first swing only.
+    /// A leg released at its release point (`early`: a little before it, the shuttle
+    /// being about to pass it within the period). `reach_um` is the farthest point
+    /// along the travel seen since.
     Released {
         leg: Leg,
+        early: bool,
         reach_um: f32,
-        braking: bool,
+        brake: Brake,
     },
     /// A leg drove for `timeout_us` without reaching its release point.
     TimedOut { leg: Leg },
+}
+
+/// The brake of the first swing after a release.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Brake {
+    /// Released just before the release point (it would be passed within the period):
+    /// the brake waits until the shuttle is past it.
+    Pending,
+    /// Braking until the shuttle first turns back.
+    On,
+    /// The first swing is over.
+    Off,
 }
 
 /// The phases of a closed-loop switch, each with its own data.
@@ -300,9 +318,10 @@ pub struct Controller {
     learned: Learned,
     activity: Activity,
     /// The newest accepted reading and the one before; `readings` of them (0 ..= 2) are
-    /// valid.
+    /// valid. `prev_v` is the velocity of the pair before them, um/us (NaN: unknown).
     last: Reading,
     prev: Reading,
+    prev_v: f32,
     readings: u8,
     log: EventLog,
 }
@@ -420,6 +439,7 @@ impl Controller {
             activity: Activity::Idle(initial),
             last: none,
             prev: none,
+            prev_v: f32::NAN,
             readings: 0,
             log: EventLog::new(),
         })
@@ -584,6 +604,7 @@ impl Controller {
             failures: 0,
             total: 0,
             level: f32::NAN,
+            on_the_point: false,
             started_us: now_us,
         };
         match self.cfg.mode {
@@ -681,6 +702,7 @@ impl Controller {
         if job.aim != to || job.level.is_nan() {
             job.aim = to;
             job.failures = 0;
+            job.on_the_point = false;
             job.level = self.initial_level(from, to);
         }
         Some(Leg {
@@ -756,6 +778,7 @@ impl Controller {
                 self.last = r;
             }
         } else {
+            self.prev_v = self.velocity().unwrap_or(f32::NAN);
             self.prev = self.last;
             self.last = r;
             self.readings = if self.readings == 0 { 1 } else { 2 };
