@@ -122,7 +122,7 @@ fn main() {
     let watch = std::env::var("WATCH")
         .ok()
         .and_then(|s| s.parse::<usize>().ok());
-    let t = random_switches_traced(&mut ctrl, &mut plant, n, seed, period, watch);
+    let t = random_switches_traced(&mut ctrl, &mut plant, &mut 0, n, seed, period, watch);
     println!(
         "{device} period {period} us: {}/{} verified ({:.2} %), {} faults, {} false claims, {} missed, {} timeouts",
         t.verified, t.switches, t.success_pct(), t.faults, t.false_claims, t.missed, t.timeouts

@@ -341,21 +341,23 @@ pub fn switch_traced(
 }
 
 /// `n` switches to random targets (never the current true state), each followed by 20 us
-/// of rest; `seed` picks the targets.
+/// of rest, from `now_us` on; `seed` picks the targets.
 pub fn random_switches(
     ctrl: &mut Controller,
     plant: &mut Plant,
+    now_us: &mut u64,
     n: usize,
     seed: u64,
     period_us: u64,
 ) -> Tally {
-    random_switches_traced(ctrl, plant, n, seed, period_us, None)
+    random_switches_traced(ctrl, plant, now_us, n, seed, period_us, None)
 }
 
 /// [`random_switches`], printing switch number `watch` step by step to stderr.
 pub fn random_switches_traced(
     ctrl: &mut Controller,
     plant: &mut Plant,
+    now_us: &mut u64,
     n: usize,
     seed: u64,
     period_us: u64,
@@ -368,13 +370,13 @@ pub fn random_switches_traced(
         rng ^= rng << 17;
         rng
     };
-    let mut now = 0u64;
+    let now = now_us;
     let mut t = Tally::default();
     for i in 0..n {
         let from = plant.state();
         let others: Vec<State> = State::ALL.iter().copied().filter(|&s| s != from).collect();
         let target = others[(next() % 2) as usize];
-        let (o, _) = switch_traced(ctrl, plant, &mut now, target, period_us, watch == Some(i));
+        let (o, _) = switch_traced(ctrl, plant, now, target, period_us, watch == Some(i));
         t.switches += 1;
         match o {
             Outcome::Verified => t.verified += 1,
@@ -387,7 +389,7 @@ pub fn random_switches_traced(
             t.first_failures.push((i, from, target, o));
         }
         plant.advance(0.0, 20.0);
-        now += 20;
+        *now += 20;
     }
     t
 }

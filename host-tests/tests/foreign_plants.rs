@@ -53,9 +53,10 @@ fn a_warped_device_is_learned_and_then_every_switch_verifies() {
         let e = plant.equilibria;
         let (mut ctrl, period) = controller();
         // A few learning switches through every leg, then a long random run.
-        let learning = random_switches(&mut ctrl, &mut plant, 12, 3, period);
+        let mut now = 0;
+        let learning = random_switches(&mut ctrl, &mut plant, &mut now, 12, 3, period);
         assert_eq!(learning.false_claims, 0, "{learning:?}");
-        let run = random_switches(&mut ctrl, &mut plant, 150, 4, period);
+        let run = random_switches(&mut ctrl, &mut plant, &mut now, 150, 4, period);
         assert_eq!(
             run.verified, run.switches,
             "points of no return x{pnr_scale}: plant equilibria {e:?}; {run:?}"
@@ -147,7 +148,7 @@ fn the_beam_model_and_the_measured_design_switch_on_the_papers_tables() {
     for (name, curve) in devices {
         let mut plant = Plant::new(curve, 20.0, 16.0);
         let (mut ctrl, period) = controller();
-        let run = random_switches(&mut ctrl, &mut plant, 120, 1, period);
+        let run = random_switches(&mut ctrl, &mut plant, &mut 0, 120, 1, period);
         assert_eq!(run.false_claims, 0, "{name}: {run:?}");
         assert_eq!(run.verified, run.switches, "{name}: {run:?}");
         eprintln!(

@@ -260,12 +260,23 @@ impl Controller {
                 since_us: reading.at_us,
                 min_um: x,
                 max_um: x,
+                late_min_um: f32::NAN,
+                late_max_um: f32::NAN,
             }
-        } else {
+        } else if reading.at_us.saturating_sub(dwell.since_us) >= dwell_us / 2 {
+            let late = dwell.late_min_um.is_nan();
             Dwell {
                 since_us: dwell.since_us,
                 min_um: lo,
                 max_um: hi,
+                late_min_um: if late { x } else { min_num(dwell.late_min_um, x) },
+                late_max_um: if late { x } else { max_num(dwell.late_max_um, x) },
+            }
+        } else {
+            Dwell {
+                min_um: lo,
+                max_um: hi,
+                ..dwell
             }
         };
         let still = reading.at_us.saturating_sub(dwell.since_us) >= dwell_us;
@@ -341,7 +352,11 @@ impl Controller {
                 now_us,
             );
         }
-        let rest = 0.5 * (dwell.min_um + dwell.max_um);
+        let rest = if dwell.late_min_um.is_nan() {
+            0.5 * (dwell.min_um + dwell.max_um)
+        } else {
+            0.5 * (dwell.late_min_um + dwell.late_max_um)
+        };
         self.log(Event::Settled {
             x_um: rest,
             at_us: now_us,

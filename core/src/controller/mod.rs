@@ -195,12 +195,16 @@ struct Job {
     started_us: u64,
 }
 
-/// Readings that stayed within a spread since `since_us`: the test of "still".
+/// Readings that stayed within a spread since `since_us`: the test of "still". `late_*`
+/// are the extremes of the dwell's second half (NaN before it): the rest position is
+/// their middle, where the ringing has decayed most.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Dwell {
     since_us: u64,
     min_um: f32,
     max_um: f32,
+    late_min_um: f32,
+    late_max_um: f32,
 }
 
 /// No dwell open yet (the first reading opens one).
@@ -208,6 +212,8 @@ const NO_DWELL: Dwell = Dwell {
     since_us: 0,
     min_um: f32::NAN,
     max_um: f32::NAN,
+    late_min_um: f32::NAN,
+    late_max_um: f32::NAN,
 };
 
 /// What a closed-loop settle follows.
@@ -635,6 +641,11 @@ impl Controller {
     /// One control step at `now_us` with the newest reading (if any): the force to
     /// command now and, once, the outcome of the switch.
     pub fn step(&mut self, now_us: u64, inputs: Inputs) -> Outputs {
+        if self.readings > 0 && self.last.at_us > now_us {
+            // The caller's clock went back (restarted without a new controller): the
+            // readings kept are from its old time and say nothing now.
+            self.readings = 0;
+        }
         let out = match self.activity {
             Activity::Idle(_) | Activity::Faulted(_) => {
                 if let Some(r) = inputs.position {
