@@ -275,7 +275,7 @@ impl Design {
             .map_err(|e: toml::de::Error| err("", format!("not valid TOML: {}", e.message())))?;
 
         // `tolerances` is read by `dttm variation` (explore::variation), checked here.
-        const SECTIONS: [&str; 7] = [
+        const SECTIONS: [&str; 8] = [
             "name",
             "material",
             "model",
@@ -283,6 +283,7 @@ impl Design {
             "upper",
             "lower",
             "tolerances",
+            "dynamics",
         ];
         for key in root.keys() {
             if !SECTIONS.contains(&key.as_str()) {
@@ -408,6 +409,39 @@ impl Design {
             Some(t) => (part("lower", t)?, false),
             None => (upper, true),
         };
+        let dynamics =
+            match section("dynamics", false)? {
+                None => None,
+                Some(t) => {
+                    only_keys(t, "dynamics", &DYNAMICS_KEYS)?;
+                    let mass_ng = number(t, "dynamics", "mass_ng")?;
+                    let damping = match (
+                    t.contains_key("quality_factor"),
+                    t.contains_key("damping_un_us_per_um"),
+                ) {
+                    (true, false) => {
+                        Damping::QualityFactor(number(t, "dynamics", "quality_factor")?)
+                    }
+                    (false, true) => {
+                        Damping::Coefficient(number(t, "dynamics", "damping_un_us_per_um")?)
+                    }
+                    (true, true) => return Err(err(
+                        "dynamics",
+                        "both quality_factor and damping_un_us_per_um are given: give exactly one"
+                            .into(),
+                    )),
+                    (false, false) => return Err(err(
+                        "dynamics",
+                        "missing key: give quality_factor (Q of small oscillations about the \
+                         center state) or damping_un_us_per_um"
+                            .into(),
+                    )),
+                };
+                    let spec = DynamicsSpec { mass_ng, damping };
+                    spec.validate().map_err(|(key, reason)| err(&key, reason))?;
+                    Some(spec)
+                }
+            };
         let design = Design {
             name,
             youngs_modulus_gpa,
@@ -418,7 +452,7 @@ impl Design {
             upper,
             lower,
             lower_is_mirror,
-            dynamics: None,
+            dynamics,
         };
         design
             .validate()
@@ -454,6 +488,9 @@ impl Design {
                 "model.gamma".into(),
                 format!("must lie strictly between 0 and 1, found {}", self.gamma),
             ));
+        }
+        if let Some(d) = &self.dynamics {
+            d.validate()?;
         }
         for (sect, g) in [("upper", &self.upper), ("lower", &self.lower)] {
             for key in PART_KEYS {
@@ -528,7 +565,37 @@ impl Design {
         if !self.lower_is_mirror {
             part("lower", &self.lower);
         }
+        if let Some(d) = &self.dynamics {
+            s.push_str(&format!("\n[dynamics]\nmass_ng = {:?}\n", d.mass_ng));
+            match d.damping {
+                Damping::Coefficient(c) => s.push_str(&format!("damping_un_us_per_um = {c:?}\n")),
+                Damping::QualityFactor(q) => s.push_str(&format!("quality_factor = {q:?}\n")),
+            }
+        }
         s
+    }
+}
+
+/// The keys of `[dynamics]`: `mass_ng` and exactly one of the two damping keys.
+pub const DYNAMICS_KEYS: [&str; 3] = ["mass_ng", "quality_factor", "damping_un_us_per_um"];
+
+impl DynamicsSpec {
+    /// Checks that every value is positive and finite; on failure returns the dotted key
+    /// and the reason.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let (damping_key, damping) = match self.damping {
+            Damping::Coefficient(c) => ("dynamics.damping_un_us_per_um", c),
+            Damping::QualityFactor(q) => ("dynamics.quality_factor", q),
+        };
+        for (key, v) in [("dynamics.mass_ng", self.mass_ng), (damping_key, damping)] {
+            if !v.is_finite() {
+                return Err((key.into(), format!("must be finite, found {v}")));
+            }
+            if v <= 0.0 {
+                return Err((key.into(), format!("must be positive, found {v}")));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -580,5 +647,111 @@ mod tests {
         assert!(e.to_string().contains("\"fem\""), "{e}");
         let e = refused("name = \"x\"\n");
         assert_eq!(e.key, "material");
+    }
+
+    #[test]
+    fn dynamics_are_read_and_written_back_outside_the_fingerprint() {
+        let d = Design::paper_2009();
+        assert_eq!(
+            d.dynamics,
+            Some(DynamicsSpec {
+                mass_ng: 20.0,
+                damping: Damping::Coefficient(0.45),
+            })
+        );
+        // The README's fingerprint of the paper's device: the dynamics do not enter it.
+        assert_eq!(format!("{:016x}", d.fingerprint()), "5439427cd595b218");
+        let mut q = d.clone();
+        q.dynamics = Some(DynamicsSpec {
+            mass_ng: 35.5,
+            damping: Damping::QualityFactor(12.0),
+        });
+        assert_eq!(q.fingerprint(), d.fingerprint());
+        for design in [d.clone(), q] {
+            let back = Design::from_toml_str(&design.to_toml(), Path::new("x.toml")).unwrap();
+            assert_eq!(back, design);
+        }
+        let mut none = d;
+        none.dynamics = None;
+        let text = none.to_toml();
+        assert!(!text.contains("[dynamics]"), "{text}");
+        assert_eq!(
+            Design::from_toml_str(&text, Path::new("x.toml")).unwrap(),
+            none
+        );
+    }
+
+    #[test]
+    fn dynamics_refusals_name_the_key() {
+        let good = PAPER_2009_TOML;
+        let c = "damping_un_us_per_um = 0.45";
+        let cases = [
+            (good.replace(c, ""), "dynamics", "missing key"),
+            (
+                good.replace(c, &format!("{c}\nquality_factor = 16.0")),
+                "dynamics",
+                "exactly one",
+            ),
+            (
+                good.replace("mass_ng = 20.0", ""),
+                "dynamics.mass_ng",
+                "missing key",
+            ),
+            (
+                good.replace("mass_ng = 20.0", "mass_ng = 0.0"),
+                "dynamics.mass_ng",
+                "positive",
+            ),
+            (
+                good.replace("mass_ng = 20.0", "mass_ng = -3"),
+                "dynamics.mass_ng",
+                "positive",
+            ),
+            (
+                good.replace("mass_ng = 20.0", "mass_ng = inf"),
+                "dynamics.mass_ng",
+                "finite",
+            ),
+            (
+                good.replace("mass_ng = 20.0", "mass_ng = \"heavy\""),
+                "dynamics.mass_ng",
+                "number",
+            ),
+            (
+                good.replace(c, "damping_un_us_per_um = nan"),
+                "dynamics.damping_un_us_per_um",
+                "finite",
+            ),
+            (
+                good.replace(c, "damping_un_us_per_um = 0"),
+                "dynamics.damping_un_us_per_um",
+                "positive",
+            ),
+            (
+                good.replace(c, "quality_factor = -16"),
+                "dynamics.quality_factor",
+                "positive",
+            ),
+            (
+                good.replace(c, "quality_fator = 16"),
+                "dynamics.quality_fator",
+                "unknown key",
+            ),
+            (
+                good.replace("[dynamics]", "dynamics = 3\n[nothing]"),
+                "nothing",
+                "unknown key",
+            ),
+        ];
+        for (text, key, why) in cases {
+            let e = refused(&text);
+            assert_eq!(e.key, key, "{e}");
+            assert!(e.to_string().contains(why), "{e}");
+            assert!(e.to_string().contains("bad.toml"), "{e}");
+        }
+        let without = &good[..good.find("\n[dynamics]").expect("the paper has [dynamics]")];
+        let e = refused(&format!("dynamics = 3\n{without}"));
+        assert_eq!(e.key, "dynamics");
+        assert!(e.to_string().contains("must be a table"), "{e}");
     }
 }
