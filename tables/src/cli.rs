@@ -12,7 +12,8 @@
 
 use crate::analysis::{analyse, Analysis, Extreme};
 use crate::codegen::{generate, ident_for, TableGenError, TableOptions};
-use crate::design::{Design, DesignError, ModelKind};
+use crate::design::{Damping, Design, DesignError, ModelKind};
+use crate::dynamics::{DeviceDynamics, DynamicsError};
 use crate::force_model::{CurvePoint, ForceModel, Model};
 use crate::model::SolveError;
 use crate::report;
@@ -183,6 +184,8 @@ enum Failure {
     Solve(SolveError),
     NotTristable(String),
     Io(String),
+    /// The dynamics could not be worked out (exit status 4, like the solver).
+    Dynamics(String),
     /// stdout was closed by the reader (`dttm curve | head`): stop quietly.
     BrokenPipe,
 }
@@ -192,14 +195,14 @@ impl Failure {
         match self {
             Failure::Usage(_) | Failure::Design(_) => EXIT_USAGE,
             Failure::NotTristable(_) => EXIT_NOT_TRISTABLE,
-            Failure::Solve(_) => EXIT_SOLVER,
+            Failure::Solve(_) | Failure::Dynamics(_) => EXIT_SOLVER,
             Failure::Io(_) => EXIT_IO,
             Failure::BrokenPipe => EXIT_OK,
         }
     }
     fn message(&self) -> Option<String> {
         match self {
-            Failure::Usage(m) | Failure::Io(m) => Some(m.clone()),
+            Failure::Usage(m) | Failure::Io(m) | Failure::Dynamics(m) => Some(m.clone()),
             Failure::Design(e) => Some(e.to_string()),
             Failure::Solve(e) => Some(format!("solver failure: {e}")),
             Failure::NotTristable(m) => Some(m.clone()),
@@ -340,6 +343,9 @@ fn report_cmd(a: &ReportArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outco
 
     out.write_all(report::summary(&design, &analysis).as_bytes())?;
     writeln!(out)?;
+    let dynamics = crate::dynamics::of_design(&device, &analysis);
+    out.write_all(report::dynamics_summary(dynamics.as_ref()).as_bytes())?;
+    writeln!(out)?;
     writeln!(
         out,
         "Plot (force and energy against displacement): {}",
@@ -465,7 +471,11 @@ fn curve_cmd(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
 }
 
 /// The JSON document of `check --json` (DESIGN.md section 5, with extra fields).
-pub fn check_json(design: &Design, analysis: &Analysis) -> Value {
+pub fn check_json(
+    design: &Design,
+    analysis: &Analysis,
+    dynamics: Option<&Result<DeviceDynamics, DynamicsError>>,
+) -> Value {
     let at = |e: Option<Extreme>| e.map(|e| e.x_um);
     let transitions: Vec<Value> = analysis
         .transitions()
@@ -507,14 +517,97 @@ pub fn check_json(design: &Design, analysis: &Analysis) -> Value {
         "peak_force_uN": analysis.peak_force.force_un,
         "peak_force_at_um": analysis.peak_force.x_um,
         "range_um": [analysis.range_um.0, analysis.range_um.1],
+        "dynamics": dynamics_json(design, dynamics),
+    })
+}
+
+/// The `"dynamics"` object of `check --json`: `null` when the design has no
+/// `[dynamics]`; `{"mass_ng", "error"}` when they could not be worked out.
+pub fn dynamics_json(
+    design: &Design,
+    dynamics: Option<&Result<DeviceDynamics, DynamicsError>>,
+) -> Value {
+    let d = match dynamics {
+        None => return Value::Null,
+        Some(Err(e)) => {
+            return json!({
+                "mass_ng": design.dynamics.map(|d| d.mass_ng),
+                "error": e.to_string(),
+            })
+        }
+        Some(Ok(d)) => d,
+    };
+    let states: Vec<Value> = d
+        .states
+        .iter()
+        .map(|s| {
+            json!({
+                "state": s.state.as_str(),
+                "x_um": s.x_um,
+                "stiffness_uN_per_um": s.stiffness_un_per_um,
+                "natural_frequency_kHz": s.natural_frequency_khz,
+                "quality_factor": s.quality_factor,
+                "ring_down_us": s.ring_down_us,
+                "settle_1pct_us": s.settle_us,
+            })
+        })
+        .collect();
+    let crossing = |c: &crate::dynamics::Crossing| {
+        json!({
+            "release_um": c.release_um,
+            "crossing_us": c.crossing_us,
+            "turned_at_um": c.turned_at_um,
+            "passed_center": c.passed_center,
+            "peak_speed_um_per_us": c.peak_speed_um_per_us,
+        })
+    };
+    let open_loop: Vec<Value> = d
+        .open_loop_to_center
+        .iter()
+        .map(|o| {
+            let range = o.working_range_un();
+            json!({
+                "from": o.from.as_str(),
+                "to": "center",
+                "works": o.works,
+                "why": o.why,
+                "forces_tried": o.forces.len(),
+                "forces_that_work": o.working_forces(),
+                "working_force_weakest_uN": range.map(|r| r.0),
+                "working_force_strongest_uN": range.map(|r| r.1),
+                "margin_uN": o.margin_un,
+                "hold_us": o.hold_us,
+            })
+        })
+        .collect();
+    let (given, q_given) = match d.damping_given {
+        Damping::Coefficient(_) => ("damping_un_us_per_um", None),
+        Damping::QualityFactor(q) => ("quality_factor", Some(q)),
+    };
+    json!({
+        "mass_ng": d.mass_ng,
+        "damping_uN_us_per_um": d.damping_un_us_per_um,
+        "damping_given_as": given,
+        "quality_factor_given": q_given,
+        "states": states,
+        "center_crossing_us": d.center_crossing_us,
+        "center_crossing_side": d.crossing_side().as_str(),
+        "crossing_in_from_up": crossing(&d.crossing_from_up),
+        "crossing_in_from_down": crossing(&d.crossing_from_down),
+        "samples_per_crossing": crate::dynamics::SAMPLES_PER_CROSSING,
+        "max_period_us": d.max_period_us,
+        "open_loop_to_center": open_loop,
+        "integration_step_us": d.step_us,
     })
 }
 
 fn check_cmd(a: &CheckArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome {
     let design = load(&a.design)?;
-    let analysis = analyse(&model_of(&design, err))?;
+    let device = model_of(&design, err);
+    let analysis = analyse(&device)?;
     if a.json {
-        let doc = check_json(&design, &analysis);
+        let dynamics = crate::dynamics::of_design(&device, &analysis);
+        let doc = check_json(&design, &analysis, dynamics.as_ref());
         let text = serde_json::to_string_pretty(&doc)
             .map_err(|e| Failure::Io(format!("cannot format the JSON: {e}")))?;
         writeln!(out, "{text}")?;
@@ -611,6 +704,10 @@ fn table_cmd(a: &TableArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
         )),
         TableGenError::Options(why) => Failure::Usage(format!("bad table options: {why}")),
         TableGenError::Io(why) => Failure::Io(why),
+        TableGenError::Dynamics(e) => Failure::Dynamics(format!(
+            "design \"{}\": {e}; no table was made",
+            design.name
+        )),
     })?;
     match &a.out {
         Some(path) => write_file(path, table.source.as_bytes(), "the table")?,

@@ -16,7 +16,8 @@
 
 use crate::analysis::{self, Analysis, State, Tristable};
 use crate::design::ModelKind;
-use crate::design::{Design, DesignError};
+use crate::design::{Damping, Design, DesignError};
+use crate::dynamics::{self, DeviceDynamics, DynamicsError};
 use crate::explore::variation::{RobustWindow, RobustWindows};
 use crate::force_model::{CurvePoint, ForceModel, Model};
 use crate::model::SolveError;
@@ -97,6 +98,10 @@ pub struct GeneratedTable {
     pub x_min_um: f64,
     /// Node spacing, um.
     pub step_um: f64,
+    /// The design's dynamics (`[dynamics]`) and what they demand of a controller, as
+    /// emitted into `DeviceTable::dynamics` (mass, damping, center crossing, longest
+    /// period); `None` when the design has no `[dynamics]`.
+    pub dynamics: Option<DeviceDynamics>,
 }
 
 impl fmt::Display for GeneratedTable {
@@ -144,6 +149,8 @@ pub enum TableGenError {
     Options(String),
     /// Writing the output failed.
     Io(String),
+    /// The design's dynamics could not be worked out.
+    Dynamics(DynamicsError),
 }
 
 impl fmt::Display for TableGenError {
@@ -156,6 +163,7 @@ impl fmt::Display for TableGenError {
             }
             TableGenError::Options(why) => write!(f, "bad table options: {why}"),
             TableGenError::Io(why) => write!(f, "{why}"),
+            TableGenError::Dynamics(e) => write!(f, "{e}; no table was made"),
         }
     }
 }
@@ -165,6 +173,15 @@ impl std::error::Error for TableGenError {}
 impl From<DesignError> for TableGenError {
     fn from(e: DesignError) -> Self {
         TableGenError::Design(e)
+    }
+}
+
+impl From<DynamicsError> for TableGenError {
+    fn from(e: DynamicsError) -> Self {
+        match e {
+            DynamicsError::Solve(e) => TableGenError::Solve(e),
+            e => TableGenError::Dynamics(e),
+        }
     }
 }
 
@@ -240,6 +257,8 @@ pub fn generate(design: &Design, opts: &TableOptions) -> Result<GeneratedTable, 
         )));
     }
 
+    let dynamics = dynamics::of_design(&device, &analysis).transpose()?;
+
     let n = opts.intervals;
     let h = (hi - lo) / n as f64;
     let samples = device.curve(lo, hi, n * FIT_POINTS_PER_INTERVAL + 1)?;
@@ -277,6 +296,7 @@ pub fn generate(design: &Design, opts: &TableOptions) -> Result<GeneratedTable, 
         energies,
         x_min_um: lo,
         step_um: h,
+        dynamics,
     };
     let dense = device.curve(lo, hi, n * CHECK_POINTS_PER_INTERVAL + 1)?;
     let (worst_x, worst) = worst_error(&table, &dense);
@@ -432,6 +452,9 @@ fn source(
         100.0 * t.max_error_un / t.peak_force_un,
         t.peak_force_un
     );
+    for line in dynamics_header(t.dynamics.as_ref()) {
+        let _ = writeln!(s, "// {line}");
+    }
     let _ = writeln!(
         s,
         "/// Tables of the `{}` device (model: {}; whole-device forces in uN).",
@@ -528,10 +551,70 @@ fn source(
             let _ = writeln!(s, "    ]),");
         }
     }
-    let _ = writeln!(s, "    dynamics: None,");
+    match &t.dynamics {
+        None => {
+            let _ = writeln!(s, "    dynamics: None,");
+        }
+        Some(d) => {
+            let _ = writeln!(
+                s,
+                "    dynamics: Some({m}::Dynamics {{ mass_ng: {}, damping_un_us_per_um: {}, center_crossing_us: {}, max_period_us: {} }}),",
+                lit(d.mass_ng),
+                lit(d.damping_un_us_per_um),
+                lit(d.center_crossing_us),
+                lit(d.max_period_us)
+            );
+        }
+    }
     let _ = writeln!(s, "    return_path: None,");
     let _ = writeln!(s, "}};");
     s
+}
+
+/// The generated file's comment lines on the dynamics.
+fn dynamics_header(d: Option<&DeviceDynamics>) -> Vec<String> {
+    let Some(d) = d else {
+        return vec![
+            "Dynamics: unknown (the design file has no [dynamics]): `dynamics: None`.".into(),
+        ];
+    };
+    let [down, center, up] = &d.states;
+    let given = match d.damping_given {
+        Damping::Coefficient(_) => "as given".to_string(),
+        Damping::QualityFactor(q) => format!("from Q = {q} at center"),
+    };
+    let mut lines = vec![
+        format!(
+            "Dynamics ([dynamics]): mass {} ng, damping {:.4} uN us/um ({given}); Q {:.1} / {:.1} / {:.1} and natural frequencies {:.2} / {:.2} / {:.2} kHz in down / center / up; ring-down (1/e) {:.1} / {:.1} / {:.1} us.",
+            d.mass_ng,
+            d.damping_un_us_per_um,
+            down.quality_factor,
+            center.quality_factor,
+            up.quality_factor,
+            down.natural_frequency_khz,
+            center.natural_frequency_khz,
+            up.natural_frequency_khz,
+            down.ring_down_us,
+            center.ring_down_us,
+            up.ring_down_us
+        ),
+        format!(
+            "Released at rest 5 % past a point of no return, the shuttle crosses the center well in {:.3} us (in from {}): the closed loop's period must be at most {:.3} us ({} samples per crossing).",
+            d.center_crossing_us,
+            d.crossing_side(),
+            d.max_period_us,
+            dynamics::SAMPLES_PER_CROSSING
+        ),
+    ];
+    for ol in &d.open_loop_to_center {
+        lines.push(format!(
+            "Open loop {} -> center: {}: {}.",
+            ol.from,
+            if ol.works { "can work" } else { "cannot work" },
+            ol.why
+        ));
+    }
+    lines
 }
 
 /// For build scripts: reads `design_path`, generates its tables and writes them to
@@ -570,6 +653,41 @@ mod tests {
             t.peak_force_un
         );
         assert!(t.source.contains("pub static PAPER_2009"));
+    }
+
+    #[test]
+    fn the_dynamics_travel_into_the_table() {
+        let d = Design::paper_2009();
+        let t = generate(&d, &TableOptions::default()).unwrap();
+        let dy = t
+            .dynamics
+            .as_ref()
+            .expect("the paper's design has [dynamics]");
+        assert_eq!(dy.mass_ng, 20.0);
+        assert_eq!(dy.damping_un_us_per_um, 0.45);
+        let line = format!(
+            "    dynamics: Some(::dttm_core::table::Dynamics {{ mass_ng: 20.0, damping_un_us_per_um: 0.45, center_crossing_us: {}, max_period_us: {} }}),\n",
+            lit(dy.center_crossing_us),
+            lit(dy.max_period_us)
+        );
+        assert!(t.source.contains(&line), "no {line:?} in the source");
+        assert!(t.source.contains("// Dynamics ([dynamics]): mass 20 ng"));
+        assert!(t.source.contains("// Open loop up -> center: cannot work"));
+        // The same curve without [dynamics]: unknown, and nothing else changes.
+        let mut bare = d.clone();
+        bare.dynamics = None;
+        let u = generate(&bare, &TableOptions::default()).unwrap();
+        assert!(u.dynamics.is_none());
+        assert!(u.source.contains("    dynamics: None,\n"));
+        assert!(u
+            .source
+            .contains("// Dynamics: unknown (the design file has no [dynamics])"));
+        assert_eq!(u.coeffs, t.coeffs);
+        let body = |s: &str| s[s.find("pub static").unwrap()..].replace(&line, "");
+        assert_eq!(
+            body(&u.source).replace("    dynamics: None,\n", ""),
+            body(&t.source)
+        );
     }
 
     #[test]

@@ -12,6 +12,9 @@
 //! - [`force_model`]: one interface over both models ([`force_model::ForceModel`]), and
 //!   the run-time choice between them ([`force_model::Model`], `[model] kind`).
 //! - [`compare`]: the PRBM against the beam model on one design (`dttm compare`).
+//! - [`dynamics`]: the shuttle's motion from the design file's `[dynamics]` (mass and
+//!   damping): natural frequencies, ring-down, the center-well crossing time, the
+//!   longest control period, and whether open-loop switching to center can work.
 //! - [`codegen`]: the Rust source of a device's tables for `dttm-core` (build scripts).
 //! - [`explore`]: design exploration: maps over two parameters, Monte Carlo over process
 //!   tolerances with robust switching windows, calibration to a measured device.
@@ -32,6 +35,7 @@ pub mod cli;
 pub mod codegen;
 pub mod compare;
 pub mod design;
+pub mod dynamics;
 pub mod explore;
 pub mod force_model;
 pub mod model;

@@ -6,7 +6,8 @@
 //! (twice the half model's), in uN, positive upwards, and the text says so.
 
 use crate::analysis::{Analysis, Extreme, Stability, State, Transition};
-use crate::design::Design;
+use crate::design::{Damping, Design};
+use crate::dynamics::{DeviceDynamics, DynamicsError, SAMPLES_PER_CROSSING};
 use crate::force_model::CurvePoint;
 use crate::plot::{palette, Band, Figure, LegendPlace, Marker, Panel, Series, Shape, Side};
 use std::fmt::Write as _;
@@ -273,6 +274,130 @@ pub fn summary(design: &Design, analysis: &Analysis) -> String {
         );
     }
     s
+}
+
+/// The dynamics part of `dttm report` (from [`crate::dynamics::of_design`]): per stable
+/// state the natural frequency, Q and ring-down; the center-well crossing; the longest
+/// control period; whether open loop can switch to center. `None`: the design has no
+/// `[dynamics]`, and the text says the dynamics are unknown.
+pub fn dynamics_summary(dynamics: Option<&Result<DeviceDynamics, DynamicsError>>) -> String {
+    let mut s = String::new();
+    let d = match dynamics {
+        None => {
+            let _ = writeln!(s, "dynamics: unknown (the design file has no [dynamics])");
+            return s;
+        }
+        Some(Err(e)) => {
+            let _ = writeln!(s, "dynamics: not worked out: {e}");
+            return s;
+        }
+        Some(Ok(d)) => d,
+    };
+    let given = match d.damping_given {
+        Damping::Coefficient(_) => "as given".to_string(),
+        Damping::QualityFactor(q) => format!("from Q = {q} at center"),
+    };
+    let _ = writeln!(
+        s,
+        "Dynamics (m x'' + c x' + F(x) = f): mass {} ng, damping c = {:.4} uN us/um ({given})",
+        d.mass_ng, d.damping_un_us_per_um
+    );
+    let _ = writeln!(
+        s,
+        "  {:<8}  {:>9}  {:>17}  {:>18}  {:>6}  {:>14}  {:>13}",
+        "state",
+        "x (um)",
+        "stiffness (uN/um)",
+        "natural freq (kHz)",
+        "Q",
+        "ring-down (us)",
+        "to 1 % (us)"
+    );
+    for st in &d.states {
+        let _ = writeln!(
+            s,
+            "  {:<8}  {:>9}  {:>17}  {:>18.2}  {:>6.1}  {:>14.1}  {:>13.1}",
+            st.state.as_str(),
+            signed(st.x_um, 3),
+            signed(st.stiffness_un_per_um, 4),
+            st.natural_frequency_khz,
+            st.quality_factor,
+            st.ring_down_us,
+            st.settle_us
+        );
+    }
+    let _ = writeln!(
+        s,
+        "  (ring-down: the amplitude's 1/e time, 2m/c when underdamped; then the time to settle within 1 %)"
+    );
+    let side = d.crossing_side();
+    let c = if side == State::Up {
+        &d.crossing_from_up
+    } else {
+        &d.crossing_from_down
+    };
+    let _ = writeln!(
+        s,
+        "Center-well crossing: released at rest at {} um (5 % past the point of no return, in from {side}),",
+        signed(c.release_um, 3)
+    );
+    if c.passed_center {
+        let _ = writeln!(
+            s,
+            "  the shuttle first turns around beyond center after {:.3} us, at {} um (peak speed {:.2} um/us).",
+            c.crossing_us,
+            signed(c.turned_at_um, 3),
+            c.peak_speed_um_per_us
+        );
+    } else {
+        let _ = writeln!(
+            s,
+            "  the overdamped shuttle never passes center; it comes near it ({} um) after {:.3} us.",
+            signed(c.turned_at_um, 3),
+            c.crossing_us
+        );
+    }
+    let _ = writeln!(
+        s,
+        "Longest control period for the closed loop: {:.3} us (the crossing time / {} samples per crossing).",
+        d.max_period_us, SAMPLES_PER_CROSSING
+    );
+    let _ = writeln!(
+        s,
+        "Open loop to center (a constant force held, then released):"
+    );
+    for ol in &d.open_loop_to_center {
+        let verdict = format!(
+            "{} -> center: {}: {}.",
+            ol.from,
+            if ol.works { "CAN WORK" } else { "CANNOT WORK" },
+            ol.why
+        );
+        for (i, line) in wrap(&verdict, 88).iter().enumerate() {
+            let _ = writeln!(s, "{}{line}", if i == 0 { "  " } else { "    " });
+        }
+    }
+    s
+}
+
+/// `text` broken at spaces into lines of at most `width` characters (a longer word
+/// stays whole).
+fn wrap(text: &str, width: usize) -> Vec<String> {
+    let mut lines = Vec::new();
+    let mut line = String::new();
+    for word in text.split(' ') {
+        if !line.is_empty() && line.len() + 1 + word.len() > width {
+            lines.push(std::mem::take(&mut line));
+        }
+        if !line.is_empty() {
+            line.push(' ');
+        }
+        line.push_str(word);
+    }
+    if !line.is_empty() {
+        lines.push(line);
+    }
+    lines
 }
 
 /// The largest |F| over the analysed range: the sampled peak, or a refined threshold

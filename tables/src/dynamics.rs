@@ -1,0 +1,1179 @@
+//! The shuttle's motion, and what it demands of a controller (the design file's
+//! `[dynamics]`, issue 9).
+//!
+//! The moving structure obeys `m x'' + c x' + F(x) = f(t)`: mass `m` (ng), viscous
+//! damping `c` (uN us/um), the model's whole-device force curve `F` (the force that
+//! holds the shuttle at `x`, uN) and an applied force `f`. In um, us, uN, ng and pJ
+//! there is no conversion factor (`1 ng * 1 um/us^2 = 1 uN`, `1 ng (um/us)^2 = 1 pJ`).
+//! From the analysis of a design and its [`DynamicsSpec`], [`compute`] works out:
+//!
+//! - per stable state ([`StateDynamics`]): the stiffness `k` there, the natural
+//!   frequency `sqrt(k/m) / 2 pi`, the quality factor `Q = sqrt(k m) / c`, the ring-down
+//!   time (the amplitude's 1/e time, `2 m / c` when underdamped) and the time to settle
+//!   within 1 % of the amplitude (`ln(100)` ring-down times);
+//! - the center-well crossing time ([`Crossing`]): the shuttle is released at rest just
+//!   past a point of no return, where the closed-loop controller lets go (5 % of the
+//!   distance from the unstable point to the center, [`PASS_FRACTION`]), with no
+//!   applied force; the crossing time is the time from the release until the shuttle
+//!   first turns around (v = 0) beyond the center. An overdamped shuttle that never
+//!   passes the center crosses when it comes within [`NEAR_FRACTION`] of the center's
+//!   basin half-width of it (the controller's default verify tolerance). The shorter of
+//!   the two sides (in from up, in from down) is the device's: the fastest motion a
+//!   closed loop has to follow;
+//! - the longest control period the closed loop can work at,
+//!   `center_crossing_us / SAMPLES_PER_CROSSING` ([`SAMPLES_PER_CROSSING`]);
+//! - whether open-loop switching to center can work ([`OpenLoopToCenter`]): from rest
+//!   in up (down), [`OPEN_LOOP_FORCES`] constant forces spread evenly across the
+//!   up -> center (down -> center) window, less the margin the controller keeps at each
+//!   edge ([`MARGIN_FRACTION`] of the narrowest window, as
+//!   `ControllerConfig::default_for` does, with a perfect actuator), are each held for
+//!   [`HOLD_RING_DOWNS`] ring-down times and released. The switch can work if some force
+//!   ends at rest in the center basin; when none does, [`OpenLoopToCenter::why`] says
+//!   why in words.
+//!
+//! The motion is integrated with classical fourth-order Runge-Kutta at a fixed step
+//! ([`step_us`]: 2 % of the fastest oscillation period's 1/(2 pi), at most 0.025 us) on
+//! a [`Curve`]: a cubic Hermite table of the model's force and exact stiffness at
+//! [`CURVE_STEP_UM`] spacing (the simulator's scheme), whose energy is the exact
+//! integral of its force, so that energy bookkeeping is consistent with the motion.
+//! A shuttle is "trapped" in a basin once its mechanical energy (kinetic plus the
+//! curve's) lies below the energy of that basin's unstable edges: with no applied force
+//! and c > 0 that energy only falls, so the basin is where it comes to rest.
+//!
+//! Promises: every time is finite and positive, or [`compute`] returns a
+//! [`DynamicsError`] that says what failed (the solver, a non-tristable design, a
+//! shuttle that leaves the model's range where it must not). Nothing here depends on
+//! dttm-core; the table generator ([`crate::codegen`]) copies the figures into
+//! `DeviceTable::dynamics`.
+//!
+//! ```
+//! use dttm_tables::{analysis::analyse, design::Design, dynamics, model::Device};
+//! let design = Design::paper_2009();
+//! let device = Device::new(&design);
+//! let a = analyse(&device).unwrap();
+//! let d = dynamics::compute(&device, &a, &design.dynamics.unwrap()).unwrap();
+//! assert!((d.state(dttm_tables::analysis::State::Center).quality_factor - 16.3).abs() < 0.1);
+//! assert!(d.max_period_us > 1.0 && d.max_period_us < 10.0);
+//! assert!(!d.open_loop_to_center[0].works); // underdamped: it snaps through center
+//! ```
+
+use crate::analysis::{Analysis, Stability, State, Transition, Tristable};
+use crate::design::{Damping, DynamicsSpec};
+use crate::force_model::{CurvePoint, ForceModel};
+use crate::model::{linspace, SolveError};
+use std::fmt;
+
+/// Control periods per center-well crossing that the closed loop needs: the longest
+/// period is `center_crossing_us / SAMPLES_PER_CROSSING`. The one constant to change
+/// when a simulator period sweep says how many samples a crossing really needs (2.0 is
+/// a starting value, the sampling theorem's floor, not a measured one).
+pub const SAMPLES_PER_CROSSING: f64 = 2.0;
+
+/// Where the closed loop releases: this fraction of the distance from the point of no
+/// return to the target's stable point beyond the point of no return (dttm-core's
+/// controller, `PASS_FRACTION`).
+pub const PASS_FRACTION: f64 = 0.05;
+
+/// An overdamped shuttle that never passes the center has crossed when it is within
+/// this fraction of the center's shorter basin half-width of it (the controller's
+/// default verify tolerance is the same fraction of the shortest basin half-width).
+pub const NEAR_FRACTION: f64 = 0.1;
+
+/// Constant forces tried across each window to center.
+pub const OPEN_LOOP_FORCES: usize = 41;
+
+/// The margin open loop keeps from each edge of a window: this fraction of the
+/// narrowest bounded window (`ControllerConfig::default_for`).
+pub const MARGIN_FRACTION: f64 = 0.1;
+
+/// A constant force is held for this many ring-down times (the longest of the three
+/// states') before it is released: the amplitude of the swing it started is then
+/// e^-5 = 0.7 % of what it was.
+pub const HOLD_RING_DOWNS: f64 = 5.0;
+
+/// The hold never lasts longer than this, us (a nearly undamped design would otherwise
+/// take millions of steps per force; its `why` then says the shuttle still moved).
+pub const MAX_HOLD_US: f64 = 2_000.0;
+
+/// After the release, the motion is followed for at most this long, us.
+pub const MAX_SETTLE_US: f64 = 4_000.0;
+
+/// Node spacing of the Hermite table of the model's curve, um (the analysis grid).
+pub const CURVE_STEP_UM: f64 = 0.05;
+
+/// Largest integration step, us (the simulator's default).
+pub const MAX_STEP_US: f64 = 0.025;
+
+/// Settling is to this fraction of the amplitude.
+pub const SETTLE_FRACTION: f64 = 0.01;
+
+/// Integration steps any one motion may take before it is given up.
+const MAX_STEPS: usize = 4_000_000;
+
+/// Why the dynamics could not be worked out.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DynamicsError {
+    /// The design is not tristable: there is no center well to cross and no switch to
+    /// center to judge.
+    NotTristable(String),
+    /// The model failed while its curve was tabulated.
+    Solve(SolveError),
+    /// The motion could not be followed (it left the model's range, or never crossed).
+    Motion(String),
+}
+
+impl fmt::Display for DynamicsError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            DynamicsError::NotTristable(why) => {
+                write!(f, "no dynamics: the design is not tristable ({why})")
+            }
+            DynamicsError::Solve(e) => write!(f, "{e}"),
+            DynamicsError::Motion(why) => write!(f, "dynamics: {why}"),
+        }
+    }
+}
+
+impl std::error::Error for DynamicsError {}
+
+impl From<SolveError> for DynamicsError {
+    fn from(e: SolveError) -> Self {
+        DynamicsError::Solve(e)
+    }
+}
+
+/// Quality factor of small oscillations where the stiffness is `k_un_per_um`:
+/// `sqrt(k m) / c`.
+pub fn quality_factor(k_un_per_um: f64, mass_ng: f64, damping_un_us_per_um: f64) -> f64 {
+    (k_un_per_um * mass_ng).sqrt() / damping_un_us_per_um
+}
+
+/// The damping coefficient that gives quality factor `q` where the stiffness is
+/// `k_un_per_um`: `sqrt(k m) / Q`, uN us/um.
+pub fn damping_for_quality_factor(k_un_per_um: f64, mass_ng: f64, q: f64) -> f64 {
+    (k_un_per_um * mass_ng).sqrt() / q
+}
+
+/// The damping coefficient of a `[dynamics]` table, uN us/um: given, or from its Q at
+/// the center state, whose stiffness is `k_center_un_per_um`.
+pub fn damping_coefficient(spec: &DynamicsSpec, k_center_un_per_um: f64) -> f64 {
+    match spec.damping {
+        Damping::Coefficient(c) => c,
+        Damping::QualityFactor(q) => {
+            damping_for_quality_factor(k_center_un_per_um, spec.mass_ng, q)
+        }
+    }
+}
+
+/// Undamped natural frequency `sqrt(k/m) / 2 pi`, kHz (sqrt(uN/um / ng) is rad/us).
+pub fn natural_frequency_khz(k_un_per_um: f64, mass_ng: f64) -> f64 {
+    (k_un_per_um / mass_ng).sqrt() / (2.0 * std::f64::consts::PI) * 1e3
+}
+
+/// The amplitude's 1/e time, us: `2 m / c` when underdamped (Q > 1/2); for an
+/// overdamped state, the 1/e time of its slow mode, `2 m / (c - sqrt(c^2 - 4 k m))`.
+pub fn ring_down_us(k_un_per_um: f64, mass_ng: f64, damping_un_us_per_um: f64) -> f64 {
+    let (k, m, c) = (k_un_per_um, mass_ng, damping_un_us_per_um);
+    let disc = c * c - 4.0 * k * m;
+    if disc <= 0.0 {
+        2.0 * m / c
+    } else {
+        // c - sqrt(c^2 - 4km) loses digits when 4km << c^2: use 4km / (c + sqrt(..)).
+        let slow_rate = 4.0 * k * m / (c + disc.sqrt()) / (2.0 * m);
+        1.0 / slow_rate
+    }
+}
+
+/// The time for the amplitude to fall to [`SETTLE_FRACTION`] (1 %) of what it was, us:
+/// `ln(100)` ring-down times.
+pub fn settle_us(k_un_per_um: f64, mass_ng: f64, damping_un_us_per_um: f64) -> f64 {
+    ring_down_us(k_un_per_um, mass_ng, damping_un_us_per_um) * (1.0 / SETTLE_FRACTION).ln()
+}
+
+/// A cubic Hermite table of a force curve on evenly spaced nodes, with the energy as the
+/// exact integral of the tabulated force (zero at x = 0 when 0 lies in the range).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Curve {
+    x0_um: f64,
+    step_um: f64,
+    force_un: Vec<f64>,
+    stiffness_un_per_um: Vec<f64>,
+    energy_pj: Vec<f64>,
+}
+
+impl Curve {
+    /// The model's curve over `range_um` at nodes at most `step_um` apart.
+    pub fn from_model<M: ForceModel + ?Sized>(
+        model: &M,
+        range_um: (f64, f64),
+        step_um: f64,
+    ) -> Result<Curve, SolveError> {
+        let (lo, hi) = range_um;
+        let n = ((hi - lo) / step_um).ceil().max(2.0) as usize;
+        let pts = model.solve(&linspace(lo, hi, n + 1))?;
+        Ok(Curve::from_nodes(
+            lo,
+            (hi - lo) / n as f64,
+            pts.iter().map(|p| p.force_un()).collect(),
+            pts.iter().map(|p| p.stiffness_un_per_um()).collect(),
+        ))
+    }
+
+    /// A curve from `force(x) -> (F, dF/dx)` at `n + 1` nodes over `[lo, hi]` (for
+    /// analytic test curves).
+    pub fn from_fn(lo: f64, hi: f64, n: usize, force: impl Fn(f64) -> (f64, f64)) -> Curve {
+        let n = n.max(1);
+        let xs = linspace(lo, hi, n + 1);
+        let (f, k): (Vec<f64>, Vec<f64>) = xs.iter().map(|&x| force(x)).unzip();
+        Curve::from_nodes(lo, (hi - lo) / n as f64, f, k)
+    }
+
+    fn from_nodes(x0_um: f64, step_um: f64, force_un: Vec<f64>, stiffness: Vec<f64>) -> Curve {
+        let mut c = Curve {
+            x0_um,
+            step_um,
+            force_un,
+            stiffness_un_per_um: stiffness,
+            energy_pj: Vec::new(),
+        };
+        let mut e = 0.0;
+        c.energy_pj.push(e);
+        for i in 0..c.intervals() {
+            e += c.step_um * c.integral(i, 1.0);
+            c.energy_pj.push(e);
+        }
+        if let Some(e0) = c.energy_pj(0.0) {
+            for e in &mut c.energy_pj {
+                *e -= e0;
+            }
+        }
+        c
+    }
+
+    fn intervals(&self) -> usize {
+        self.force_un.len() - 1
+    }
+
+    /// The tabulated range, um.
+    pub fn range_um(&self) -> (f64, f64) {
+        (
+            self.x0_um,
+            self.x0_um + self.step_um * self.intervals() as f64,
+        )
+    }
+
+    /// Largest |dF/dx| at the nodes, uN/um.
+    pub fn max_abs_stiffness_un_per_um(&self) -> f64 {
+        self.stiffness_un_per_um
+            .iter()
+            .fold(0.0, |m, k| m.max(k.abs()))
+    }
+
+    #[inline]
+    fn locate(&self, x: f64) -> Option<(usize, f64)> {
+        let u = (x - self.x0_um) / self.step_um;
+        let n = self.intervals();
+        if !(u >= 0.0 && u <= n as f64) {
+            return None;
+        }
+        let i = (u as usize).min(n - 1);
+        Some((i, u - i as f64))
+    }
+
+    /// Whole-device force at `x`, uN; `None` outside the range (or NaN).
+    #[inline]
+    pub fn force_un(&self, x: f64) -> Option<f64> {
+        let (i, t) = self.locate(x)?;
+        let h = self.step_um;
+        let (f0, f1) = (self.force_un[i], self.force_un[i + 1]);
+        let (k0, k1) = (self.stiffness_un_per_um[i], self.stiffness_un_per_um[i + 1]);
+        let (t2, t3) = (t * t, t * t * t);
+        Some(
+            (2.0 * t3 - 3.0 * t2 + 1.0) * f0
+                + (t3 - 2.0 * t2 + t) * h * k0
+                + (-2.0 * t3 + 3.0 * t2) * f1
+                + (t3 - t2) * h * k1,
+        )
+    }
+
+    /// The integral of interval `i`'s cubic from its start to `t` (in units of the step).
+    fn integral(&self, i: usize, t: f64) -> f64 {
+        let h = self.step_um;
+        let (f0, f1) = (self.force_un[i], self.force_un[i + 1]);
+        let (k0, k1) = (self.stiffness_un_per_um[i], self.stiffness_un_per_um[i + 1]);
+        let (t2, t3, t4) = (t * t, t * t * t, t * t * t * t);
+        f0 * (t - t3 + 0.5 * t4)
+            + h * k0 * (0.5 * t2 - 2.0 / 3.0 * t3 + 0.25 * t4)
+            + f1 * (t3 - 0.5 * t4)
+            + h * k1 * (0.25 * t4 - t3 / 3.0)
+    }
+
+    /// Energy at `x` (the integral of the tabulated force from the center), pJ.
+    pub fn energy_pj(&self, x: f64) -> Option<f64> {
+        let (i, t) = self.locate(x)?;
+        Some(self.energy_pj.get(i).copied().unwrap_or(0.0) + self.step_um * self.integral(i, t))
+    }
+}
+
+/// Position and velocity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Motion {
+    /// Displacement, um.
+    pub x_um: f64,
+    /// Velocity, um/us (= m/s).
+    pub v_um_per_us: f64,
+}
+
+/// A shuttle of given mass and damping on a curve.
+#[derive(Debug, Clone, Copy)]
+pub struct Shuttle<'a> {
+    /// The force curve.
+    pub curve: &'a Curve,
+    /// Moving mass, ng.
+    pub mass_ng: f64,
+    /// Damping coefficient, uN us/um.
+    pub damping_un_us_per_um: f64,
+}
+
+/// The integration step for a shuttle on a curve, us: 2 % of `1 / omega` at the
+/// curve's stiffest point (RK4 is accurate far below its stability limit of 2.8), a
+/// tenth of the damping time `m / c`, and at most [`MAX_STEP_US`].
+pub fn step_us(curve: &Curve, mass_ng: f64, damping_un_us_per_um: f64) -> f64 {
+    let omega_max = (curve.max_abs_stiffness_un_per_um() / mass_ng).sqrt();
+    let mut dt = MAX_STEP_US;
+    if omega_max > 0.0 {
+        dt = dt.min(0.02 / omega_max);
+    }
+    dt.min(0.1 * mass_ng / damping_un_us_per_um)
+}
+
+impl Shuttle<'_> {
+    #[inline]
+    fn accel(&self, x: f64, v: f64, f_ext: f64) -> Option<f64> {
+        Some((f_ext - self.curve.force_un(x)? - self.damping_un_us_per_um * v) / self.mass_ng)
+    }
+
+    /// One RK4 step of `dt_us` under the constant applied force `f_ext_un`; `None` when
+    /// the shuttle leaves the curve's range.
+    #[inline]
+    pub fn step(&self, s: Motion, f_ext_un: f64, dt_us: f64) -> Option<Motion> {
+        let (x, v, h) = (s.x_um, s.v_um_per_us, dt_us);
+        let a1 = self.accel(x, v, f_ext_un)?;
+        let (x2, v2) = (x + 0.5 * h * v, v + 0.5 * h * a1);
+        let a2 = self.accel(x2, v2, f_ext_un)?;
+        let (x3, v3) = (x + 0.5 * h * v2, v + 0.5 * h * a2);
+        let a3 = self.accel(x3, v3, f_ext_un)?;
+        let (x4, v4) = (x + h * v3, v + h * a3);
+        let a4 = self.accel(x4, v4, f_ext_un)?;
+        let next = Motion {
+            x_um: x + h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4),
+            v_um_per_us: v + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
+        };
+        self.curve.force_un(next.x_um)?;
+        Some(next)
+    }
+
+    /// Kinetic plus the curve's energy, pJ.
+    pub fn energy_pj(&self, s: Motion) -> Option<f64> {
+        Some(0.5 * self.mass_ng * s.v_um_per_us * s.v_um_per_us + self.curve.energy_pj(s.x_um)?)
+    }
+
+    /// Released at rest at `release_um`, no applied force: the time until the shuttle
+    /// first turns around (v = 0) beyond `center_um`, or, if it never passes the center,
+    /// until it comes within `near_um` of it (see the module docs).
+    pub fn crossing_from(
+        &self,
+        release_um: f64,
+        center_um: f64,
+        near_um: f64,
+        dt_us: f64,
+    ) -> Result<Crossing, DynamicsError> {
+        let side = (release_um - center_um).signum();
+        let mut s = Motion {
+            x_um: release_um,
+            v_um_per_us: 0.0,
+        };
+        let mut t = 0.0;
+        let mut passed = false;
+        let mut peak_speed: f64 = 0.0;
+        // The first time it came within `near_um` (it counts only if it never passes).
+        let mut near_at: Option<(f64, f64)> = None;
+        let settled_um = 1e-4 * (release_um - center_um).abs();
+        for _ in 0..MAX_STEPS {
+            let next = self.step(s, 0.0, dt_us).ok_or_else(|| {
+                DynamicsError::Motion(format!(
+                    "released at rest at {release_um:+.3} um, the shuttle left the model's range \
+                     near {:+.3} um before it crossed the center well",
+                    s.x_um
+                ))
+            })?;
+            peak_speed = peak_speed.max(next.v_um_per_us.abs());
+            if !passed && (next.x_um - center_um) * side <= 0.0 {
+                passed = true;
+            }
+            if next.v_um_per_us * side >= 0.0 && t > 0.0 {
+                if !passed {
+                    return Err(DynamicsError::Motion(format!(
+                        "released at rest at {release_um:+.3} um, the shuttle turned back at \
+                         {:+.3} um before it reached the center",
+                        next.x_um
+                    )));
+                }
+                // v = 0 between the two steps: interpolate linearly in v.
+                let dv = s.v_um_per_us - next.v_um_per_us;
+                let frac = if dv != 0.0 {
+                    (s.v_um_per_us / dv).clamp(0.0, 1.0)
+                } else {
+                    1.0
+                };
+                return Ok(Crossing {
+                    release_um,
+                    crossing_us: t + frac * dt_us,
+                    turned_at_um: s.x_um + frac * (next.x_um - s.x_um),
+                    passed_center: true,
+                    peak_speed_um_per_us: peak_speed,
+                });
+            }
+            if near_at.is_none() && (next.x_um - center_um).abs() <= near_um {
+                near_at = Some((t + dt_us, next.x_um));
+            }
+            // Creeping into the center without passing it: overdamped, it never will.
+            if let (false, Some((t_near, x_near))) = (passed, near_at) {
+                if (next.x_um - center_um).abs() <= settled_um
+                    && next.v_um_per_us.abs() <= 1e-2 * peak_speed
+                {
+                    return Ok(Crossing {
+                        release_um,
+                        crossing_us: t_near,
+                        turned_at_um: x_near,
+                        passed_center: false,
+                        peak_speed_um_per_us: peak_speed,
+                    });
+                }
+            }
+            s = next;
+            t += dt_us;
+        }
+        Err(DynamicsError::Motion(format!(
+            "released at rest at {release_um:+.3} um, the shuttle had not crossed the center \
+             well after {:.0} us",
+            t
+        )))
+    }
+
+    /// From rest at `from`'s stable point, `force_un` held for `hold_us`, then released:
+    /// where the shuttle ends (see [`HeldForce`]). `far_um` is the far barrier (the
+    /// unstable point beyond the center, seen from `from`).
+    pub fn hold_and_release(
+        &self,
+        tri: &Tristable,
+        from: State,
+        force_un: f64,
+        hold_us: f64,
+        dt_us: f64,
+    ) -> HeldForce {
+        let far_um = match from {
+            State::Up => tri.unstable_low_um,
+            _ => tri.unstable_high_um,
+        };
+        let away = if from == State::Up { -1.0 } else { 1.0 };
+        let mut s = Motion {
+            x_um: tri.position_um(from),
+            v_um_per_us: 0.0,
+        };
+        let mut out = HeldForce {
+            force_un,
+            ending: Ending::StillMoving,
+            far_barrier_spare_pj: None,
+        };
+        let hold_steps = (hold_us / dt_us).round().max(1.0) as usize;
+        let settle_steps = ((MAX_SETTLE_US / dt_us).round() as usize).min(MAX_STEPS);
+        let barrier = |u: f64| self.curve.energy_pj(u).unwrap_or(f64::INFINITY);
+        let (e_low, e_high) = (barrier(tri.unstable_low_um), barrier(tri.unstable_high_um));
+        for n in 0..hold_steps + settle_steps {
+            let held = n < hold_steps;
+            if !held {
+                let e = self.energy_pj(s).unwrap_or(f64::INFINITY);
+                let basin = tri.classify(s.x_um);
+                let edge = match basin {
+                    State::Down => e_low,
+                    State::Center => e_low.min(e_high),
+                    State::Up => e_high,
+                };
+                if e < edge {
+                    out.ending = Ending::Rests(basin);
+                    return out;
+                }
+            }
+            let f = if held { force_un } else { 0.0 };
+            let Some(next) = self.step(s, f, dt_us) else {
+                out.ending = Ending::LeftRange {
+                    x_um: s.x_um,
+                    while_held: held,
+                };
+                return out;
+            };
+            if out.far_barrier_spare_pj.is_none()
+                && (s.x_um - far_um) * away < 0.0
+                && (next.x_um - far_um) * away >= 0.0
+            {
+                let frac = (far_um - s.x_um) / (next.x_um - s.x_um);
+                let v = s.v_um_per_us + frac * (next.v_um_per_us - s.v_um_per_us);
+                out.far_barrier_spare_pj = Some(0.5 * self.mass_ng * v * v);
+            }
+            s = next;
+        }
+        out
+    }
+}
+
+/// A released shuttle's crossing of the center well.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Crossing {
+    /// Where it was released at rest, um.
+    pub release_um: f64,
+    /// From the release until it first turns around beyond the center, us.
+    pub crossing_us: f64,
+    /// Where it turned around (or, overdamped, where it came near the center), um.
+    pub turned_at_um: f64,
+    /// False for an overdamped shuttle that came near the center without passing it.
+    pub passed_center: bool,
+    /// Its largest speed on the way, um/us.
+    pub peak_speed_um_per_us: f64,
+}
+
+/// Where a shuttle ends after a held force and its release.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Ending {
+    /// Trapped in a basin with no applied force: it comes to rest there.
+    Rests(State),
+    /// It left the model's range (it was flung far beyond an outer state).
+    LeftRange {
+        /// The last position inside, um.
+        x_um: f64,
+        /// Whether the force was still held.
+        while_held: bool,
+    },
+    /// Still above a barrier when the simulation gave up.
+    StillMoving,
+}
+
+/// One constant force of the open-loop sweep and its outcome.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeldForce {
+    /// The force held, uN.
+    pub force_un: f64,
+    /// Where the shuttle ended.
+    pub ending: Ending,
+    /// Kinetic energy when the shuttle first crossed the far barrier (the unstable point
+    /// beyond the center), pJ; `None` if it never did.
+    pub far_barrier_spare_pj: Option<f64>,
+}
+
+/// Whether open-loop switching from an outer state to center can work.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OpenLoopToCenter {
+    /// Up or down.
+    pub from: State,
+    /// The forces tried, evenly spread across the window less the margin at each edge
+    /// (empty when the window is empty or narrower than twice the margin).
+    pub forces: Vec<HeldForce>,
+    /// The margin kept at each edge, uN.
+    pub margin_un: f64,
+    /// How long each force was held, us.
+    pub hold_us: f64,
+    /// Some force ends at rest in the center basin.
+    pub works: bool,
+    /// The verdict in words (why not, when it cannot work).
+    pub why: String,
+}
+
+impl OpenLoopToCenter {
+    /// The forces that end at rest in center, as (weakest, strongest) by magnitude.
+    pub fn working_range_un(&self) -> Option<(f64, f64)> {
+        let ok: Vec<f64> = self
+            .forces
+            .iter()
+            .filter(|f| f.ending == Ending::Rests(State::Center))
+            .map(|f| f.force_un)
+            .collect();
+        let first = *ok.first()?;
+        let last = *ok.last()?;
+        Some(if first.abs() <= last.abs() {
+            (first, last)
+        } else {
+            (last, first)
+        })
+    }
+
+    /// How many of the forces tried end at rest in center.
+    pub fn working_forces(&self) -> usize {
+        self.forces
+            .iter()
+            .filter(|f| f.ending == Ending::Rests(State::Center))
+            .count()
+    }
+}
+
+/// One stable state's small-oscillation dynamics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateDynamics {
+    /// Which state.
+    pub state: State,
+    /// Its position, um.
+    pub x_um: f64,
+    /// Stiffness dF/dx there, uN/um.
+    pub stiffness_un_per_um: f64,
+    /// Undamped natural frequency, kHz.
+    pub natural_frequency_khz: f64,
+    /// Quality factor `sqrt(k m) / c`.
+    pub quality_factor: f64,
+    /// The amplitude's 1/e time, us.
+    pub ring_down_us: f64,
+    /// The time to settle within 1 % of the amplitude, us.
+    pub settle_us: f64,
+}
+
+/// A design's dynamics and what they demand of a controller.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DeviceDynamics {
+    /// Moving mass, ng.
+    pub mass_ng: f64,
+    /// Damping coefficient, uN us/um (given, or from the Q at center).
+    pub damping_un_us_per_um: f64,
+    /// How the design file gave the damping.
+    pub damping_given: Damping,
+    /// Down, center, up.
+    pub states: [StateDynamics; 3],
+    /// Released in from up (just below u+).
+    pub crossing_from_up: Crossing,
+    /// Released in from down (just above u-).
+    pub crossing_from_down: Crossing,
+    /// The shorter of the two crossing times (up's when they agree to 1e-9), us.
+    pub center_crossing_us: f64,
+    /// `center_crossing_us / SAMPLES_PER_CROSSING`, us.
+    pub max_period_us: f64,
+    /// Up -> center, then down -> center.
+    pub open_loop_to_center: [OpenLoopToCenter; 2],
+    /// The integration step used, us.
+    pub step_us: f64,
+}
+
+impl DeviceDynamics {
+    /// The dynamics of one stable state.
+    pub fn state(&self, s: State) -> &StateDynamics {
+        &self.states[match s {
+            State::Down => 0,
+            State::Center => 1,
+            State::Up => 2,
+        }]
+    }
+
+    /// The side (up or down) whose crossing is the shorter.
+    pub fn crossing_side(&self) -> State {
+        if self.center_crossing_us == self.crossing_from_up.crossing_us {
+            State::Up
+        } else {
+            State::Down
+        }
+    }
+}
+
+/// The dynamics of a design (see the module docs), on the model's own curve.
+pub fn compute<M: ForceModel + ?Sized>(
+    model: &M,
+    analysis: &Analysis,
+    spec: &DynamicsSpec,
+) -> Result<DeviceDynamics, DynamicsError> {
+    if analysis.tristable.is_none() {
+        return Err(DynamicsError::NotTristable(
+            analysis
+                .not_tristable_because
+                .clone()
+                .unwrap_or_else(|| "not three stable states".into()),
+        ));
+    }
+    let curve = Curve::from_model(model, analysis.range_um, CURVE_STEP_UM)?;
+    compute_on_curve(&curve, analysis, spec)
+}
+
+/// The dynamics of a design that has `[dynamics]` (`None` when it has none: unknown).
+pub fn of_design<M: ForceModel + ?Sized>(
+    model: &M,
+    analysis: &Analysis,
+) -> Option<Result<DeviceDynamics, DynamicsError>> {
+    let spec = model.design().dynamics?;
+    Some(compute(model, analysis, &spec))
+}
+
+/// [`compute`] on a given curve (which must hold the analysis's equilibria).
+pub fn compute_on_curve(
+    curve: &Curve,
+    analysis: &Analysis,
+    spec: &DynamicsSpec,
+) -> Result<DeviceDynamics, DynamicsError> {
+    let tri = analysis.tristable.ok_or_else(|| {
+        DynamicsError::NotTristable(
+            analysis
+                .not_tristable_because
+                .clone()
+                .unwrap_or_else(|| "not three stable states".into()),
+        )
+    })?;
+    let stiffness = |s: State| -> f64 {
+        let x = tri.position_um(s);
+        analysis
+            .equilibria
+            .iter()
+            .filter(|e| e.kind == Stability::Stable)
+            .min_by(|a, b| (a.x_um - x).abs().total_cmp(&(b.x_um - x).abs()))
+            .map_or(f64::NAN, |e| e.stiffness_un_per_um)
+    };
+    let m = spec.mass_ng;
+    let c = damping_coefficient(spec, stiffness(State::Center));
+    if !(c.is_finite() && c > 0.0 && m.is_finite() && m > 0.0) {
+        return Err(DynamicsError::Motion(format!(
+            "mass {m} ng and damping {c} uN us/um must be positive and finite"
+        )));
+    }
+    let states = State::ALL.map(|s| {
+        let k = stiffness(s);
+        StateDynamics {
+            state: s,
+            x_um: tri.position_um(s),
+            stiffness_un_per_um: k,
+            natural_frequency_khz: natural_frequency_khz(k, m),
+            quality_factor: quality_factor(k, m, c),
+            ring_down_us: ring_down_us(k, m, c),
+            settle_us: settle_us(k, m, c),
+        }
+    });
+    let shuttle = Shuttle {
+        curve,
+        mass_ng: m,
+        damping_un_us_per_um: c,
+    };
+    let dt = step_us(curve, m, c);
+    let cc = tri.center_um;
+    let near = NEAR_FRACTION * (tri.unstable_high_um - cc).min(cc - tri.unstable_low_um);
+    let from_up = shuttle.crossing_from(
+        tri.unstable_high_um - PASS_FRACTION * (tri.unstable_high_um - cc),
+        cc,
+        near,
+        dt,
+    )?;
+    let from_down = shuttle.crossing_from(
+        tri.unstable_low_um + PASS_FRACTION * (cc - tri.unstable_low_um),
+        cc,
+        near,
+        dt,
+    )?;
+    // The shorter side; a symmetric device's two sides agree to rounding: call it up.
+    let center_crossing_us = if from_up.crossing_us <= from_down.crossing_us * (1.0 + 1e-9) {
+        from_up.crossing_us
+    } else {
+        from_down.crossing_us
+    };
+
+    let ring_down_max = states.iter().map(|s| s.ring_down_us).fold(0.0, f64::max);
+    let hold_us = (HOLD_RING_DOWNS * ring_down_max).min(MAX_HOLD_US);
+    let transitions = tri.transitions();
+    let margin = open_loop_margin_un(&transitions);
+    let sweep = |from: State| {
+        let t = transitions
+            .iter()
+            .find(|t| t.from == from && t.to == State::Center)
+            .expect("a tristable device has both transitions to center");
+        open_loop_to_center(&shuttle, &tri, t, margin, hold_us, dt, &states)
+    };
+    Ok(DeviceDynamics {
+        mass_ng: m,
+        damping_un_us_per_um: c,
+        damping_given: spec.damping,
+        states,
+        crossing_from_up: from_up,
+        crossing_from_down: from_down,
+        center_crossing_us,
+        max_period_us: center_crossing_us / SAMPLES_PER_CROSSING,
+        open_loop_to_center: [sweep(State::Up), sweep(State::Down)],
+        step_us: dt,
+    })
+}
+
+/// The margin open loop keeps at each edge of a window, uN: [`MARGIN_FRACTION`] of the
+/// narrowest non-empty bounded window (1 uN when there is none, as the controller).
+pub fn open_loop_margin_un(transitions: &[Transition]) -> f64 {
+    let narrowest = transitions
+        .iter()
+        .map(|t| t.width_un())
+        .filter(|w| w.is_finite() && *w > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    if narrowest.is_finite() {
+        MARGIN_FRACTION * narrowest
+    } else {
+        1.0
+    }
+}
+
+fn fmt_q(q: f64) -> String {
+    if q >= 10.0 {
+        format!("{q:.0}")
+    } else {
+        format!("{q:.1}")
+    }
+}
+
+/// The sweep of constant forces across the window of `t` (an outer state to center).
+fn open_loop_to_center(
+    shuttle: &Shuttle<'_>,
+    tri: &Tristable,
+    t: &Transition,
+    margin_un: f64,
+    hold_us: f64,
+    dt_us: f64,
+    states: &[StateDynamics; 3],
+) -> OpenLoopToCenter {
+    let from = t.from;
+    let far = if from == State::Up {
+        State::Down
+    } else {
+        State::Up
+    };
+    let mut result = OpenLoopToCenter {
+        from,
+        forces: Vec::new(),
+        margin_un,
+        hold_us,
+        works: false,
+        why: String::new(),
+    };
+    let (Some(lo), Some(hi)) = (t.force_min_un(), t.force_max_un()) else {
+        result.why = format!("the {from} -> center window is unbounded: not a tristable window");
+        return result;
+    };
+    if hi - lo <= 2.0 * margin_un {
+        result.why = if hi <= lo {
+            format!(
+                "the {from} -> center window is empty (its bounds cross by {:.3} uN): no \
+                 constant force makes this switch",
+                lo - hi
+            )
+        } else {
+            format!(
+                "the {from} -> center window ({:.3} uN) is narrower than twice the margin \
+                 open loop keeps from its edges ({margin_un:.3} uN)",
+                hi - lo
+            )
+        };
+        return result;
+    }
+    let (a, b) = (lo + margin_un, hi - margin_un);
+    for i in 0..OPEN_LOOP_FORCES {
+        let f = a + (b - a) * i as f64 / (OPEN_LOOP_FORCES - 1) as f64;
+        result
+            .forces
+            .push(shuttle.hold_and_release(tri, from, f, hold_us, dt_us));
+    }
+    let n = result.forces.len();
+    let ok = result.working_forces();
+    let q = |s: State| {
+        fmt_q(states[State::ALL.iter().position(|x| *x == s).unwrap_or(1)].quality_factor)
+    };
+    let damped = |s: State| {
+        if states[State::ALL.iter().position(|x| *x == s).unwrap_or(1)].quality_factor > 0.5 {
+            "underdamped"
+        } else {
+            "overdamped"
+        }
+    };
+    let sweep_words = format!(
+        "{n} constant forces from {a:+.3} to {b:+.3} uN ({margin_un:.3} uN kept from each edge), \
+         each held {hold_us:.0} us then released,"
+    );
+    if ok > 0 {
+        let (w, s) = result.working_range_un().unwrap_or((a, b));
+        result.works = true;
+        result.why = format!("{ok} of {sweep_words} end at rest in center ({w:+.3} .. {s:+.3} uN)");
+        return result;
+    }
+    let through: Vec<&HeldForce> = result
+        .forces
+        .iter()
+        .filter(|f| {
+            matches!(f.ending, Ending::Rests(s) if s == far)
+                || matches!(f.ending, Ending::LeftRange { x_um, .. } if tri.classify(x_um) == far)
+        })
+        .collect();
+    let spare = through
+        .iter()
+        .filter_map(|f| f.far_barrier_spare_pj)
+        .fold(f64::INFINITY, f64::min);
+    let stayed = result
+        .forces
+        .iter()
+        .filter(|f| matches!(f.ending, Ending::Rests(s) if s == from))
+        .count();
+    let moving = n - through.len() - stayed;
+    let through_words = {
+        let mut s = format!(
+            "carries the {} shuttle (Q {} in {from}, {} at center) through center into {far}",
+            damped(from),
+            q(from),
+            q(State::Center)
+        );
+        if spare.is_finite() {
+            s.push_str(&format!(
+                ": {} at the far barrier ({:+.3} um) with {spare:.1} pJ of kinetic energy to spare",
+                if through.len() == 1 {
+                    "it arrives"
+                } else {
+                    "even the closest call arrives"
+                },
+                if far == State::Down {
+                    tri.unstable_low_um
+                } else {
+                    tri.unstable_high_um
+                }
+            ));
+        }
+        let flung = through
+            .iter()
+            .filter_map(|f| match f.ending {
+                Ending::LeftRange {
+                    x_um,
+                    while_held: true,
+                } => Some(x_um),
+                _ => None,
+            })
+            .count();
+        if flung == through.len() && flung > 0 {
+            let (lo, hi) = shuttle.curve.range_um();
+            s.push_str(&format!(
+                "; the held force then pulls it on beyond {far}, out of the model's range \
+                 ({:+.1} um)",
+                if far == State::Down { lo } else { hi }
+            ));
+        }
+        s
+    };
+    result.why = if through.len() == n {
+        format!("every one of {sweep_words} {through_words}")
+    } else {
+        let mut parts = Vec::new();
+        if !through.is_empty() {
+            parts.push(format!("{} {through_words}", through.len()));
+        }
+        if stayed > 0 {
+            parts.push(format!("{stayed} leave it in {from}"));
+        }
+        if moving > 0 {
+            parts.push(format!(
+                "{moving} leave it still moving or out of the model's range"
+            ));
+        }
+        format!(
+            "none of {sweep_words} ends at rest in center: {}",
+            parts.join("; ")
+        )
+    };
+    result
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::analysis::analyse;
+    use crate::design::Design;
+    use crate::model::Device;
+    use std::f64::consts::PI;
+
+    #[test]
+    fn formulas_agree_with_their_definitions() {
+        let (k, m) = (2.6911, 20.0);
+        // f = sqrt(k/m) / 2 pi: 2.6911 N/m on 20e-12 kg is 58.38 kHz.
+        let f_si = (k / 20e-12_f64).sqrt() / (2.0 * PI) / 1e3;
+        assert!((natural_frequency_khz(k, m) - f_si).abs() < 1e-9 * f_si);
+        // Q from c and back.
+        for q in [0.3, 0.5, 1.0, 16.0, 300.0] {
+            let c = damping_for_quality_factor(k, m, q);
+            assert!((quality_factor(k, m, c) - q).abs() < 1e-12 * q, "Q {q}");
+        }
+        // The simulator's Couette damping gives Q 16.3 at center.
+        assert!((quality_factor(k, m, 0.45) - 16.3).abs() < 0.05);
+        // Underdamped: 2m/c; settling to 1 % is ln 100 of those.
+        assert!((ring_down_us(k, m, 0.45) - 2.0 * m / 0.45).abs() < 1e-12);
+        assert!((settle_us(k, m, 0.45) / ring_down_us(k, m, 0.45) - 100f64.ln()).abs() < 1e-12);
+        // Overdamped: the slow root of m s^2 + c s + k = 0.
+        let c = 50.0;
+        let slow = (-c + (c * c - 4.0 * k * m).sqrt()) / (2.0 * m);
+        assert!((ring_down_us(k, m, c) + 1.0 / slow).abs() < 1e-9 / slow.abs());
+    }
+
+    #[test]
+    fn the_curve_energy_is_the_integral_of_its_force() {
+        // A pure cubic force is represented exactly by the Hermite table.
+        let curve = Curve::from_fn(-10.0, 10.0, 40, |x| {
+            (x * x * x - 4.0 * x, 3.0 * x * x - 4.0)
+        });
+        for x in [-9.9, -3.3, 0.0, 1.7, 10.0] {
+            let f = curve.force_un(x).unwrap();
+            assert!((f - (x * x * x - 4.0 * x)).abs() < 1e-9, "F at {x}: {f}");
+            let e = curve.energy_pj(x).unwrap();
+            let exact = x.powi(4) / 4.0 - 2.0 * x * x;
+            assert!((e - exact).abs() < 1e-9, "E at {x}: {e} vs {exact}");
+        }
+        assert_eq!(curve.force_un(10.01), None);
+        assert_eq!(curve.force_un(f64::NAN), None);
+    }
+
+    #[test]
+    fn crossing_a_quadratic_well_takes_half_a_period() {
+        let (k, m) = (2.0, 20.0);
+        let curve = Curve::from_fn(-20.0, 20.0, 400, |x| (k * x, k));
+        let omega = (k / m).sqrt();
+        for q in [f64::INFINITY, 16.0, 2.0] {
+            let c = if q.is_finite() {
+                damping_for_quality_factor(k, m, q)
+            } else {
+                0.0
+            };
+            let s = Shuttle {
+                curve: &curve,
+                mass_ng: m,
+                damping_un_us_per_um: c,
+            };
+            let dt = 0.01;
+            let x = s.crossing_from(5.0, 0.0, 0.5, dt).unwrap();
+            // Starting at rest, v ~ e^(-c t / 2m) sin(omega_d t): v = 0 at pi / omega_d.
+            let omega_d = omega * (1.0 - 1.0 / (4.0 * q * q)).sqrt();
+            let expected = PI / omega_d;
+            assert!(
+                (x.crossing_us - expected).abs() < 1e-4,
+                "Q {q}: crossing {} us, expected {expected}",
+                x.crossing_us
+            );
+            let amp = 5.0 * (-c / (2.0 * m) * expected).exp();
+            assert!(
+                (x.turned_at_um + amp).abs() < 1e-4,
+                "Q {q}: turned at {}, expected {}",
+                x.turned_at_um,
+                -amp
+            );
+            assert!(x.passed_center);
+        }
+        // Overdamped: never passes the center; it arrives near it instead.
+        let c = damping_for_quality_factor(k, m, 0.2);
+        let s = Shuttle {
+            curve: &curve,
+            mass_ng: m,
+            damping_un_us_per_um: c,
+        };
+        let x = s.crossing_from(5.0, 0.0, 0.5, 0.01).unwrap();
+        assert!(!x.passed_center && x.turned_at_um > 0.0 && x.turned_at_um <= 0.5);
+        // x(t) = A e^{s1 t} + B e^{s2 t}, at rest at 5: check the time it reaches 0.5.
+        let (s1, s2) = {
+            let d = (c * c - 4.0 * k * m).sqrt();
+            ((-c + d) / (2.0 * m), (-c - d) / (2.0 * m))
+        };
+        let pos = |t: f64| 5.0 * (s2 * (s1 * t).exp() - s1 * (s2 * t).exp()) / (s2 - s1);
+        assert!(pos(x.crossing_us - 0.01) > 0.5 && pos(x.crossing_us + 1e-9) <= 0.5 + 1e-6);
+    }
+
+    fn paper() -> (Design, Device, Analysis) {
+        let design = Design::paper_2009();
+        let device = Device::new(&design);
+        let a = analyse(&device).unwrap();
+        (design, device, a)
+    }
+
+    #[test]
+    fn the_paper_device_in_numbers() {
+        let (design, device, a) = paper();
+        let d = compute(&device, &a, &design.dynamics.unwrap()).unwrap();
+        let center = d.state(State::Center);
+        assert!(
+            (center.stiffness_un_per_um - 2.6911).abs() < 1e-3,
+            "{center:?}"
+        );
+        assert!(
+            (center.natural_frequency_khz - 58.4).abs() < 0.1,
+            "{center:?}"
+        );
+        assert!((center.quality_factor - 16.3).abs() < 0.05, "{center:?}");
+        let up = d.state(State::Up);
+        assert!((up.quality_factor - 8.5).abs() < 0.05, "{up:?}");
+        assert!((up.ring_down_us - 88.9).abs() < 0.1, "{up:?}");
+        // Symmetric device: both sides cross alike.
+        assert!(
+            (d.crossing_from_up.crossing_us - d.crossing_from_down.crossing_us).abs() < 1e-6,
+            "{:?} {:?}",
+            d.crossing_from_up,
+            d.crossing_from_down
+        );
+        assert_eq!(d.max_period_us, d.center_crossing_us / SAMPLES_PER_CROSSING);
+        // The underdamped shuttle snaps through center whatever constant force is held.
+        for ol in &d.open_loop_to_center {
+            assert!(!ol.works, "{}", ol.why);
+            assert_eq!(ol.forces.len(), OPEN_LOOP_FORCES);
+            assert!(ol.why.contains("through center"), "{}", ol.why);
+        }
+    }
+
+    #[test]
+    fn halving_the_step_moves_the_crossing_by_little() {
+        let (design, device, a) = paper();
+        let spec = design.dynamics.unwrap();
+        let tri = a.tristable.unwrap();
+        let curve = Curve::from_model(&device, a.range_um, CURVE_STEP_UM).unwrap();
+        let c = damping_coefficient(&spec, 2.6911);
+        let s = Shuttle {
+            curve: &curve,
+            mass_ng: spec.mass_ng,
+            damping_un_us_per_um: c,
+        };
+        let dt = step_us(&curve, spec.mass_ng, c);
+        let release = 0.95 * tri.unstable_high_um;
+        let coarse = s.crossing_from(release, 0.0, 1.0, dt).unwrap();
+        let fine = s.crossing_from(release, 0.0, 1.0, dt / 4.0).unwrap();
+        assert!(
+            (coarse.crossing_us - fine.crossing_us).abs() < 2e-3,
+            "{coarse:?} vs {fine:?}"
+        );
+        // A finer table of the same curve changes it by little too.
+        let dense = Curve::from_model(&device, a.range_um, CURVE_STEP_UM / 2.0).unwrap();
+        let s2 = Shuttle { curve: &dense, ..s };
+        let dense_x = s2.crossing_from(release, 0.0, 1.0, dt / 4.0).unwrap();
+        assert!(
+            (dense_x.crossing_us - fine.crossing_us).abs() < 2e-3,
+            "{dense_x:?} vs {fine:?}"
+        );
+        // With no damping the energy at the turn equals the energy at the release.
+        let free = Shuttle {
+            damping_un_us_per_um: 0.0,
+            ..s
+        };
+        let x = free.crossing_from(release, 0.0, 1.0, dt / 4.0).unwrap();
+        let (e0, e1) = (
+            curve.energy_pj(release).unwrap(),
+            curve.energy_pj(x.turned_at_um).unwrap(),
+        );
+        assert!((e0 - e1).abs() < 1e-3 * e0, "{e0} vs {e1} pJ");
+    }
+
+    #[test]
+    fn a_heavily_damped_shuttle_can_switch_to_center_open_loop() {
+        let (design, device, a) = paper();
+        let spec = DynamicsSpec {
+            mass_ng: design.dynamics.unwrap().mass_ng,
+            damping: Damping::QualityFactor(0.7),
+        };
+        let d = compute(&device, &a, &spec).unwrap();
+        for ol in &d.open_loop_to_center {
+            assert!(ol.works, "{}", ol.why);
+            let (w, s) = ol.working_range_un().unwrap();
+            assert!(w.abs() <= s.abs());
+        }
+        // Slower than the paper's Q 16, and it still crosses (Q 0.7 > 1/2 at center).
+        assert!(d.crossing_from_up.passed_center);
+    }
+}
