@@ -5,10 +5,16 @@
 //! cell and classifies the position into the basin that holds it, so after a power loss
 //! a read tells which cell holds which trit.
 //!
-//! A write that power loss cuts short is never taken for done: before the memory drives
-//! a cell it records the write in a small non-volatile [`Journal`], and it clears the
-//! entry only after the cell was verified. [`TritMemory::start`] reports an entry still
-//! open as an [`InterruptedWrite`].
+//! A write that power loss cuts short is never taken for done: before the memory senses
+//! or drives a cell it records the write in a small non-volatile [`Journal`], and it
+//! clears the entry only after the cell was verified. A word write keeps one entry open
+//! from before its first cell is sensed until its last cell is verified: when a cell is
+//! verified, the next cell's entry replaces its own (one journal write, atomic by the
+//! journal's contract), so there is no instant between two cells at which the journal is
+//! empty. [`TritMemory::start`] reports an entry still open as an [`InterruptedWrite`]:
+//! the cells of the word before the one it names hold the new trits, those after it the
+//! old ones (`core/tests/memory_power_loss.rs` cuts the power at 1 000 instants of a
+//! word write and checks this).
 //!
 //! Writes can be queued from an interrupt: the queue is a lock-free single-producer,
 //! single-consumer [`WriteQueue`]; the interrupt holds the producer and enqueues, the main
@@ -301,10 +307,35 @@ impl<const N: usize, J: Journal> TritMemory<N, J> {
         D: DelayNs + ?Sized,
         C: FnMut() -> u64,
     {
-        let start = self.read_cell(bank, cell)?;
+        self.write_journaled(bank, cell, target, delay, clock, true)
+    }
+
+    /// [`write_cell`](Self::write_cell), closing the journal entry only when `close`
+    /// (the last cell of a word): otherwise the next cell's entry replaces it.
+    fn write_journaled<B, D, C>(
+        &mut self,
+        bank: &mut B,
+        cell: u16,
+        target: State,
+        delay: &mut D,
+        clock: &mut C,
+        close: bool,
+    ) -> Result<(), MemoryError>
+    where
+        B: CellBank,
+        D: DelayNs + ?Sized,
+        C: FnMut() -> u64,
+    {
+        if usize::from(cell) >= N || bank.cell(usize::from(cell)).is_none() {
+            return Err(MemoryError::NoSuchCell { cell });
+        }
+        // Journal before sensing: sensing takes time, and a power loss while the start
+        // state is sensed must find the write open (the previous cell's entry of a word
+        // is replaced here, not closed before).
         self.journal
             .record(Some(WriteRequest { cell, target }))
             .map_err(|_| MemoryError::Journal)?;
+        let start = self.read_cell(bank, cell)?;
         self.ctrl.reset(start);
         let (act, sensor) = bank
             .cell(usize::from(cell))
@@ -330,17 +361,22 @@ impl<const N: usize, J: Journal> TritMemory<N, J> {
                 found,
             });
         }
-        self.journal
-            .record(None)
-            .map_err(|_| MemoryError::Journal)?;
+        if close {
+            self.journal
+                .record(None)
+                .map_err(|_| MemoryError::Journal)?;
+        }
         if self.interrupted.is_some() {
-            // The one open entry is now closed, whichever cell it named.
+            // The one open entry now names this write (or is closed), whichever cell the
+            // interrupted one named.
             self.interrupted = None;
         }
         Ok(())
     }
 
-    /// Write a whole word, cell 0 first; stops at the first failure.
+    /// Write a whole word, cell 0 first; stops at the first failure. The journal holds
+    /// an open entry from before the first cell is sensed until the last is verified
+    /// (see the module docs), naming the cell being written.
     pub fn write_word<B, D, C>(
         &mut self,
         bank: &mut B,
@@ -355,7 +391,7 @@ impl<const N: usize, J: Journal> TritMemory<N, J> {
     {
         for (i, t) in word.iter().enumerate() {
             let cell = u16::try_from(i).map_err(|_| MemoryError::NoSuchCell { cell: u16::MAX })?;
-            self.write_cell(bank, cell, *t, delay, clock)?;
+            self.write_journaled(bank, cell, *t, delay, clock, i + 1 == N)?;
         }
         Ok(())
     }

@@ -195,11 +195,15 @@ fn a_word_is_written_verified_and_read_back() {
             assert_eq!(w.borrow().plants[i].state(), *t);
         }
     }
-    // Every write opened its entry before driving and closed it after verifying.
+    // Every word write opened an entry for each cell in turn before sensing it, and
+    // closed the last only after verifying it: no journal write in between is empty.
     let h = journal.history.borrow();
-    assert_eq!(h.len(), 2 * 4 * N);
-    for pair in h.chunks(2) {
-        assert!(pair[0].is_some() && pair[1].is_none(), "{pair:?}");
+    assert_eq!(h.len(), 4 * (N + 1));
+    for word in h.chunks(N + 1) {
+        for (i, e) in word[..N].iter().enumerate() {
+            assert_eq!(e.map(|w| w.cell), Some(i as u16), "{word:?}");
+        }
+        assert!(word[N].is_none(), "{word:?}");
     }
     assert_eq!(
         mem.read_cell(&mut bank, N as u16),
