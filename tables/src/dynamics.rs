@@ -126,7 +126,7 @@ impl fmt::Display for DynamicsError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             DynamicsError::NotTristable(why) => {
-                write!(f, "no dynamics: the design is not tristable ({why})")
+                write!(f, "the design is not tristable ({why})")
             }
             DynamicsError::Solve(e) => write!(f, "{e}"),
             DynamicsError::Motion(why) => write!(f, "dynamics: {why}"),

@@ -309,3 +309,26 @@ fn the_measured_design_rests_where_the_paper_measured() {
     assert!(r.out.contains("-19.650000  stable"), "{}", r.out);
     assert!(r.out.contains("+11.097803  unstable"), "{}", r.out);
 }
+
+#[test]
+fn a_design_that_is_not_tristable_says_why_its_dynamics_are_not_worked_out() {
+    let text = PAPER_2009_TOML.replace("a_um = 5.0", "a_um = 20.0");
+    let path = write_design("soft", &text);
+    let p = path.to_str().unwrap();
+    let r = dttm(&["check", "--json", "--design", p]);
+    assert_eq!(r.code, 3, "{}", r.err);
+    let d = &json(&r.out)["dynamics"];
+    assert_eq!(num(&d["mass_ng"]), 20.0, "{d}");
+    assert!(d["error"].as_str().unwrap().contains("monostable"), "{d}");
+    let plot = temp_path("soft", "svg");
+    let r = dttm(&["report", "--design", p, "--plot", plot.to_str().unwrap()]);
+    assert_eq!(r.code, 3, "{}", r.err);
+    assert!(
+        r.out
+            .contains("dynamics: not worked out: the design is not tristable (monostable"),
+        "{}",
+        r.out
+    );
+    let _ = std::fs::remove_file(path);
+    let _ = std::fs::remove_file(plot);
+}
