@@ -32,10 +32,13 @@
 //!   why in words.
 //!
 //! The motion is integrated with classical fourth-order Runge-Kutta at a fixed step
-//! ([`step_us`]: 2 % of the fastest oscillation period's 1/(2 pi), at most 0.025 us) on
-//! a [`Curve`]: a cubic Hermite table of the model's force and exact stiffness at
+//! ([`step_us`]: `0.02 / omega` at the curve's stiffest point, at most 0.025 us) on a
+//! [`Curve`]: a cubic Hermite table of the model's force and exact stiffness at
 //! [`CURVE_STEP_UM`] spacing (the simulator's scheme), whose energy is the exact
-//! integral of its force, so that energy bookkeeping is consistent with the motion.
+//! integral of its force, so that energy bookkeeping is consistent with the motion. The
+//! curve is the model's one branch (the loading path out from center); for a design
+//! whose parts snap, the return path in from an outer state differs (DESIGN.md
+//! section 7) and is not used here.
 //! A shuttle is "trapped" in a basin once its mechanical energy (kinetic plus the
 //! curve's) lies below the energy of that basin's unstable edges: with no applied force
 //! and c > 0 that energy only falls, so the basin is where it comes to rest.
