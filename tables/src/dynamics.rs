@@ -70,7 +70,7 @@ use std::fmt;
 /// period is `center_crossing_us / SAMPLES_PER_CROSSING`. The one constant to change
 /// when a simulator period sweep says how many samples a crossing really needs (2.0 is
 /// a starting value, the sampling theorem's floor, not a measured one).
-pub const SAMPLES_PER_CROSSING: f64 = 2.0;
+pub const SAMPLES_PER_CROSSING: f64 = 4.0;
 
 /// Where the closed loop releases: this fraction of the distance from the point of no
 /// return to the target's stable point beyond the point of no return (dttm-core's

@@ -65,10 +65,6 @@ fn beyond(upwards: bool, x: f32, mark: f32) -> bool {
     }
 }
 
-/// An early release needs this many times the energy the table says the shuttle must
-/// still climb to the release point.
-const COAST_MARGIN: f32 = 1.5;
-
 /// While the shuttle falls in towards its target, the brake stays below this fraction of
 /// the pull of the device's curve there.
 const BRAKE_PULL_FRACTION: f32 = 0.5;
@@ -190,8 +186,7 @@ impl Controller {
         // drive of one more period would fling it into the far well).
         let ahead = x + v.unwrap_or(0.0) * self.cfg.period_us as f32;
         let past = beyond(leg.upwards, x, leg.release_um);
-        let early = !job.on_the_point
-            && (beyond(leg.upwards, ahead, leg.release_um) || self.coasts_over(&leg, x, v));
+        let early = !job.on_the_point && beyond(leg.upwards, ahead, leg.release_um);
         if past || early {
             self.log(Event::PointOfNoReturn {
                 x_um: x,
@@ -269,8 +264,16 @@ impl Controller {
                 since_us: dwell.since_us,
                 min_um: lo,
                 max_um: hi,
-                late_min_um: if late { x } else { min_num(dwell.late_min_um, x) },
-                late_max_um: if late { x } else { max_num(dwell.late_max_um, x) },
+                late_min_um: if late {
+                    x
+                } else {
+                    min_num(dwell.late_min_um, x)
+                },
+                late_max_um: if late {
+                    x
+                } else {
+                    max_num(dwell.late_max_um, x)
+                },
             }
         } else {
             Dwell {
@@ -318,10 +321,8 @@ impl Controller {
                 // After the first swing: in an outer well (soft, slow: the sampled brake
                 // leads its swing by far less than a quarter period) the brake rings the
                 // shuttle down.
-                if let (Some(v), Ok(here)) =
-                    (self.velocity_ahead(), self.learned.equilibria.classify(x))
-                {
-                    if here != State::Center {
+                if let Ok(here) = self.learned.equilibria.classify(x) {
+                    if let (true, Some(v)) = (here != State::Center, self.velocity_ahead()) {
                         force = self.brake_force(here, v, x);
                     }
                 }
@@ -591,25 +592,6 @@ impl Controller {
         Some((self.last.x_um - self.prev.x_um) / dt_us)
     }
 
-    /// Whether the shuttle at `x` moving at `v` has the kinetic energy to coast over the
-    /// leg's release point with no force: `1/2 m v^2` more than [`COAST_MARGIN`] times
-    /// the energy the table's curve climbs from `x` to the release point. Needs the
-    /// moving mass (the table's dynamics); without it, never.
-    fn coasts_over(&self, leg: &Leg, x: f32, v: Option<f32>) -> bool {
-        let (Some(d), Some(v)) = (&self.table.dynamics, v) else {
-            return false;
-        };
-        if !beyond(leg.upwards, v, 0.0) {
-            return false;
-        }
-        let curve = self.curve(leg.to);
-        let (Ok(e_here), Ok(e_release)) = (curve.energy_pj(x), curve.energy_pj(leg.release_um))
-        else {
-            return false;
-        };
-        0.5 * d.mass_ng * v * v > COAST_MARGIN * (e_release - e_here)
-    }
-
     /// The curve the shuttle follows towards `aim`: the return path's on the way in from
     /// an outer state of a design whose parts snap, else the loading path's.
     fn curve(&self, aim: State) -> &crate::table::ForceTable {
@@ -628,13 +610,13 @@ impl Controller {
 
     /// The shuttle's mean velocity over the coming period, um/us: the last two readings'
     /// velocity (the mean over the last period) carried on by the change since the pair
-    /// before (when the readings are evenly spaced; else the last velocity). The brake
-    /// acts over the coming period: braking on the last period's speed would lag the
-    /// shuttle by a whole period and push it back once it has turned.
+    /// before (when the readings are evenly spaced; else the last velocity). (Foreseeing
+    /// it with the table's curve and mass was tried: on a device unlike its table the
+    /// curve's force makes a phantom speed that the brake then pumps.)
     fn velocity_ahead(&self) -> Option<f32> {
         let v = self.velocity()?;
-        let dt = self.last.at_us.saturating_sub(self.prev.at_us);
-        if self.prev_v.is_nan() || dt != u64::from(self.cfg.period_us) {
+        let gap = self.last.at_us.saturating_sub(self.prev.at_us);
+        if self.prev_v.is_nan() || gap != u64::from(self.cfg.period_us) {
             return Some(v);
         }
         Some(v + (v - self.prev_v))
@@ -653,19 +635,22 @@ impl Controller {
         let e = &self.learned.equilibria;
         let d = x - e.position_um(aim);
         // Too slow to measure, or turning within the coming period (the last period's
-        // velocity and the coming one's disagree): no brake, which would push the turned
+        // velocity and the foreseen one disagree): no brake, which would push the turned
         // shuttle on.
-        let turning = self.velocity().is_some_and(|last| last * v <= 0.0);
-        if math::abs(v) <= v_min || turning {
+        let Some(last) = self.velocity() else {
+            return 0.0;
+        };
+        if math::abs(last) <= v_min || last * v <= 0.0 {
             return 0.0;
         }
+        let speed = math::abs(v);
         // `x` is finite here (checked on entry); the fallback keeps this total.
         let here = e.classify(x).unwrap_or(State::Center);
         let l = &self.cfg.limits;
         let b = &self.brake;
         // Oppose the velocity: the brake only ever takes energy out. `want` and the caps
         // are finite (a finite gain, a finite speed, limits checked by `new`).
-        let mut want = self.brake_gain * math::abs(v);
+        let mut want = self.brake_gain * speed;
         if d * v < 0.0 {
             // Falling in towards `aim`: never more than a part of the pull of the
             // device there (as the table knows it), so that the brake cannot stop the
