@@ -14,9 +14,6 @@ use std::fmt;
 
 /// Grid spacing used to find sign changes of the force and its extremes, um.
 pub const GRID_STEP_UM: f64 = 0.05;
-/// Largest |force| at a located equilibrium, uN; a larger residual means the force
-/// jumps there.
-pub const ROOT_FORCE_TOL_UN: f64 = 1e-6;
 /// Equilibria are located to this accuracy, um.
 pub const ROOT_TOL_UM: f64 = 1e-6;
 
@@ -453,7 +450,15 @@ fn classify(eq: &[Equilibrium]) -> Result<[f64; 5], String> {
     })
 }
 
-/// Safeguarded Newton on F between two grid points whose forces differ in sign.
+/// Safeguarded Newton on F between two points of one branch whose forces differ in sign.
+///
+/// Both ends come from a continuation that refuses any step whose angles do not follow
+/// the branch's tangents, and every trial point is continued from a bracket end, so the
+/// parts stay on one branch throughout: a force that changes sign here does so through
+/// zero, and the zero is refined like any other, to [`ROOT_TOL_UM`]. (A part that
+/// snaps is a jump of its angles between branches, which the continuation reports as a
+/// snap; it is never judged by the size of a force residual, which at a steep unstable
+/// zero is rounding.)
 fn refine_root<M: ForceModel + ?Sized>(
     device: &M,
     a: &M::Point,
@@ -470,23 +475,18 @@ fn refine_root<M: ForceModel + ?Sized>(
     } else {
         b.clone()
     };
-    for _ in 0..100 {
-        if cur.force_un() == 0.0 || (hi.x_um() - lo.x_um()).abs() < ROOT_TOL_UM * 0.1 {
+    for _ in 0..200 {
+        if cur.force_un() == 0.0 || (hi.x_um() - lo.x_um()).abs() < ROOT_TOL_UM * 0.01 {
             break;
         }
         let newton = cur.x_um() - cur.force_un() / cur.stiffness_un_per_um();
         let (l, h) = (lo.x_um().min(hi.x_um()), lo.x_um().max(hi.x_um()));
-        let mut next = if newton.is_finite() && newton > l && newton < h {
+        let next = if newton.is_finite() && newton > l && newton < h {
             newton
         } else {
             0.5 * (l + h)
         };
-        if (next - cur.x_um()).abs() < ROOT_TOL_UM * 0.01 {
-            // Converged by Newton: confirm with one more evaluation then stop.
-            next = cur.x_um() - cur.force_un() / cur.stiffness_un_per_um();
-            cur = near(device, &cur, next)?;
-            break;
-        }
+        let converged = (next - cur.x_um()).abs() < ROOT_TOL_UM * 0.01;
         let p = near(device, &cur, next)?;
         if p.force_un() <= 0.0 {
             lo = p.clone();
@@ -494,31 +494,25 @@ fn refine_root<M: ForceModel + ?Sized>(
             hi = p.clone();
         }
         cur = p;
+        if converged {
+            break;
+        }
     }
-    // A sign change of a force that jumps (a part snapping between two grid points) is
-    // no equilibrium: say so rather than report one. 1e-6 uN is far above the residual
-    // of a true root (about 1e-12 uN) and far below any jump.
-    if cur.force_un().abs() > ROOT_FORCE_TOL_UN {
-        return Err(SolveError {
-            x_um: cur.x_um(),
-            part: crate::model::PartName::Upper,
-            reason: format!(
-                "the force changes sign by a jump of {:.3e} uN here, not through zero \
-                 (a part snaps): no equilibrium",
-                cur.force_un().abs()
-            ),
-        });
-    }
+    // The bracket end or Newton iterate nearest to zero force.
+    let best = [lo, hi, cur]
+        .into_iter()
+        .min_by(|p, q| p.force_un().abs().total_cmp(&q.force_un().abs()))
+        .expect("non-empty");
     Ok(Equilibrium {
-        x_um: cur.x_um(),
-        kind: if cur.stiffness_un_per_um() > 0.0 {
+        x_um: best.x_um(),
+        kind: if best.stiffness_un_per_um() > 0.0 {
             Stability::Stable
         } else {
             Stability::Unstable
         },
-        stiffness_un_per_um: cur.stiffness_un_per_um(),
-        energy_pj: cur.energy_pj(),
-        force_un: cur.force_un(),
+        stiffness_un_per_um: best.stiffness_un_per_um(),
+        energy_pj: best.energy_pj(),
+        force_un: best.force_un(),
     })
 }
 
