@@ -9,7 +9,8 @@
 //! paper's PRBM, `analyse(&BeamDevice)` or `analyse(&Model)` likewise).
 
 use crate::force_model::{CurvePoint, ForceModel};
-use crate::model::{SolveError, MAX_STEP_UM};
+use crate::model::{PartName, SolveError, MAX_STEP_UM};
+use crate::path::{PathKind, Snap, SolvedPath};
 use std::fmt;
 
 /// Grid spacing used to find sign changes of the force and its extremes, um.
@@ -138,6 +139,12 @@ impl Transition {
 }
 
 /// The positions and force extremes of a tristable device (D < u- < C < u+ < U).
+///
+/// Positions and the thresholds leaving center come from the loading path; the
+/// extremes that bound a switch leaving an outer state come from the return path, which
+/// is the loading path for a design whose parts do not snap (DESIGN.md section 7). A
+/// point of no return is an unstable zero of its path's force, or a snap through which
+/// the force changes sign.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Tristable {
     /// Stable down position D, um.
@@ -150,14 +157,20 @@ pub struct Tristable {
     pub unstable_high_um: f64,
     /// Stable up position U, um.
     pub up_um: f64,
-    /// Max F on [D, u-] (positive).
+    /// Max F on [D, u-] (positive), on the return path: with u- the return path's.
     pub max_down_low: Extreme,
     /// Min F on [u-, C] (negative): the center -> down threshold.
     pub min_low_center: Extreme,
     /// Max F on [C, u+] (positive): the center -> up threshold.
     pub max_center_high: Extreme,
-    /// Min F on [u+, U] (negative).
+    /// Min F on [u+, U] (negative), on the return path: with u+ the return path's.
     pub min_high_up: Extreme,
+    /// The return path's point of no return between D and C, um: where a shuttle coming
+    /// in from down passes the point of no return (`unstable_low_um` when the two paths
+    /// are one).
+    pub return_unstable_low_um: f64,
+    /// The return path's point of no return between C and U, um.
+    pub return_unstable_high_um: f64,
 }
 
 impl Tristable {
@@ -223,18 +236,63 @@ impl Tristable {
     }
 }
 
+/// A part snapping, as the analysis reports it (whole-device values).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SnapEvent {
+    /// The part that snaps.
+    pub part: PartName,
+    /// Where, um.
+    pub x_um: f64,
+    /// On which path.
+    pub path: PathKind,
+    /// Whole-device force just before, uN.
+    pub force_before_un: f64,
+    /// Whole-device force just after, uN.
+    pub force_after_un: f64,
+    /// Whole-device energy just before, pJ.
+    pub energy_before_pj: f64,
+    /// Energy released by the snap, pJ.
+    pub energy_released_pj: f64,
+}
+
+impl SnapEvent {
+    fn of<P: CurvePoint>(s: &Snap<P>) -> SnapEvent {
+        SnapEvent {
+            part: s.part,
+            x_um: s.x_um,
+            path: s.path,
+            force_before_un: s.force_before_un(),
+            force_after_un: s.force_after_un(),
+            energy_before_pj: s.before.energy_pj(),
+            energy_released_pj: s.energy_released_pj(),
+        }
+    }
+
+    /// Whether the force changes sign through the snap: no equilibrium, the snap is a
+    /// point of no return.
+    pub fn crosses_zero(&self) -> bool {
+        (self.force_before_un > 0.0) != (self.force_after_un > 0.0)
+    }
+}
+
 /// Everything the tools report about one device.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Analysis {
     /// The displacement range searched, um.
     pub range_um: (f64, f64),
-    /// Every zero of the force in the range, in increasing x.
+    /// Every zero of the loading path's force in the range, in increasing x.
     pub equilibria: Vec<Equilibrium>,
+    /// Every zero of the return path's force, in increasing x: the same as `equilibria`
+    /// when the two paths are one (no part snaps between the outer states), and for a
+    /// device that is not tristable (the return path starts at outer stable states).
+    pub return_equilibria: Vec<Equilibrium>,
+    /// Every snap on either path, loading first, each in increasing x.
+    pub snaps: Vec<SnapEvent>,
     /// Present when the device is tristable.
     pub tristable: Option<Tristable>,
     /// Present when it is not: a plain statement why.
     pub not_tristable_because: Option<String>,
-    /// Largest |force| on the curve over the range, uN, and where.
+    /// Largest |force| on the loading path over the range, uN, and where.
     pub peak_force: Extreme,
 }
 
@@ -242,6 +300,12 @@ impl Analysis {
     /// The six transitions, empty when the device is not tristable.
     pub fn transitions(&self) -> Vec<Transition> {
         self.tristable.map(|t| t.transitions()).unwrap_or_default()
+    }
+
+    /// Whether the return path differs from the loading path (a part snaps between the
+    /// outer stable states).
+    pub fn has_return_path(&self) -> bool {
+        self.snaps.iter().any(|s| s.path == PathKind::Return)
     }
 }
 
@@ -274,22 +338,8 @@ pub fn analyse_range<M: ForceModel + ?Sized>(
 /// um: five times [`GRID_STEP_UM`], with the same refinement of every root and extreme.
 pub const COARSE_GRID_STEP_UM: f64 = 0.25;
 
-/// [`analyse_range`] with the sign changes of the force searched on a grid of `step_um`
-/// (at most [`MAX_STEP_UM`]); roots and extremes are refined exactly as there, so a
-/// coarser grid changes no reported number, only the cost. On a grid coarser than
-/// [`GRID_STEP_UM`], an interval whose cubic (Hermite, from the force and stiffness at its
-/// ends) comes near zero is searched again at [`GRID_STEP_UM`], so that a close pair of
-/// equilibria is not stepped over.
-pub fn analyse_on_grid<M: ForceModel + ?Sized>(
-    device: &M,
-    (lo, hi): (f64, f64),
-    step_um: f64,
-) -> Result<Analysis, SolveError> {
-    let step_um = if step_um.is_finite() && step_um > 0.0 {
-        step_um.min(MAX_STEP_UM)
-    } else {
-        GRID_STEP_UM
-    };
+/// The search grid of [`analyse_on_grid`]: 0, then `step_um` at most outward to each end.
+pub fn search_grid(lo: f64, hi: f64, step_um: f64) -> Vec<f64> {
     let n_hi = (hi / step_um).ceil().max(1.0) as usize;
     let n_lo = (-lo / step_um).ceil().max(1.0) as usize;
     let mut xs = Vec::with_capacity(n_hi + n_lo + 1);
@@ -300,64 +350,96 @@ pub fn analyse_on_grid<M: ForceModel + ?Sized>(
     for i in 1..=n_hi {
         xs.push(hi * i as f64 / n_hi as f64);
     }
-    let mut pts = device.solve(&xs)?;
-    if step_um > GRID_STEP_UM * 1.5 {
-        pts = densify_near_zeros(device, pts)?;
-    }
-    let i0 = pts
-        .iter()
-        .position(|p| p.x_um() == 0.0)
-        .expect("the grid holds x = 0");
+    xs
+}
 
-    let mut equilibria = Vec::new();
-    for w in pts.windows(2) {
-        let (a, b) = (&w[0], &w[1]);
-        if a.x_um() == 0.0 {
-            continue; // zero handled on its own below
-        }
-        if b.x_um() == 0.0 {
-            continue;
-        }
-        if a.force_un() == 0.0 || (a.force_un() > 0.0) != (b.force_un() > 0.0) {
-            equilibria.push(refine_root(device, a, b)?);
-        }
-    }
-    let c = &pts[i0];
-    equilibria.push(Equilibrium {
-        x_um: 0.0,
-        kind: if c.stiffness_un_per_um() > 0.0 {
-            Stability::Stable
-        } else {
-            Stability::Unstable
-        },
-        stiffness_un_per_um: c.stiffness_un_per_um(),
-        energy_pj: c.energy_pj(),
-        force_un: c.force_un(),
-    });
-    equilibria.sort_by(|p, q| p.x_um.total_cmp(&q.x_um));
+/// [`analyse_range`] with the sign changes of the force searched on a grid of `step_um`
+/// (at most [`MAX_STEP_UM`]); roots and extremes are refined exactly as there, so a
+/// coarser grid changes no reported number, only the cost. On a grid coarser than
+/// [`GRID_STEP_UM`], an interval whose cubic (Hermite, from the force and stiffness at its
+/// ends) comes near zero is searched again at [`GRID_STEP_UM`], so that a close pair of
+/// equilibria is not stepped over.
+///
+/// The loading path decides the equilibria and the thresholds leaving center; when a part
+/// snaps between the outer stable states, the return path (solved on the same grid) gives
+/// the points of no return and the window bounds of the switches leaving them.
+pub fn analyse_on_grid<M: ForceModel + ?Sized>(
+    device: &M,
+    (lo, hi): (f64, f64),
+    step_um: f64,
+) -> Result<Analysis, SolveError> {
+    let step_um = if step_um.is_finite() && step_um > 0.0 {
+        step_um.min(MAX_STEP_UM)
+    } else {
+        GRID_STEP_UM
+    };
+    let xs = search_grid(lo, hi, step_um);
+    let coarse = step_um > GRID_STEP_UM * 1.5;
+    let loading = device.loading_path(&xs)?;
+    let load = PathNodes::new(device, loading, PathKind::Loading, coarse)?;
+    let load_f = load.features(device)?;
 
-    let peak = pts
+    let peak = load
+        .nodes
         .iter()
-        .max_by(|p, q| p.force_un().abs().total_cmp(&q.force_un().abs()))
+        .max_by(|p, q| p.p.force_un().abs().total_cmp(&q.p.force_un().abs()))
         .expect("grid is not empty");
     let peak_force = Extreme {
-        x_um: peak.x_um(),
-        force_un: peak.force_un(),
+        x_um: peak.p.x_um(),
+        force_un: peak.p.force_un(),
     };
+    let mut snaps: Vec<SnapEvent> = load.snaps.clone();
+    let mut return_equilibria = load_f.equilibria.clone();
 
-    let (tristable, why) = match classify(&equilibria) {
+    let (tristable, why) = match classify(&load_f.separators) {
         Ok([d, um, cc, up, u]) => {
-            let ext = |a: f64, b: f64, max: bool| extreme(device, &pts, a, b, max);
+            // The return path differs only when a part snaps between the outer states.
+            let differs = load.snaps.iter().any(|s| s.x_um > d && s.x_um < u);
+            let ret = if differs {
+                let rp = device.return_path(&xs, (d, u))?;
+                let nodes = PathNodes::new(device, rp, PathKind::Return, coarse)?;
+                let f = nodes.features(device)?;
+                snaps.extend(nodes.snaps.iter().copied());
+                return_equilibria = f.equilibria.clone();
+                Some((nodes, f))
+            } else {
+                None
+            };
+            // The return path's points of no return: the separator nearest each outer state.
+            let (rum, rup) = match &ret {
+                None => (um, up),
+                Some((_, f)) => {
+                    let inner = |a: f64, b: f64, nearest_b: bool| {
+                        let v = f
+                            .separators
+                            .iter()
+                            .filter(|s| s.kind != 'S' && s.x_um > a && s.x_um < b)
+                            .map(|s| s.x_um);
+                        if nearest_b {
+                            v.fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))))
+                        } else {
+                            v.fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.min(x))))
+                        }
+                    };
+                    (
+                        inner(d, cc, false).unwrap_or(um),
+                        inner(cc, u, true).unwrap_or(up),
+                    )
+                }
+            };
+            let rnodes = ret.as_ref().map_or(&load, |(n, _)| n);
             let t = Tristable {
                 down_um: d,
                 unstable_low_um: um,
                 center_um: cc,
                 unstable_high_um: up,
                 up_um: u,
-                max_down_low: ext(d, um, true)?,
-                min_low_center: ext(um, cc, false)?,
-                max_center_high: ext(cc, up, true)?,
-                min_high_up: ext(up, u, false)?,
+                max_down_low: rnodes.extreme(device, d, rum, true)?,
+                min_low_center: load.extreme(device, um, cc, false)?,
+                max_center_high: load.extreme(device, cc, up, true)?,
+                min_high_up: rnodes.extreme(device, rup, u, false)?,
+                return_unstable_low_um: rum,
+                return_unstable_high_um: rup,
             };
             (Some(t), None)
         }
@@ -365,82 +447,329 @@ pub fn analyse_on_grid<M: ForceModel + ?Sized>(
     };
     Ok(Analysis {
         range_um: (lo, hi),
-        equilibria,
+        equilibria: load_f.equilibria,
+        return_equilibria,
+        snaps,
         tristable,
         not_tristable_because: why,
         peak_force,
     })
 }
 
-/// Inserts points at [`GRID_STEP_UM`] into every interval of a coarse grid whose Hermite
-/// cubic comes within a tenth of the smaller end force of zero (or crosses it), where a
-/// close pair of zeros could hide.
-fn densify_near_zeros<M: ForceModel + ?Sized>(
-    device: &M,
-    pts: Vec<M::Point>,
-) -> Result<Vec<M::Point>, SolveError> {
-    let mut out = Vec::with_capacity(pts.len());
-    for (i, a) in pts.iter().enumerate() {
-        out.push(a.clone());
-        let Some(b) = pts.get(i + 1) else { break };
-        let h = b.x_um() - a.x_um();
-        let suspicious = (a.force_un() > 0.0) == (b.force_un() > 0.0) && {
-            let (fa, fb) = (a.force_un(), b.force_un());
-            let (sa, sb) = (a.stiffness_un_per_um() * h, b.stiffness_un_per_um() * h);
-            let floor = 0.1 * fa.abs().min(fb.abs());
-            (1..16).any(|k| {
-                let t = k as f64 / 16.0;
-                let (t2, t3) = (t * t, t * t * t);
-                let f = (2.0 * t3 - 3.0 * t2 + 1.0) * fa
-                    + (t3 - 2.0 * t2 + t) * sa
-                    + (-2.0 * t3 + 3.0 * t2) * fb
-                    + (t3 - t2) * sb;
-                (f > 0.0) != (fa > 0.0) || f.abs() < floor
-            })
-        };
-        if suspicious {
-            let n = (h.abs() / GRID_STEP_UM).ceil() as usize;
-            let mut cur = a.clone();
-            for k in 1..n {
-                let x = a.x_um() + h * k as f64 / n as f64;
-                if x == 0.0 {
-                    continue;
-                }
-                cur = device.solve_from(&cur, x)?;
-                out.push(cur.clone());
-            }
-        }
-    }
-    Ok(out)
+/// One point of a path in the analysis: a grid point, or one side of a snap.
+struct Node<P> {
+    p: P,
+    /// Which stretch of the path between snaps it belongs to.
+    seg: usize,
+    /// One side of a snap (the end of a branch): an exact value of the path, not a point
+    /// to continue from.
+    snap_end: bool,
 }
 
-/// The five positions D, u-, C, u+, U, or a plain statement why the zeros are not those
-/// of a tristable device.
-fn classify(eq: &[Equilibrium]) -> Result<[f64; 5], String> {
-    let stable: Vec<f64> = eq
-        .iter()
-        .filter(|e| e.kind == Stability::Stable)
-        .map(|e| e.x_um)
-        .collect();
-    let pattern: String = eq
-        .iter()
-        .map(|e| {
-            if e.kind == Stability::Stable {
-                'S'
+/// A solved path on the search grid, in increasing x, its snaps placed as two nodes.
+struct PathNodes<P> {
+    nodes: Vec<Node<P>>,
+    snaps: Vec<SnapEvent>,
+}
+
+/// Where the force changes sign along a path.
+struct Separator {
+    x_um: f64,
+    /// 'S' stable zero, 'U' unstable zero, 'X' a snap through which the force falls
+    /// through zero (a point of no return), 'Y' one through which it rises.
+    kind: char,
+}
+
+struct Features {
+    equilibria: Vec<Equilibrium>,
+    separators: Vec<Separator>,
+}
+
+impl<P: CurvePoint> PathNodes<P> {
+    fn new<M: ForceModel<Point = P> + ?Sized>(
+        device: &M,
+        path: SolvedPath<P>,
+        kind: PathKind,
+        coarse: bool,
+    ) -> Result<PathNodes<P>, SolveError> {
+        let mut pts: Vec<(P, bool)> = path.points.into_iter().map(|p| (p, false)).collect();
+        let events: Vec<SnapEvent> = path.snaps.iter().map(SnapEvent::of).collect();
+        for s in path.snaps {
+            // The branch covering x < x_s sits left of the one covering x > x_s: the
+            // state before the snap lies on the side the path comes from.
+            let outward = match kind {
+                PathKind::Loading => s.x_um > 0.0,
+                PathKind::Return => s.x_um < 0.0,
+            };
+            let (l, r) = if outward {
+                (s.before, s.after)
             } else {
-                'U'
+                (s.after, s.before)
+            };
+            pts.push((l, true));
+            pts.push((r, true));
+        }
+        // Stable sort: the two sides of a snap stay in order (left, right).
+        pts.sort_by(|a, b| a.0.x_um().total_cmp(&b.0.x_um()));
+        let mut nodes = Vec::with_capacity(pts.len());
+        let mut seg = 0;
+        let mut prev_snap_x = f64::NAN;
+        let mut left_side = false;
+        for (p, snap_end) in pts {
+            if snap_end {
+                if !(left_side && p.x_um() == prev_snap_x) {
+                    // The left side of a snap: the stretch goes on to it.
+                    left_side = true;
+                    prev_snap_x = p.x_um();
+                } else {
+                    // The right side starts the next stretch.
+                    seg += 1;
+                    left_side = false;
+                }
             }
+            nodes.push(Node { p, seg, snap_end });
+        }
+        let mut out = PathNodes {
+            nodes,
+            snaps: events,
+        };
+        if coarse {
+            out.densify_near_zeros(device)?;
+        }
+        Ok(out)
+    }
+
+    /// Inserts points at [`GRID_STEP_UM`] into every interval of a coarse grid whose
+    /// Hermite cubic comes within a tenth of the smaller end force of zero (or crosses
+    /// it), where a close pair of zeros could hide; never across a snap.
+    fn densify_near_zeros<M: ForceModel<Point = P> + ?Sized>(
+        &mut self,
+        device: &M,
+    ) -> Result<(), SolveError> {
+        let old = std::mem::take(&mut self.nodes);
+        let mut out = Vec::with_capacity(old.len());
+        let mut it = old.into_iter().peekable();
+        while let Some(a) = it.next() {
+            let extra = match it.peek() {
+                Some(b) if b.seg == a.seg && !a.snap_end && !b.snap_end => {
+                    let (pa, pb) = (&a.p, &b.p);
+                    let h = pb.x_um() - pa.x_um();
+                    let suspicious = (pa.force_un() > 0.0) == (pb.force_un() > 0.0) && {
+                        let (fa, fb) = (pa.force_un(), pb.force_un());
+                        let (sa, sb) = (pa.stiffness_un_per_um() * h, pb.stiffness_un_per_um() * h);
+                        let floor = 0.1 * fa.abs().min(fb.abs());
+                        (1..16).any(|k| {
+                            let t = k as f64 / 16.0;
+                            let (t2, t3) = (t * t, t * t * t);
+                            let f = (2.0 * t3 - 3.0 * t2 + 1.0) * fa
+                                + (t3 - 2.0 * t2 + t) * sa
+                                + (-2.0 * t3 + 3.0 * t2) * fb
+                                + (t3 - t2) * sb;
+                            (f > 0.0) != (fa > 0.0) || f.abs() < floor
+                        })
+                    };
+                    let mut extra = Vec::new();
+                    if suspicious {
+                        let n = (h.abs() / GRID_STEP_UM).ceil() as usize;
+                        let mut cur = pa.clone();
+                        for k in 1..n {
+                            let x = pa.x_um() + h * k as f64 / n as f64;
+                            if x == 0.0 {
+                                continue;
+                            }
+                            cur = device.solve_from(&cur, x)?;
+                            extra.push(Node {
+                                p: cur.clone(),
+                                seg: a.seg,
+                                snap_end: false,
+                            });
+                        }
+                    }
+                    extra
+                }
+                _ => Vec::new(),
+            };
+            out.push(a);
+            out.extend(extra);
+        }
+        self.nodes = out;
+        Ok(())
+    }
+
+    /// The zeros of the force and the snaps through which it changes sign.
+    fn features<M: ForceModel<Point = P> + ?Sized>(
+        &self,
+        device: &M,
+    ) -> Result<Features, SolveError> {
+        let mut equilibria = Vec::new();
+        let mut separators = Vec::new();
+        for w in self.nodes.windows(2) {
+            let (a, b) = (&w[0], &w[1]);
+            if a.seg != b.seg {
+                // The two sides of a snap.
+                let (fa, fb) = (a.p.force_un(), b.p.force_un());
+                if (fa > 0.0) != (fb > 0.0) {
+                    separators.push(Separator {
+                        x_um: a.p.x_um(),
+                        kind: if fa > 0.0 { 'X' } else { 'Y' },
+                    });
+                }
+                continue;
+            }
+            if a.p.x_um() == 0.0 || b.p.x_um() == 0.0 {
+                continue; // the zero at center is taken on its own below
+            }
+            if a.p.force_un() == 0.0 || (a.p.force_un() > 0.0) != (b.p.force_un() > 0.0) {
+                let e = refine_root(device, a, b)?;
+                separators.push(Separator {
+                    x_um: e.x_um,
+                    kind: if e.kind == Stability::Stable {
+                        'S'
+                    } else {
+                        'U'
+                    },
+                });
+                equilibria.push(e);
+            }
+        }
+        if let Some(c) = self.nodes.iter().find(|n| n.p.x_um() == 0.0 && !n.snap_end) {
+            let kind = if c.p.stiffness_un_per_um() > 0.0 {
+                Stability::Stable
+            } else {
+                Stability::Unstable
+            };
+            // A path that comes back to center on another branch has no zero there.
+            if c.p.force_un().abs() <= 1e-9 * (1.0 + c.p.stiffness_un_per_um().abs()) {
+                equilibria.push(Equilibrium {
+                    x_um: 0.0,
+                    kind,
+                    stiffness_un_per_um: c.p.stiffness_un_per_um(),
+                    energy_pj: c.p.energy_pj(),
+                    force_un: c.p.force_un(),
+                });
+                separators.push(Separator {
+                    x_um: 0.0,
+                    kind: if kind == Stability::Stable { 'S' } else { 'U' },
+                });
+            }
+        }
+        equilibria.sort_by(|p, q| p.x_um.total_cmp(&q.x_um));
+        separators.sort_by(|p, q| p.x_um.total_cmp(&q.x_um));
+        Ok(Features {
+            equilibria,
+            separators,
         })
+    }
+
+    /// The extreme (max when `max`, else min) of F on [a, b] along the path, refined
+    /// where dF/dx = 0 inside a stretch; a snap's sides are values the path takes.
+    fn extreme<M: ForceModel<Point = P> + ?Sized>(
+        &self,
+        device: &M,
+        a: f64,
+        b: f64,
+        max: bool,
+    ) -> Result<Extreme, SolveError> {
+        let sign = if max { 1.0 } else { -1.0 };
+        let nodes = &self.nodes;
+        let inside = nodes.iter().enumerate().filter(|(_, n)| {
+            let x = n.p.x_um();
+            x > a && x < b
+        });
+        let best = inside
+            .max_by(|(_, p), (_, q)| (sign * p.p.force_un()).total_cmp(&(sign * q.p.force_un())));
+        let Some((i, bn)) = best else {
+            // No point inside: the interval is narrower than the grid; take its middle.
+            let from = nodes
+                .iter()
+                .filter(|n| !n.snap_end)
+                .min_by(|p, q| {
+                    (p.p.x_um() - 0.5 * (a + b))
+                        .abs()
+                        .total_cmp(&(q.p.x_um() - 0.5 * (a + b)).abs())
+                })
+                .expect("grid is not empty");
+            let mid = device.solve_from(&from.p, 0.5 * (a + b))?;
+            return Ok(Extreme {
+                x_um: mid.x_um(),
+                force_un: mid.force_un(),
+            });
+        };
+        let at = |n: &Node<P>| Extreme {
+            x_um: n.p.x_um(),
+            force_un: n.p.force_un(),
+        };
+        if bn.snap_end {
+            return Ok(at(bn));
+        }
+        // Bracket the zero of the stiffness between the neighbours of the grid extreme,
+        // both on its stretch and neither a snap's side.
+        let same = |j: usize| nodes[j].seg == bn.seg && !nodes[j].snap_end;
+        let l = if i > 0 && same(i - 1) { i - 1 } else { i };
+        let r = if i + 1 < nodes.len() && same(i + 1) {
+            i + 1
+        } else {
+            i
+        };
+        let (mut lo, mut hi) = (nodes[l].p.clone(), nodes[r].p.clone());
+        if (lo.stiffness_un_per_um() > 0.0) == (hi.stiffness_un_per_um() > 0.0) {
+            return Ok(at(bn));
+        }
+        let mut cur = bn.p.clone();
+        for _ in 0..80 {
+            if (hi.x_um() - lo.x_um()).abs() < 1e-9 {
+                break;
+            }
+            let mid = 0.5 * (lo.x_um() + hi.x_um());
+            let p = device.solve_from(&cur, mid)?;
+            if (p.stiffness_un_per_um() > 0.0) == (lo.stiffness_un_per_um() > 0.0) {
+                lo = p.clone();
+            } else {
+                hi = p.clone();
+            }
+            cur = p;
+        }
+        let best = [lo, hi, cur, bn.p.clone()]
+            .into_iter()
+            .max_by(|p, q| (sign * p.force_un()).total_cmp(&(sign * q.force_un())))
+            .expect("non-empty");
+        Ok(Extreme {
+            x_um: best.x_um(),
+            force_un: best.force_un(),
+        })
+    }
+}
+
+/// The five positions D, u-, C, u+, U (a point of no return may be a snap through which
+/// the force falls through zero), or a plain statement why the zeros are not those of a
+/// tristable device.
+fn classify(seps: &[Separator]) -> Result<[f64; 5], String> {
+    let pattern: String = seps
+        .iter()
+        .map(|s| if s.kind == 'X' { 'U' } else { s.kind })
         .collect();
-    if pattern == "SUSUS" {
-        let x: Vec<f64> = eq.iter().map(|e| e.x_um).collect();
+    if pattern == "SUSUS" && seps[2].x_um == 0.0 {
+        let x: Vec<f64> = seps.iter().map(|e| e.x_um).collect();
         return Ok([x[0], x[1], x[2], x[3], x[4]]);
     }
+    let stable: Vec<f64> = seps
+        .iter()
+        .filter(|e| e.kind == 'S')
+        .map(|e| e.x_um)
+        .collect();
     let list = stable
         .iter()
         .map(|x| format!("{x:+.3} um"))
         .collect::<Vec<_>>()
         .join(", ");
+    if let Some(y) = seps.iter().find(|s| s.kind == 'Y') {
+        return Err(format!(
+            "the force rises through zero by a snap at {:+.3} um: a shuttle released there has no \
+             equilibrium to rest in (stable positions: {})",
+            y.x_um,
+            if list.is_empty() { "none".into() } else { list }
+        ));
+    }
     Err(match stable.len() {
         0 => "no stable position was found".to_string(),
         1 => format!("monostable: the only stable position is at {list}"),
@@ -450,43 +779,53 @@ fn classify(eq: &[Equilibrium]) -> Result<[f64; 5], String> {
     })
 }
 
-/// Safeguarded Newton on F between two points of one branch whose forces differ in sign.
+/// Safeguarded Newton on F between two points of one stretch of a path whose forces
+/// differ in sign.
 ///
-/// Both ends come from a continuation that refuses any step whose angles do not follow
-/// the branch's tangents, and every trial point is continued from a bracket end, so the
-/// parts stay on one branch throughout: a force that changes sign here does so through
-/// zero, and the zero is refined like any other, to [`ROOT_TOL_UM`]. (A part that
-/// snaps is a jump of its angles between branches, which the continuation reports as a
-/// snap; it is never judged by the size of a force residual, which at a steep unstable
-/// zero is rounding.)
+/// Both ends lie on one branch of each part (a snap between them would have made two
+/// stretches), and every trial point is continued from a grid point or an earlier trial,
+/// so the parts stay on that branch: a force that changes sign here does so through
+/// zero, and the zero is refined like any other, to [`ROOT_TOL_UM`]. (A part that snaps is
+/// a jump of its state between branches, which the continuation reports as a snap; it is
+/// never judged by the size of a force residual, which at a steep unstable zero is
+/// rounding.)
 fn refine_root<M: ForceModel + ?Sized>(
     device: &M,
-    a: &M::Point,
-    b: &M::Point,
+    a: &Node<M::Point>,
+    b: &Node<M::Point>,
 ) -> Result<Equilibrium, SolveError> {
-    let (mut lo, mut hi) = if a.force_un() <= 0.0 {
-        (a.clone(), b.clone())
+    let (pa, pb) = (&a.p, &b.p);
+    let (mut lo, mut hi) = if pa.force_un() <= 0.0 {
+        (pa.clone(), pb.clone())
     } else {
-        (b.clone(), a.clone())
+        (pb.clone(), pa.clone())
     };
-    // lo has F <= 0, hi has F > 0 (positions in either order).
-    let mut cur = if a.force_un().abs() < b.force_un().abs() {
-        a.clone()
-    } else {
-        b.clone()
+    // lo has F <= 0, hi has F > 0 (positions in either order). Continue from a grid
+    // point, never from a snap's side (a branch's degenerate end).
+    let mut cur = match (a.snap_end, b.snap_end) {
+        (false, true) => pa.clone(),
+        (true, false) => pb.clone(),
+        _ if pa.force_un().abs() < pb.force_un().abs() => pa.clone(),
+        _ => pb.clone(),
     };
+    let mut dx_old = f64::INFINITY;
     for _ in 0..200 {
-        if cur.force_un() == 0.0 || (hi.x_um() - lo.x_um()).abs() < ROOT_TOL_UM * 0.01 {
+        let width = (hi.x_um() - lo.x_um()).abs();
+        if cur.force_un() == 0.0 || width < ROOT_TOL_UM * 0.01 {
             break;
         }
         let newton = cur.x_um() - cur.force_un() / cur.stiffness_un_per_um();
         let (l, h) = (lo.x_um().min(hi.x_um()), lo.x_um().max(hi.x_um()));
-        let next = if newton.is_finite() && newton > l && newton < h {
+        // Newton while it stays inside the bracket and its steps shrink; bisection
+        // otherwise (rtsafe's rule).
+        let dx_newton = (newton - cur.x_um()).abs();
+        let next = if newton.is_finite() && newton > l && newton < h && dx_newton < 0.5 * dx_old {
             newton
         } else {
             0.5 * (l + h)
         };
-        let converged = (next - cur.x_um()).abs() < ROOT_TOL_UM * 0.01;
+        dx_old = (next - cur.x_um()).abs();
+        let converged = dx_old < ROOT_TOL_UM * 0.01;
         let p = near(device, &cur, next)?;
         if p.force_un() <= 0.0 {
             lo = p.clone();
@@ -524,68 +863,6 @@ fn near<M: ForceModel + ?Sized>(
 ) -> Result<M::Point, SolveError> {
     debug_assert!((x - from.x_um()).abs() <= 2.0 * MAX_STEP_UM + 1.0);
     device.solve_from(from, x)
-}
-
-/// The extreme (max when `max`, else min) of F on [a, b], refined where dF/dx = 0.
-fn extreme<M: ForceModel + ?Sized>(
-    device: &M,
-    pts: &[M::Point],
-    a: f64,
-    b: f64,
-    max: bool,
-) -> Result<Extreme, SolveError> {
-    let sign = if max { 1.0 } else { -1.0 };
-    let inside = pts
-        .iter()
-        .enumerate()
-        .filter(|(_, p)| p.x_um() > a && p.x_um() < b);
-    let best =
-        inside.max_by(|(_, p), (_, q)| (sign * p.force_un()).total_cmp(&(sign * q.force_un())));
-    let Some((i, _)) = best else {
-        // No grid point inside: the interval is narrower than the grid; take its middle.
-        let mid = device.at(0.5 * (a + b))?;
-        return Ok(Extreme {
-            x_um: mid.x_um(),
-            force_un: mid.force_un(),
-        });
-    };
-    // Bracket the zero of the stiffness between the neighbours of the grid extreme.
-    let l = if i > 0 { &pts[i - 1] } else { &pts[i] };
-    let r = if i + 1 < pts.len() {
-        &pts[i + 1]
-    } else {
-        &pts[i]
-    };
-    let (mut lo, mut hi) = (l.clone(), r.clone());
-    if (lo.stiffness_un_per_um() > 0.0) == (hi.stiffness_un_per_um() > 0.0) {
-        let p = &pts[i];
-        return Ok(Extreme {
-            x_um: p.x_um(),
-            force_un: p.force_un(),
-        });
-    }
-    let mut cur = pts[i].clone();
-    for _ in 0..80 {
-        if (hi.x_um() - lo.x_um()).abs() < 1e-9 {
-            break;
-        }
-        let mid = 0.5 * (lo.x_um() + hi.x_um());
-        let p = device.solve_from(&cur, mid)?;
-        if (p.stiffness_un_per_um() > 0.0) == (lo.stiffness_un_per_um() > 0.0) {
-            lo = p.clone();
-        } else {
-            hi = p.clone();
-        }
-        cur = p;
-    }
-    let best = [lo, hi, cur, pts[i].clone()]
-        .into_iter()
-        .max_by(|p, q| (sign * p.force_un()).total_cmp(&(sign * q.force_un())))
-        .expect("non-empty");
-    Ok(Extreme {
-        x_um: best.x_um(),
-        force_un: best.force_un(),
-    })
 }
 
 #[cfg(test)]

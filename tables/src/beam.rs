@@ -40,6 +40,7 @@
 
 use crate::design::{Design, PartGeometry};
 use crate::model::{check_finite, part_error, solve_both_parts, PartName, SolveError};
+use crate::path::SolvedPath;
 
 /// The largest step between two solved points of a continuation, um.
 pub const MAX_STEP_UM: f64 = 0.25;
@@ -923,6 +924,23 @@ impl BeamDevice {
             .zip(up.into_iter().zip(lo))
             .map(|(&x, (u, l))| combine(x, u, l))
             .collect())
+    }
+
+    /// The loading path at `xs` (any order) and every snap on it.
+    pub fn loading_path(&self, xs: &[f64]) -> Result<SolvedPath<BeamPoint>, SolveError> {
+        Ok(SolvedPath {
+            points: self.solve(xs)?,
+            snaps: Vec::new(),
+        })
+    }
+
+    /// The return path at `xs` (any order), in from the outer stable states `from_um`.
+    pub fn return_path(
+        &self,
+        xs: &[f64],
+        _from_um: (f64, f64),
+    ) -> Result<SolvedPath<BeamPoint>, SolveError> {
+        self.loading_path(xs)
     }
 
     /// The whole device at `x`, continued from a converged point `from`.

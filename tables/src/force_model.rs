@@ -12,6 +12,7 @@ use crate::beam::{BeamDevice, BeamPoint};
 use crate::design::Design;
 pub use crate::design::ModelKind;
 use crate::model::{linspace, Device, DevicePoint, PartName, SolveError};
+use crate::path::{Snap, SolvedPath};
 
 /// The whole device at one displacement, whichever model solved it.
 pub trait CurvePoint: Clone {
@@ -36,9 +37,22 @@ pub trait ForceModel {
     /// Which model it is.
     fn kind(&self) -> ModelKind;
 
-    /// The whole device at each of `xs` (any order), on the branch of minima continuous
-    /// with the as-fabricated state at x = 0.
-    fn solve(&self, xs: &[f64]) -> Result<Vec<Self::Point>, SolveError>;
+    /// The whole device at each of `xs` (any order), on the loading path: out from the
+    /// as-fabricated state at x = 0, each part snapping where its branch of minima ends.
+    fn solve(&self, xs: &[f64]) -> Result<Vec<Self::Point>, SolveError> {
+        Ok(self.loading_path(xs)?.points)
+    }
+
+    /// The loading path at `xs` (any order) and every snap on it ([`crate::path`]).
+    fn loading_path(&self, xs: &[f64]) -> Result<SolvedPath<Self::Point>, SolveError>;
+
+    /// The return path at `xs` (any order), in from the outer stable states at
+    /// `from_um.0 < 0` and `from_um.1 > 0` (beyond them, the loading path).
+    fn return_path(
+        &self,
+        xs: &[f64],
+        from_um: (f64, f64),
+    ) -> Result<SolvedPath<Self::Point>, SolveError>;
 
     /// The whole device at `x`, continued from a point this model solved.
     fn solve_from(&self, from: &Self::Point, x: f64) -> Result<Self::Point, SolveError>;
@@ -93,8 +107,15 @@ impl ForceModel for Device {
     fn kind(&self) -> ModelKind {
         ModelKind::Prbm
     }
-    fn solve(&self, xs: &[f64]) -> Result<Vec<DevicePoint>, SolveError> {
-        Device::solve(self, xs)
+    fn loading_path(&self, xs: &[f64]) -> Result<SolvedPath<DevicePoint>, SolveError> {
+        Device::loading_path(self, xs)
+    }
+    fn return_path(
+        &self,
+        xs: &[f64],
+        from_um: (f64, f64),
+    ) -> Result<SolvedPath<DevicePoint>, SolveError> {
+        Device::return_path(self, xs, from_um)
     }
     fn solve_from(&self, from: &DevicePoint, x: f64) -> Result<DevicePoint, SolveError> {
         Device::solve_from(self, from, x)
@@ -109,8 +130,15 @@ impl ForceModel for BeamDevice {
     fn kind(&self) -> ModelKind {
         ModelKind::Beam
     }
-    fn solve(&self, xs: &[f64]) -> Result<Vec<BeamPoint>, SolveError> {
-        BeamDevice::solve(self, xs)
+    fn loading_path(&self, xs: &[f64]) -> Result<SolvedPath<BeamPoint>, SolveError> {
+        BeamDevice::loading_path(self, xs)
+    }
+    fn return_path(
+        &self,
+        xs: &[f64],
+        from_um: (f64, f64),
+    ) -> Result<SolvedPath<BeamPoint>, SolveError> {
+        BeamDevice::return_path(self, xs, from_um)
     }
     fn solve_from(&self, from: &BeamPoint, x: f64) -> Result<BeamPoint, SolveError> {
         BeamDevice::solve_from(self, from, x)
@@ -201,14 +229,22 @@ impl ForceModel for Model {
             Model::Beam(_) => ModelKind::Beam,
         }
     }
-    fn solve(&self, xs: &[f64]) -> Result<Vec<ModelPoint>, SolveError> {
+    fn loading_path(&self, xs: &[f64]) -> Result<SolvedPath<ModelPoint>, SolveError> {
         Ok(match self {
-            Model::Prbm(d) => d.solve(xs)?.into_iter().map(ModelPoint::Prbm).collect(),
-            Model::Beam(d) => d
-                .solve(xs)?
-                .into_iter()
-                .map(|p| ModelPoint::Beam(Box::new(p)))
-                .collect(),
+            Model::Prbm(d) => map_path(d.loading_path(xs)?, ModelPoint::Prbm),
+            Model::Beam(d) => map_path(d.loading_path(xs)?, |p| ModelPoint::Beam(Box::new(p))),
+        })
+    }
+    fn return_path(
+        &self,
+        xs: &[f64],
+        from_um: (f64, f64),
+    ) -> Result<SolvedPath<ModelPoint>, SolveError> {
+        Ok(match self {
+            Model::Prbm(d) => map_path(d.return_path(xs, from_um)?, ModelPoint::Prbm),
+            Model::Beam(d) => map_path(d.return_path(xs, from_um)?, |p| {
+                ModelPoint::Beam(Box::new(p))
+            }),
         })
     }
     fn solve_from(&self, from: &ModelPoint, x: f64) -> Result<ModelPoint, SolveError> {
@@ -223,6 +259,24 @@ impl ForceModel for Model {
                 reason: "a point of the other model cannot be continued".into(),
             }),
         }
+    }
+}
+
+/// A path of one model's points as a path of [`ModelPoint`]s.
+fn map_path<P>(p: SolvedPath<P>, f: impl Fn(P) -> ModelPoint) -> SolvedPath<ModelPoint> {
+    SolvedPath {
+        points: p.points.into_iter().map(&f).collect(),
+        snaps: p
+            .snaps
+            .into_iter()
+            .map(|s| Snap {
+                part: s.part,
+                x_um: s.x_um,
+                path: s.path,
+                before: f(s.before),
+                after: f(s.after),
+            })
+            .collect(),
     }
 }
 

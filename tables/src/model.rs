@@ -15,6 +15,8 @@
 //! Units: um, uN, pJ, radians. E is carried in uN/um^2 (1 GPa = 1000 uN/um^2).
 
 use crate::design::{Design, PartGeometry};
+use crate::fold::{Equilibria, Eval};
+use crate::path::{follow, BranchModel, Halves, SolvedPath, Stop};
 use std::fmt;
 
 /// How far a continuation step's angle change may lie from what the tangents at its two
@@ -96,6 +98,8 @@ pub struct Part {
 /// A converged state of one part at a displacement.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PartState {
+    /// The displacement in the part's own frame, um (the lower part's is -x).
+    pub x_um: f64,
     /// theta_1 and theta_2 at the minimum, rad.
     pub theta: [f64; 2],
     /// Energy of the part, pJ.
@@ -268,7 +272,7 @@ impl Part {
                         "stationary point is not a minimum (Hessian eigenvalue {lmin:.3e})"
                     ));
                 }
-                return Ok(self.state(th, &d, it));
+                return Ok(self.state(th, x, &d, it));
             }
             // Levenberg shift where the Hessian is not positive definite.
             let shift = if lmin > 1e-9 * scale {
@@ -330,7 +334,7 @@ impl Part {
             + 0.5 * self.k5 * s * s
     }
 
-    fn state(&self, th: [f64; 2], d: &EnergyDerivs, iterations: u32) -> PartState {
+    fn state(&self, th: [f64; 2], x: f64, d: &EnergyDerivs, iterations: u32) -> PartState {
         let h = &d.h;
         let det = h[0][0] * h[1][1] - h[0][1] * h[0][1];
         // Schur complement: stiffness along the minimum, d2E/dx2 - h_xt H^-1 h_tx.
@@ -338,6 +342,7 @@ impl Part {
         let quad = (h[1][1] * u * u - 2.0 * h[0][1] * u * v + h[0][0] * v * v) / det;
         let (lmin, _) = eig2(h[0][0], h[0][1], h[1][1]);
         PartState {
+            x_um: x,
             theta: th,
             energy_pj: d.e,
             force_un: d.g[2],
@@ -418,25 +423,46 @@ impl Device {
         }
     }
 
-    /// The whole device at each of the displacements `xs` (in any order), every point on
-    /// the branch of minima that is continuous with the as-fabricated state at x = 0.
-    pub fn solve(&self, xs: &[f64]) -> Result<Vec<DevicePoint>, SolveError> {
-        let (up, lo) = solve_both_parts(xs, &self.upper, &self.lower, continuation)?;
-        Ok(xs
-            .iter()
-            .zip(up.iter().zip(lo.iter()))
-            .map(|(&x, (u, l))| combine(x, u, l))
-            .collect())
+    fn halves(&self) -> Halves<'_, Part, DevicePoint> {
+        Halves {
+            upper: &self.upper,
+            lower: &self.lower,
+            combine: &|x, u, l| combine(x, u, l),
+        }
     }
 
-    /// The whole device at `x`, continued from a converged point `from` (in steps of at
-    /// most [`MAX_STEP_UM`]): cheap when `x` is near `from`.
+    /// The whole device at each of the displacements `xs` (in any order), on the loading
+    /// path: out from the as-fabricated state at x = 0, each part snapping where its
+    /// branch of minima ends ([`crate::path`]).
+    pub fn solve(&self, xs: &[f64]) -> Result<Vec<DevicePoint>, SolveError> {
+        Ok(self.loading_path(xs)?.points)
+    }
+
+    /// The loading path at `xs` (any order) and every snap on it.
+    pub fn loading_path(&self, xs: &[f64]) -> Result<SolvedPath<DevicePoint>, SolveError> {
+        self.halves().loading(xs)
+    }
+
+    /// The return path at `xs` (any order): in from `from_um.0` (below center) and
+    /// `from_um.1` (above), the outer stable states, each part starting on its loading
+    /// branch there; beyond them the loading path.
+    pub fn return_path(
+        &self,
+        xs: &[f64],
+        from_um: (f64, f64),
+    ) -> Result<SolvedPath<DevicePoint>, SolveError> {
+        self.halves().returning(xs, from_um)
+    }
+
+    /// The whole device at `x`, continued from a converged point `from` on the same
+    /// branches (the fast path, then the arclength continuation where it stops): cheap
+    /// when `x` is near `from`. An error when a part's branch ends on the way.
     pub fn solve_from(&self, from: &DevicePoint, x: f64) -> Result<DevicePoint, SolveError> {
         check_finite(x)?;
-        let mut cur = Cursor::from_state(from.x_um, &from.upper);
-        let u = march(&self.upper, &mut cur, x).map_err(|e| part_error(PartName::Upper, e))?;
-        let mut cur = Cursor::from_state(-from.x_um, &from.lower);
-        let l = march(&self.lower, &mut cur, -x).map_err(|e| part_error(PartName::Lower, e))?;
+        let u = follow(&self.upper, &from.upper, x, None)
+            .map_err(|e| part_error(PartName::Upper, e))?;
+        let l = follow(&self.lower, &from.lower, -x, None)
+            .map_err(|e| part_error(PartName::Lower, e))?;
         Ok(combine(x, &u, &l))
     }
 
@@ -541,15 +567,6 @@ struct Cursor {
 }
 
 impl Cursor {
-    fn at_rest(part: &Part) -> Cursor {
-        Cursor {
-            x: 0.0,
-            theta: part.rest_angles(),
-            dtheta_dx: part.tangent(part.rest_angles(), 0.0),
-            state: None,
-        }
-    }
-
     fn from_state(x: f64, s: &PartState) -> Cursor {
         Cursor {
             x,
@@ -558,33 +575,6 @@ impl Cursor {
             state: Some(*s),
         }
     }
-}
-
-/// Solves a part at every x of `xs`, walking outward from 0 on each side.
-///
-/// Results come back in the order of `xs`. An error carries the x (part frame) and reason.
-fn continuation(part: &Part, xs: &[f64]) -> Result<Vec<PartState>, (f64, String)> {
-    let mut order: Vec<usize> = (0..xs.len()).collect();
-    order.sort_by(|&i, &j| xs[i].total_cmp(&xs[j]));
-    let mut out: Vec<Option<PartState>> = vec![None; xs.len()];
-    let split = order.partition_point(|&i| xs[i] < 0.0);
-    let (neg, pos) = order.split_at(split);
-    // Upward side in increasing x, downward side in decreasing x.
-    let start = Cursor::at_rest(part);
-    for side in [pos.to_vec(), neg.iter().rev().copied().collect()] {
-        let mut cur = start;
-        for i in side {
-            let state = match cur.state {
-                Some(s) if cur.x == xs[i] => s,
-                _ => march(part, &mut cur, xs[i])?,
-            };
-            out[i] = Some(state);
-        }
-    }
-    Ok(out
-        .into_iter()
-        .map(|s| s.expect("every index solved"))
-        .collect())
 }
 
 /// How far the angle change of a step lies from what the tangents at its two ends
@@ -596,11 +586,16 @@ fn branch_mismatch(cur: &Cursor, s: &PartState, dx: f64) -> f64 {
     m(0).max(m(1))
 }
 
+/// The smallest step of the fast path, um: below it the arclength continuation takes
+/// over (near a fold the branch turns and Newton at fixed x cannot follow it).
+const FAST_MIN_STEP_UM: f64 = 1e-3;
+
 /// Advances a converged cursor to `x`, in sub-steps of at most [`MAX_STEP_UM`] with a
-/// first-order predictor, halving a step where Newton fails or the angles jump.
-fn march(part: &Part, cur: &mut Cursor, x: f64) -> Result<PartState, (f64, String)> {
+/// first-order predictor, halving a step where Newton fails or the angles jump; stops
+/// (the cursor at the last converged point) when the step gets below [`FAST_MIN_STEP_UM`].
+fn march(part: &Part, cur: &mut Cursor, x: f64) -> Result<PartState, String> {
     if cur.x == x {
-        let s = part.relax(cur.theta, x).map_err(|r| (x, r))?;
+        let s = part.relax(cur.theta, x)?;
         *cur = Cursor::from_state(x, &s);
         return Ok(s);
     }
@@ -617,7 +612,7 @@ fn march(part: &Part, cur: &mut Cursor, x: f64) -> Result<PartState, (f64, Strin
             cur.theta[0] + cur.dtheta_dx[0] * dx,
             cur.theta[1] + cur.dtheta_dx[1] * dx,
         ];
-        match part.relax(guess, target) {
+        let why = match part.relax(guess, target) {
             // The step must be consistent with the tangents at both of its ends (the
             // trapezoid rule): on one smooth branch the mismatch is O(step^3) and
             // vanishes as the step is halved; a minimum on another branch (a part
@@ -628,21 +623,78 @@ fn march(part: &Part, cur: &mut Cursor, x: f64) -> Result<PartState, (f64, Strin
                     return Ok(s);
                 }
                 h = (h * 2.0).min(MAX_STEP_UM);
+                continue;
             }
-            Ok(_) if h > 1e-6 => h *= 0.5,
-            Ok(s) => {
-                return Err((
-                    target,
-                    format!(
-                        "the branch of minima is lost: the angles jump by ({:.4}, {:.4}) rad",
-                        s.theta[0] - cur.theta[0],
-                        s.theta[1] - cur.theta[1]
-                    ),
-                ))
-            }
-            Err(_) if h > 1e-6 => h *= 0.5,
-            Err(r) => return Err((target, r)),
+            Ok(s) => format!(
+                "the angles jump by ({:.4}, {:.4}) rad at x = {target:+.6} um",
+                s.theta[0] - cur.theta[0],
+                s.theta[1] - cur.theta[1]
+            ),
+            Err(r) => r,
+        };
+        if h > FAST_MIN_STEP_UM {
+            h *= 0.5;
+        } else {
+            return Err(why);
         }
+    }
+}
+
+impl Equilibria for Part {
+    fn dim(&self) -> usize {
+        2
+    }
+    fn eval(&self, u: &[f64], x: f64) -> Eval {
+        let d = self.derivs([u[0], u[1]], x);
+        let h = d.h;
+        Eval {
+            e: d.e,
+            g: vec![d.g[0], d.g[1]],
+            k: vec![h[0][0], h[0][1], h[1][0], h[1][1]],
+            kx: vec![h[0][2], h[1][2]],
+        }
+    }
+    fn energy_at(&self, u: &[f64], x: f64) -> f64 {
+        self.energy([u[0], u[1]], x)
+    }
+    fn weights(&self) -> Vec<f64> {
+        // An angle's lever arm: the pivot-to-pivot length of its segment.
+        vec![self.r1, self.r2]
+    }
+    fn gradient_tol(&self, _: &[f64], _: f64, _: &Eval) -> f64 {
+        1e-11 * self.k1.max(self.k3)
+    }
+}
+
+impl BranchModel for Part {
+    type State = PartState;
+    fn rest_state(&self) -> Result<PartState, String> {
+        self.relax(self.rest_angles(), 0.0)
+    }
+    fn x_of(s: &PartState) -> f64 {
+        s.x_um
+    }
+    fn unknowns(s: &PartState) -> Vec<f64> {
+        s.theta.to_vec()
+    }
+    fn march_fast(&self, from: &PartState, x: f64) -> Result<PartState, Stop<PartState>> {
+        let mut cur = Cursor::from_state(from.x_um, from);
+        march(self, &mut cur, x).map_err(|reason| Stop {
+            last: cur.state.unwrap_or(*from),
+            reason,
+        })
+    }
+    fn state_at(&self, u: &[f64], x: f64) -> Result<PartState, String> {
+        let th = [u[0], u[1]];
+        let d = self.derivs(th, x);
+        let det = d.h[0][0] * d.h[1][1] - d.h[0][1] * d.h[0][1];
+        if !(det.is_finite() && det != 0.0 && d.e.is_finite()) {
+            return Err(format!(
+                "the Hessian is singular at theta = ({:.6}, {:.6}) rad, x = {x:+.6} um",
+                th[0], th[1]
+            ));
+        }
+        Ok(self.state(th, x, &d, 0))
     }
 }
 

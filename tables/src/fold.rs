@@ -1,0 +1,790 @@
+//! Continuation of one part's equilibrium path through its folds, for either model.
+//!
+//! At a fixed shuttle position x a part rests at a minimum of its energy over its free
+//! unknowns u (the PRBM's two angles, the beam model's nodal displacements). The set of
+//! stationary points g(u, x) = dE/du = 0 is a curve in (u, x); where its tangent turns
+//! back in x (a fold, det d2E/du2 = 0) a branch of minima ends and the part snaps to
+//! another one. The models' own fast path (Newton at fixed x from a predictor) walks a
+//! branch where nothing folds; this module takes over where it stops:
+//!
+//! - [`follow_branch`]: pseudo-arclength continuation (Keller's bordered system, in
+//!   coordinates scaled to lengths by [`Equilibria::weights`]) from a minimum, until a
+//!   target x is reached or the minimum ends, the end located by bisection on the arclength
+//!   to where the Hessian stops being positive definite;
+//! - [`descend`]: from the end of a branch, the minimum the part falls into at that x
+//!   (damped Newton with a Levenberg shift and a line search on the energy);
+//! - [`trace_branch`]: a whole equilibrium curve over an x range, unstable stretches
+//!   included, with every change of stability located.
+//!
+//! Promises: every point returned is a stationary point converged to the system's
+//! gradient tolerance; a point called stable has a positive definite Hessian (dense
+//! Cholesky); no function loops without bound (every walk has a step limit) or panics on
+//! non-finite values (they are failures with a reason).
+//!
+//! Linear algebra is dense (LU with partial pivoting, Cholesky): the PRBM has two
+//! unknowns and the beam model about 75, and this code runs only near folds.
+
+// Dense matrix code reads best with indices.
+#![allow(clippy::needless_range_loop)]
+
+/// The energy of one part over its free unknowns u at shuttle position x, with what the
+/// continuation needs of it.
+pub(crate) trait Equilibria {
+    /// Number of free unknowns.
+    fn dim(&self) -> usize;
+    /// Energy, gradient and Hessian at (u, x).
+    fn eval(&self, u: &[f64], x: f64) -> Eval;
+    /// Energy alone, pJ.
+    fn energy_at(&self, u: &[f64], x: f64) -> f64;
+    /// Length per unit of each unknown, um (an angle's lever arm; 1 for a displacement):
+    /// the arclength metric.
+    fn weights(&self) -> Vec<f64>;
+    /// The gradient's infinity norm at which (u, x) counts as stationary.
+    fn gradient_tol(&self, u: &[f64], x: f64, eval: &Eval) -> f64;
+}
+
+/// Energy and derivatives of a part at (u, x).
+#[derive(Debug, Clone)]
+pub(crate) struct Eval {
+    /// Energy, pJ.
+    pub e: f64,
+    /// dE/du.
+    pub g: Vec<f64>,
+    /// d2E/du2, row-major, dim x dim.
+    pub k: Vec<f64>,
+    /// d2E/du dx.
+    pub kx: Vec<f64>,
+}
+
+impl Eval {
+    fn finite(&self) -> bool {
+        self.e.is_finite()
+            && self.g.iter().all(|v| v.is_finite())
+            && self.k.iter().all(|v| v.is_finite())
+            && self.kx.iter().all(|v| v.is_finite())
+    }
+}
+
+/// A point (u, x) of an equilibrium path.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Pt {
+    /// The free unknowns.
+    pub u: Vec<f64>,
+    /// Shuttle position in the part's frame, um.
+    pub x: f64,
+}
+
+/// The largest arclength step, um.
+pub(crate) const MAX_ARC_STEP_UM: f64 = 0.25;
+/// The first arclength step after the fast path stopped, um.
+const FIRST_ARC_STEP_UM: f64 = 0.01;
+/// The smallest arclength step before the continuation gives up, um.
+const MIN_ARC_STEP_UM: f64 = 1e-9;
+/// Steps of one continuation at most.
+const MAX_ARC_STEPS: usize = 20_000;
+/// Two consecutive tangents must agree to this cosine, or the step is halved: the
+/// continuation never turns a corner in one step, so it cannot cross to another curve.
+const MIN_TANGENT_COS: f64 = 0.95;
+/// The arclength interval to which a change of stability is located, um. Near a fold x
+/// varies with the square of the arclength, so the fold's x is far finer than this.
+const LOCATE_TOL_UM: f64 = 1e-9;
+
+/// LU factors of a dense square matrix with partial pivoting.
+pub(crate) struct Lu {
+    n: usize,
+    a: Vec<f64>,
+    piv: Vec<usize>,
+}
+
+impl Lu {
+    /// Factors `a` (row-major, n x n); `None` when a pivot vanishes or is not finite.
+    pub fn new(mut a: Vec<f64>, n: usize) -> Option<Lu> {
+        let mut piv: Vec<usize> = (0..n).collect();
+        let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        if !(scale.is_finite() && scale > 0.0) {
+            return None;
+        }
+        for c in 0..n {
+            let (mut best, mut r) = (0.0, c);
+            for i in c..n {
+                let v = a[i * n + c].abs();
+                if v > best {
+                    best = v;
+                    r = i;
+                }
+            }
+            if best <= 1e-300 || best <= 1e-15 * scale * f64::EPSILON {
+                return None;
+            }
+            if r != c {
+                for j in 0..n {
+                    a.swap(c * n + j, r * n + j);
+                }
+                piv.swap(c, r);
+            }
+            let p = a[c * n + c];
+            for i in c + 1..n {
+                let f = a[i * n + c] / p;
+                a[i * n + c] = f;
+                if f != 0.0 {
+                    for j in c + 1..n {
+                        a[i * n + j] -= f * a[c * n + j];
+                    }
+                }
+            }
+        }
+        Some(Lu { n, a, piv })
+    }
+
+    /// Solves A x = b.
+    pub fn solve(&self, b: &[f64]) -> Vec<f64> {
+        let n = self.n;
+        let mut x: Vec<f64> = self.piv.iter().map(|&p| b[p]).collect();
+        for i in 0..n {
+            let mut s = x[i];
+            for j in 0..i {
+                s -= self.a[i * n + j] * x[j];
+            }
+            x[i] = s;
+        }
+        for i in (0..n).rev() {
+            let mut s = x[i];
+            for j in i + 1..n {
+                s -= self.a[i * n + j] * x[j];
+            }
+            x[i] = s / self.a[i * n + i];
+        }
+        x
+    }
+}
+
+/// Cholesky factor (lower, row-major) of a symmetric matrix, `None` when it is not
+/// positive definite (a pivot at or below rounding of its diagonal entry).
+pub(crate) fn cholesky(a: &[f64], n: usize) -> Option<Vec<f64>> {
+    let mut l = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..=i {
+            let mut s = a[i * n + j];
+            for k in 0..j {
+                s -= l[i * n + k] * l[j * n + k];
+            }
+            if i == j {
+                if !s.is_finite() || s <= 1e-13 * a[i * n + i].abs() {
+                    return None;
+                }
+                l[i * n + i] = s.sqrt();
+            } else {
+                l[i * n + j] = s / l[j * n + j];
+            }
+        }
+    }
+    Some(l)
+}
+
+fn cholesky_solve(l: &[f64], n: usize, b: &[f64]) -> Vec<f64> {
+    let mut y = b.to_vec();
+    for i in 0..n {
+        let mut s = y[i];
+        for k in 0..i {
+            s -= l[i * n + k] * y[k];
+        }
+        y[i] = s / l[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut s = y[i];
+        for k in i + 1..n {
+            s -= l[k * n + i] * y[k];
+        }
+        y[i] = s / l[i * n + i];
+    }
+    y
+}
+
+/// Whether the Hessian of an evaluation is positive definite: a minimum over u.
+pub(crate) fn is_minimum(ev: &Eval, n: usize) -> bool {
+    cholesky(&ev.k, n).is_some()
+}
+
+fn norm_inf(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
+}
+
+fn normalize(mut v: Vec<f64>) -> Option<Vec<f64>> {
+    let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    if !(n.is_finite() && n > 0.0) {
+        return None;
+    }
+    v.iter_mut().for_each(|x| *x /= n);
+    Some(v)
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// The bordered matrix [K W^-1, kx; t^T] of the scaled unknowns (s = w u, x).
+fn bordered(ev: &Eval, w: &[f64], t: &[f64]) -> Vec<f64> {
+    let n = w.len();
+    let m = n + 1;
+    let mut a = vec![0.0; m * m];
+    for i in 0..n {
+        for j in 0..n {
+            a[i * m + j] = ev.k[i * n + j] / w[j];
+        }
+        a[i * m + n] = ev.kx[i];
+    }
+    a[n * m..].copy_from_slice(t);
+    a
+}
+
+/// The unit tangent (scaled) of the path at an evaluated point, oriented along `reference`.
+fn tangent(ev: &Eval, w: &[f64], reference: &[f64]) -> Option<Vec<f64>> {
+    let n = w.len();
+    let lu = Lu::new(bordered(ev, w, reference), n + 1)?;
+    let mut rhs = vec![0.0; n + 1];
+    rhs[n] = 1.0;
+    normalize(lu.solve(&rhs))
+}
+
+/// The unit tangent of a branch of minima at a stable point, pointing to increasing x
+/// when `dir > 0`.
+fn tangent_along_x(ev: &Eval, w: &[f64], dir: f64) -> Option<Vec<f64>> {
+    let n = w.len();
+    let l = cholesky(&ev.k, n)?;
+    let dudx = cholesky_solve(&l, n, &ev.kx);
+    let mut t: Vec<f64> = dudx.iter().zip(w).map(|(d, w)| -d * w * dir).collect();
+    t.push(dir);
+    normalize(t)
+}
+
+fn scaled_step(p: &Pt, w: &[f64], t: &[f64], ds: f64) -> Pt {
+    Pt {
+        u: p.u
+            .iter()
+            .zip(w)
+            .zip(t)
+            .map(|((u, w), t)| u + ds * t / w)
+            .collect(),
+        x: p.x + ds * t[w.len()],
+    }
+}
+
+/// Newton on {g = 0, t . (s - s_pred) = 0} from the predictor `pred`; `None` when it does
+/// not converge or a correction is larger than `max_move` (scaled, um): the corrector
+/// then left the neighbourhood of the predicted point.
+fn correct<S: Equilibria + ?Sized>(
+    sys: &S,
+    pred: &Pt,
+    t: &[f64],
+    max_move: f64,
+) -> Option<(Pt, Eval)> {
+    let w = sys.weights();
+    let n = w.len();
+    let mut z = pred.clone();
+    let mut moved = 0.0;
+    for _ in 0..25 {
+        let ev = sys.eval(&z.u, z.x);
+        if !ev.finite() {
+            return None;
+        }
+        let mut c = (z.x - pred.x) * t[n];
+        for i in 0..n {
+            c += t[i] * w[i] * (z.u[i] - pred.u[i]);
+        }
+        let tol = sys.gradient_tol(&z.u, z.x, &ev);
+        if norm_inf(&ev.g) <= tol && c.abs() <= 1e-9 * (1.0 + max_move) {
+            return Some((z, ev));
+        }
+        let lu = Lu::new(bordered(&ev, &w, t), n + 1)?;
+        let mut r: Vec<f64> = ev.g.iter().map(|g| -g).collect();
+        r.push(-c);
+        let d = lu.solve(&r);
+        let step = norm_inf(&d);
+        if !step.is_finite() {
+            return None;
+        }
+        moved += step;
+        if moved > max_move {
+            return None;
+        }
+        for i in 0..n {
+            z.u[i] += d[i] / w[i];
+        }
+        z.x += d[n];
+        if step <= 1e-13 * (1.0 + z.x.abs()) {
+            // At rounding: accept if the gradient is near its tolerance.
+            let ev = sys.eval(&z.u, z.x);
+            let tol = sys.gradient_tol(&z.u, z.x, &ev);
+            return (norm_inf(&ev.g) <= 1e3 * tol).then_some((z, ev));
+        }
+    }
+    None
+}
+
+/// Newton at fixed x on g(u, x) = 0 from `u0`: a stationary point, stable or not.
+pub(crate) fn stationary_at<S: Equilibria + ?Sized>(
+    sys: &S,
+    u0: &[f64],
+    x: f64,
+) -> Option<(Vec<f64>, Eval)> {
+    let n = sys.dim();
+    let w = sys.weights();
+    let mut u = u0.to_vec();
+    for _ in 0..30 {
+        let ev = sys.eval(&u, x);
+        if !ev.finite() {
+            return None;
+        }
+        if norm_inf(&ev.g) <= sys.gradient_tol(&u, x, &ev) {
+            return Some((u, ev));
+        }
+        let lu = Lu::new(ev.k.clone(), n)?;
+        let d = lu.solve(&ev.g);
+        let mv = d
+            .iter()
+            .zip(&w)
+            .fold(0.0f64, |m, (d, w)| m.max((d * w).abs()));
+        if !mv.is_finite() || mv > 1.0 {
+            return None;
+        }
+        u.iter_mut().zip(&d).for_each(|(u, d)| *u -= d);
+        if mv <= 1e-13 {
+            let ev = sys.eval(&u, x);
+            return (norm_inf(&ev.g) <= 1e3 * sys.gradient_tol(&u, x, &ev)).then_some((u, ev));
+        }
+    }
+    None
+}
+
+/// How a walk along a branch of minima ended.
+#[derive(Debug, Clone)]
+pub(crate) enum BranchEnd {
+    /// The branch reaches the target x; the minimum there.
+    Reached(Pt),
+    /// The minimum ends before the target: the last stable point (the fold, located to
+    /// [`LOCATE_TOL_UM`] of arclength), and the x-component of the path's unit tangent
+    /// there (near zero at a fold; not at a branch point).
+    Ends {
+        /// The end of the branch.
+        at: Pt,
+        /// The path's unit tangent there (scaled unknowns, then x): at a fold its
+        /// x-component is near zero and the rest is the direction the part snaps along.
+        tangent: Vec<f64>,
+    },
+}
+
+/// From a minimum `start`, walks the branch by pseudo-arclength towards `x_target`
+/// (direction `dir` = sign of x_target - start.x) until it gets there or the minimum
+/// ends.
+pub(crate) fn follow_branch<S: Equilibria + ?Sized>(
+    sys: &S,
+    start: &Pt,
+    x_target: f64,
+) -> Result<BranchEnd, String> {
+    let w = sys.weights();
+    let n = w.len();
+    let dir = if x_target >= start.x { 1.0 } else { -1.0 };
+    let ev0 = sys.eval(&start.u, start.x);
+    let mut t = tangent_along_x(&ev0, &w, dir).ok_or_else(|| {
+        format!(
+            "the continuation cannot start at x = {:+.6} um: the point is not a minimum",
+            start.x
+        )
+    })?;
+    let mut z = start.clone();
+    let mut ds = FIRST_ARC_STEP_UM;
+    for _ in 0..MAX_ARC_STEPS {
+        let pred = scaled_step(&z, &w, &t, ds);
+        let next = correct(sys, &pred, &t, 0.5 * ds + 1e-6).and_then(|(zn, evn)| {
+            let tn = tangent(&evn, &w, &t)?;
+            (dot(&t, &tn) >= MIN_TANGENT_COS).then_some((zn, evn, tn))
+        });
+        let Some((zn, evn, tn)) = next else {
+            ds *= 0.5;
+            if ds < MIN_ARC_STEP_UM {
+                return Err(format!(
+                    "the arclength continuation stalls at x = {:+.6} um",
+                    z.x
+                ));
+            }
+            continue;
+        };
+        if !is_minimum(&evn, n) {
+            let (at, tx) = locate_loss(sys, &z, &t, ds)?;
+            // A target before the end of the branch is still reached on it.
+            if (x_target - at.x) * dir <= 0.0 {
+                return reach(sys, &z, &at, x_target).map(BranchEnd::Reached);
+            }
+            return Ok(BranchEnd::Ends { at, tangent: tx });
+        }
+        if (zn.x - x_target) * dir >= 0.0 {
+            return reach(sys, &z, &zn, x_target).map(BranchEnd::Reached);
+        }
+        z = zn;
+        t = tn;
+        ds = (ds * 1.5).min(MAX_ARC_STEP_UM);
+    }
+    Err(format!(
+        "the arclength continuation did not reach x = {x_target:+.6} um in {MAX_ARC_STEPS} steps"
+    ))
+}
+
+/// The stable point at `x` between two stable points `a` and `b` of one branch (x
+/// between theirs), by Newton at fixed x from the linear interpolation.
+fn reach<S: Equilibria + ?Sized>(sys: &S, a: &Pt, b: &Pt, x: f64) -> Result<Pt, String> {
+    let f = if b.x != a.x {
+        ((x - a.x) / (b.x - a.x)).clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
+    let guess: Vec<f64> = a.u.iter().zip(&b.u).map(|(p, q)| p + f * (q - p)).collect();
+    match stationary_at(sys, &guess, x) {
+        Some((u, ev)) if is_minimum(&ev, sys.dim()) => Ok(Pt { u, x }),
+        _ => Err(format!(
+            "no converged minimum at x = {x:+.6} um between two points of its branch"
+        )),
+    }
+}
+
+/// Bisection on the arclength from the stable point `z` (tangent `t`) to where the
+/// minimum ends, at most `ds` on: the last stable point and its unit tangent.
+fn locate_loss<S: Equilibria + ?Sized>(
+    sys: &S,
+    z: &Pt,
+    t: &[f64],
+    ds: f64,
+) -> Result<(Pt, Vec<f64>), String> {
+    let w = sys.weights();
+    let n = w.len();
+    let (mut lo, mut hi) = (0.0, ds);
+    let mut best = z.clone();
+    let mut best_ev = sys.eval(&z.u, z.x);
+    while hi - lo > LOCATE_TOL_UM {
+        let mid = 0.5 * (lo + hi);
+        match correct(sys, &scaled_step(z, &w, t, mid), t, 0.5 * ds + 1e-6) {
+            Some((p, ev)) if is_minimum(&ev, n) => {
+                lo = mid;
+                best = p;
+                best_ev = ev;
+            }
+            Some(_) => hi = mid,
+            // A corrector that fails close to a fold: treat as past it.
+            None => hi = mid,
+        }
+    }
+    let _ = n;
+    let tn = tangent(&best_ev, &w, t).unwrap_or_else(|| t.to_vec());
+    Ok((best, tn))
+}
+
+/// The minimum a part falls into at `x` when released from `u0` (the end of a branch):
+/// damped Newton with a Levenberg shift and a line search on the energy.
+pub(crate) fn descend<S: Equilibria + ?Sized>(
+    sys: &S,
+    u0: &[f64],
+    x: f64,
+    max_move_um: f64,
+) -> Result<Vec<f64>, String> {
+    let n = sys.dim();
+    let w = sys.weights();
+    let mut u = u0.to_vec();
+    for _ in 0..2000 {
+        let ev = sys.eval(&u, x);
+        if !ev.finite() {
+            return Err(format!(
+                "the energy is not finite while the part snaps at x = {x:+.6} um"
+            ));
+        }
+        let tol = sys.gradient_tol(&u, x, &ev);
+        let chol = cholesky(&ev.k, n);
+        if norm_inf(&ev.g) <= tol && chol.is_some() {
+            return Ok(u);
+        }
+        let diag = (0..n).fold(0.0f64, |m, i| m.max(ev.k[i * n + i].abs()));
+        let mut mu = 0.0;
+        let l = loop {
+            if mu == 0.0 {
+                if let Some(l) = chol.clone() {
+                    break l;
+                }
+                mu = 1e-8 * diag.max(1e-300);
+                continue;
+            }
+            let mut a = ev.k.clone();
+            for i in 0..n {
+                a[i * n + i] += mu;
+            }
+            if let Some(l) = cholesky(&a, n) {
+                break l;
+            }
+            mu *= 4.0;
+            if !mu.is_finite() {
+                return Err("no descent direction while the part snaps".into());
+            }
+        };
+        let mut step: Vec<f64> = cholesky_solve(&l, n, &ev.g).iter().map(|v| -v).collect();
+        let mv = step
+            .iter()
+            .zip(&w)
+            .fold(0.0f64, |m, (s, w)| m.max((s * w).abs()));
+        if !mv.is_finite() {
+            return Err("the descent step is not finite while the part snaps".into());
+        }
+        if mv > max_move_um {
+            step.iter_mut().for_each(|s| *s *= max_move_um / mv);
+        }
+        let slope = dot(&ev.g, &step);
+        let mut alpha = 1.0;
+        loop {
+            let trial: Vec<f64> = u.iter().zip(&step).map(|(u, s)| u + alpha * s).collect();
+            let et = sys.energy_at(&trial, x);
+            if et.is_finite() && et < ev.e && et <= ev.e + 1e-4 * alpha * slope {
+                u = trial;
+                break;
+            }
+            alpha *= 0.5;
+            if alpha < 1e-10 {
+                // No decrease along a descent direction: at rounding of a minimum.
+                if chol.is_some() && norm_inf(&ev.g) <= 1e3 * tol {
+                    return Ok(u);
+                }
+                return Err(format!(
+                    "the descent stalls while the part snaps at x = {x:+.6} um"
+                ));
+            }
+        }
+    }
+    Err(format!(
+        "no minimum found in 2000 descent steps while the part snaps at x = {x:+.6} um"
+    ))
+}
+
+/// One point of a traced equilibrium curve.
+#[derive(Debug, Clone)]
+#[allow(dead_code)] // used by `curve --path all`, next
+pub(crate) struct TracedPoint {
+    /// Where.
+    pub pt: Pt,
+    /// Whether it is a minimum over u.
+    pub stable: bool,
+}
+
+/// The equilibrium curve through the stationary point `start`, traced by arclength both
+/// ways until it leaves `[lo, hi]`, closes on itself or `max_steps` are taken per
+/// direction; in order along the curve. Every change of stability is located (to
+/// [`LOCATE_TOL_UM`] of arclength) and appears as a point of both stabilities' stretches:
+/// the last point of one stretch, then (the same point) the first of the next.
+#[allow(dead_code)]
+pub(crate) fn trace_branch<S: Equilibria + ?Sized>(
+    sys: &S,
+    start: &Pt,
+    (lo, hi): (f64, f64),
+    max_steps: usize,
+) -> Result<Vec<TracedPoint>, String> {
+    let w = sys.weights();
+    let n = w.len();
+    let ev0 = sys.eval(&start.u, start.x);
+    let t0 = match tangent_along_x(&ev0, &w, 1.0) {
+        Some(t) => t,
+        None => {
+            // An unstable start: any null vector of [K W^-1, kx], oriented to +x.
+            let mut r = vec![0.0; n + 1];
+            r[n] = 1.0;
+            tangent(&ev0, &w, &r).ok_or("the curve has no tangent at its start")?
+        }
+    };
+    let mut halves = Vec::new();
+    for sign in [-1.0, 1.0] {
+        let mut t: Vec<f64> = t0.iter().map(|v| v * sign).collect();
+        let mut z = start.clone();
+        let mut stable = is_minimum(&ev0, n);
+        let mut out = Vec::new();
+        let mut ds = FIRST_ARC_STEP_UM;
+        let mut travelled = 0.0;
+        for _ in 0..max_steps {
+            if z.x < lo || z.x > hi {
+                break;
+            }
+            let pred = scaled_step(&z, &w, &t, ds);
+            let next = correct(sys, &pred, &t, 0.5 * ds + 1e-6).and_then(|(zn, evn)| {
+                let tn = tangent(&evn, &w, &t)?;
+                (dot(&t, &tn) >= MIN_TANGENT_COS).then_some((zn, evn, tn))
+            });
+            let Some((zn, evn, tn)) = next else {
+                ds *= 0.5;
+                if ds < MIN_ARC_STEP_UM {
+                    break;
+                }
+                continue;
+            };
+            let s_n = is_minimum(&evn, n);
+            if s_n != stable {
+                let at = locate_change(sys, &z, &t, ds, stable)?;
+                out.push(TracedPoint {
+                    pt: at.clone(),
+                    stable,
+                });
+                out.push(TracedPoint {
+                    pt: at,
+                    stable: s_n,
+                });
+                stable = s_n;
+            }
+            out.push(TracedPoint {
+                pt: zn.clone(),
+                stable: s_n,
+            });
+            travelled += ds;
+            // An isola: back where it started.
+            let back =
+                zn.u.iter()
+                    .zip(&start.u)
+                    .zip(&w)
+                    .fold((zn.x - start.x).abs(), |m, ((a, b), w)| {
+                        m.max((w * (a - b)).abs())
+                    });
+            z = zn;
+            t = tn;
+            if travelled > 10.0 * MAX_ARC_STEP_UM && back < ds {
+                break;
+            }
+            ds = (ds * 1.5).min(MAX_ARC_STEP_UM);
+        }
+        halves.push(out);
+    }
+    // The half walked backwards, reversed, is in curve order (a located change reads
+    // (far stretch's end, near stretch's start), as it should).
+    let back = halves.remove(0);
+    let mut all: Vec<TracedPoint> = back.into_iter().rev().collect();
+    all.push(TracedPoint {
+        pt: start.clone(),
+        stable: is_minimum(&ev0, n),
+    });
+    all.extend(halves.remove(0));
+    Ok(all)
+}
+
+/// Bisection on the arclength from `z` for the point where stability changes from
+/// `stable`: the last point that still has it.
+#[allow(dead_code)]
+fn locate_change<S: Equilibria + ?Sized>(
+    sys: &S,
+    z: &Pt,
+    t: &[f64],
+    ds: f64,
+    stable: bool,
+) -> Result<Pt, String> {
+    let w = sys.weights();
+    let n = w.len();
+    let (mut lo, mut hi) = (0.0, ds);
+    let mut best = z.clone();
+    while hi - lo > LOCATE_TOL_UM {
+        let mid = 0.5 * (lo + hi);
+        match correct(sys, &scaled_step(z, &w, t, mid), t, 0.5 * ds + 1e-6) {
+            Some((p, ev)) if is_minimum(&ev, n) == stable => {
+                lo = mid;
+                best = p;
+            }
+            _ => hi = mid,
+        }
+    }
+    Ok(best)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A cusp catastrophe: E = u^4/4 - u^2/2 - x u, two minima for |x| < 2/(3 sqrt 3),
+    /// folds at x = +/-0.3849.
+    struct Cusp;
+    impl Equilibria for Cusp {
+        fn dim(&self) -> usize {
+            1
+        }
+        fn eval(&self, u: &[f64], x: f64) -> Eval {
+            let u = u[0];
+            Eval {
+                e: self.energy_at(&[u], x),
+                g: vec![u * u * u - u - x],
+                k: vec![3.0 * u * u - 1.0],
+                kx: vec![-1.0],
+            }
+        }
+        fn energy_at(&self, u: &[f64], x: f64) -> f64 {
+            let u = u[0];
+            0.25 * u.powi(4) - 0.5 * u * u - x * u
+        }
+        fn weights(&self) -> Vec<f64> {
+            vec![1.0]
+        }
+        fn gradient_tol(&self, _: &[f64], _: f64, _: &Eval) -> f64 {
+            1e-13
+        }
+    }
+
+    #[test]
+    fn a_fold_is_located_and_the_part_falls_to_the_other_minimum() {
+        let fold_x = 2.0 / (3.0 * 3f64.sqrt());
+        // The left minimum at x = 0 is u = -1; walking up in x it ends at the fold.
+        let start = Pt {
+            u: vec![-1.0],
+            x: 0.0,
+        };
+        let end = follow_branch(&Cusp, &start, 1.0).unwrap();
+        let BranchEnd::Ends { at, tangent } = end else {
+            panic!("the branch should end: {end:?}")
+        };
+        let tangent_x = tangent[1];
+        assert!(
+            (at.x - fold_x).abs() < 1e-8,
+            "fold at {} not {fold_x}",
+            at.x
+        );
+        assert!((at.u[0] + 1.0 / 3f64.sqrt()).abs() < 1e-4, "{at:?}");
+        assert!(tangent_x.abs() < 1e-3, "{tangent_x}");
+        let u = descend(&Cusp, &at.u, at.x + 1e-9, 0.5).unwrap();
+        // The right minimum at the fold: u^3 - u - x = 0 with u > 0, a double root at -1/sqrt 3.
+        assert!((u[0] - 2.0 / 3f64.sqrt()).abs() < 1e-6, "{u:?}");
+        // Before the fold the target is reached on the branch.
+        let BranchEnd::Reached(p) = follow_branch(&Cusp, &start, 0.3).unwrap() else {
+            panic!()
+        };
+        assert!((p.u[0].powi(3) - p.u[0] - 0.3).abs() < 1e-12 && p.u[0] < 0.0);
+    }
+
+    #[test]
+    fn the_whole_curve_is_traced_with_its_unstable_stretch() {
+        let start = Pt {
+            u: vec![-1.0],
+            x: 0.0,
+        };
+        let pts = trace_branch(&Cusp, &start, (-1.0, 1.0), 1000).unwrap();
+        let unstable: Vec<&TracedPoint> = pts.iter().filter(|p| !p.stable).collect();
+        assert!(!unstable.is_empty());
+        for p in &pts {
+            let u = p.pt.u[0];
+            assert!((u * u * u - u - p.pt.x).abs() < 1e-10, "{p:?}");
+            let curvature = 3.0 * u * u - 1.0;
+            if curvature.abs() > 1e-6 {
+                assert_eq!(p.stable, curvature > 0.0, "{p:?}");
+            }
+        }
+        // Both folds appear, each as the end of one stretch and the start of the next.
+        let fold_x = 2.0 / (3.0 * 3f64.sqrt());
+        let changes: Vec<f64> = pts
+            .windows(2)
+            .filter(|w| w[0].stable != w[1].stable)
+            .map(|w| w[0].pt.x)
+            .collect();
+        assert_eq!(changes.len(), 2, "{changes:?}");
+        assert!(
+            changes.iter().any(|x| (x - fold_x).abs() < 1e-7),
+            "{changes:?}"
+        );
+        assert!(
+            changes.iter().any(|x| (x + fold_x).abs() < 1e-7),
+            "{changes:?}"
+        );
+    }
+}

@@ -1,0 +1,515 @@
+//! The two paths a shuttle takes, and where a part snaps on them (DESIGN.md section 7).
+//!
+//! At a fixed shuttle position a part's energy over its free unknowns can have two
+//! minima; the one the part sits on can end at a fold, where the part snaps to the other.
+//! So what the shuttle meets depends on where it comes from:
+//!
+//! - the **loading path** ([`PathKind::Loading`]): out from center, each part on the
+//!   branch it is on until that branch ends, then on the branch it snaps to (what a probe
+//!   pushing the shuttle outward sees);
+//! - the **return path** ([`PathKind::Return`]): in from an outer stable state, each part
+//!   starting on the branch it has there, snapping where that branch ends on the way in.
+//!
+//! For a design without folds the two are the same curve. Both models walk a part's
+//! branch with their own fast path (Newton at fixed x from a predictor) and hand over to
+//! [`crate::fold`]'s arclength continuation where it stops; a fold it locates is a
+//! [`Snap`]: the part's state just before and just after, at the fold's x.
+//!
+//! Promises: every point of a path is a minimum over the parts' unknowns (a positive
+//! definite Hessian); a snap is a jump between two such minima at one x, never inferred
+//! from a force; a part that has no minimum to fall into is an error naming it and x.
+
+use crate::fold::{self, BranchEnd, Equilibria, Pt};
+use crate::force_model::CurvePoint;
+use crate::model::{check_finite, part_error, PartName, SolveError};
+use std::fmt;
+
+/// Which of the two paths.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum PathKind {
+    /// Out from center.
+    Loading,
+    /// In from an outer stable state.
+    Return,
+}
+
+impl PathKind {
+    /// `"loading"` or `"return"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PathKind::Loading => "loading",
+            PathKind::Return => "return",
+        }
+    }
+}
+
+impl fmt::Display for PathKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A part snapping on a path: at `x_um` its branch of minima ends (a fold) and it jumps to
+/// another minimum. `before` and `after` are the whole device at that x, the other part
+/// unchanged.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snap<P> {
+    /// The part that snaps.
+    pub part: PartName,
+    /// Whole-device displacement of the fold, um.
+    pub x_um: f64,
+    /// The path it snaps on.
+    pub path: PathKind,
+    /// The whole device at the fold, the part still on its old branch.
+    pub before: P,
+    /// The whole device at the same x, the part on the branch it snapped to.
+    pub after: P,
+}
+
+impl<P: CurvePoint> Snap<P> {
+    /// Whole-device force just before the snap, uN.
+    pub fn force_before_un(&self) -> f64 {
+        self.before.force_un()
+    }
+    /// Whole-device force just after, uN.
+    pub fn force_after_un(&self) -> f64 {
+        self.after.force_un()
+    }
+    /// Energy the snap releases (dissipated as the part rings down), pJ, whole device.
+    pub fn energy_released_pj(&self) -> f64 {
+        self.before.energy_pj() - self.after.energy_pj()
+    }
+    /// Whether the force changes sign through the snap (then the snap is no equilibrium
+    /// but itself a point of no return).
+    pub fn crosses_zero(&self) -> bool {
+        (self.force_before_un() > 0.0) != (self.force_after_un() > 0.0)
+    }
+}
+
+/// A path solved at a set of displacements.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolvedPath<P> {
+    /// The whole device at each displacement asked, in the order asked.
+    pub points: Vec<P>,
+    /// Every snap on the way, in increasing x.
+    pub snaps: Vec<Snap<P>>,
+}
+
+/// A part as the path walker sees it: the energy ([`Equilibria`]) and the model's own
+/// fast path over its converged states.
+pub(crate) trait BranchModel: Equilibria {
+    /// A converged state of the part at one x, carrying its predictor.
+    type State: Clone;
+    /// The as-fabricated state at x = 0.
+    fn rest_state(&self) -> Result<Self::State, String>;
+    /// Where a state is, um (part frame).
+    fn x_of(s: &Self::State) -> f64;
+    /// Its free unknowns.
+    fn unknowns(s: &Self::State) -> Vec<f64>;
+    /// The fast path: from `from` to `x` on one branch of minima. When it cannot go on,
+    /// the last state it reached and why.
+    fn march_fast(&self, from: &Self::State, x: f64) -> Result<Self::State, Stop<Self::State>>;
+    /// The state at a converged stationary point (u, x), stable or not.
+    fn state_at(&self, u: &[f64], x: f64) -> Result<Self::State, String>;
+}
+
+/// Where and why a fast path stopped.
+pub(crate) struct Stop<S> {
+    /// The last converged state.
+    pub last: S,
+    /// Why it could not take the next step.
+    pub reason: String,
+}
+
+/// A part snapping: its state at the fold on the old branch and on the new one.
+#[derive(Debug, Clone)]
+pub(crate) struct PartSnap<S> {
+    pub before: S,
+    pub after: S,
+}
+
+/// A part's states at the points asked and its snaps on the way, or the part-frame x and
+/// reason of a failure.
+pub(crate) type Walked<S> = Result<(Vec<S>, Vec<PartSnap<S>>), (f64, String)>;
+
+/// How a device point is made of an upper state (at x) and a lower one (at -x).
+pub(crate) type Combine<'a, S, P> = &'a dyn Fn(f64, &S, &S) -> P;
+
+/// How far a snapped state must lie from the fold (scaled, um) to be another branch.
+const MIN_SNAP_DISTANCE_UM: f64 = 1e-4;
+/// How far beyond a located fold the part is released, um.
+const RELEASE_BEYOND_UM: f64 = 1e-7;
+/// Snaps on one walk at most.
+const MAX_SNAPS: usize = 64;
+
+/// From `from`, the part's state at `x` on its branch of minima, snapping where the
+/// branch ends when `snaps` is given (each snap pushed onto it), or failing there when
+/// it is not. An error carries the part-frame x and the reason.
+pub(crate) fn follow<M: BranchModel + ?Sized>(
+    m: &M,
+    from: &M::State,
+    x: f64,
+    mut snaps: Option<&mut Vec<PartSnap<M::State>>>,
+) -> Result<M::State, (f64, String)> {
+    let mut cur = from.clone();
+    for _ in 0..=MAX_SNAPS {
+        let stop = match m.march_fast(&cur, x) {
+            Ok(s) => return Ok(s),
+            Err(stop) => stop,
+        };
+        let last = stop.last;
+        let start = Pt {
+            u: M::unknowns(&last),
+            x: M::x_of(&last),
+        };
+        match fold::follow_branch(m, &start, x) {
+            Ok(BranchEnd::Reached(p)) => return m.state_at(&p.u, p.x).map_err(|r| (p.x, r)),
+            Ok(BranchEnd::Ends { at, tangent }) => {
+                let what = if tangent[tangent.len() - 1].abs() < 1e-3 {
+                    "its branch of minima ends at a fold"
+                } else {
+                    "its branch of minima loses stability at a branch point"
+                };
+                let Some(list) = snaps.as_deref_mut() else {
+                    return Err((
+                        at.x,
+                        format!("{what} at x = {:+.6} um: the part snaps here", at.x),
+                    ));
+                };
+                let before = m.state_at(&at.u, at.x).map_err(|r| (at.x, r))?;
+                let dir = if x >= at.x { 1.0 } else { -1.0 };
+                let after = snap_destination(m, &at, &tangent, dir)
+                    .map_err(|r| (at.x, format!("{what}: {r}")))?;
+                list.push(PartSnap {
+                    before,
+                    after: after.clone(),
+                });
+                cur = after;
+            }
+            Err(r) => return Err((M::x_of(&last), format!("{}; {r}", stop.reason))),
+        }
+    }
+    Err((
+        M::x_of(&cur),
+        format!("the part snaps more than {MAX_SNAPS} times on the way"),
+    ))
+}
+
+/// The minimum a part falls into at the fold `at` (path tangent `tangent`, scaled),
+/// travelling in direction `dir`: released just beyond the fold, a little way along the
+/// snapping direction (the downhill side), let descend, then converged at the fold's own x.
+fn snap_destination<M: BranchModel + ?Sized>(
+    m: &M,
+    at: &Pt,
+    tangent: &[f64],
+    dir: f64,
+) -> Result<M::State, String> {
+    let n = m.dim();
+    let w = m.weights();
+    let xr = at.x + dir * RELEASE_BEYOND_UM * (1.0 + at.x.abs());
+    let mut last_err = String::from("no other minimum");
+    // How far along the snapping direction to start, um (scaled): far enough for the
+    // energy's fall to stand above rounding, near enough to stay in the fold's valley.
+    for kick in [0.02, 0.1, 0.004, 0.5] {
+        let side = |s: f64| -> Vec<f64> {
+            at.u.iter()
+                .zip(&w)
+                .zip(tangent)
+                .map(|((u, w), t)| u + s * kick * t / w)
+                .collect()
+        };
+        let (a, b) = (side(1.0), side(-1.0));
+        let start = if m.energy_at(&a, xr) <= m.energy_at(&b, xr) {
+            a
+        } else {
+            b
+        };
+        let u = match fold::descend(m, &start, xr, 0.5) {
+            Ok(u) => u,
+            Err(e) => {
+                last_err = e;
+                continue;
+            }
+        };
+        let dist = u
+            .iter()
+            .zip(&at.u)
+            .zip(&w)
+            .fold(0.0f64, |d, ((a, b), w)| d.max((w * (a - b)).abs()));
+        if dist < MIN_SNAP_DISTANCE_UM {
+            last_err = "the descent returns to the fold".into();
+            continue;
+        }
+        let Some((u, ev)) = fold::stationary_at(m, &u, at.x) else {
+            last_err = format!("the snapped state does not converge at x = {:+.6} um", at.x);
+            continue;
+        };
+        if !fold::is_minimum(&ev, n) {
+            last_err = format!(
+                "the state it snaps to at x = {:+.6} um is not a minimum",
+                at.x
+            );
+            continue;
+        }
+        return m.state_at(&u, at.x);
+    }
+    Err(format!(
+        "it has no other minimum to snap to at x = {:+.6} um ({last_err})",
+        at.x
+    ))
+}
+
+/// Visits `xs` (monotone in the direction of travel) from `start`, snapping through folds:
+/// the state at each and every snap on the way.
+pub(crate) fn walk<M: BranchModel + ?Sized>(
+    m: &M,
+    start: &M::State,
+    xs: &[f64],
+) -> Walked<M::State> {
+    let mut snaps = Vec::new();
+    let mut out = Vec::with_capacity(xs.len());
+    let mut cur = start.clone();
+    for &x in xs {
+        if M::x_of(&cur) != x {
+            cur = follow(m, &cur, x, Some(&mut snaps))?;
+        }
+        out.push(cur.clone());
+    }
+    Ok((out, snaps))
+}
+
+/// A part's loading path at `xs` (any order): out from rest on each side. States come back
+/// in the order of `xs`; snaps of both sides in increasing x.
+pub(crate) fn part_loading<M: BranchModel + ?Sized>(m: &M, xs: &[f64]) -> Walked<M::State> {
+    let rest = m.rest_state().map_err(|r| (0.0, r))?;
+    let mut order: Vec<usize> = (0..xs.len()).collect();
+    order.sort_by(|&i, &j| xs[i].total_cmp(&xs[j]));
+    let split = order.partition_point(|&i| xs[i] < 0.0);
+    let (neg, pos) = order.split_at(split);
+    let neg: Vec<usize> = neg.iter().rev().copied().collect();
+    let mut out: Vec<Option<M::State>> = vec![None; xs.len()];
+    let mut snaps = Vec::new();
+    for side in [&neg[..], pos] {
+        let sx: Vec<f64> = side.iter().map(|&i| xs[i]).collect();
+        let (states, s) = walk(m, &rest, &sx)?;
+        for (&i, st) in side.iter().zip(states) {
+            out[i] = Some(st);
+        }
+        snaps.extend(s);
+    }
+    snaps.sort_by(|a, b| M::x_of(&a.before).total_cmp(&M::x_of(&b.before)));
+    Ok((
+        out.into_iter()
+            .map(|s| s.expect("every index solved"))
+            .collect(),
+        snaps,
+    ))
+}
+
+/// The device's two parts and how their states make a whole-device point.
+pub(crate) struct Halves<'a, M: BranchModel, P> {
+    pub upper: &'a M,
+    pub lower: &'a M,
+    /// The whole device at x from the upper state (at x) and the lower one (at -x).
+    pub combine: Combine<'a, M::State, P>,
+}
+
+impl<M: BranchModel + PartialEq, P: CurvePoint> Halves<'_, M, P> {
+    /// Both parts' loading paths at `xs`: the upper part at x, the lower at -x (one
+    /// continuation when the lower part is the upper one mirrored).
+    fn loading_states(&self, xs: &[f64]) -> Result<PartPaths<M::State>, SolveError> {
+        let neg: Vec<f64> = xs.iter().map(|x| -x).collect();
+        if self.upper == self.lower {
+            let mut both = xs.to_vec();
+            both.extend_from_slice(&neg);
+            let (mut all, snaps) = part_loading(self.upper, &both).map_err(|(x, r)| {
+                let r = format!(
+                    "{r} (the lower part, its mirror, fails likewise at x = {:+.6} um)",
+                    -x
+                );
+                part_error(PartName::Upper, (x, r))
+            })?;
+            let lo = all.split_off(xs.len());
+            Ok(PartPaths {
+                upper: all,
+                lower: lo,
+                upper_snaps: snaps.clone(),
+                lower_snaps: snaps,
+            })
+        } else {
+            let (up, us) =
+                part_loading(self.upper, xs).map_err(|e| part_error(PartName::Upper, e))?;
+            let (lo, ls) =
+                part_loading(self.lower, &neg).map_err(|e| part_error(PartName::Lower, e))?;
+            Ok(PartPaths {
+                upper: up,
+                lower: lo,
+                upper_snaps: us,
+                lower_snaps: ls,
+            })
+        }
+    }
+
+    /// The loading path at `xs` (any order).
+    pub fn loading(&self, xs: &[f64]) -> Result<SolvedPath<P>, SolveError> {
+        for &x in xs {
+            check_finite(x)?;
+        }
+        let pp = self.loading_states(xs)?;
+        let points: Vec<P> = xs
+            .iter()
+            .zip(pp.upper.iter().zip(&pp.lower))
+            .map(|(&x, (u, l))| (self.combine)(x, u, l))
+            .collect();
+        if pp.upper_snaps.is_empty() && pp.lower_snaps.is_empty() {
+            return Ok(SolvedPath {
+                points,
+                snaps: Vec::new(),
+            });
+        }
+        let (lo, hi) = xs
+            .iter()
+            .fold((0.0f64, 0.0f64), |(a, b), &x| (a.min(x), b.max(x)));
+        let mut snaps = Vec::new();
+        for (part, list) in [
+            (PartName::Upper, &pp.upper_snaps),
+            (PartName::Lower, &pp.lower_snaps),
+        ] {
+            for s in list {
+                let xp = M::x_of(&s.before);
+                let x = if part == PartName::Upper { xp } else { -xp };
+                if x < lo || x > hi || x == 0.0 {
+                    continue; // beyond what was asked (a mirrored part's other side)
+                }
+                snaps.push(self.device_snap(part, x, s, PathKind::Loading, None)?);
+            }
+        }
+        snaps.sort_by(|a, b| a.x_um.total_cmp(&b.x_um));
+        Ok(SolvedPath { points, snaps })
+    }
+
+    /// The whole device at a part's snap: the other part's state at that x on its own
+    /// loading path (or, on the return path, continued from `other_from`).
+    fn device_snap(
+        &self,
+        part: PartName,
+        x: f64,
+        s: &PartSnap<M::State>,
+        path: PathKind,
+        other_from: Option<&M::State>,
+    ) -> Result<Snap<P>, SolveError> {
+        let (other, ox, oname) = match part {
+            PartName::Upper => (self.lower, -x, PartName::Lower),
+            PartName::Lower => (self.upper, x, PartName::Upper),
+        };
+        let o = match other_from {
+            Some(from) => follow(other, from, ox, Some(&mut Vec::new())),
+            None => {
+                let rest = other
+                    .rest_state()
+                    .map_err(|r| part_error(oname, (0.0, r)))?;
+                walk(other, &rest, &[ox]).map(|(mut v, _)| v.remove(0))
+            }
+        }
+        .map_err(|e| part_error(oname, e))?;
+        let (b, a) = match part {
+            PartName::Upper => (
+                (self.combine)(x, &s.before, &o),
+                (self.combine)(x, &s.after, &o),
+            ),
+            PartName::Lower => (
+                (self.combine)(x, &o, &s.before),
+                (self.combine)(x, &o, &s.after),
+            ),
+        };
+        Ok(Snap {
+            part,
+            x_um: x,
+            path,
+            before: b,
+            after: a,
+        })
+    }
+
+    /// The return path at `xs` (any order), in from `from_low_um` (< 0) and `from_high_um`
+    /// (> 0): between each start and 0, each part walked inward from its loading state at
+    /// the start; beyond a start, the loading path.
+    pub fn returning(
+        &self,
+        xs: &[f64],
+        (from_low_um, from_high_um): (f64, f64),
+    ) -> Result<SolvedPath<P>, SolveError> {
+        for &x in xs.iter().chain([&from_low_um, &from_high_um]) {
+            check_finite(x)?;
+        }
+        // The loading path at the points beyond the starts and at the starts themselves.
+        let mut lx: Vec<f64> = xs
+            .iter()
+            .copied()
+            .filter(|&x| x > from_high_um || x < from_low_um)
+            .collect();
+        let n_beyond = lx.len();
+        lx.push(from_low_um);
+        lx.push(from_high_um);
+        let pp = self.loading_states(&lx)?;
+        let mut points: Vec<Option<P>> = vec![None; xs.len()];
+        let mut k = 0;
+        for (i, &x) in xs.iter().enumerate() {
+            if x > from_high_um || x < from_low_um {
+                points[i] = Some((self.combine)(x, &pp.upper[k], &pp.lower[k]));
+                k += 1;
+            }
+        }
+        let mut snaps = Vec::new();
+        for side in [0usize, 1] {
+            let si = n_beyond + side;
+            // Inward: from the start towards 0, the points of this side in that order.
+            let mut idx: Vec<usize> = (0..xs.len())
+                .filter(|&i| {
+                    let x = xs[i];
+                    if side == 1 {
+                        x >= 0.0 && x <= from_high_um
+                    } else {
+                        x < 0.0 && x >= from_low_um
+                    }
+                })
+                .collect();
+            idx.sort_by(|&i, &j| xs[i].abs().total_cmp(&xs[j].abs()).reverse());
+            let ux: Vec<f64> = idx.iter().map(|&i| xs[i]).collect();
+            let lxs: Vec<f64> = ux.iter().map(|x| -x).collect();
+            let (us, usn) =
+                walk(self.upper, &pp.upper[si], &ux).map_err(|e| part_error(PartName::Upper, e))?;
+            let (ls, lsn) = walk(self.lower, &pp.lower[si], &lxs)
+                .map_err(|e| part_error(PartName::Lower, e))?;
+            for ((&i, u), l) in idx.iter().zip(&us).zip(&ls) {
+                points[i] = Some((self.combine)(xs[i], u, l));
+            }
+            for (part, list) in [(PartName::Upper, usn), (PartName::Lower, lsn)] {
+                for s in &list {
+                    let xp = M::x_of(&s.before);
+                    let x = if part == PartName::Upper { xp } else { -xp };
+                    let other_from = match part {
+                        PartName::Upper => &pp.lower[si],
+                        PartName::Lower => &pp.upper[si],
+                    };
+                    snaps.push(self.device_snap(part, x, s, PathKind::Return, Some(other_from))?);
+                }
+            }
+        }
+        snaps.sort_by(|a, b| a.x_um.total_cmp(&b.x_um));
+        Ok(SolvedPath {
+            points: points
+                .into_iter()
+                .map(|p| p.expect("every index solved"))
+                .collect(),
+            snaps,
+        })
+    }
+}
+
+struct PartPaths<S> {
+    upper: Vec<S>,
+    lower: Vec<S>,
+    upper_snaps: Vec<PartSnap<S>>,
+    lower_snaps: Vec<PartSnap<S>>,
+}
