@@ -40,7 +40,7 @@
 
 use crate::design::{Design, PartGeometry};
 use crate::model::{check_finite, part_error, solve_both_parts, PartName, SolveError};
-use crate::path::SolvedPath;
+use crate::path::{BranchCurve, SolvedPath};
 
 /// The largest step between two solved points of a continuation, um.
 pub const MAX_STEP_UM: f64 = 0.25;
@@ -941,6 +941,19 @@ impl BeamDevice {
         _from_um: (f64, f64),
     ) -> Result<SolvedPath<BeamPoint>, SolveError> {
         self.loading_path(xs)
+    }
+
+    /// Every branch of equilibria at `xs` (increasing).
+    pub fn branches(
+        &self,
+        xs: &[f64],
+        _starts: Option<(f64, f64)>,
+    ) -> Result<Vec<BranchCurve<BeamPoint>>, SolveError> {
+        Ok(vec![BranchCurve {
+            label: "U0L0".into(),
+            stable: true,
+            points: self.solve(xs)?,
+        }])
     }
 
     /// The whole device at `x`, continued from a converged point `from`.

@@ -128,6 +128,13 @@ struct CurveArgs {
     /// Number of evenly spaced points, from A to B inclusive (at least 2).
     #[arg(long, value_name = "N", default_value_t = 601)]
     points: usize,
+    /// Which path: `loading` (out from center, each part snapping where its branch ends),
+    /// `return` (in from the outer stable states, each part starting on the branch it has
+    /// there), or `all` (every branch of equilibria, with its stability: columns `branch`
+    /// and `stability` follow). When a part snaps on the path, a `snap` column follows and
+    /// each snap adds two rows at its x: the state before and after.
+    #[arg(long, value_name = "PATH", default_value = "loading", value_parser = ["loading", "return", "all"])]
+    path: String,
 }
 
 #[derive(Debug, Args)]
@@ -447,21 +454,106 @@ fn curve_cmd(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
         )));
     }
     let design = load(&a.design)?;
-    let curve = model_of(&design, err).curve(a.from_um, a.to_um, a.points)?;
+    let model = model_of(&design, err);
+    let xs = crate::model::linspace(a.from_um, a.to_um, a.points);
     let mut buf = io::BufWriter::new(out);
-    writeln!(buf, "x_um,force_uN,energy_pJ,stiffness_uN_per_um")?;
-    for p in &curve {
+    if a.path == "all" {
+        let starts = outer_states(&design, &model)?;
+        let branches = model.branches(&xs, starts)?;
         writeln!(
+            buf,
+            "x_um,force_uN,energy_pJ,stiffness_uN_per_um,branch,stability"
+        )?;
+        for b in &branches {
+            for p in &b.points {
+                writeln!(
+                    buf,
+                    "{:.6},{:.9},{:.9},{:.9},{},{}",
+                    p.x_um(),
+                    p.force_un(),
+                    p.energy_pj(),
+                    p.stiffness_un_per_um(),
+                    b.label,
+                    if b.stable { "stable" } else { "unstable" }
+                )?;
+            }
+        }
+        buf.flush()?;
+        return Ok(EXIT_OK);
+    }
+    let path = if a.path == "return" {
+        match outer_states(&design, &model)? {
+            Some(starts) => model.return_path(&xs, starts)?,
+            None => {
+                let analysis = analyse(&model)?;
+                return Err(Failure::NotTristable(format!(
+                    "{}; the return path starts at the outer stable states",
+                    not_tristable_sentence(&design, &analysis)
+                )));
+            }
+        }
+    } else {
+        model.loading_path(&xs)?
+    };
+    let snaps: Vec<_> = path
+        .snaps
+        .iter()
+        .filter(|s| s.x_um >= a.from_um && s.x_um <= a.to_um)
+        .collect();
+    let row = |buf: &mut dyn Write, p: &crate::force_model::ModelPoint| {
+        write!(
             buf,
             "{:.6},{:.9},{:.9},{:.9}",
             p.x_um(),
             p.force_un(),
             p.energy_pj(),
             p.stiffness_un_per_um()
-        )?;
+        )
+    };
+    if snaps.is_empty() {
+        writeln!(buf, "x_um,force_uN,energy_pJ,stiffness_uN_per_um")?;
+        for p in &path.points {
+            row(&mut buf, p)?;
+            writeln!(buf)?;
+        }
+    } else {
+        writeln!(buf, "x_um,force_uN,energy_pJ,stiffness_uN_per_um,snap")?;
+        let mut k = 0;
+        for p in &path.points {
+            while k < snaps.len() && snaps[k].x_um < p.x_um() {
+                for (side, q) in [("before", &snaps[k].before), ("after", &snaps[k].after)] {
+                    row(&mut buf, q)?;
+                    writeln!(buf, ",{} snaps ({side})", part_word(snaps[k].part))?;
+                }
+                k += 1;
+            }
+            row(&mut buf, p)?;
+            writeln!(buf, ",")?;
+        }
+        for s in &snaps[k..] {
+            for (side, q) in [("before", &s.before), ("after", &s.after)] {
+                row(&mut buf, q)?;
+                writeln!(buf, ",{} snaps ({side})", part_word(s.part))?;
+            }
+        }
     }
     buf.flush()?;
     Ok(EXIT_OK)
+}
+
+/// `upper` or `lower`.
+fn part_word(p: crate::model::PartName) -> &'static str {
+    match p {
+        crate::model::PartName::Upper => "upper",
+        crate::model::PartName::Lower => "lower",
+    }
+}
+
+/// The outer stable states (down, up) the return path starts from, `None` when the
+/// design is not tristable.
+fn outer_states(_design: &Design, model: &Model) -> Result<Option<(f64, f64)>, Failure> {
+    let analysis = analyse(model)?;
+    Ok(analysis.tristable.map(|t| (t.down_um, t.up_um)))
 }
 
 /// The JSON document of `check --json` (DESIGN.md section 5, with extra fields).
@@ -495,6 +587,39 @@ pub fn check_json(design: &Design, analysis: &Analysis) -> Value {
             })
         })
         .collect();
+    let return_equilibria: Vec<Value> = analysis
+        .return_equilibria
+        .iter()
+        .map(|e| {
+            json!({
+                "x_um": e.x_um,
+                "kind": e.kind.as_str(),
+                "stiffness_uN_per_um": e.stiffness_un_per_um,
+                "energy_pJ": e.energy_pj,
+            })
+        })
+        .collect();
+    let snaps: Vec<Value> = analysis
+        .snaps
+        .iter()
+        .map(|s| {
+            json!({
+                "part": part_word(s.part),
+                "x_um": s.x_um,
+                "path": s.path.as_str(),
+                "force_before_uN": s.force_before_un,
+                "force_after_uN": s.force_after_un,
+                "energy_released_pJ": s.energy_released_pj,
+                "force_changes_sign": s.crosses_zero(),
+            })
+        })
+        .collect();
+    let no_return = analysis.tristable.map(|t| {
+        json!({
+            "loading_um": [t.unstable_low_um, t.unstable_high_um],
+            "return_um": [t.return_unstable_low_um, t.return_unstable_high_um],
+        })
+    });
     json!({
         "design": design.name,
         "model": design.model_kind.as_str(),
@@ -503,6 +628,9 @@ pub fn check_json(design: &Design, analysis: &Analysis) -> Value {
         "tristable": analysis.tristable.is_some(),
         "not_tristable_because": analysis.not_tristable_because,
         "equilibria": equilibria,
+        "return_equilibria": return_equilibria,
+        "snaps": snaps,
+        "points_of_no_return": no_return,
         "transitions": transitions,
         "peak_force_uN": analysis.peak_force.force_un,
         "peak_force_at_um": analysis.peak_force.x_um,
@@ -540,6 +668,51 @@ fn check_cmd(a: &CheckArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
                 e.kind.as_str(),
                 e.stiffness_un_per_um
             )?;
+        }
+        if !analysis.snaps.is_empty() {
+            writeln!(
+                out,
+                "snaps (a part's branch of minima ends at a fold and it jumps to another; whole device):"
+            )?;
+            for sn in &analysis.snaps {
+                writeln!(
+                    out,
+                    "  {:<7}  {} part at {:+.6} um: force {:+.4} -> {:+.4} uN{}, releases {:.4} pJ",
+                    sn.path.as_str(),
+                    part_word(sn.part),
+                    sn.x_um,
+                    sn.force_before_un,
+                    sn.force_after_un,
+                    if sn.crosses_zero() {
+                        " (through zero: a point of no return)"
+                    } else {
+                        ""
+                    },
+                    sn.energy_released_pj
+                )?;
+            }
+        }
+        if analysis.has_return_path() {
+            writeln!(out, "return-path equilibria (x um, kind, stiffness uN/um):")?;
+            for e in &analysis.return_equilibria {
+                writeln!(
+                    out,
+                    "  {:+12.6}  {:<8}  {:+.4}",
+                    e.x_um,
+                    e.kind.as_str(),
+                    e.stiffness_un_per_um
+                )?;
+            }
+            if let Some(t) = &analysis.tristable {
+                writeln!(
+                    out,
+                    "points of no return: loading {:+.6} / {:+.6} um, return {:+.6} / {:+.6} um",
+                    t.unstable_low_um,
+                    t.unstable_high_um,
+                    t.return_unstable_low_um,
+                    t.return_unstable_high_um
+                )?;
+            }
         }
         let ts = analysis.transitions();
         if !ts.is_empty() {

@@ -561,7 +561,6 @@ pub(crate) fn descend<S: Equilibria + ?Sized>(
 
 /// One point of a traced equilibrium curve.
 #[derive(Debug, Clone)]
-#[allow(dead_code)] // used by `curve --path all`, next
 pub(crate) struct TracedPoint {
     /// Where.
     pub pt: Pt,
@@ -574,7 +573,6 @@ pub(crate) struct TracedPoint {
 /// direction; in order along the curve. Every change of stability is located (to
 /// [`LOCATE_TOL_UM`] of arclength) and appears as a point of both stabilities' stretches:
 /// the last point of one stretch, then (the same point) the first of the next.
-#[allow(dead_code)]
 pub(crate) fn trace_branch<S: Equilibria + ?Sized>(
     sys: &S,
     start: &Pt,
@@ -666,7 +664,6 @@ pub(crate) fn trace_branch<S: Equilibria + ?Sized>(
 
 /// Bisection on the arclength from `z` for the point where stability changes from
 /// `stable`: the last point that still has it.
-#[allow(dead_code)]
 fn locate_change<S: Equilibria + ?Sized>(
     sys: &S,
     z: &Pt,

@@ -12,7 +12,7 @@ use crate::beam::{BeamDevice, BeamPoint};
 use crate::design::Design;
 pub use crate::design::ModelKind;
 use crate::model::{linspace, Device, DevicePoint, PartName, SolveError};
-use crate::path::{Snap, SolvedPath};
+use crate::path::{BranchCurve, Snap, SolvedPath};
 
 /// The whole device at one displacement, whichever model solved it.
 pub trait CurvePoint: Clone {
@@ -53,6 +53,15 @@ pub trait ForceModel {
         xs: &[f64],
         from_um: (f64, f64),
     ) -> Result<SolvedPath<Self::Point>, SolveError>;
+
+    /// Every branch of equilibria at `xs` (increasing), stable or not
+    /// ([`crate::path::BranchCurve`]); `starts`: the outer stable states, whose return
+    /// paths' snaps may lead to further branches.
+    fn branches(
+        &self,
+        xs: &[f64],
+        starts: Option<(f64, f64)>,
+    ) -> Result<Vec<BranchCurve<Self::Point>>, SolveError>;
 
     /// The whole device at `x`, continued from a point this model solved.
     fn solve_from(&self, from: &Self::Point, x: f64) -> Result<Self::Point, SolveError>;
@@ -117,6 +126,13 @@ impl ForceModel for Device {
     ) -> Result<SolvedPath<DevicePoint>, SolveError> {
         Device::return_path(self, xs, from_um)
     }
+    fn branches(
+        &self,
+        xs: &[f64],
+        starts: Option<(f64, f64)>,
+    ) -> Result<Vec<BranchCurve<DevicePoint>>, SolveError> {
+        Device::branches(self, xs, starts)
+    }
     fn solve_from(&self, from: &DevicePoint, x: f64) -> Result<DevicePoint, SolveError> {
         Device::solve_from(self, from, x)
     }
@@ -139,6 +155,13 @@ impl ForceModel for BeamDevice {
         from_um: (f64, f64),
     ) -> Result<SolvedPath<BeamPoint>, SolveError> {
         BeamDevice::return_path(self, xs, from_um)
+    }
+    fn branches(
+        &self,
+        xs: &[f64],
+        starts: Option<(f64, f64)>,
+    ) -> Result<Vec<BranchCurve<BeamPoint>>, SolveError> {
+        BeamDevice::branches(self, xs, starts)
     }
     fn solve_from(&self, from: &BeamPoint, x: f64) -> Result<BeamPoint, SolveError> {
         BeamDevice::solve_from(self, from, x)
@@ -245,6 +268,37 @@ impl ForceModel for Model {
             Model::Beam(d) => map_path(d.return_path(xs, from_um)?, |p| {
                 ModelPoint::Beam(Box::new(p))
             }),
+        })
+    }
+    fn branches(
+        &self,
+        xs: &[f64],
+        starts: Option<(f64, f64)>,
+    ) -> Result<Vec<BranchCurve<ModelPoint>>, SolveError> {
+        let map = |b: BranchCurve<_>, f: &dyn Fn(_) -> ModelPoint| BranchCurve {
+            label: b.label,
+            stable: b.stable,
+            points: b.points.into_iter().map(f).collect(),
+        };
+        Ok(match self {
+            Model::Prbm(d) => d
+                .branches(xs, starts)?
+                .into_iter()
+                .map(|b| map(b, &ModelPoint::Prbm))
+                .collect(),
+            Model::Beam(d) => d
+                .branches(xs, starts)?
+                .into_iter()
+                .map(|b| BranchCurve {
+                    label: b.label,
+                    stable: b.stable,
+                    points: b
+                        .points
+                        .into_iter()
+                        .map(|p| ModelPoint::Beam(Box::new(p)))
+                        .collect(),
+                })
+                .collect(),
         })
     }
     fn solve_from(&self, from: &ModelPoint, x: f64) -> Result<ModelPoint, SolveError> {

@@ -16,7 +16,7 @@
 
 use crate::design::{Design, PartGeometry};
 use crate::fold::{Equilibria, Eval};
-use crate::path::{follow, BranchModel, Halves, SolvedPath, Stop};
+use crate::path::{follow, BranchCurve, BranchModel, Halves, SolvedPath, Stop};
 use std::fmt;
 
 /// How far a continuation step's angle change may lie from what the tangents at its two
@@ -452,6 +452,16 @@ impl Device {
         from_um: (f64, f64),
     ) -> Result<SolvedPath<DevicePoint>, SolveError> {
         self.halves().returning(xs, from_um)
+    }
+
+    /// Every branch of equilibria at `xs` (increasing), stable or not
+    /// ([`crate::path::BranchCurve`]).
+    pub fn branches(
+        &self,
+        xs: &[f64],
+        starts: Option<(f64, f64)>,
+    ) -> Result<Vec<BranchCurve<DevicePoint>>, SolveError> {
+        self.halves().branches(xs, starts)
     }
 
     /// The whole device at `x`, continued from a converged point `from` on the same

@@ -513,3 +513,197 @@ struct PartPaths<S> {
     upper_snaps: Vec<PartSnap<S>>,
     lower_snaps: Vec<PartSnap<S>>,
 }
+
+/// One branch of the whole device's equilibria at fixed x: each part on one stretch of
+/// one of its equilibrium curves (between two changes of stability, so a graph over x).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BranchCurve<P> {
+    /// `U<i>L<j>`: the upper part's stretch i and the lower part's stretch j, numbered
+    /// along each part's curves in the order they were traced (the branch through the
+    /// as-fabricated state first).
+    pub label: String,
+    /// Whether both parts are at a minimum over their unknowns (a state the device can
+    /// hold under displacement control).
+    pub stable: bool,
+    /// The whole device at the displacements asked that the branch reaches, increasing.
+    pub points: Vec<P>,
+}
+
+/// A stretch of one part's equilibrium curve with one stability.
+struct Stretch {
+    pts: Vec<Pt>,
+    stable: bool,
+    lo: f64,
+    hi: f64,
+}
+
+/// Most arclength steps per direction when a part's curve is traced for `--path all`.
+const MAX_TRACE_STEPS: usize = 20_000;
+
+impl<M: BranchModel + PartialEq, P: CurvePoint> Halves<'_, M, P> {
+    /// Every branch of equilibria at `xs` (increasing): the curves through the
+    /// as-fabricated state and through every state a part snaps to on the loading path
+    /// and, given the outer stable states `starts`, on the return path.
+    pub fn branches(
+        &self,
+        xs: &[f64],
+        starts: Option<(f64, f64)>,
+    ) -> Result<Vec<BranchCurve<P>>, SolveError> {
+        for &x in xs {
+            check_finite(x)?;
+        }
+        let (lo, hi) = xs
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            });
+        if xs.is_empty() {
+            return Ok(Vec::new());
+        }
+        let mut per_part = Vec::new();
+        for (part, m, sign) in [
+            (PartName::Upper, self.upper, 1.0),
+            (PartName::Lower, self.lower, -1.0),
+        ] {
+            let range = if sign > 0.0 { (lo, hi) } else { (-hi, -lo) };
+            let stretches = part_stretches(m, range, starts.map(|(d, u)| (sign * d, sign * u)))
+                .map_err(|e| part_error(part, e))?;
+            per_part.push(stretches);
+        }
+        let (ups, los) = (&per_part[0], &per_part[1]);
+        let mut out = Vec::new();
+        for (i, su) in ups.iter().enumerate() {
+            for (j, sl) in los.iter().enumerate() {
+                // The upper part at x, the lower at -x.
+                let (a, b) = (su.lo.max(-sl.hi), su.hi.min(-sl.lo));
+                if a > b {
+                    continue;
+                }
+                let mut points = Vec::new();
+                for &x in xs.iter().filter(|&&x| x >= a && x <= b) {
+                    let (Some(u), Some(l)) =
+                        (state_on(self.upper, su, x), state_on(self.lower, sl, -x))
+                    else {
+                        continue;
+                    };
+                    points.push((self.combine)(x, &u, &l));
+                }
+                if !points.is_empty() {
+                    out.push(BranchCurve {
+                        label: format!("U{i}L{j}"),
+                        stable: su.stable && sl.stable,
+                        points,
+                    });
+                }
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// The state of a part at `x` on a stretch (Newton at fixed x from the stretch's
+/// interpolated point); `None` where it does not converge (at a stretch's very end).
+fn state_on<M: BranchModel + ?Sized>(m: &M, s: &Stretch, x: f64) -> Option<M::State> {
+    let k = s.pts.partition_point(|p| p.x < x);
+    let guess: Vec<f64> = match (k.checked_sub(1).and_then(|i| s.pts.get(i)), s.pts.get(k)) {
+        (Some(a), Some(b)) if b.x > a.x => {
+            let f = (x - a.x) / (b.x - a.x);
+            a.u.iter().zip(&b.u).map(|(p, q)| p + f * (q - p)).collect()
+        }
+        (Some(a), _) => a.u.clone(),
+        (_, Some(b)) => b.u.clone(),
+        _ => return None,
+    };
+    let (u, ev) = fold::stationary_at(m, &guess, x)?;
+    (fold::is_minimum(&ev, m.dim()) == s.stable).then_some(())?;
+    m.state_at(&u, x).ok()
+}
+
+/// A part's equilibrium curves over `range` (part frame), cut into stretches of one
+/// stability, each sorted by x: the curve through rest and through every state the part
+/// snaps to on its loading path (and, from `starts`, its return path).
+fn part_stretches<M: BranchModel + ?Sized>(
+    m: &M,
+    range: (f64, f64),
+    starts: Option<(f64, f64)>,
+) -> Result<Vec<Stretch>, (f64, String)> {
+    let rest = m.rest_state().map_err(|r| (0.0, r))?;
+    let mut seeds = vec![rest.clone()];
+    let grid: Vec<f64> = [range.0, range.1]
+        .into_iter()
+        .filter(|x| *x != 0.0)
+        .collect();
+    let (_, snaps) = part_loading(m, &grid)?;
+    seeds.extend(snaps.into_iter().map(|s| s.after));
+    if let Some((d, u)) = starts {
+        let (at, _) = part_loading(m, &[d, u])?;
+        for st in &at {
+            let (_, sn) = walk(m, st, &[0.0])?;
+            seeds.extend(sn.into_iter().map(|s| s.after));
+        }
+    }
+    let w = m.weights();
+    let margin = 1.0;
+    let mut curves: Vec<Vec<fold::TracedPoint>> = Vec::new();
+    for seed in seeds {
+        let p = Pt {
+            u: M::unknowns(&seed),
+            x: M::x_of(&seed),
+        };
+        // A seed on a curve already traced starts no new one: it lies (to 0.02 um,
+        // scaled) on the chord between two consecutive traced points that straddle its x.
+        let known = curves.iter().any(|c| {
+            c.windows(2).any(|ab| {
+                let (a, b) = (&ab[0].pt, &ab[1].pt);
+                let (l, h) = (a.x.min(b.x), a.x.max(b.x));
+                if p.x < l || p.x > h {
+                    return false;
+                }
+                let f = if h > l {
+                    (p.x - a.x) / (b.x - a.x)
+                } else {
+                    0.0
+                };
+                a.u.iter()
+                    .zip(&b.u)
+                    .zip(&p.u)
+                    .zip(&w)
+                    .all(|(((ua, ub), up), w)| (w * (ua + f * (ub - ua) - up)).abs() < 0.02)
+            })
+        });
+        if known {
+            continue;
+        }
+        let c = fold::trace_branch(m, &p, (range.0 - margin, range.1 + margin), MAX_TRACE_STEPS)
+            .map_err(|r| (p.x, r))?;
+        curves.push(c);
+    }
+    let mut out = Vec::new();
+    for c in curves {
+        let mut cur: Vec<fold::TracedPoint> = Vec::new();
+        for tp in c {
+            if let Some(last) = cur.last() {
+                if last.stable != tp.stable {
+                    out.push(stretch_of(std::mem::take(&mut cur)));
+                }
+            }
+            cur.push(tp);
+        }
+        if !cur.is_empty() {
+            out.push(stretch_of(cur));
+        }
+    }
+    Ok(out)
+}
+
+fn stretch_of(tps: Vec<fold::TracedPoint>) -> Stretch {
+    let stable = tps[0].stable;
+    let mut pts: Vec<Pt> = tps.into_iter().map(|t| t.pt).collect();
+    pts.sort_by(|a, b| a.x.total_cmp(&b.x));
+    Stretch {
+        lo: pts[0].x,
+        hi: pts[pts.len() - 1].x,
+        pts,
+        stable,
+    }
+}
