@@ -337,8 +337,15 @@ fn report_cmd(a: &ReportArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outco
     let device = model_of(&design, err);
     let analysis = analyse(&device)?;
     let (lo, hi) = report::plot_range_um(&analysis);
-    let curve = device.curve(lo, hi, REPORT_CURVE_POINTS)?;
-    let svg = report::figure(&design, &analysis, &curve).to_svg();
+    let xs = crate::model::linspace(lo, hi, REPORT_CURVE_POINTS);
+    let loading = device.loading_path(&xs)?;
+    let ret = match &analysis.tristable {
+        Some(t) if analysis.has_return_path() => {
+            Some(device.return_path(&xs, (t.down_um, t.up_um))?)
+        }
+        _ => None,
+    };
+    let svg = report::figure_paths(&design, &analysis, &loading, ret.as_ref()).to_svg();
     let path = a
         .plot
         .clone()

@@ -97,6 +97,29 @@ pub struct GeneratedTable {
     pub x_min_um: f64,
     /// Node spacing, um.
     pub step_um: f64,
+    /// For a design whose parts snap between its outer stable states, the return path's
+    /// table (`DeviceTable::return_path`), on the same nodes; `None` when the return path
+    /// is the loading path.
+    pub return_path: Option<GeneratedReturnPath>,
+    /// Where a part snaps inside the table's range, um (either path): the intervals that
+    /// hold one are left out of `max_error_un` (a cubic cannot follow a jump).
+    pub snaps_um: Vec<f64>,
+}
+
+/// The return path's table as emitted (the layout of the loading path's: same nodes).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GeneratedReturnPath {
+    /// The f32 coefficients (per interval, Horner c0..c3).
+    pub coeffs: Vec<[f32; 4]>,
+    /// The f32 node energies, pJ.
+    pub energies: Vec<f32>,
+    /// The return path's point of no return between down and center, um.
+    pub unstable_low_um: f64,
+    /// The return path's point of no return between center and up, um.
+    pub unstable_high_um: f64,
+    /// Worst |table - solver| force of the return path over the dense check (intervals
+    /// holding a snap left out), uN.
+    pub max_error_un: f64,
 }
 
 impl fmt::Display for GeneratedTable {
@@ -109,13 +132,23 @@ impl GeneratedTable {
     /// Evaluates the emitted f32 table at `x` exactly as dttm-core does (for tests and
     /// for the generator's own check). `None` outside the range.
     pub fn force_un(&self, x: f64) -> Option<f32> {
+        self.eval(&self.coeffs, x)
+    }
+
+    /// The emitted return path's force at `x`, as dttm-core evaluates it; `None` outside
+    /// the range or without a return path.
+    pub fn return_force_un(&self, x: f64) -> Option<f32> {
+        self.eval(&self.return_path.as_ref()?.coeffs, x)
+    }
+
+    fn eval(&self, coeffs: &[[f32; 4]], x: f64) -> Option<f32> {
         let x_min = self.x_min_um as f32;
         let inv = (1.0 / self.step_um) as f32;
         let u = (x as f32 - x_min) * inv;
         if u.is_nan() || u < 0.0 {
             return None;
         }
-        let n = self.coeffs.len();
+        let n = coeffs.len();
         let mut i = u as usize;
         let mut t = u - i as f32;
         if i >= n {
@@ -126,7 +159,7 @@ impl GeneratedTable {
                 return None;
             }
         }
-        let c = self.coeffs[i];
+        let c = coeffs[i];
         Some(c[0] + t * (c[1] + t * (c[2] + t * c[3])))
     }
 }
@@ -242,32 +275,33 @@ pub fn generate(design: &Design, opts: &TableOptions) -> Result<GeneratedTable, 
 
     let n = opts.intervals;
     let h = (hi - lo) / n as f64;
-    let samples = device.curve(lo, hi, n * FIT_POINTS_PER_INTERVAL + 1)?;
-    let coeffs: Vec<[f32; 4]> = samples
-        .chunks(FIT_POINTS_PER_INTERVAL)
-        .take(n)
-        .enumerate()
-        .map(|(i, chunk)| {
-            let end = &samples[(i + 1) * FIT_POINTS_PER_INTERVAL];
-            fit_interval(chunk, end)
+    let fit_xs = crate::model::linspace(lo, hi, n * FIT_POINTS_PER_INTERVAL + 1);
+    let check_xs = crate::model::linspace(lo, hi, n * CHECK_POINTS_PER_INTERVAL + 1);
+    let loading = device.loading_path(&fit_xs)?;
+    let mut snaps_um: Vec<f64> = loading.snaps.iter().map(|s| s.x_um).collect();
+    let (coeffs, energies) = fit_table(&loading.points, n, h);
+    let return_path = if analysis.has_return_path() {
+        let from = (tri.down_um, tri.up_um);
+        let rp = device.return_path(&fit_xs, from)?;
+        snaps_um.extend(rp.snaps.iter().map(|s| s.x_um));
+        let (c, e) = fit_table(&rp.points, n, h);
+        Some(GeneratedReturnPath {
+            coeffs: c,
+            energies: e,
+            unstable_low_um: tri.return_unstable_low_um,
+            unstable_high_um: tri.return_unstable_high_um,
+            max_error_un: 0.0,
         })
-        .collect();
-    let nodes: Vec<&_> = samples.iter().step_by(FIT_POINTS_PER_INTERVAL).collect();
-    // Energies: integrate the emitted force polynomials from the solver's energy at the
-    // first node, so that the table's energy is exactly the integral of its force.
-    let mut energies = Vec::with_capacity(n + 1);
-    let mut e = nodes[0].energy_pj();
-    energies.push(e as f32);
-    for c in &coeffs {
-        let c: [f64; 4] = c.map(f64::from);
-        e += h * (c[0] + c[1] / 2.0 + c[2] / 3.0 + c[3] / 4.0);
-        energies.push(e as f32);
-    }
+    } else {
+        None
+    };
+    snaps_um.sort_by(f64::total_cmp);
+    let n_bytes = n * 16 + (n + 1) * 4;
 
     let mut table = GeneratedTable {
         source: String::new(),
         ident,
-        bytes: n * 16 + (n + 1) * 4,
+        bytes: n_bytes * if return_path.is_some() { 2 } else { 1 },
         max_error_un: 0.0,
         worst_x_um: lo,
         peak_force_un: 0.0,
@@ -277,14 +311,48 @@ pub fn generate(design: &Design, opts: &TableOptions) -> Result<GeneratedTable, 
         energies,
         x_min_um: lo,
         step_um: h,
+        return_path,
+        snaps_um,
     };
-    let dense = device.curve(lo, hi, n * CHECK_POINTS_PER_INTERVAL + 1)?;
+    let dense = device.curve(lo, hi, check_xs.len())?;
     let (worst_x, worst) = worst_error(&table, &dense);
     table.max_error_un = worst;
     table.worst_x_um = worst_x;
     table.peak_force_un = dense.iter().map(|p| p.force_un().abs()).fold(0.0, f64::max);
+    if table.return_path.is_some() {
+        let rp = device.return_path(&check_xs, (tri.down_um, tri.up_um))?;
+        let worst = worst_error_of(&table, &rp.points, |t, x| t.return_force_un(x)).1;
+        if let Some(r) = table.return_path.as_mut() {
+            r.max_error_un = worst;
+        }
+    }
     table.source = source(design, &table, &tri, &opts.crate_path, opts.robust.as_ref());
     Ok(table)
+}
+
+/// The cubics of `n` intervals of width `h` fitted to a path sampled at
+/// [`FIT_POINTS_PER_INTERVAL`] points per interval, and the node energies: integrated
+/// from the solver's energy at the first node, so that the table's energy is exactly the
+/// integral of its force.
+fn fit_table<P: CurvePoint>(samples: &[P], n: usize, h: f64) -> (Vec<[f32; 4]>, Vec<f32>) {
+    let coeffs: Vec<[f32; 4]> = samples
+        .chunks(FIT_POINTS_PER_INTERVAL)
+        .take(n)
+        .enumerate()
+        .map(|(i, chunk)| {
+            let end = &samples[(i + 1) * FIT_POINTS_PER_INTERVAL];
+            fit_interval(chunk, end)
+        })
+        .collect();
+    let mut energies = Vec::with_capacity(n + 1);
+    let mut e = samples[0].energy_pj();
+    energies.push(e as f32);
+    for c in &coeffs {
+        let c: [f64; 4] = c.map(f64::from);
+        e += h * (c[0] + c[1] / 2.0 + c[2] / 3.0 + c[3] / 4.0);
+        energies.push(e as f32);
+    }
+    (coeffs, energies)
 }
 
 /// The robust windows in the order of the nominal device's transitions (the order of
@@ -345,11 +413,28 @@ fn fit_interval<P: CurvePoint>(chunk: &[P], end: &P) -> [f32; 4] {
     ]
 }
 
-/// The largest |table - solver| force over `points`, and where.
+/// The largest |table - solver| force over `points`, and where; the intervals that hold
+/// a snap are left out (a cubic cannot follow a jump).
 pub fn worst_error<P: CurvePoint>(table: &GeneratedTable, points: &[P]) -> (f64, f64) {
+    worst_error_of(table, points, |t, x| t.force_un(x))
+}
+
+fn worst_error_of<P: CurvePoint>(
+    table: &GeneratedTable,
+    points: &[P],
+    eval: impl Fn(&GeneratedTable, f64) -> Option<f32>,
+) -> (f64, f64) {
+    let interval = |x: f64| ((x - table.x_min_um) / table.step_um).floor() as i64;
+    let snapped: Vec<i64> = table.snaps_um.iter().map(|&x| interval(x)).collect();
     let mut worst = (table.range_um.0, 0.0);
     for p in points {
-        let err = match table.force_un(p.x_um()) {
+        let i = interval(p.x_um());
+        if snapped.iter().any(|&k| {
+            k == i || (k == i - 1 && p.x_um() == table.x_min_um + i as f64 * table.step_um)
+        }) {
+            continue;
+        }
+        let err = match eval(table, p.x_um()) {
             Some(f) => (f64::from(f) - p.force_un()).abs(),
             None => f64::INFINITY,
         };
@@ -432,6 +517,25 @@ fn source(
         100.0 * t.max_error_un / t.peak_force_un,
         t.peak_force_un
     );
+    if !t.snaps_um.is_empty() {
+        let xs: Vec<String> = t.snaps_um.iter().map(|x| format!("{x:+.4}")).collect();
+        let _ = writeln!(
+            s,
+            "// A part snaps at x = {} um: the intervals holding a snap are left out of the error above (a cubic cannot follow the jump).",
+            xs.join(", ")
+        );
+    }
+    if let Some(r) = &t.return_path {
+        let _ = writeln!(
+            s,
+            "// Return path (in from up / down): points of no return {:.4} / {:.4} um (loading path {:.4} / {:.4}); worst |table - solver| = {:.3e} uN.",
+            r.unstable_low_um,
+            r.unstable_high_um,
+            tri.unstable_low_um,
+            tri.unstable_high_um,
+            r.max_error_un
+        );
+    }
     let _ = writeln!(
         s,
         "/// Tables of the `{}` device (model: {}; whole-device forces in uN).",
@@ -451,28 +555,7 @@ fn source(
     };
     let _ = writeln!(s, "    model: {m}::ModelKind::{kind},");
     let _ = writeln!(s, "    force: {m}::ForceTable {{");
-    let _ = writeln!(s, "        x_min_um: {},", lit(t.x_min_um));
-    let _ = writeln!(s, "        step_um: {},", lit(t.step_um));
-    let _ = writeln!(s, "        inv_step: {},", lit(1.0 / t.step_um));
-    let _ = writeln!(s, "        coeffs: &[");
-    for c in &t.coeffs {
-        let c = c.map(f64::from);
-        let _ = writeln!(
-            s,
-            "            [{}, {}, {}, {}],",
-            lit(c[0]),
-            lit(c[1]),
-            lit(c[2]),
-            lit(c[3])
-        );
-    }
-    let _ = writeln!(s, "        ],");
-    let _ = writeln!(s, "        energy_pj: &[");
-    for chunk in t.energies.chunks(6) {
-        let row: Vec<String> = chunk.iter().map(|e| lit(f64::from(*e))).collect();
-        let _ = writeln!(s, "            {},", row.join(", "));
-    }
-    let _ = writeln!(s, "        ],");
+    force_table_body(&mut s, t, &t.coeffs, &t.energies, "    ");
     let _ = writeln!(s, "    }},");
     let _ = writeln!(s, "    equilibria: {m}::Equilibria {{");
     let _ = writeln!(s, "        down_um: {},", lit(tri.down_um));
@@ -529,9 +612,54 @@ fn source(
         }
     }
     let _ = writeln!(s, "    dynamics: None,");
-    let _ = writeln!(s, "    return_path: None,");
+    match &t.return_path {
+        None => {
+            let _ = writeln!(s, "    return_path: None,");
+        }
+        Some(r) => {
+            let _ = writeln!(s, "    return_path: Some({m}::ReturnPath {{");
+            let _ = writeln!(s, "        force: {m}::ForceTable {{");
+            force_table_body(&mut s, t, &r.coeffs, &r.energies, "        ");
+            let _ = writeln!(s, "        }},");
+            let _ = writeln!(s, "        unstable_low_um: {},", lit(r.unstable_low_um));
+            let _ = writeln!(s, "        unstable_high_um: {},", lit(r.unstable_high_um));
+            let _ = writeln!(s, "    }}),");
+        }
+    }
     let _ = writeln!(s, "}};");
     s
+}
+
+/// The fields of a `ForceTable` literal on the table's nodes, indented by `ind`.
+fn force_table_body(
+    s: &mut String,
+    t: &GeneratedTable,
+    coeffs: &[[f32; 4]],
+    energies: &[f32],
+    ind: &str,
+) {
+    let _ = writeln!(s, "{ind}    x_min_um: {},", lit(t.x_min_um));
+    let _ = writeln!(s, "{ind}    step_um: {},", lit(t.step_um));
+    let _ = writeln!(s, "{ind}    inv_step: {},", lit(1.0 / t.step_um));
+    let _ = writeln!(s, "{ind}    coeffs: &[");
+    for c in coeffs {
+        let c = c.map(f64::from);
+        let _ = writeln!(
+            s,
+            "{ind}        [{}, {}, {}, {}],",
+            lit(c[0]),
+            lit(c[1]),
+            lit(c[2]),
+            lit(c[3])
+        );
+    }
+    let _ = writeln!(s, "{ind}    ],");
+    let _ = writeln!(s, "{ind}    energy_pj: &[");
+    for chunk in energies.chunks(6) {
+        let row: Vec<String> = chunk.iter().map(|e| lit(f64::from(*e))).collect();
+        let _ = writeln!(s, "{ind}        {},", row.join(", "));
+    }
+    let _ = writeln!(s, "{ind}    ],");
 }
 
 /// For build scripts: reads `design_path`, generates its tables and writes them to

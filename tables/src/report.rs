@@ -8,6 +8,8 @@
 use crate::analysis::{Analysis, Extreme, Stability, State, Transition};
 use crate::design::Design;
 use crate::force_model::CurvePoint;
+use crate::model::PartName;
+use crate::path::{PathKind, SolvedPath};
 use crate::plot::{palette, Band, Figure, LegendPlace, Marker, Panel, Series, Shape, Side};
 use std::fmt::Write as _;
 
@@ -201,6 +203,7 @@ pub fn summary(design: &Design, analysis: &Analysis) -> String {
         );
     }
     let _ = writeln!(s);
+    snap_words(&mut s, analysis);
     let peak = peak_force(analysis);
     let _ = writeln!(
         s,
@@ -275,6 +278,84 @@ pub fn summary(design: &Design, analysis: &Analysis) -> String {
     s
 }
 
+/// What the report says about parts that snap (nothing when none does).
+fn snap_words(s: &mut String, analysis: &Analysis) {
+    if analysis.snaps.is_empty() {
+        return;
+    }
+    let part = |p: PartName| match p {
+        PartName::Upper => "upper part",
+        PartName::Lower => "lower part",
+    };
+    let _ = writeln!(
+        s,
+        "A part snaps: at a fixed position its energy over its two angles has two minima, and"
+    );
+    let _ = writeln!(
+        s,
+        "the one it sits on ends at a fold, where it jumps to the other. So the force depends"
+    );
+    let _ = writeln!(
+        s,
+        "on the direction of travel: the loading path (out from center) and the return path"
+    );
+    let _ = writeln!(s, "(in from an outer stable state) differ.");
+    for path in [PathKind::Loading, PathKind::Return] {
+        for sn in analysis.snaps.iter().filter(|sn| sn.path == path) {
+            let through = if sn.crosses_zero() {
+                "; the force changes sign through the snap, so the snap itself is the point of no return"
+            } else {
+                ""
+            };
+            let _ = writeln!(
+                s,
+                "  on the {} path the {} snaps at x = {} um: force {} -> {} uN, {:.3} pJ released{through}.",
+                path.as_str(),
+                part(sn.part),
+                signed(sn.x_um, 3),
+                signed(sn.force_before_un, 3),
+                signed(sn.force_after_un, 3),
+                sn.energy_released_pj
+            );
+        }
+    }
+    if let Some(t) = &analysis.tristable {
+        let _ = writeln!(
+            s,
+            "Points of no return: loading path {} and {} um, return path {} and {} um ({:.3} and {:.3} um apart).",
+            signed(t.unstable_low_um, 3),
+            signed(t.unstable_high_um, 3),
+            signed(t.return_unstable_low_um, 3),
+            signed(t.return_unstable_high_um, 3),
+            (t.return_unstable_low_um - t.unstable_low_um).abs(),
+            (t.return_unstable_high_um - t.unstable_high_um).abs()
+        );
+        let _ = writeln!(
+            s,
+            "Leaving center the loading path decides (the center -> up and center -> down thresholds);"
+        );
+        let _ = writeln!(
+            s,
+            "leaving an outer state the return path decides (its point of no return and the near bound"
+        );
+        let _ = writeln!(
+            s,
+            "of the up -> center and down -> center windows); a closed loop releases at the point"
+        );
+        let _ = writeln!(s, "of no return of the direction it travels.");
+        if analysis.has_return_path() {
+            let list = analysis
+                .return_equilibria
+                .iter()
+                .map(|e| format!("{} ({})", signed(e.x_um, 3), e.kind.as_str()))
+                .collect::<Vec<_>>()
+                .join(", ");
+            let _ = writeln!(s, "Return-path equilibria (um): {list}.");
+        }
+    }
+    let _ = writeln!(s);
+}
+
 /// The largest |F| over the analysed range: the sampled peak, or a refined threshold
 /// extreme when that is larger (the sampled grid can miss the top by a little).
 pub fn peak_force(analysis: &Analysis) -> Extreme {
@@ -319,8 +400,55 @@ pub fn plot_range_um(analysis: &Analysis) -> (f64, f64) {
 /// The report's figure: force (top) and energy (bottom) against displacement, sharing x,
 /// with equilibria (stable filled, unstable open) and the threshold extremes labelled.
 pub fn figure<P: CurvePoint>(design: &Design, analysis: &Analysis, curve: &[P]) -> Figure {
-    let force: Vec<(f64, f64)> = curve.iter().map(|p| (p.x_um(), p.force_un())).collect();
-    let energy: Vec<(f64, f64)> = curve.iter().map(|p| (p.x_um(), p.energy_pj())).collect();
+    let path = SolvedPath {
+        points: curve.to_vec(),
+        snaps: Vec::new(),
+    };
+    figure_paths(design, analysis, &path, None)
+}
+
+/// Points of a drawn line.
+type Polyline = Vec<(f64, f64)>;
+
+/// A path's (x, F) and (x, E) polylines in increasing x, each snap drawn as the jump it
+/// is (two points at its x).
+fn polylines<P: CurvePoint>(path: &SolvedPath<P>) -> (Polyline, Polyline) {
+    let mut pts: Vec<(f64, f64, f64, u8)> = path
+        .points
+        .iter()
+        .map(|p| (p.x_um(), p.force_un(), p.energy_pj(), 1))
+        .collect();
+    for sn in &path.snaps {
+        // In increasing x: the branch covering the smaller x first.
+        let outward = match sn.path {
+            PathKind::Loading => sn.x_um > 0.0,
+            PathKind::Return => sn.x_um < 0.0,
+        };
+        let (l, r) = if outward {
+            (&sn.before, &sn.after)
+        } else {
+            (&sn.after, &sn.before)
+        };
+        pts.push((l.x_um(), l.force_un(), l.energy_pj(), 0));
+        pts.push((r.x_um(), r.force_un(), r.energy_pj(), 2));
+    }
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.3.cmp(&b.3)));
+    (
+        pts.iter().map(|p| (p.0, p.1)).collect(),
+        pts.iter().map(|p| (p.0, p.2)).collect(),
+    )
+}
+
+/// [`figure`] from the loading path and, for a design whose parts snap, the return path
+/// (drawn dashed beside it), every snap marked.
+pub fn figure_paths<P: CurvePoint>(
+    design: &Design,
+    analysis: &Analysis,
+    loading: &SolvedPath<P>,
+    ret: Option<&SolvedPath<P>>,
+) -> Figure {
+    let curve = &loading.points;
+    let (force, energy) = polylines(loading);
     let (lo, hi) = curve
         .first()
         .zip(curve.last())
@@ -341,6 +469,39 @@ pub fn figure<P: CurvePoint>(design: &Design, analysis: &Analysis, curve: &[P]) 
     .x_range(lo, hi)
     .x_zero_line()
     .series(Series::line("strain energy", energy, palette::ORANGE).width(2.25));
+    if let Some(r) = ret.filter(|r| !r.snaps.is_empty()) {
+        let (rf, re) = polylines(r);
+        fp = fp.series(
+            Series::line("return path (in from up / down)", rf, palette::BLUE)
+                .width(1.5)
+                .dashed(),
+        );
+        ep = ep.series(
+            Series::line("return path", re, palette::ORANGE)
+                .width(1.5)
+                .dashed(),
+        );
+    }
+    let snaps = loading
+        .snaps
+        .iter()
+        .chain(ret.map(|r| r.snaps.as_slice()).unwrap_or_default());
+    for sn in snaps {
+        let who = match sn.part {
+            PartName::Upper => "upper",
+            PartName::Lower => "lower",
+        };
+        fp = fp.marker(
+            Marker::new(sn.x_um, sn.before.force_un(), palette::PURPLE)
+                .shape(Shape::Diamond)
+                .size(4.5)
+                .label(
+                    format!("{who} part snaps ({})", sn.path.as_str()),
+                    Side::Right,
+                )
+                .legend("a part snaps"),
+        );
+    }
 
     if let Some(t) = &analysis.tristable {
         let tr = t.transitions();
