@@ -287,8 +287,12 @@ fn variation_is_deterministic_with_a_seed_and_counts_every_sample() {
     assert!(a.out.contains("Robust windows"), "{}", a.out);
     let rows = csv_rows(&csv_a);
     assert_eq!(rows.len(), 24);
-    // Every sample is in the count: tristable plus the others make 24.
-    let tristable = rows.iter().filter(|r| r["status"] == "tristable").count();
+    // Every sample is in the count: tristable (a part snapping or not) plus the others
+    // make 24.
+    let tristable = rows
+        .iter()
+        .filter(|r| r["status"] == "tristable" || r["status"] == "tristable_part_snaps")
+        .count();
     assert!(
         a.out.contains(&format!("Tristable: {tristable} of 24")),
         "{}",

@@ -163,9 +163,9 @@ fn map_summary(
         .counts()
         .iter()
         .filter(|(_, n)| *n > 0)
-        .map(|(st, n)| format!("{} {n}", st.as_str()))
+        .map(|(st, n)| format!("{} {n}", st.label()))
         .collect();
-    let _ = writeln!(s, "cells: {}", counts.join(", "));
+    let _ = writeln!(s, "cells: {}", counts.join("; "));
     let _ = writeln!(
         s,
         "heat map: {} (SVG), {} (PNG){}",

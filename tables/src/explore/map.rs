@@ -124,6 +124,9 @@ impl std::error::Error for MapError {}
 pub enum CellStatus {
     /// Three stable positions separated by two unstable ones.
     Tristable,
+    /// Tristable, and a part snaps on the loading or the return path (its branch of
+    /// minima ends at a fold): the two paths differ.
+    TristableSnaps,
     /// One stable position.
     Monostable,
     /// Two stable positions.
@@ -136,8 +139,9 @@ pub enum CellStatus {
 
 impl CellStatus {
     /// All, in legend order.
-    pub const ALL: [CellStatus; 5] = [
+    pub const ALL: [CellStatus; 6] = [
         CellStatus::Tristable,
+        CellStatus::TristableSnaps,
         CellStatus::Bistable,
         CellStatus::Monostable,
         CellStatus::Other,
@@ -148,6 +152,7 @@ impl CellStatus {
     pub fn as_str(self) -> &'static str {
         match self {
             CellStatus::Tristable => "tristable",
+            CellStatus::TristableSnaps => "tristable_part_snaps",
             CellStatus::Monostable => "monostable",
             CellStatus::Bistable => "bistable",
             CellStatus::Other => "other",
@@ -155,10 +160,25 @@ impl CellStatus {
         }
     }
 
+    /// The class in words: `tristable, part snaps`, `solver error`, ...
+    pub fn label(self) -> &'static str {
+        match self {
+            CellStatus::TristableSnaps => "tristable, part snaps",
+            CellStatus::SolverError => "solver error",
+            s => s.as_str(),
+        }
+    }
+
+    /// Whether the device is tristable (whether or not a part snaps).
+    pub fn is_tristable(self) -> bool {
+        matches!(self, CellStatus::Tristable | CellStatus::TristableSnaps)
+    }
+
     /// The status of an analysed device.
     pub fn of(outcome: &Result<Analysis, SolveError>) -> CellStatus {
         match outcome {
             Err(_) => CellStatus::SolverError,
+            Ok(a) if a.tristable.is_some() && !a.snaps.is_empty() => CellStatus::TristableSnaps,
             Ok(a) if a.tristable.is_some() => CellStatus::Tristable,
             Ok(a) => match stable_positions(a).len() {
                 1 => CellStatus::Monostable,
@@ -389,11 +409,13 @@ const BANDS: [&str; 6] = [
 ];
 /// A tristable device whose return windows are not both open.
 const EMPTY_WINDOW: &str = "#f0b27a";
+/// The dot on a cell whose parts snap.
+const SNAP_DOT: &str = "#ffffff";
 
 /// Colour of a non-tristable status.
 pub fn status_colour(s: CellStatus) -> &'static str {
     match s {
-        CellStatus::Tristable => EMPTY_WINDOW,
+        CellStatus::Tristable | CellStatus::TristableSnaps => EMPTY_WINDOW,
         CellStatus::Bistable => "#9aa1ab",
         CellStatus::Monostable => "#d5d8dc",
         CellStatus::Other => "#5d6470",
@@ -505,7 +527,7 @@ impl DesignMap {
                 .cells
                 .iter()
                 .filter(|c| {
-                    c.status() == s
+                    same_colour_group(c.status(), s)
                         && scale
                             .colours
                             .iter()
@@ -514,17 +536,33 @@ impl DesignMap {
                 .map(|c| (c.x, c.y))
                 .collect();
             if n > 0 {
-                counts.push(format!("{} {n}", s.as_str().replace('_', " ")));
+                counts.push(format!("{} {n}", s.label()));
             }
-            if pts.is_empty() {
+            if pts.is_empty() || s == CellStatus::TristableSnaps {
                 continue;
             }
             let label = match s {
-                CellStatus::Tristable => "window shut".to_string(),
+                CellStatus::Tristable | CellStatus::TristableSnaps => "window shut".to_string(),
                 CellStatus::SolverError => "failed".to_string(),
-                s => s.as_str().to_string(),
+                s => s.label().to_string(),
             };
             panel = panel.series(Series::cells(label, pts, w, h, status_colour(s)));
+        }
+        // Cells whose parts snap: their window colour, and a dot on top.
+        let snapping: Vec<(f64, f64)> = self
+            .cells
+            .iter()
+            .filter(|c| c.status() == CellStatus::TristableSnaps)
+            .map(|c| (c.x, c.y))
+            .collect();
+        if !snapping.is_empty() {
+            panel = panel.series(Series::cells(
+                "tristable, part snaps (dot)",
+                snapping,
+                w * 0.3,
+                h * 0.3,
+                SNAP_DOT,
+            ));
         }
         let (nx, ny) = (
             self.x.param.get(&self.design),
@@ -598,6 +636,16 @@ impl DesignMap {
                 px,
                 rgb_of(self.colour_of(c, &scale)),
             );
+            if c.status() == CellStatus::TristableSnaps && px >= 3 {
+                let d = (px / 3).max(1);
+                r.fill_rect(
+                    left + col * px + (px - d) / 2,
+                    top + row * px + (px - d) / 2,
+                    d,
+                    d,
+                    rgb_of(SNAP_DOT),
+                );
+            }
         }
         // Ticks: cell centres map linearly onto the picture.
         let place = |a: &Axis, v: f64, len: u32| -> Option<u32> {
@@ -664,8 +712,16 @@ impl DesignMap {
         }
         ly += 8;
         for (st, n) in self.counts() {
+            if st == CellStatus::TristableSnaps && n > 0 {
+                // A swatch of the dot drawn on such cells.
+                r.fill_rect(lx, ly, 18, 14, rgb_of(BANDS[2]));
+                r.fill_rect(lx + 7, ly + 5, 4, 4, rgb_of(SNAP_DOT));
+                r.text(lx + 26, ly, "part snaps", 2, INK);
+                ly += 22;
+                continue;
+            }
             let shown = self.cells.iter().any(|c| {
-                c.status() == st
+                same_colour_group(c.status(), st)
                     && scale
                         .colours
                         .iter()
@@ -675,7 +731,7 @@ impl DesignMap {
                 continue;
             }
             let label = match st {
-                CellStatus::Tristable => "shut",
+                CellStatus::Tristable | CellStatus::TristableSnaps => "shut",
                 CellStatus::SolverError => "failed",
                 st => st.as_str(),
             };
@@ -702,6 +758,12 @@ impl DesignMap {
         }
         r
     }
+}
+
+/// Whether a cell of status `c` takes the colour of status `s` (a tristable cell whose
+/// part snaps is coloured as a tristable one, and dotted).
+fn same_colour_group(c: CellStatus, s: CellStatus) -> bool {
+    c == s || (s == CellStatus::Tristable && c == CellStatus::TristableSnaps)
 }
 
 /// A short number for a legend.

@@ -813,7 +813,11 @@ impl Variation {
             );
         }
         let counts = self.counts();
-        let tri = counts[0].1;
+        let tri: usize = counts
+            .iter()
+            .filter(|(st, _)| st.is_tristable())
+            .map(|(_, k)| k)
+            .sum();
         let _ = writeln!(
             s,
             "Tristable: {tri} of {n} ({:.2} %)",
@@ -821,7 +825,13 @@ impl Variation {
         );
         for (st, k) in counts.iter().skip(1) {
             if *k > 0 {
-                let _ = writeln!(s, "  {}: {k}", st.as_str().replace('_', " "));
+                let what = match st {
+                    CellStatus::TristableSnaps => {
+                        "of which a part snaps (the loading and return paths differ)"
+                    }
+                    st => st.label(),
+                };
+                let _ = writeln!(s, "  {what}: {k}");
             }
         }
         if let Some(first) = self.samples.iter().find(|s| s.outcome.is_err()) {
@@ -1014,7 +1024,11 @@ impl Variation {
             "{}; seed {}.\nTristable: {} of {}. Dashed lines: the nominal device.",
             self.tolerances.distribution.meaning(),
             self.options.seed,
-            counts[0].1,
+            counts
+                .iter()
+                .filter(|(st, _)| st.is_tristable())
+                .map(|(_, k)| k)
+                .sum::<usize>(),
             self.samples.len()
         ))
         .footer("dttm variation")
