@@ -1,6 +1,7 @@
 //! Property tests over random valid designs near the paper's: whatever the solver reports
 //! as an equilibrium is a zero of the force, with the stability the slope of the force
-//! gives, and the equilibria alternate stable / unstable.
+//! gives, and the equilibria alternate stable / unstable, but for a snap through which the
+//! force changes sign (a point of no return that is no equilibrium) between two of them.
 
 use dttm_tables::analysis::{analyse, Stability};
 use dttm_tables::design::Design;
@@ -35,9 +36,10 @@ fn design() -> impl Strategy<Value = Design> {
         })
 }
 
-/// A design whose part snaps under displacement control gets an error naming x and why.
+/// A design whose part snaps under displacement control (once refused with "the branch of
+/// minima is lost") is answered: its snaps are located on both paths, and it is tristable.
 #[test]
-fn a_lost_branch_is_reported_with_its_position() {
+fn a_part_that_snaps_is_followed_through_its_snap() {
     let mut d = Design::paper_2009();
     for g in [&mut d.upper, &mut d.lower] {
         g.lc_um = 200.0;
@@ -50,10 +52,20 @@ fn a_lost_branch_is_reported_with_its_position() {
     }
     d.over_etch_um = 0.05;
     d.youngs_modulus_gpa = 150.0;
-    let e = analyse(&Device::new(&d)).unwrap_err();
-    assert!(e.reason.contains("branch of minima is lost"), "{e}");
-    assert!(e.x_um.abs() > 1.0 && e.x_um.abs() < 40.0, "{e}");
-    assert!(e.to_string().contains("x = "), "{e}");
+    let a = analyse(&Device::new(&d)).unwrap();
+    let t = a.tristable.expect("tristable");
+    use dttm_tables::path::PathKind;
+    let on = |k: PathKind| a.snaps.iter().filter(|s| s.path == k).count();
+    assert_eq!(on(PathKind::Loading), 2, "{:?}", a.snaps);
+    assert_eq!(on(PathKind::Return), 2, "{:?}", a.snaps);
+    for s in &a.snaps {
+        assert!(s.x_um.abs() > 1.0 && s.x_um.abs() < t.up_um, "{s:?}");
+        assert!(s.energy_released_pj > 0.0, "{s:?}");
+    }
+    assert!(
+        (t.return_unstable_high_um - t.unstable_high_um).abs() > 0.5,
+        "{t:?}"
+    );
 }
 
 proptest! {
@@ -61,20 +73,24 @@ proptest! {
     #[test]
     fn equilibria_are_zeros_with_the_stability_dfdx_gives(d in design()) {
         let dev = Device::new(&d);
-        let a = match analyse(&dev) {
-            Ok(a) => a,
-            // Some stiff-frame, shallow designs snap inside a part under displacement
-            // control: the minimum vanishes and the solver says where. That is a defined
-            // answer, not a reported equilibrium; any other failure is a bug.
-            Err(e) if e.reason.contains("branch of minima is lost") => {
-                prop_assume!(false, "{}", e);
-                unreachable!()
-            }
-            Err(e) => return Err(TestCaseError::fail(e.to_string())),
-        };
+        // Every design in this box is answered: a part that snaps is followed through its
+        // snap; a failure is a bug.
+        let a = analyse(&dev).map_err(|e| TestCaseError::fail(e.to_string()))?;
         prop_assert!(!a.equilibria.is_empty());
         for w in a.equilibria.windows(2) {
-            prop_assert!(w[0].kind != w[1].kind, "neighbours {:?} and {:?} have the same stability", w[0], w[1]);
+            let through_snap = a.snaps.iter().any(|s| {
+                s.path == dttm_tables::path::PathKind::Loading
+                    && s.crosses_zero()
+                    && s.x_um > w[0].x_um
+                    && s.x_um < w[1].x_um
+            });
+            prop_assert!(
+                (w[0].kind != w[1].kind) != through_snap,
+                "neighbours {:?} and {:?} (snaps {:?})",
+                w[0],
+                w[1],
+                a.snaps
+            );
         }
         for e in &a.equilibria {
             let h = 1e-3;
