@@ -232,17 +232,31 @@ fn every_point_is_a_converged_minimum() {
 }
 
 #[test]
-fn a_stiff_frame_that_makes_a_part_snap_is_an_error_that_says_where() {
+fn a_stiff_frame_that_makes_a_part_snap_is_followed_through_the_snap() {
     // With a = 1 um the frame lets the bistable part's long segment take so much
-    // compression that its equilibrium path folds near 5.4 um: no branch of minima
-    // continues past it, and the solver says so instead of jumping.
+    // compression that its equilibrium path folds near 5.4 um: the branch of minima ends
+    // there and the part snaps to the other one (once an error that said where).
     let dev = BeamDevice::new(&paper_with_frame_arm(1.0));
-    let e = dev.curve(-10.0, 10.0, 41).unwrap_err();
-    let msg = e.to_string();
-    println!("{msg}");
-    assert!((e.x_um.abs() - 5.4).abs() < 0.1, "{msg}");
-    assert!(msg.contains("snaps through"), "{msg}");
-    // Short of it, the curve is solved, with a center -> up threshold near 99 uN.
+    let path = dev
+        .loading_path(&dttm_tables::model::linspace(-10.0, 10.0, 41))
+        .unwrap();
+    assert_eq!(
+        path.snaps.len(),
+        2,
+        "{:?}",
+        path.snaps.iter().map(|s| s.x_um).collect::<Vec<_>>()
+    );
+    for s in &path.snaps {
+        assert!((s.x_um.abs() - 5.4).abs() < 0.1, "snap at {}", s.x_um);
+        // The part jumps between two minima at one x: the force jumps, the energy drops.
+        assert!(
+            (s.before.force_un - s.after.force_un).abs() > 1.0,
+            "{}",
+            s.x_um
+        );
+        assert!(s.before.energy_pj > s.after.energy_pj, "{}", s.x_um);
+    }
+    // Short of it, the curve is the same branch, with a center -> up threshold near 99 uN.
     let pts = dev.curve(0.0, 5.3, 54).unwrap();
     let peak = pts.iter().map(|p| p.force_un).fold(0.0, f64::max);
     assert!(peak > 90.0 && peak < 110.0, "{peak}");

@@ -315,3 +315,58 @@ fn check_json_and_report_agree_with_the_curves() {
     assert!(svg.contains("return path"), "the plot draws both paths");
     let _ = std::fs::remove_file(&plot);
 }
+
+/// The beam model follows its parts through their snaps too: with a = 1 um frame arms a
+/// part snaps near |x| = 5.40 um (once a "the part snaps through here" refusal); both
+/// paths are energy slopes and every point's free tangent is positive definite.
+#[test]
+fn the_beam_model_follows_a_snap_on_both_paths() {
+    use dttm_tables::beam::BeamDevice;
+    let mut d = Design::paper_2009();
+    d.upper.a_um = 1.0;
+    d.lower.a_um = 1.0;
+    let dev = BeamDevice::new(&d);
+    let a = dttm_tables::analysis::analyse(&dev).unwrap();
+    let t = a.tristable.expect("tristable");
+    assert!(a.snaps.len() >= 2, "{:?}", a.snaps);
+    for s in &a.snaps {
+        assert!((s.x_um.abs() - 5.40).abs() < 0.05, "{s:?}");
+        assert!(s.energy_released_pj > 0.0, "{s:?}");
+    }
+    let xs: Vec<f64> = (0..=160).map(|i| 3.0 + 0.025 * i as f64).collect();
+    for (what, path) in [
+        ("loading", dev.loading_path(&xs).unwrap()),
+        (
+            "return",
+            dev.return_path(&xs, (t.down_um, t.up_um)).unwrap(),
+        ),
+    ] {
+        for p in &path.points {
+            assert!(
+                p.upper.min_pivot_ratio > 0.0 && p.lower.min_pivot_ratio > 0.0,
+                "{what} path at {} um: not a minimum",
+                p.x_um
+            );
+        }
+        let mut checked = 0;
+        for w in path.points.windows(3) {
+            let snap_between = path
+                .snaps
+                .iter()
+                .any(|s| s.x_um > w[0].x_um && s.x_um < w[2].x_um);
+            if snap_between {
+                continue;
+            }
+            let de = (w[2].energy_pj - w[0].energy_pj) / (w[2].x_um - w[0].x_um);
+            let own = (w[0].force_un - 2.0 * w[1].force_un + w[2].force_un).abs() / 6.0;
+            assert!(
+                (de - w[1].force_un).abs() < 1e-4 + 1e-5 * w[1].force_un.abs() + 2.0 * own,
+                "{what} path at {} um: F = {} but dE/dx = {de}",
+                w[1].x_um,
+                w[1].force_un
+            );
+            checked += 1;
+        }
+        assert!(checked > 150, "{what}: {checked}");
+    }
+}

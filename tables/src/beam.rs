@@ -39,8 +39,9 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::design::{Design, PartGeometry};
-use crate::model::{check_finite, part_error, solve_both_parts, PartName, SolveError};
-use crate::path::{BranchCurve, SolvedPath};
+use crate::fold::{Equilibria, Eval, Lu};
+use crate::model::{check_finite, part_error, PartName, SolveError};
+use crate::path::{follow, BranchCurve, BranchModel, Halves, SolvedPath, Stop};
 
 /// The largest step between two solved points of a continuation, um.
 pub const MAX_STEP_UM: f64 = 0.25;
@@ -169,10 +170,13 @@ pub struct ChainState {
     /// d(displacement)/dx along the path: the predictor of the next step.
     pub rate: Vec<[f64; 3]>,
     /// Smallest Cholesky pivot of the free tangent over its diagonal entry: positive at a
-    /// minimum, the margin of stability.
+    /// minimum, the margin of stability; -1 at a stationary point that is not a minimum
+    /// (an unstable equilibrium, as `dttm curve --path all` shows them).
     pub min_pivot_ratio: f64,
     /// Newton iterations used.
     pub iterations: u32,
+    /// Which of the tip's (u, v, rotation) are free unknowns (the chain's support).
+    pub tip_free: [bool; 3],
 }
 
 type Block = [[f64; 3]; 3];
@@ -491,15 +495,42 @@ impl BeamChain {
             rate,
             min_pivot_ratio: fac.min_pivot_ratio,
             iterations,
+            tip_free: self.tip.free(),
         }
     }
 
     /// Advances a converged state to `x` in sub-steps of at most [`MAX_STEP_UM`], with a
     /// first-order predictor; halves a step where Newton fails or the corrector leaves
-    /// the predicted path. An error carries the displacement where it stopped.
+    /// the predicted path. An error carries the displacement where it stopped. (The
+    /// models' paths hand over to the arclength continuation where this stops: see
+    /// [`crate::path`].)
     pub fn march(&self, from: &ChainState, x: f64) -> Result<ChainState, (f64, String)> {
+        self.march_until(from, x, 1e-6).map_err(|(cur, target, r)| {
+            let snap = if cur.stiffness_un_per_um < 0.0 {
+                format!(
+                    "; the last converged point, x = {:+.6} um, has a stiffness of \
+                     {:.4e} uN/um: the part snaps through here (a limit point of its \
+                     equilibrium path)",
+                    cur.x_um, cur.stiffness_un_per_um
+                )
+            } else {
+                String::new()
+            };
+            (target, format!("{r}{snap}"))
+        })
+    }
+
+    /// [`BeamChain::march`] that gives up below a step of `h_min` um, handing back the
+    /// last converged state, the step's target and why.
+    #[allow(clippy::result_large_err)] // one per failed walk, handed straight back
+    fn march_until(
+        &self,
+        from: &ChainState,
+        x: f64,
+        h_min: f64,
+    ) -> Result<ChainState, (ChainState, f64, String)> {
         if !x.is_finite() {
-            return Err((x, format!("displacement {x} is not finite")));
+            return Err((from.clone(), x, format!("displacement {x} is not finite")));
         }
         if from.x_um == x {
             return Ok(from.clone());
@@ -520,36 +551,23 @@ impl BeamChain {
                     g[q] = d[q] + r[q] * dx;
                 }
             }
-            match self.relax(&guess, target) {
+            let why = match self.relax(&guess, target) {
                 Ok(s) if self.on_path(&guess, &s, dx) => {
                     cur = s;
                     if target == x {
                         return Ok(cur);
                     }
                     h = (h * 2.0).min(MAX_STEP_UM);
+                    continue;
                 }
-                Ok(_) if h > 1e-6 => h *= 0.5,
-                Ok(_) => {
-                    return Err((
-                        target,
-                        "the branch of minima is lost: the equilibrium jumps away from the path"
-                            .into(),
-                    ))
-                }
-                Err(_) if h > 1e-6 => h *= 0.5,
-                Err(r) => {
-                    let snap = if cur.stiffness_un_per_um < 0.0 {
-                        format!(
-                            "; the last converged point, x = {:+.6} um, has a stiffness of \
-                             {:.4e} uN/um: the part snaps through here (a limit point of its \
-                             equilibrium path)",
-                            cur.x_um, cur.stiffness_un_per_um
-                        )
-                    } else {
-                        String::new()
-                    };
-                    return Err((target, format!("{r}{snap}")));
-                }
+                Ok(_) => "the branch of minima is lost: the equilibrium jumps away from the path"
+                    .to_string(),
+                Err(r) => r,
+            };
+            if h > h_min {
+                h *= 0.5;
+            } else {
+                return Err((cur, target, why));
             }
         }
     }
@@ -587,6 +605,167 @@ impl BeamChain {
             .collect())
     }
 }
+
+/// Where each free unknown of a chain sits: (node, dof) in order, nodes 1.. and the tip's
+/// free dofs.
+fn free_dofs(n: usize, tip: TipSupport) -> Vec<(usize, usize)> {
+    let mut v = Vec::with_capacity(3 * n);
+    for node in 1..n - 1 {
+        for q in 0..3 {
+            v.push((node, q));
+        }
+    }
+    for (q, f) in tip.free().iter().enumerate() {
+        if *f {
+            v.push((n - 1, q));
+        }
+    }
+    v
+}
+
+impl BeamChain {
+    /// The nodal displacements of free unknowns `u` at tip displacement `x`.
+    fn displacement_of(&self, u: &[f64], x: f64) -> Vec<[f64; 3]> {
+        let n = self.nodes.len();
+        let mut d = vec![[0.0; 3]; n];
+        for (&(node, q), v) in free_dofs(n, self.tip).iter().zip(u) {
+            d[node][q] = *v;
+        }
+        d[n - 1][1] = x;
+        d
+    }
+
+    /// The dense tangent over the free unknowns and its column for the tip's x.
+    fn dense(&self, a: &Assembly) -> (Vec<f64>, Vec<f64>) {
+        let n = self.nodes.len();
+        let dofs = free_dofs(n, self.tip);
+        let m = dofs.len();
+        let entry = |(i, p): (usize, usize), (j, q): (usize, usize)| -> f64 {
+            if i == j {
+                a.diag[i][p][q]
+            } else if i + 1 == j {
+                a.off[i][p][q]
+            } else if j + 1 == i {
+                a.off[j][q][p]
+            } else {
+                0.0
+            }
+        };
+        let mut k = vec![0.0; m * m];
+        let mut kx = vec![0.0; m];
+        for (r, &a_) in dofs.iter().enumerate() {
+            for (c, &b_) in dofs.iter().enumerate() {
+                if a_.0.abs_diff(b_.0) <= 1 {
+                    k[r * m + c] = entry(a_, b_);
+                }
+            }
+            kx[r] = entry(a_, (n - 1, 1));
+        }
+        (k, kx)
+    }
+}
+
+impl Equilibria for BeamChain {
+    fn dim(&self) -> usize {
+        free_dofs(self.nodes.len(), self.tip).len()
+    }
+    fn eval(&self, u: &[f64], x: f64) -> Eval {
+        let d = self.displacement_of(u, x);
+        let a = self.assemble(&d, true);
+        let g = free_dofs(self.nodes.len(), self.tip)
+            .iter()
+            .map(|&(node, q)| a.force[node][q])
+            .collect();
+        let (k, kx) = self.dense(&a);
+        Eval {
+            e: a.energy,
+            g,
+            k,
+            kx,
+        }
+    }
+    fn energy_at(&self, u: &[f64], x: f64) -> f64 {
+        self.energy(&self.displacement_of(u, x))
+    }
+    fn weights(&self) -> Vec<f64> {
+        // A rotation's lever arm: the shortest element.
+        free_dofs(self.nodes.len(), self.tip)
+            .iter()
+            .map(|&(_, q)| if q == 2 { self.min_len } else { 1.0 })
+            .collect()
+    }
+    fn gradient_tol(&self, u: &[f64], x: f64, _: &Eval) -> f64 {
+        // The same floor as Newton's in `relax`: the round-off of the stiffest element's
+        // axial force.
+        let d = self.displacement_of(u, x);
+        let a = self.assemble(&d, false);
+        let reach = d
+            .iter()
+            .fold(self.size, |m, v| m.max(v[0].abs()).max(v[1].abs()));
+        1e-10 * (1.0 + a.max_axial) + 64.0 * f64::EPSILON * self.ka_max * reach
+    }
+}
+
+impl BranchModel for BeamChain {
+    type State = ChainState;
+    fn rest_state(&self) -> Result<ChainState, String> {
+        self.rest()
+    }
+    fn x_of(s: &ChainState) -> f64 {
+        s.x_um
+    }
+    fn unknowns(s: &ChainState) -> Vec<f64> {
+        // The order of `free_dofs`: nodes 1.. in full, then the tip's free dofs.
+        let n = s.displacement.len();
+        let mut v = Vec::with_capacity(3 * n);
+        for d in &s.displacement[1..n - 1] {
+            v.extend_from_slice(d);
+        }
+        for (q, f) in s.tip_free.iter().enumerate() {
+            if *f {
+                v.push(s.displacement[n - 1][q]);
+            }
+        }
+        v
+    }
+    fn march_fast(&self, from: &ChainState, x: f64) -> Result<ChainState, Stop<ChainState>> {
+        self.march_until(from, x, FAST_MIN_STEP_UM)
+            .map_err(|(last, _, reason)| Stop { last, reason })
+    }
+    fn state_at(&self, u: &[f64], x: f64) -> Result<ChainState, String> {
+        let d = self.displacement_of(u, x);
+        let a = self.assemble(&d, true);
+        let (k, kx) = self.dense(&a);
+        let m = kx.len();
+        let lu = Lu::new(k, m)
+            .ok_or_else(|| format!("the tangent stiffness is singular at x = {x:+.6} um"))?;
+        let z = lu.solve(&kx);
+        let n = self.nodes.len();
+        let stiffness = a.diag[n - 1][1][1] - kx.iter().zip(&z).map(|(a, b)| a * b).sum::<f64>();
+        let mut rate = vec![[0.0; 3]; n];
+        for (&(node, q), v) in free_dofs(n, self.tip).iter().zip(&z) {
+            rate[node][q] = -v;
+        }
+        rate[n - 1][1] = 1.0;
+        let sys = System::new(&a, self.tip.free());
+        let min_pivot_ratio = sys.factor().map_or(-1.0, |f| f.min_pivot_ratio);
+        Ok(ChainState {
+            x_um: x,
+            displacement: d,
+            force_un: a.force[n - 1][1],
+            stiffness_un_per_um: stiffness,
+            energy_pj: a.energy,
+            rate,
+            min_pivot_ratio,
+            iterations: 0,
+            tip_free: self.tip.free(),
+        })
+    }
+}
+
+/// The smallest step of the beam model's fast path, um, before the arclength
+/// continuation takes over.
+const FAST_MIN_STEP_UM: f64 = 1e-3;
 
 /// The tangent of the free degrees of freedom (nodes 1.., the tip's prescribed ones
 /// replaced by identity rows), block tridiagonal with 3x3 blocks.
@@ -913,61 +1092,50 @@ impl BeamDevice {
         member_length_warnings(&self.design)
     }
 
-    /// The whole device at each of `xs` (any order), on the branch of minima continuous
-    /// with the as-fabricated state at x = 0.
+    fn halves(&self) -> Halves<'_, BeamChain, BeamPoint> {
+        Halves {
+            upper: &self.upper.chain,
+            lower: &self.lower.chain,
+            combine: &|x, u, l| combine(x, u.clone(), l.clone()),
+        }
+    }
+
+    /// The whole device at each of `xs` (any order), on the loading path: out from the
+    /// as-fabricated state at x = 0, each part snapping where its branch of minima ends.
     pub fn solve(&self, xs: &[f64]) -> Result<Vec<BeamPoint>, SolveError> {
-        let (up, lo) = solve_both_parts(xs, &self.upper, &self.lower, |p: &BeamPart, xs| {
-            p.chain.continuation(xs)
-        })?;
-        Ok(xs
-            .iter()
-            .zip(up.into_iter().zip(lo))
-            .map(|(&x, (u, l))| combine(x, u, l))
-            .collect())
+        Ok(self.loading_path(xs)?.points)
     }
 
     /// The loading path at `xs` (any order) and every snap on it.
     pub fn loading_path(&self, xs: &[f64]) -> Result<SolvedPath<BeamPoint>, SolveError> {
-        Ok(SolvedPath {
-            points: self.solve(xs)?,
-            snaps: Vec::new(),
-        })
+        self.halves().loading(xs)
     }
 
     /// The return path at `xs` (any order), in from the outer stable states `from_um`.
     pub fn return_path(
         &self,
         xs: &[f64],
-        _from_um: (f64, f64),
+        from_um: (f64, f64),
     ) -> Result<SolvedPath<BeamPoint>, SolveError> {
-        self.loading_path(xs)
+        self.halves().returning(xs, from_um)
     }
 
-    /// Every branch of equilibria at `xs` (increasing).
+    /// Every branch of equilibria at `xs` (increasing), stable or not.
     pub fn branches(
         &self,
         xs: &[f64],
-        _starts: Option<(f64, f64)>,
+        starts: Option<(f64, f64)>,
     ) -> Result<Vec<BranchCurve<BeamPoint>>, SolveError> {
-        Ok(vec![BranchCurve {
-            label: "U0L0".into(),
-            stable: true,
-            points: self.solve(xs)?,
-        }])
+        self.halves().branches(xs, starts)
     }
 
-    /// The whole device at `x`, continued from a converged point `from`.
+    /// The whole device at `x`, continued from a converged point `from` on the same
+    /// branches; an error when a part's branch ends on the way.
     pub fn solve_from(&self, from: &BeamPoint, x: f64) -> Result<BeamPoint, SolveError> {
         check_finite(x)?;
-        let u = self
-            .upper
-            .chain
-            .march(&from.upper, x)
+        let u = follow(&self.upper.chain, &from.upper, x, None)
             .map_err(|e| part_error(PartName::Upper, e))?;
-        let l = self
-            .lower
-            .chain
-            .march(&from.lower, -x)
+        let l = follow(&self.lower.chain, &from.lower, -x, None)
             .map_err(|e| part_error(PartName::Lower, e))?;
         Ok(combine(x, u, l))
     }

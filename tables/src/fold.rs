@@ -478,7 +478,10 @@ fn locate_loss<S: Equilibria + ?Sized>(
 }
 
 /// The minimum a part falls into at `x` when released from `u0` (the end of a branch):
-/// damped Newton with a Levenberg shift and a line search on the energy.
+/// a modified Newton descent. Where the Hessian is positive definite, Newton steps;
+/// where it is not, a step along its most negative curvature (found by shifted inverse
+/// iteration), which is how the part leaves the flat ground of a vanished minimum; a
+/// line search on the energy either way.
 pub(crate) fn descend<S: Equilibria + ?Sized>(
     sys: &S,
     u0: &[f64],
@@ -488,7 +491,8 @@ pub(crate) fn descend<S: Equilibria + ?Sized>(
     let n = sys.dim();
     let w = sys.weights();
     let mut u = u0.to_vec();
-    for _ in 0..2000 {
+    let mut mu_memory = 0.0f64;
+    for _ in 0..500 {
         let ev = sys.eval(&u, x);
         if !ev.finite() {
             return Err(format!(
@@ -500,33 +504,50 @@ pub(crate) fn descend<S: Equilibria + ?Sized>(
         if norm_inf(&ev.g) <= tol && chol.is_some() {
             return Ok(u);
         }
-        let diag = (0..n).fold(0.0f64, |m, i| m.max(ev.k[i * n + i].abs()));
-        let mut mu = 0.0;
-        let l = loop {
-            if mu == 0.0 {
-                if let Some(l) = chol.clone() {
-                    break l;
+        let scaled = |d: &[f64]| {
+            d.iter()
+                .zip(&w)
+                .fold(0.0f64, |m, (s, w)| m.max((s * w).abs()))
+        };
+        let mut step: Vec<f64> = match &chol {
+            Some(l) => cholesky_solve(l, n, &ev.g).iter().map(|v| -v).collect(),
+            None => {
+                // The smallest shift that makes K + mu I positive definite.
+                let diag = (0..n).fold(0.0f64, |m, i| m.max(ev.k[i * n + i].abs()));
+                let mut mu = (mu_memory * 0.25).max(1e-10 * diag.max(1e-300));
+                let l = loop {
+                    let mut a = ev.k.clone();
+                    for i in 0..n {
+                        a[i * n + i] += mu;
+                    }
+                    if let Some(l) = cholesky(&a, n) {
+                        break l;
+                    }
+                    mu *= 4.0;
+                    if !mu.is_finite() {
+                        return Err("no descent direction while the part snaps".into());
+                    }
+                };
+                mu_memory = mu;
+                // Inverse iteration on K + mu I: its smallest eigenvector is K's most
+                // negative curvature.
+                let mut y: Vec<f64> = (0..n).map(|i| 1.0 + 0.1 * (i as f64).sin()).collect();
+                for _ in 0..12 {
+                    y = normalize(cholesky_solve(&l, n, &y)).unwrap_or(y);
                 }
-                mu = 1e-8 * diag.max(1e-300);
-                continue;
-            }
-            let mut a = ev.k.clone();
-            for i in 0..n {
-                a[i * n + i] += mu;
-            }
-            if let Some(l) = cholesky(&a, n) {
-                break l;
-            }
-            mu *= 4.0;
-            if !mu.is_finite() {
-                return Err("no descent direction while the part snaps".into());
+                let ky: Vec<f64> = (0..n)
+                    .map(|i| (0..n).map(|j| ev.k[i * n + j] * y[j]).sum())
+                    .collect();
+                if dot(&y, &ky) < 0.0 {
+                    let sign = if dot(&ev.g, &y) > 0.0 { -1.0 } else { 1.0 };
+                    let len = max_move_um / scaled(&y).max(1e-300);
+                    y.iter().map(|v| sign * v * len).collect()
+                } else {
+                    cholesky_solve(&l, n, &ev.g).iter().map(|v| -v).collect()
+                }
             }
         };
-        let mut step: Vec<f64> = cholesky_solve(&l, n, &ev.g).iter().map(|v| -v).collect();
-        let mv = step
-            .iter()
-            .zip(&w)
-            .fold(0.0f64, |m, (s, w)| m.max((s * w).abs()));
+        let mv = scaled(&step);
         if !mv.is_finite() {
             return Err("the descent step is not finite while the part snaps".into());
         }
@@ -538,7 +559,7 @@ pub(crate) fn descend<S: Equilibria + ?Sized>(
         loop {
             let trial: Vec<f64> = u.iter().zip(&step).map(|(u, s)| u + alpha * s).collect();
             let et = sys.energy_at(&trial, x);
-            if et.is_finite() && et < ev.e && et <= ev.e + 1e-4 * alpha * slope {
+            if et.is_finite() && et < ev.e && et <= ev.e + 1e-4 * alpha * slope.min(0.0) {
                 u = trial;
                 break;
             }
@@ -555,7 +576,7 @@ pub(crate) fn descend<S: Equilibria + ?Sized>(
         }
     }
     Err(format!(
-        "no minimum found in 2000 descent steps while the part snaps at x = {x:+.6} um"
+        "no minimum found in 500 descent steps while the part snaps at x = {x:+.6} um"
     ))
 }
 

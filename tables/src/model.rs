@@ -511,41 +511,6 @@ pub(crate) fn check_finite(x: f64) -> Result<(), SolveError> {
     }
 }
 
-/// Both parts of one half at each of `xs`, for either model: the upper part solved at x,
-/// the lower one (in its mirrored frame) at -x, each by `solve_part` (a continuation from
-/// x = 0 returning its states in the order asked). A lower part equal to the upper one
-/// (a mirrored design) is the upper part at -x, so one continuation over both sets of
-/// points (which coincide on a symmetric grid) serves both.
-pub(crate) fn solve_both_parts<P: PartialEq, S>(
-    xs: &[f64],
-    upper: &P,
-    lower: &P,
-    solve_part: impl Fn(&P, &[f64]) -> Result<Vec<S>, (f64, String)>,
-) -> Result<(Vec<S>, Vec<S>), SolveError> {
-    for &x in xs {
-        check_finite(x)?;
-    }
-    let neg: Vec<f64> = xs.iter().map(|x| -x).collect();
-    if upper == lower {
-        let mut both = xs.to_vec();
-        both.extend_from_slice(&neg);
-        let mut all = solve_part(upper, &both).map_err(|(x, r)| {
-            let r = format!(
-                "{r} (the lower part, its mirror, fails likewise at x = {:+.6} um)",
-                -x
-            );
-            part_error(PartName::Upper, (x, r))
-        })?;
-        let lo = all.split_off(xs.len());
-        Ok((all, lo))
-    } else {
-        Ok((
-            solve_part(upper, xs).map_err(|e| part_error(PartName::Upper, e))?,
-            solve_part(lower, &neg).map_err(|e| part_error(PartName::Lower, e))?,
-        ))
-    }
-}
-
 /// A part's failure at `x` in its own frame, as a whole-device solver error.
 pub(crate) fn part_error(part: PartName, (x, reason): (f64, String)) -> SolveError {
     let x_um = match part {
