@@ -187,8 +187,10 @@ fn every_point_of_both_paths_is_a_minimum_over_the_angles() {
             // Travel direction in the part's frame: the loading path goes out from 0.
             let out = b.x_um.signum();
             let dir = if what == "loading" { out } else { -out };
-            let beyond = b.x_um + dir * 1e-3;
-            let back = b.x_um - dir * 1e-3;
+            // The fold is located to better than 1e-4 um: a minimum on the old branch
+            // 1e-4 um before it, none near the old angles 1e-4 um beyond.
+            let beyond = b.x_um + dir * 1e-4;
+            let back = b.x_um - dir * 1e-4;
             let jump = |st: &PartState| {
                 (st.theta[0] - b.theta[0])
                     .abs()

@@ -799,6 +799,61 @@ mod tests {
     }
 
     #[test]
+    fn a_design_whose_parts_snap_carries_its_return_path() {
+        let plain = generate(&Design::paper_2009(), &TableOptions::default()).unwrap();
+        assert!(plain.return_path.is_none() && plain.source.contains("    return_path: None,\n"));
+        let mut d = Design::paper_2009();
+        d.upper.a_um = 3.0;
+        d.lower.a_um = 3.0;
+        let t = generate(&d, &TableOptions::default()).unwrap();
+        let tri = t.analysis.tristable.unwrap();
+        let r = t.return_path.as_ref().expect("a return path");
+        assert_eq!(r.unstable_high_um, tri.return_unstable_high_um);
+        assert!(
+            (r.unstable_high_um - tri.unstable_high_um).abs() > 1.0,
+            "{tri:?}"
+        );
+        assert!(t
+            .source
+            .contains("    return_path: Some(::dttm_core::table::ReturnPath {"));
+        assert!(t
+            .source
+            .contains(&format!("unstable_high_um: {},", lit(r.unstable_high_um))));
+        // The emitted return table against the solver's return path, point by point, away
+        // from the intervals that hold a snap.
+        let device = Model::new(&d);
+        let xs = crate::model::linspace(t.range_um.0, t.range_um.1, 801);
+        let rp = device.return_path(&xs, (tri.down_um, tri.up_um)).unwrap();
+        let lp = device.loading_path(&xs).unwrap();
+        let near_snap = |x: f64| t.snaps_um.iter().any(|s| (s - x).abs() < 2.0 * t.step_um);
+        let mut checked = 0;
+        for (p, l) in rp.points.iter().zip(&lp.points) {
+            if near_snap(p.x_um()) {
+                continue;
+            }
+            let f = f64::from(t.return_force_un(p.x_um()).unwrap());
+            assert!(
+                (f - p.force_un()).abs() < 2e-3 * t.peak_force_un,
+                "return table {f} against the solver's {} at x = {}",
+                p.force_un(),
+                p.x_um()
+            );
+            let g = f64::from(t.force_un(l.x_um()).unwrap());
+            assert!(
+                (g - l.force_un()).abs() < 2e-3 * t.peak_force_un,
+                "at {}",
+                l.x_um()
+            );
+            checked += 1;
+        }
+        assert!(checked > 600, "{checked}");
+        // Between the two paths' points of no return the tables differ: the point of it.
+        let x = 0.5 * (tri.unstable_high_um + tri.return_unstable_high_um);
+        let (a, b) = (t.force_un(x).unwrap(), t.return_force_un(x).unwrap());
+        assert!((a - b).abs() > 1.0, "at {x}: loading {a}, return {b}");
+    }
+
+    #[test]
     fn idents() {
         assert_eq!(ident_for("paper-2009"), "PAPER_2009");
         assert_eq!(ident_for("3way"), "DEVICE_3WAY");
