@@ -16,7 +16,8 @@
 
 use crate::analysis::{self, Analysis, State, Tristable};
 use crate::design::ModelKind;
-use crate::design::{Design, DesignError};
+use crate::design::{Damping, Design, DesignError};
+use crate::dynamics::{self, DeviceDynamics, DynamicsError};
 use crate::explore::variation::{RobustWindow, RobustWindows};
 use crate::force_model::{CurvePoint, ForceModel, Model};
 use crate::model::SolveError;
@@ -104,6 +105,10 @@ pub struct GeneratedTable {
     /// Where a part snaps inside the table's range, um (either path): the intervals that
     /// hold one are left out of `max_error_un` (a cubic cannot follow a jump).
     pub snaps_um: Vec<f64>,
+    /// The design's dynamics (`[dynamics]`) and what they demand of a controller, as
+    /// emitted into `DeviceTable::dynamics` (mass, damping, center crossing, longest
+    /// period); `None` when the design has no `[dynamics]`.
+    pub dynamics: Option<DeviceDynamics>,
 }
 
 /// The return path's table as emitted (the layout of the loading path's: same nodes).
@@ -177,6 +182,8 @@ pub enum TableGenError {
     Options(String),
     /// Writing the output failed.
     Io(String),
+    /// The design's dynamics could not be worked out.
+    Dynamics(DynamicsError),
 }
 
 impl fmt::Display for TableGenError {
@@ -189,6 +196,7 @@ impl fmt::Display for TableGenError {
             }
             TableGenError::Options(why) => write!(f, "bad table options: {why}"),
             TableGenError::Io(why) => write!(f, "{why}"),
+            TableGenError::Dynamics(e) => write!(f, "{e}; no table was made"),
         }
     }
 }
@@ -198,6 +206,15 @@ impl std::error::Error for TableGenError {}
 impl From<DesignError> for TableGenError {
     fn from(e: DesignError) -> Self {
         TableGenError::Design(e)
+    }
+}
+
+impl From<DynamicsError> for TableGenError {
+    fn from(e: DynamicsError) -> Self {
+        match e {
+            DynamicsError::Solve(e) => TableGenError::Solve(e),
+            e => TableGenError::Dynamics(e),
+        }
     }
 }
 
@@ -273,6 +290,8 @@ pub fn generate(design: &Design, opts: &TableOptions) -> Result<GeneratedTable, 
         )));
     }
 
+    let dynamics = dynamics::of_design(&device, &analysis).transpose()?;
+
     let n = opts.intervals;
     let h = (hi - lo) / n as f64;
     let fit_xs = crate::model::linspace(lo, hi, n * FIT_POINTS_PER_INTERVAL + 1);
@@ -313,6 +332,7 @@ pub fn generate(design: &Design, opts: &TableOptions) -> Result<GeneratedTable, 
         step_um: h,
         return_path,
         snaps_um,
+        dynamics,
     };
     let dense = device.curve(lo, hi, check_xs.len())?;
     let (worst_x, worst) = worst_error(&table, &dense);
@@ -536,6 +556,9 @@ fn source(
             r.max_error_un
         );
     }
+    for line in dynamics_header(t.dynamics.as_ref()) {
+        let _ = writeln!(s, "// {line}");
+    }
     let _ = writeln!(
         s,
         "/// Tables of the `{}` device (model: {}; whole-device forces in uN).",
@@ -611,7 +634,21 @@ fn source(
             let _ = writeln!(s, "    ]),");
         }
     }
-    let _ = writeln!(s, "    dynamics: None,");
+    match &t.dynamics {
+        None => {
+            let _ = writeln!(s, "    dynamics: None,");
+        }
+        Some(d) => {
+            let _ = writeln!(
+                s,
+                "    dynamics: Some({m}::Dynamics {{ mass_ng: {}, damping_un_us_per_um: {}, center_crossing_us: {}, max_period_us: {} }}),",
+                lit(d.mass_ng),
+                lit(d.damping_un_us_per_um),
+                lit(d.center_crossing_us),
+                lit(d.max_period_us)
+            );
+        }
+    }
     match &t.return_path {
         None => {
             let _ = writeln!(s, "    return_path: None,");
@@ -662,6 +699,52 @@ fn force_table_body(
     let _ = writeln!(s, "{ind}    ],");
 }
 
+/// The generated file's comment lines on the dynamics.
+fn dynamics_header(d: Option<&DeviceDynamics>) -> Vec<String> {
+    let Some(d) = d else {
+        return vec![
+            "Dynamics: unknown (the design file has no [dynamics]): `dynamics: None`.".into(),
+        ];
+    };
+    let [down, center, up] = &d.states;
+    let given = match d.damping_given {
+        Damping::Coefficient(_) => "as given".to_string(),
+        Damping::QualityFactor(q) => format!("from Q = {q} at center"),
+    };
+    let mut lines = vec![
+        format!(
+            "Dynamics ([dynamics]): mass {} ng, damping {:.4} uN us/um ({given}); Q {:.1} / {:.1} / {:.1} and natural frequencies {:.2} / {:.2} / {:.2} kHz in down / center / up; ring-down (1/e) {:.1} / {:.1} / {:.1} us.",
+            d.mass_ng,
+            d.damping_un_us_per_um,
+            down.quality_factor,
+            center.quality_factor,
+            up.quality_factor,
+            down.natural_frequency_khz,
+            center.natural_frequency_khz,
+            up.natural_frequency_khz,
+            down.ring_down_us,
+            center.ring_down_us,
+            up.ring_down_us
+        ),
+        format!(
+            "Released at rest 5 % past a point of no return, the shuttle crosses the center well in {:.3} us (in from {}): the closed loop's period must be at most {:.3} us ({} samples per crossing).",
+            d.center_crossing_us,
+            d.crossing_side(),
+            d.max_period_us,
+            dynamics::SAMPLES_PER_CROSSING
+        ),
+    ];
+    for ol in &d.open_loop_to_center {
+        lines.push(format!(
+            "Open loop {} -> center: {}: {}.",
+            ol.from,
+            if ol.works { "can work" } else { "cannot work" },
+            ol.why
+        ));
+    }
+    lines
+}
+
 /// For build scripts: reads `design_path`, generates its tables and writes them to
 /// `$OUT_DIR/<ident in lower case>.rs`, telling cargo to rerun when the file changes.
 /// Returns the path written.
@@ -698,6 +781,41 @@ mod tests {
             t.peak_force_un
         );
         assert!(t.source.contains("pub static PAPER_2009"));
+    }
+
+    #[test]
+    fn the_dynamics_travel_into_the_table() {
+        let d = Design::paper_2009();
+        let t = generate(&d, &TableOptions::default()).unwrap();
+        let dy = t
+            .dynamics
+            .as_ref()
+            .expect("the paper's design has [dynamics]");
+        assert_eq!(dy.mass_ng, 20.0);
+        assert_eq!(dy.damping_un_us_per_um, 0.45);
+        let line = format!(
+            "    dynamics: Some(::dttm_core::table::Dynamics {{ mass_ng: 20.0, damping_un_us_per_um: 0.45, center_crossing_us: {}, max_period_us: {} }}),\n",
+            lit(dy.center_crossing_us),
+            lit(dy.max_period_us)
+        );
+        assert!(t.source.contains(&line), "no {line:?} in the source");
+        assert!(t.source.contains("// Dynamics ([dynamics]): mass 20 ng"));
+        assert!(t.source.contains("// Open loop up -> center: cannot work"));
+        // The same curve without [dynamics]: unknown, and nothing else changes.
+        let mut bare = d.clone();
+        bare.dynamics = None;
+        let u = generate(&bare, &TableOptions::default()).unwrap();
+        assert!(u.dynamics.is_none());
+        assert!(u.source.contains("    dynamics: None,\n"));
+        assert!(u
+            .source
+            .contains("// Dynamics: unknown (the design file has no [dynamics])"));
+        assert_eq!(u.coeffs, t.coeffs);
+        let body = |s: &str| s[s.find("pub static").unwrap()..].replace(&line, "");
+        assert_eq!(
+            body(&u.source).replace("    dynamics: None,\n", ""),
+            body(&t.source)
+        );
     }
 
     #[test]
