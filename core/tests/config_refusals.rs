@@ -167,3 +167,46 @@ fn bad_numbers_are_refused_by_field() {
         assert!(e.to_string().contains(field));
     }
 }
+
+#[test]
+fn a_period_longer_than_the_dynamics_allow_is_refused_with_the_period_needed() {
+    use dttm_core::controller::ConfigReason;
+    use dttm_core::table::DeviceTable;
+    let d = PAPER_2009
+        .dynamics
+        .expect("the paper's design has [dynamics]");
+    let mut cfg = ControllerConfig::default_for(&PAPER_2009, limits(), Mode::ClosedLoop);
+    assert!(cfg.period_us as f32 <= d.max_period_us, "{cfg:?}");
+    assert!(Controller::new(&PAPER_2009, cfg, State::Center).is_ok());
+    cfg.period_us = 10;
+    let err = Controller::new(&PAPER_2009, cfg, State::Center).unwrap_err();
+    assert_eq!(err.transition, None);
+    match err.reason {
+        ConfigReason::PeriodTooLong {
+            period_us,
+            max_period_us,
+        } => {
+            assert_eq!(period_us, 10);
+            assert_eq!(max_period_us, d.max_period_us);
+        }
+        other => panic!("refused for {other:?}, not the period"),
+    }
+    let text = err.to_string();
+    assert!(
+        text.contains("10 us") && text.contains(&format!("{}", d.max_period_us)),
+        "{text}"
+    );
+    // Open loop does not step at the period: not refused for it.
+    let mut open = ControllerConfig::default_for(&PAPER_2009, limits(), Mode::OpenLoop);
+    open.period_us = 10;
+    assert!(Controller::new(&PAPER_2009, open, State::Center).is_ok());
+    // A table without dynamics: no period is refused for its length.
+    static UNKNOWN: DeviceTable = DeviceTable {
+        dynamics: None,
+        ..PAPER_2009
+    };
+    let mut cfg = ControllerConfig::default_for(&UNKNOWN, limits(), Mode::ClosedLoop);
+    assert_eq!(cfg.period_us, dttm_core::controller::DEFAULT_PERIOD_US);
+    cfg.period_us = 10;
+    assert!(Controller::new(&UNKNOWN, cfg, State::Center).is_ok());
+}

@@ -67,9 +67,12 @@ use crate::model::{linspace, SolveError};
 use std::fmt;
 
 /// Control periods per center-well crossing that the closed loop needs: the longest
-/// period is `center_crossing_us / SAMPLES_PER_CROSSING`. The one constant to change
-/// when a simulator period sweep says how many samples a crossing really needs (2.0 is
-/// a starting value, the sampling theorem's floor, not a measured one).
+/// period is `center_crossing_us / SAMPLES_PER_CROSSING`. Measured, not assumed: on the
+/// paper's 20 ng device (crossing 8.6 us) dttm-core's closed loop switched every one of
+/// thousands of random switches at 2 us on the simulator and on plants of other models
+/// and designs, and failed a large share at 3 us (README, the period sweep), so four
+/// samples per crossing (2.15 us) it is. Every time scale goes with sqrt(m / k), and so
+/// does the period this allows.
 pub const SAMPLES_PER_CROSSING: f64 = 4.0;
 
 /// Where the closed loop releases: this fraction of the distance from the point of no

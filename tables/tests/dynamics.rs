@@ -102,8 +102,9 @@ fn check_json_carries_the_paper_dynamics() {
     let u_high = num(&eq[3]["x_um"]);
     assert!((num(&from_up["release_um"]) - 0.95 * u_high).abs() < 1e-9);
     assert!(num(&from_up["turned_at_um"]) < 0.0 && from_up["passed_center"] == true);
-    assert_eq!(num(&d["samples_per_crossing"]), 2.0);
-    assert_eq!(num(&d["max_period_us"]), crossing / 2.0);
+    let samples = dttm_tables::dynamics::SAMPLES_PER_CROSSING;
+    assert_eq!(num(&d["samples_per_crossing"]), samples);
+    assert_eq!(num(&d["max_period_us"]), crossing / samples);
 
     let ol = d["open_loop_to_center"].as_array().unwrap();
     assert_eq!(ol.len(), 2);

@@ -94,9 +94,10 @@ pub struct ControllerConfig {
     pub ramp_us: u32,
 }
 
-/// The default control period, us: the longest at which every device of the period
-/// sweep in the README (nominal, beam model, the measured design; corners and random
-/// devices) kept 99.9 % of its switches.
+/// The control period [`ControllerConfig::default_for`] picks for a table without
+/// dynamics, us: the period that worked on every device tried at 20 ng (the lightest
+/// shuttle DESIGN.md expects is 10 ng, whose time scales are 0.7 times as long; a table
+/// with dynamics gets the longest period they allow instead).
 pub const DEFAULT_PERIOD_US: u32 = 1;
 
 impl ControllerConfig {
@@ -105,7 +106,8 @@ impl ControllerConfig {
     /// error), hold 300 us (about five ring-down times of a Q ~ 10, tens-of-kHz
     /// shuttle), settle 500 us, timeout 300 us, 3 tries, stale after 20 us, a tolerance
     /// of 10 % of the shortest distance from a stable point to its basin's edge, the
-    /// period [`DEFAULT_PERIOD_US`] (or the table's longest, when shorter), a braking
+    /// longest whole period the table's dynamics allow (2 us for the paper's 20 ng
+    /// device; [`DEFAULT_PERIOD_US`] when the table has no dynamics), a braking
     /// gain of 5 uN per um/us (a quarter of the velocity per period for a 20 ng shuttle
     /// at 1 us, on the first swing after the release only) and a 30 us ramp (about two of
     /// the paper device's periods at center).
@@ -138,14 +140,12 @@ impl ControllerConfig {
         } else {
             1.0
         };
-        let mut period_us = DEFAULT_PERIOD_US;
-        if let Some(d) = &table.dynamics {
-            // `as` saturates (NaN -> 0); a period is at least 1 us.
-            let longest = d.max_period_us as u32;
-            if longest >= 1 && longest < period_us {
-                period_us = longest;
-            }
-        }
+        let period_us = match &table.dynamics {
+            // The longest whole period the dynamics allow (`as` saturates, NaN -> 0); a
+            // period is at least 1 us.
+            Some(d) => math::max_u32(d.max_period_us as u32, 1),
+            None => DEFAULT_PERIOD_US,
+        };
         ControllerConfig {
             limits,
             mode,
