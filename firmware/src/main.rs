@@ -205,6 +205,9 @@ fn closed_loop_controller(start: State) -> Option<Controller> {
 
 /// Closed-loop switching through center, up, down, center, up on the in-image plant,
 /// every switch verified; the cost of each controller step measured.
+/// Timed replays of each candidate for the worst controller step.
+const REPLAYS: u32 = 16;
+
 fn switching(ipt: f32) -> bool {
     let Some(mut ctrl) = closed_loop_controller(State::Center) else {
         return check("controller_configures", false);
@@ -239,6 +242,7 @@ fn switching(ipt: f32) -> bool {
     let mut all = true;
     let mut step_ticks: u64 = 0;
     let mut worst_ticks: u32 = 0;
+    let mut worst_replayed: f32 = 0.0;
     let mut steps: u32 = 0;
     let mut max_force = 0.0f32;
     for target in [State::Up, State::Down, State::Center, State::Up] {
@@ -256,13 +260,35 @@ fn switching(ipt: f32) -> bool {
                     at_us: now,
                 }),
             };
+            let snapshot = ctrl.clone();
             let a = host::ticks();
             let out = ctrl.step(now, inputs);
             let b = host::ticks();
             let t = host::elapsed(a, b);
             step_ticks += u64::from(t);
-            worst_ticks = worst_ticks.max(t);
             steps += 1;
+            if t + 1 >= worst_ticks {
+                // A candidate for the worst step: SysTick counts whole ticks of many
+                // instructions, so the step is replayed on copies of the controller
+                // from just before it, each timed from another phase of the tick, and
+                // the times averaged.
+                worst_ticks = worst_ticks.max(t);
+                let mut sum = 0u32;
+                for k in 0..REPLAYS {
+                    let mut c = snapshot.clone();
+                    for _ in 0..(k * 7) {
+                        black_box(k);
+                    }
+                    let a = host::ticks();
+                    black_box(c.step(now, inputs));
+                    let b = host::ticks();
+                    sum += host::elapsed(a, b);
+                }
+                let replayed = sum as f32 / REPLAYS as f32;
+                if replayed > worst_replayed {
+                    worst_replayed = replayed;
+                }
+            }
             let f = out.force_un;
             if f.abs() > max_force {
                 max_force = f.abs();
@@ -294,7 +320,7 @@ fn switching(ipt: f32) -> bool {
         0.0
     };
     // A firmware engineer budgets the worst step (it runs in the control interrupt).
-    let worst_step = (worst_ticks as f32 - pair) * ipt;
+    let worst_step = (worst_replayed - pair) * ipt;
     metric_u("controller_steps", steps, "steps");
     metric("instructions_per_controller_step", per_step, "instr");
     host::target("instructions_per_controller_step", per_step, 300.0, "instr");

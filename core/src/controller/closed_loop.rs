@@ -46,9 +46,8 @@
 //!   never a position; the force is released at the same step.
 
 use super::{
-    driving, math, max_num, min_num, waiting, wide_to_f32, Activity, After, Brake, ClosedPhase,
-    Controller, Dwell, Event, Fault, Inputs, Job, Leg, Outputs, Reading, State, DWELL_DIVISOR,
-    NO_DWELL, TOTAL_TRIES_FACTOR,
+    driving, math, max_num, min_num, waiting, Activity, After, Brake, ClosedPhase, Controller,
+    Dwell, Event, Fault, Inputs, Job, Leg, Outputs, Reading, State, NO_DWELL, TOTAL_TRIES_FACTOR,
 };
 
 /// A reading this close to a known stable point starts a leg at once only if the shuttle
@@ -78,40 +77,58 @@ enum Force {
 }
 
 impl Controller {
-    pub(super) fn step_closed(
-        &mut self,
-        job: Job,
-        phase: ClosedPhase,
-        now_us: u64,
-        inputs: Inputs,
-    ) -> Outputs {
+    /// One closed-loop step. The phase's data is changed in place (a step that stays in
+    /// its phase copies nothing of the switch); only a step that ends a phase copies what
+    /// it needs.
+    pub(super) fn step_closed(&mut self, now_us: u64, inputs: Inputs) -> Outputs {
+        let Activity::Closed { job, .. } = &self.activity else {
+            return waiting(u64::MAX); // only called while a closed-loop switch runs
+        };
+        let started_us = job.started_us;
         if let Some(r) = inputs.position {
             if let Err(f) = self.check_reading(r, now_us) {
                 return self.fail(f, now_us);
             }
+            // Accepted, the newest reading is at least as new as `r`: fresh, not stale.
             self.accept(r);
+        } else {
+            let reading = self.last;
+            let fresh = self.have_reading
+                && (reading.at_us >= started_us || self.age_ok(reading.at_us, now_us));
+            let since = if fresh { reading.at_us } else { started_us };
+            if now_us.saturating_sub(since) > u64::from(self.cfg.stale_after_us) {
+                return self.fail(Fault::SensorStale, now_us);
+            }
+            if !fresh {
+                // No reading yet since the command: wait (released).
+                return waiting(self.next(now_us));
+            }
         }
         let reading = self.last;
-        let fresh = self.readings > 0
-            && (reading.at_us >= job.started_us || self.age_ok(reading.at_us, now_us));
-        let since = if fresh { reading.at_us } else { job.started_us };
-        if now_us.saturating_sub(since) > u64::from(self.cfg.stale_after_us) {
-            return self.fail(Fault::SensorStale, now_us);
+        match self.activity {
+            Activity::Closed {
+                job,
+                phase: ClosedPhase::Locating,
+            } => self.locate(job, reading.x_um, now_us),
+            Activity::Closed {
+                phase: ClosedPhase::Driving { leg, since_us },
+                ..
+            } => self.drive(leg, since_us, reading.x_um, now_us),
+            Activity::Closed {
+                job,
+                phase: ClosedPhase::Starting,
+            } => match job.known {
+                Some(from) => self.start_leg(job, from, now_us),
+                None => self.settle_anew(job, now_us),
+            },
+            _ => self.settle(reading, now_us),
         }
-        if !fresh {
-            // No reading yet since the command: wait (released).
-            return waiting(self.next(now_us));
-        }
-        match phase {
-            ClosedPhase::Locating => self.locate(job, reading.x_um, now_us),
-            ClosedPhase::Driving { leg, since_us } => {
-                self.drive(job, leg, since_us, reading.x_um, now_us)
-            }
-            ClosedPhase::Settling {
-                after,
-                since_us,
-                dwell,
-            } => self.settle(job, after, since_us, dwell, reading, now_us),
+    }
+
+    /// The running job's phase becomes `phase`.
+    fn enter(&mut self, phase: ClosedPhase) {
+        if let Activity::Closed { phase: p, .. } = &mut self.activity {
+            *p = phase;
         }
     }
 
@@ -137,7 +154,7 @@ impl Controller {
                 });
                 return self.finish(s);
             }
-            return self.start_leg(job, s, now_us);
+            return self.start_next_step(job, now_us);
         }
         // Moving or off its stable points: let it come to rest first.
         self.settle_anew(job, now_us)
@@ -152,6 +169,16 @@ impl Controller {
                 since_us: now_us,
                 dwell: NO_DWELL,
             },
+        };
+        waiting(self.next(now_us))
+    }
+
+    /// The next leg (from `job.known`) starts at the next step: the step that judged a
+    /// rest has done its share (the worst step is what an interrupt budget must hold).
+    fn start_next_step(&mut self, job: Job, now_us: u64) -> Outputs {
+        self.activity = Activity::Closed {
+            job,
+            phase: ClosedPhase::Starting,
         };
         waiting(self.next(now_us))
     }
@@ -178,15 +205,25 @@ impl Controller {
         driving(self.ramped(leg.force_un, 0), self.next(now_us))
     }
 
-    fn drive(&mut self, job: Job, leg: Leg, since_us: u64, x: f32, now_us: u64) -> Outputs {
+    fn drive(&mut self, leg: Leg, since_us: u64, x: f32, now_us: u64) -> Outputs {
         let next = self.next(now_us);
+        let on_the_point = matches!(
+            self.activity,
+            Activity::Closed {
+                job: Job {
+                    on_the_point: true,
+                    ..
+                },
+                ..
+            }
+        );
         let v = self.velocity_ahead();
         // Released when past the release point, or when it will be past it before the
         // next step at its speed (a snapping shuttle moves several um per period: the
         // drive of one more period would fling it into the far well).
         let ahead = x + v.unwrap_or(0.0) * self.cfg.period_us as f32;
         let past = beyond(leg.upwards, x, leg.release_um);
-        let early = !job.on_the_point && beyond(leg.upwards, ahead, leg.release_um);
+        let early = !on_the_point && beyond(leg.upwards, ahead, leg.release_um);
         if past || early {
             self.log(Event::PointOfNoReturn {
                 x_um: x,
@@ -197,23 +234,20 @@ impl Controller {
                 at_us: now_us,
             });
             let (brake, force) = match (past, v) {
-                (true, Some(v)) => (Brake::On, self.brake_force(leg.to, v, x)),
+                (true, Some(v)) => (Brake::On, self.brake_force(leg.to, v, x, true)),
                 (true, None) => (Brake::On, 0.0),
                 (false, _) => (Brake::Pending, 0.0),
             };
-            self.activity = Activity::Closed {
-                job,
-                phase: ClosedPhase::Settling {
-                    after: After::Released {
-                        leg,
-                        early: !past,
-                        reach_um: x,
-                        brake,
-                    },
-                    since_us: now_us,
-                    dwell: NO_DWELL,
+            self.enter(ClosedPhase::Settling {
+                after: After::Released {
+                    leg,
+                    early: !past,
+                    reach_um: x,
+                    brake,
                 },
-            };
+                since_us: now_us,
+                dwell: NO_DWELL,
+            });
             return driving(force, next);
         }
         let driven_us = now_us.saturating_sub(since_us);
@@ -222,128 +256,124 @@ impl Controller {
                 x_um: Some(x),
                 at_us: now_us,
             });
-            self.activity = Activity::Closed {
-                job,
-                phase: ClosedPhase::Settling {
-                    after: After::TimedOut { leg },
-                    since_us: now_us,
-                    dwell: NO_DWELL,
-                },
-            };
+            self.enter(ClosedPhase::Settling {
+                after: After::TimedOut { leg },
+                since_us: now_us,
+                dwell: NO_DWELL,
+            });
             return waiting(next);
         }
         driving(self.ramped(leg.force_un, driven_us), next)
     }
 
-    fn settle(
-        &mut self,
-        job: Job,
-        mut after: After,
-        since_us: u64,
-        dwell: Dwell,
-        reading: Reading,
-        now_us: u64,
-    ) -> Outputs {
+    fn settle(&mut self, reading: Reading, now_us: u64) -> Outputs {
         let x = reading.x_um;
         let tol = self.cfg.verify_tolerance_um;
-        let dwell_us = u64::from(math::max_u32(self.cfg.settle_us / DWELL_DIVISOR, 1));
+        let dwell_us = u64::from(self.dwell_us);
+        let settle_us = u64::from(self.cfg.settle_us);
+        let v = self.velocity_ahead();
+        // Updated in place: the dwell, the reach, the first swing's brake.
+        let Activity::Closed {
+            phase:
+                ClosedPhase::Settling {
+                    after,
+                    since_us,
+                    dwell,
+                },
+            ..
+        } = &mut self.activity
+        else {
+            return waiting(u64::MAX); // only called while settling
+        };
         // `x` is never NaN here, so a NaN minimum means no dwell is open.
         let lo = min_num(dwell.min_um, x);
         let hi = max_num(dwell.max_um, x);
-        let dwell = if dwell.min_um.is_nan() || hi - lo > tol {
-            Dwell {
+        if dwell.min_um.is_nan() || hi - lo > tol {
+            *dwell = Dwell {
                 since_us: reading.at_us,
                 min_um: x,
                 max_um: x,
                 late_min_um: f32::NAN,
                 late_max_um: f32::NAN,
-            }
-        } else if reading.at_us.saturating_sub(dwell.since_us) >= dwell_us / 2 {
-            let late = dwell.late_min_um.is_nan();
-            Dwell {
-                since_us: dwell.since_us,
-                min_um: lo,
-                max_um: hi,
-                late_min_um: if late {
-                    x
-                } else {
-                    min_num(dwell.late_min_um, x)
-                },
-                late_max_um: if late {
-                    x
-                } else {
-                    max_num(dwell.late_max_um, x)
-                },
-            }
+            };
         } else {
-            Dwell {
-                min_um: lo,
-                max_um: hi,
-                ..dwell
+            dwell.min_um = lo;
+            dwell.max_um = hi;
+            if reading.at_us.saturating_sub(dwell.since_us) >= dwell_us / 2 {
+                if dwell.late_min_um.is_nan() {
+                    dwell.late_min_um = x;
+                    dwell.late_max_um = x;
+                } else {
+                    dwell.late_min_um = min_num(dwell.late_min_um, x);
+                    dwell.late_max_um = max_num(dwell.late_max_um, x);
+                }
             }
-        };
+        }
         let still = reading.at_us.saturating_sub(dwell.since_us) >= dwell_us;
-        let timed_out = now_us.saturating_sub(since_us) >= u64::from(self.cfg.settle_us);
-        if !(still || timed_out) {
-            let mut force = 0.0;
-            if let After::Released {
-                leg,
-                reach_um,
-                brake,
-                ..
-            } = &mut after
-            {
-                if beyond(leg.upwards, x, *reach_um) {
-                    *reach_um = x;
-                }
-                if *brake == Brake::Pending && beyond(leg.upwards, x, leg.release_um) {
-                    *brake = Brake::On;
-                }
-                if let (Brake::On, Some(v)) = (*brake, self.velocity_ahead()) {
-                    // Brake on the first swing after the release only (see the module
-                    // docs).
-                    let back = if leg.upwards { v < 0.0 } else { v > 0.0 };
-                    if back {
-                        *brake = Brake::Off;
-                    } else {
-                        force = self.brake_force(leg.to, v, x);
-                    }
+        let timed_out = now_us.saturating_sub(*since_us) >= settle_us;
+        // Whom the brake of the first swing aims at, if it acts.
+        let mut first_swing = None;
+        let mut ring_down = true;
+        if let After::Released {
+            leg,
+            reach_um,
+            brake,
+            ..
+        } = after
+        {
+            if beyond(leg.upwards, x, *reach_um) {
+                *reach_um = x;
+            }
+            if *brake == Brake::Pending && beyond(leg.upwards, x, leg.release_um) {
+                *brake = Brake::On;
+            }
+            if let (Brake::On, Some(v)) = (*brake, v) {
+                // Brake on the first swing after the release (see the module docs).
+                let back = if leg.upwards { v < 0.0 } else { v > 0.0 };
+                if back {
+                    *brake = Brake::Off;
+                } else {
+                    first_swing = Some(leg.to);
                 }
             }
-            let ring_down = !matches!(
-                after,
-                After::Released {
-                    brake: Brake::On | Brake::Pending,
-                    ..
-                }
-            );
-            if ring_down {
+            ring_down = *brake == Brake::Off;
+        }
+        if !(still || timed_out) {
+            let Some(v) = v else {
+                return waiting(self.next(now_us));
+            };
+            let force = match first_swing {
+                Some(aim) => self.brake_force(aim, v, x, true),
                 // After the first swing: in an outer well (soft, slow: the sampled brake
                 // leads its swing by far less than a quarter period) the brake rings the
-                // shuttle down.
-                if let Ok(here) = self.learned.equilibria.classify(x) {
-                    if let (true, Some(v)) = (here != State::Center, self.velocity_ahead()) {
-                        force = self.brake_force(here, v, x);
-                    }
-                }
-            }
-            self.activity = Activity::Closed {
-                job,
-                phase: ClosedPhase::Settling {
-                    after,
-                    since_us,
-                    dwell,
+                // shuttle down, on the swings away from the stable point (that is where a
+                // shuttle that fell back would otherwise fly out of the soft well).
+                None if ring_down => match self.learned.equilibria.classify(x) {
+                    Ok(here) if here != State::Center => self.brake_force(here, v, x, false),
+                    _ => 0.0,
                 },
+                None => 0.0,
             };
             return driving(force, self.next(now_us));
         }
+        let (mut job, after, dwell) = match &self.activity {
+            Activity::Closed {
+                job,
+                phase: ClosedPhase::Settling { after, dwell, .. },
+            } => (*job, *after, *dwell),
+            _ => return waiting(u64::MAX),
+        };
+        let rest = if dwell.late_min_um.is_nan() {
+            0.5 * (dwell.min_um + dwell.max_um)
+        } else {
+            0.5 * (dwell.late_min_um + dwell.late_max_um)
+        };
         if !still {
             self.log(Event::Settled {
                 x_um: x,
                 at_us: now_us,
             });
             let (found, _) = self.learned.rest_state(&self.table.equilibria, x);
-            let mut job = job;
             job.known = None;
             return self.failed(
                 job,
@@ -353,15 +383,6 @@ impl Controller {
                 now_us,
             );
         }
-        let rest = if dwell.late_min_um.is_nan() {
-            0.5 * (dwell.min_um + dwell.max_um)
-        } else {
-            0.5 * (dwell.late_min_um + dwell.late_max_um)
-        };
-        self.log(Event::Settled {
-            x_um: rest,
-            at_us: now_us,
-        });
         self.judge(job, after, rest, now_us)
     }
 
@@ -369,6 +390,18 @@ impl Controller {
     /// release, retry or fault.
     fn judge(&mut self, mut job: Job, after: After, rest: f32, now_us: u64) -> Outputs {
         let (found, in_band) = self.learned.rest_state(&self.table.equilibria, rest);
+        let verifies = in_band
+            && match after {
+                After::Released { leg, .. } | After::TimedOut { leg } => found == leg.to,
+                After::Locating => found == job.target,
+            };
+        if !verifies {
+            // A verified rest logs `Verified` only (it carries the rest position).
+            self.log(Event::Settled {
+                x_um: rest,
+                at_us: now_us,
+            });
+        }
         if !in_band {
             job.known = None;
             let reason = Fault::NotAtStablePoint {
@@ -385,7 +418,7 @@ impl Controller {
                 if found == job.target {
                     return self.verified(found, rest, now_us);
                 }
-                return self.start_leg(job, found, now_us);
+                return self.start_next_step(job, now_us);
             }
         };
         if found == leg.to {
@@ -398,7 +431,7 @@ impl Controller {
                 x_um: rest,
                 at_us: now_us,
             });
-            return self.start_leg(job, found, now_us);
+            return self.start_next_step(job, now_us);
         }
         if found == leg.from {
             return self.back_where_it_started(job, after, leg, found, now_us);
@@ -483,7 +516,7 @@ impl Controller {
         if job.total >= self.total_limit() {
             return self.exhausted(job, found, now_us);
         }
-        self.start_leg(job, found, now_us)
+        self.start_next_step(job, now_us)
     }
 
     /// Too much energy on `leg`: a release that fall-backs had moved on moves back a step.
@@ -552,7 +585,7 @@ impl Controller {
             at_us: now_us,
         });
         match (leg, job.known) {
-            (Some(leg), _) => self.begin(job, leg, now_us),
+            (Some(_), _) => self.start_next_step(job, now_us),
             // At rest in the target after all (a leg that ended there the wrong way).
             (None, Some(s)) => self.finish(s),
             // Off every stable point: rest (or free) first.
@@ -573,23 +606,15 @@ impl Controller {
         force_un * math::min(1.0, t / ramp as f32)
     }
 
-    /// The shuttle's speed from the last two readings, um/us.
+    /// The shuttle's speed from the last two readings, um/us (worked out when the newer
+    /// was accepted).
+    #[inline]
     pub(super) fn velocity(&self) -> Option<f32> {
-        if self.readings < 2 {
-            return None;
-        }
-        let dt = self.last.at_us.saturating_sub(self.prev.at_us);
-        if dt == 0 {
-            return None;
-        }
-        // The same rounding as `dt as f32`, without the software u64 conversion (tens of
-        // instructions on a 32-bit MCU) for the gaps that fit in 32 bits.
-        let dt_us = if dt <= u64::from(u32::MAX) {
-            dt as u32 as f32
+        if self.v_um_per_us.is_nan() {
+            None
         } else {
-            wide_to_f32(dt)
-        };
-        Some((self.last.x_um - self.prev.x_um) / dt_us)
+            Some(self.v_um_per_us)
+        }
     }
 
     /// The curve the shuttle follows towards `aim`: the return path's on the way in from
@@ -615,8 +640,7 @@ impl Controller {
     /// curve's force makes a phantom speed that the brake then pumps.)
     fn velocity_ahead(&self) -> Option<f32> {
         let v = self.velocity()?;
-        let gap = self.last.at_us.saturating_sub(self.prev.at_us);
-        if self.prev_v.is_nan() || gap != u64::from(self.cfg.period_us) {
+        if self.prev_v.is_nan() || !self.even {
             return Some(v);
         }
         Some(v + (v - self.prev_v))
@@ -625,53 +649,44 @@ impl Controller {
     /// Braking on the first swing after `leg`'s release (see the module docs); 0 when
     /// not needed: within the tolerance of the target's stable point, or too slow to
     /// measure. Acts in whichever basin the shuttle is in, capped by what would pull that
-    /// basin's state away. `v` is the velocity from the last two readings, um/us.
-    fn brake_force(&self, aim: State, v: f32, x: f32) -> f32 {
-        if self.brake_gain <= 0.0 {
-            return 0.0;
-        }
-        let tol = self.cfg.verify_tolerance_um;
-        let v_min = tol / (4.0 * self.cfg.period_us as f32);
-        let e = &self.learned.equilibria;
-        let d = x - e.position_um(aim);
+    /// basin's state away. `v` is the foreseen velocity, um/us; `falling_in`: also while
+    /// the shuttle moves towards `aim`'s stable point (else only while it moves away).
+    fn brake_force(&self, aim: State, v: f32, x: f32, falling_in: bool) -> f32 {
+        let b = &self.brake;
         // Too slow to measure, or turning within the coming period (the last period's
         // velocity and the foreseen one disagree): no brake, which would push the turned
-        // shuttle on.
-        let Some(last) = self.velocity() else {
-            return 0.0;
-        };
-        if math::abs(last) <= v_min || last * v <= 0.0 {
+        // shuttle on. (Written so that a NaN velocity brakes nothing.)
+        let last = self.v_um_per_us;
+        if !(last * v > 0.0 && math::abs(last) > b.v_min_um_per_us) {
             return 0.0;
         }
-        let speed = math::abs(v);
-        // `x` is finite here (checked on entry); the fallback keeps this total.
-        let here = e.classify(x).unwrap_or(State::Center);
-        let l = &self.cfg.limits;
-        let b = &self.brake;
+        let e = &self.learned.equilibria;
+        let d = x - e.position_um(aim);
         // Oppose the velocity: the brake only ever takes energy out. `want` and the caps
         // are finite (a finite gain, a finite speed, limits checked by `new`).
-        let mut want = self.brake_gain * speed;
+        let mut want = self.brake_gain * math::abs(v);
         if d * v < 0.0 {
+            if !falling_in {
+                return 0.0;
+            }
             // Falling in towards `aim`: never more than a part of the pull of the
             // device there (as the table knows it), so that the brake cannot stop the
             // shuttle just past its point of no return and make it fall back.
             let pull = self.pull_un(aim, x);
             want = min_num(want, BRAKE_PULL_FRACTION * pull);
         }
-        if v > 0.0 {
-            let cap = match here {
-                State::Center => b.down_in_center_un,
-                State::Up => b.down_in_up_un,
-                State::Down => l.max_down_un - 0.5 * l.resolution_un,
-            };
-            -min_num(want, cap)
+        // The basin the shuttle is in (`x` is finite here: checked on entry).
+        let here = if x < e.unstable_low_um {
+            0
+        } else if x > e.unstable_high_um {
+            2
         } else {
-            let cap = match here {
-                State::Center => b.up_in_center_un,
-                State::Down => b.up_in_down_un,
-                State::Up => l.max_up_un - 0.5 * l.resolution_un,
-            };
-            min_num(want, cap)
+            1
+        };
+        if v > 0.0 {
+            -min_num(want, b.down_un.get(here).copied().unwrap_or(0.0))
+        } else {
+            min_num(want, b.up_un.get(here).copied().unwrap_or(0.0))
         }
     }
 }

@@ -521,8 +521,9 @@ pub(super) fn robust_matches_nominal(table: &DeviceTable) -> bool {
     }
 }
 
-/// The usable force ranges of every transition in the table's window order, or the
-/// first needed one that is impossible: the four switches to and from center always,
+/// The usable force ranges of every transition in the table's window order (C->U, C->D,
+/// U->C, D->C, U->D, D->U; [`NO_RANGE`] where impossible and not needed), or the first
+/// needed one that is impossible: the four switches to and from center always,
 /// up <-> down with [`Route::Direct`].
 pub(super) fn ranges(
     table: &DeviceTable,

@@ -8,8 +8,10 @@ use heapless::Deque;
 
 use crate::table::State;
 
-/// Entries the event log keeps before it drops the oldest.
-pub const EVENT_CAPACITY: usize = 31;
+/// Entries the event log keeps before it drops the oldest (28: with what the closed loop
+/// learns and precomputes for its worst step, the controller keeps within its 1 KiB on
+/// the Cortex-M4F).
+pub const EVENT_CAPACITY: usize = 28;
 
 /// Why a command was refused.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -161,7 +163,8 @@ pub enum Event {
         /// Time, us.
         at_us: u64,
     },
-    /// Closed loop: the shuttle came to rest.
+    /// Closed loop: the shuttle came to rest, and the rest did not verify the try (a
+    /// rest that does logs [`Event::Verified`] only, with the same position and time).
     Settled {
         /// Rest position (the middle of the readings while still), um.
         x_um: f32,

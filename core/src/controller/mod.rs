@@ -252,6 +252,8 @@ enum Brake {
 enum ClosedPhase {
     /// Waiting for the command's first fresh reading.
     Locating,
+    /// At rest in `job.known` after a judged rest: the next leg starts at the next step.
+    Starting,
     /// Driving `leg` since `since_us`.
     Driving { leg: Leg, since_us: u64 },
     /// Force released since `since_us`; waiting for the shuttle to be still.
@@ -285,15 +287,16 @@ enum Activity {
     Closed { job: Job, phase: ClosedPhase },
 }
 
-/// The largest braking forces, uN (magnitudes): [`BRAKE_FRACTION`] of the threshold that
-/// would pull the basin's state away, capped by the actuator less half its resolution.
-/// Where no state lies beyond (braking up in up, down in down) only the actuator caps.
+/// The largest braking forces, uN (magnitudes), per basin (down, center, up):
+/// [`BRAKE_FRACTION`] of the threshold that would pull the basin's state away, capped by
+/// the actuator less half its resolution. Where no state lies beyond (braking up in up,
+/// down in down) only the actuator caps. `v_min_um_per_us`: slower than this, no brake
+/// (a quarter of the verify tolerance per period: noise, not motion).
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct BrakeLimits {
-    up_in_down_un: f32,
-    up_in_center_un: f32,
-    down_in_center_un: f32,
-    down_in_up_un: f32,
+    up_un: [f32; 3],
+    down_un: [f32; 3],
+    v_min_um_per_us: f32,
 }
 
 /// The outputs of a step that commands nothing and needs no further step.
@@ -312,7 +315,8 @@ pub struct Controller {
     table: &'static DeviceTable,
     cfg: ControllerConfig,
     /// Usable force ranges, in the table's window order (C->U, C->D, U->C, D->C, U->D,
-    /// D->U); `config::NO_RANGE` where not needed and not possible.
+    /// D->U); `config::NO_RANGE` where not needed and not possible. Worked out once: the
+    /// step that starts a leg is the controller's costliest.
     ranges: [ForceRange; 6],
     direct: bool,
     /// The plausible readings: the table's range widened by `RANGE_SLACK_FRACTION`.
@@ -323,12 +327,17 @@ pub struct Controller {
     brake_gain: f32,
     learned: Learned,
     activity: Activity,
-    /// The newest accepted reading and the one before; `readings` of them (0 ..= 2) are
-    /// valid. `prev_v` is the velocity of the pair before them, um/us (NaN: unknown).
+    /// The newest accepted reading (valid once `have_reading`), the velocity from it and
+    /// the one before, um/us, and the velocity of the pair before that (NaN: unknown,
+    /// fewer readings); `even`: the last two readings lay one period apart. Worked out
+    /// once per reading, not per use.
     last: Reading,
-    prev: Reading,
+    v_um_per_us: f32,
     prev_v: f32,
-    readings: u8,
+    have_reading: bool,
+    even: bool,
+    /// `settle_us / DWELL_DIVISOR` (at least 1), us.
+    dwell_us: u32,
     log: EventLog,
 }
 
@@ -353,7 +362,8 @@ fn leave_threshold(table: &DeviceTable, s: State, upwards: bool) -> f32 {
     }
 }
 
-fn brake_limits(table: &DeviceTable, l: &ActuatorLimits) -> BrakeLimits {
+fn brake_limits(table: &DeviceTable, cfg: &ControllerConfig) -> BrakeLimits {
+    let l = &cfg.limits;
     let half_res = 0.5 * l.resolution_un;
     let up = |s| {
         math::min(
@@ -368,10 +378,9 @@ fn brake_limits(table: &DeviceTable, l: &ActuatorLimits) -> BrakeLimits {
         )
     };
     BrakeLimits {
-        up_in_down_un: up(State::Down),
-        up_in_center_un: up(State::Center),
-        down_in_center_un: down(State::Center),
-        down_in_up_un: down(State::Up),
+        up_un: [up(State::Down), up(State::Center), up(State::Up)],
+        down_un: [down(State::Down), down(State::Center), down(State::Up)],
+        v_min_um_per_us: cfg.verify_tolerance_um / (4.0 * cfg.period_us as f32),
     }
 }
 
@@ -439,14 +448,16 @@ impl Controller {
             direct: cfg.route == Route::Direct,
             plausible_lo_um: lo - slack,
             plausible_hi_um: hi + slack,
-            brake: brake_limits(table, &cfg.limits),
+            brake: brake_limits(table, &cfg),
             brake_gain,
             learned: Learned::from(table, table.equilibria),
             activity: Activity::Idle(initial),
             last: none,
-            prev: none,
+            v_um_per_us: f32::NAN,
             prev_v: f32::NAN,
-            readings: 0,
+            have_reading: false,
+            even: false,
+            dwell_us: math::max_u32(cfg.settle_us / DWELL_DIVISOR, 1),
             log: EventLog::new(),
         })
     }
@@ -558,7 +569,9 @@ impl Controller {
             Activity::Closed { job, phase } => {
                 let from = job.known.unwrap_or(job.target);
                 match phase {
-                    ClosedPhase::Locating => switching(from, job.target, Phase::Locating),
+                    ClosedPhase::Locating | ClosedPhase::Starting => {
+                        switching(from, job.target, Phase::Locating)
+                    }
                     ClosedPhase::Driving { leg, .. } => switching(leg.from, leg.to, Phase::Driving),
                     ClosedPhase::Settling { after, .. } => match after {
                         After::Released { leg, .. } | After::TimedOut { leg } => {
@@ -641,10 +654,10 @@ impl Controller {
     /// One control step at `now_us` with the newest reading (if any): the force to
     /// command now and, once, the outcome of the switch.
     pub fn step(&mut self, now_us: u64, inputs: Inputs) -> Outputs {
-        if self.readings > 0 && self.last.at_us > now_us {
+        if self.have_reading && self.last.at_us > now_us {
             // The caller's clock went back (restarted without a new controller): the
             // readings kept are from its old time and say nothing now.
-            self.readings = 0;
+            self.forget_readings();
         }
         let out = match self.activity {
             Activity::Idle(_) | Activity::Faulted(_) => {
@@ -656,7 +669,7 @@ impl Controller {
                 return IDLE_OUTPUTS;
             }
             Activity::Open { job, phase } => self.step_open(job, phase, now_us),
-            Activity::Closed { job, phase } => self.step_closed(job, phase, now_us, inputs),
+            Activity::Closed { .. } => self.step_closed(now_us, inputs),
         };
         Outputs {
             force_un: self.clamp(out.force_un),
@@ -673,6 +686,7 @@ impl Controller {
         )
     }
 
+    /// The usable forces of `from -> to`, or `None` when the configuration cannot make it.
     fn range(&self, from: State, to: State) -> Option<ForceRange> {
         let r = *self.ranges.get(config::window_index(from, to)?)?;
         if r.weak_un.is_nan() {
@@ -784,16 +798,38 @@ impl Controller {
     }
 
     fn accept(&mut self, r: Reading) {
-        if self.readings > 0 && r.at_us <= self.last.at_us {
+        if !self.have_reading {
+            self.last = r;
+            self.have_reading = true;
+            return;
+        }
+        if r.at_us <= self.last.at_us {
+            // Out of order: dropped; a second reading of the same instant replaces the
+            // first (the velocity from the pair before stays).
             if r.at_us == self.last.at_us {
                 self.last = r;
             }
-        } else {
-            self.prev_v = self.velocity().unwrap_or(f32::NAN);
-            self.prev = self.last;
-            self.last = r;
-            self.readings = if self.readings == 0 { 1 } else { 2 };
+            return;
         }
+        let dt = r.at_us - self.last.at_us;
+        // The same rounding as `dt as f32`, without the software u64 conversion (tens of
+        // instructions on a 32-bit MCU) for the gaps that fit in 32 bits.
+        let dt_us = if dt <= u64::from(u32::MAX) {
+            dt as u32 as f32
+        } else {
+            wide_to_f32(dt)
+        };
+        self.prev_v = self.v_um_per_us;
+        // Both positions are finite and plausible, `dt_us >= 1`: a finite velocity.
+        self.v_um_per_us = (r.x_um - self.last.x_um) / dt_us;
+        self.even = dt == u64::from(self.cfg.period_us);
+        self.last = r;
+    }
+
+    fn forget_readings(&mut self) {
+        self.have_reading = false;
+        self.v_um_per_us = f32::NAN;
+        self.prev_v = f32::NAN;
     }
 }
 
