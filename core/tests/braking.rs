@@ -64,7 +64,7 @@ fn with_braking_up_to_center_verifies_first_time() {
     let release_at = events
         .iter()
         .find_map(|e| match e {
-            Event::Released { at_us, .. } => Some(*at_us),
+            Event::PointOfNoReturn { at_us, .. } => Some(*at_us),
             _ => None,
         })
         .unwrap();

@@ -115,10 +115,23 @@ impl Controller {
                 ..
             } => self.drive(leg, since_us, reading.x_um, now_us),
             Activity::Closed {
-                job,
-                phase: ClosedPhase::Starting,
+                mut job,
+                phase: ClosedPhase::Starting { retry },
             } => match job.known {
-                Some(from) => self.start_leg(job, from, now_us),
+                Some(from) => match self.plan_leg(&mut job, from) {
+                    Some(leg) => {
+                        if let Some(after) = retry {
+                            self.log(Event::Retry {
+                                try_no: job.failures.saturating_add(1),
+                                force_un: leg.force_un,
+                                after,
+                                at_us: now_us,
+                            });
+                        }
+                        self.begin(job, leg, now_us)
+                    }
+                    None => self.finish(from),
+                },
                 None => self.settle_anew(job, now_us),
             },
             _ => self.settle(reading, now_us),
@@ -176,20 +189,17 @@ impl Controller {
     /// The next leg (from `job.known`) starts at the next step: the step that judged a
     /// rest has done its share (the worst step is what an interrupt budget must hold).
     fn start_next_step(&mut self, job: Job, now_us: u64) -> Outputs {
-        self.activity = Activity::Closed {
-            job,
-            phase: ClosedPhase::Starting,
-        };
-        waiting(self.next(now_us))
+        self.retry_next_step(job, None, now_us)
     }
 
-    /// Plans the next leg from `from` and starts driving it; ends the switch when `from`
-    /// is the target.
-    fn start_leg(&mut self, mut job: Job, from: State, now_us: u64) -> Outputs {
-        match self.plan_leg(&mut job, from) {
-            Some(leg) => self.begin(job, leg, now_us),
-            None => self.finish(from),
-        }
+    /// [`Controller::start_next_step`], as a retry after `retry` (logged then, with the
+    /// force it plans).
+    fn retry_next_step(&mut self, job: Job, retry: Option<Fault>, now_us: u64) -> Outputs {
+        self.activity = Activity::Closed {
+            job,
+            phase: ClosedPhase::Starting { retry },
+        };
+        waiting(self.next(now_us))
     }
 
     /// Starts driving `leg` at `now_us`.
@@ -202,35 +212,27 @@ impl Controller {
                 since_us: now_us,
             },
         };
-        driving(self.ramped(leg.force_un, 0), self.next(now_us))
+        driving(self.ramped(&leg, 0), self.next(now_us))
     }
 
     fn drive(&mut self, leg: Leg, since_us: u64, x: f32, now_us: u64) -> Outputs {
         let next = self.next(now_us);
-        let on_the_point = matches!(
-            self.activity,
-            Activity::Closed {
-                job: Job {
-                    on_the_point: true,
-                    ..
-                },
-                ..
-            }
-        );
+        let halvings = match &self.activity {
+            Activity::Closed { job, .. } => job.early_fell_back,
+            _ => 0,
+        };
         let v = self.velocity_ahead();
         // Released when past the release point, or when it will be past it before the
         // next step at its speed (a snapping shuttle moves several um per period: the
-        // drive of one more period would fling it into the far well).
-        let ahead = x + v.unwrap_or(0.0) * self.cfg.period_us as f32;
+        // drive of one more period would fling it into the far well); after early
+        // releases that fell back, when it will be past it sooner than that.
+        let horizon = self.cfg.period_us as f32 / f32::from(1u8 << halvings.min(4));
+        let ahead = x + v.unwrap_or(0.0) * horizon;
         let past = beyond(leg.upwards, x, leg.release_um);
-        let early = !on_the_point && beyond(leg.upwards, ahead, leg.release_um);
+        let early = beyond(leg.upwards, ahead, leg.release_um);
         if past || early {
             self.log(Event::PointOfNoReturn {
                 x_um: x,
-                at_us: now_us,
-            });
-            self.log(Event::Released {
-                x_um: Some(x),
                 at_us: now_us,
             });
             let (brake, force) = match (past, v) {
@@ -263,7 +265,7 @@ impl Controller {
             });
             return waiting(next);
         }
-        driving(self.ramped(leg.force_un, driven_us), next)
+        driving(self.ramped(&leg, driven_us), next)
     }
 
     fn settle(&mut self, reading: Reading, now_us: u64) -> Outputs {
@@ -489,13 +491,13 @@ impl Controller {
         let target_um = self.learned.equilibria.position_um(leg.to);
         if beyond(leg.upwards, reach_um, target_um) {
             // Through the target's well and back over the barrier it came from.
-            job.on_the_point = false;
+            job.early_fell_back = 0;
             self.move_back(&leg, now_us);
             return self.failed(job, reason, found, Force::Weaker, now_us);
         }
         if early {
-            // The early release was too early: the next tries release on the point.
-            job.on_the_point = true;
+            // The early release was too early: the next tries look less far ahead.
+            job.early_fell_back = job.early_fell_back.saturating_add(1);
             return self.failed(job, reason, found, Force::Same, now_us);
         }
         let moved = self
@@ -571,33 +573,36 @@ impl Controller {
         let step = 1.0 / f32::from(math::max_u8(self.cfg.max_tries, 1));
         job.level = match force {
             Force::Stronger => math::min(job.level + step, 1.0),
-            Force::Weaker => math::max(job.level - step, 0.0),
+            Force::Weaker => {
+                if job.level <= 0.0 {
+                    // Already the weakest force: a slower ramp brings less energy.
+                    job.slower = job.slower.saturating_add(1).min(3);
+                }
+                math::max(job.level - step, 0.0)
+            }
             Force::Same => job.level,
         };
-        let leg = match job.known {
-            Some(s) => self.plan_leg(&mut job, s),
-            None => None,
-        };
-        self.log(Event::Retry {
-            try_no: job.failures.saturating_add(1),
-            force_un: leg.map_or(0.0, |l| l.force_un),
-            after: reason,
-            at_us: now_us,
-        });
-        match (leg, job.known) {
-            (Some(_), _) => self.start_next_step(job, now_us),
-            // At rest in the target after all (a leg that ended there the wrong way).
-            (None, Some(s)) => self.finish(s),
+        match job.known {
+            // The retry starts (and is logged, with its force) at the next step.
+            Some(_) => self.retry_next_step(job, Some(reason), now_us),
             // Off every stable point: rest (or free) first.
-            (None, None) => self.settle_anew(job, now_us),
+            None => {
+                self.log(Event::Retry {
+                    try_no: job.failures.saturating_add(1),
+                    force_un: 0.0,
+                    after: reason,
+                    at_us: now_us,
+                });
+                self.settle_anew(job, now_us)
+            }
         }
     }
 
     /// The drive force `driven_us` into a leg, ramped linearly up to `force_un` over
     /// `ramp_us` so that the shuttle follows its curve up to the threshold instead of
     /// being flung at the point of no return by a step.
-    fn ramped(&self, force_un: f32, driven_us: u64) -> f32 {
-        let ramp = self.cfg.ramp_us;
+    fn ramped(&self, leg: &Leg, driven_us: u64) -> f32 {
+        let (force_un, ramp) = (leg.force_un, leg.ramp_us);
         if ramp == 0 || driven_us >= u64::from(ramp) {
             return force_un;
         }

@@ -149,14 +149,16 @@ pub enum Event {
         at_us: u64,
     },
     /// Closed loop: the shuttle reached the leg's release point (the point of no return
-    /// as the controller knows it).
+    /// as the controller knows it), or would pass it within the coming period, and the
+    /// drive was released there (a release for any other reason logs [`Event::Released`]).
     PointOfNoReturn {
         /// Position, um.
         x_um: f32,
         /// Time, us.
         at_us: u64,
     },
-    /// The drive force was released.
+    /// The drive force was released: open loop at the end of the hold, closed loop after
+    /// a drive that reached no release point within `timeout_us`.
     Released {
         /// Position (closed loop), um.
         x_um: Option<f32>,

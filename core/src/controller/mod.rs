@@ -170,6 +170,9 @@ struct Leg {
     force_un: f32,
     /// The drive is released beyond this position (the learned release point).
     release_um: f32,
+    /// The drive force rises over this time, us (`ramp_us`, longer after a try that
+    /// brought too much energy at the weakest force).
+    ramp_us: u32,
 }
 
 /// A running switch: what holds over all its phases.
@@ -188,10 +191,13 @@ struct Job {
     /// Where in the usable force range the next leg drives, 0 (weak) ..= 1 (strong);
     /// NaN until the first leg is planned.
     level: f32,
-    /// Release only once past the release point: an early release of this leg (made
-    /// because the shuttle would pass the point within the period, or has the energy to
-    /// coast over it) fell back.
-    on_the_point: bool,
+    /// An early release (made because the shuttle would pass the release point within
+    /// the coming period at its speed) of this leg fell back this many times: each halves
+    /// the time ahead the release looks.
+    early_fell_back: u8,
+    /// The ramp is `ramp_us` times 2 to this power: each try that brought too much
+    /// energy at the weakest force doubles it (at most 8 times the configured ramp).
+    slower: u8,
     started_us: u64,
 }
 
@@ -252,8 +258,9 @@ enum Brake {
 enum ClosedPhase {
     /// Waiting for the command's first fresh reading.
     Locating,
-    /// At rest in `job.known` after a judged rest: the next leg starts at the next step.
-    Starting,
+    /// At rest in `job.known` after a judged rest: the next leg starts at the next step
+    /// (`retry`: as a retry after that failure, logged then).
+    Starting { retry: Option<Fault> },
     /// Driving `leg` since `since_us`.
     Driving { leg: Leg, since_us: u64 },
     /// Force released since `since_us`; waiting for the shuttle to be still.
@@ -569,7 +576,7 @@ impl Controller {
             Activity::Closed { job, phase } => {
                 let from = job.known.unwrap_or(job.target);
                 match phase {
-                    ClosedPhase::Locating | ClosedPhase::Starting => {
+                    ClosedPhase::Locating | ClosedPhase::Starting { .. } => {
                         switching(from, job.target, Phase::Locating)
                     }
                     ClosedPhase::Driving { leg, .. } => switching(leg.from, leg.to, Phase::Driving),
@@ -623,7 +630,8 @@ impl Controller {
             failures: 0,
             total: 0,
             level: f32::NAN,
-            on_the_point: false,
+            early_fell_back: 0,
+            slower: 0,
             started_us: now_us,
         };
         match self.cfg.mode {
@@ -727,7 +735,7 @@ impl Controller {
         if job.aim != to || job.level.is_nan() {
             job.aim = to;
             job.failures = 0;
-            job.on_the_point = false;
+            job.early_fell_back = 0;
             job.level = self.initial_level(from, to);
         }
         Some(Leg {
@@ -736,6 +744,7 @@ impl Controller {
             upwards: learning::upwards(&self.learned.equilibria, from, to),
             force_un: self.clamp(r.at(job.level)),
             release_um: self.learned.release_um(from, to),
+            ramp_us: self.cfg.ramp_us.saturating_mul(1 << job.slower.min(3)),
         })
     }
 
