@@ -2,48 +2,63 @@
 //! come to rest, judge by the rest.
 //!
 //! - **Locating.** Every command starts from where the readings say the shuttle is, also
-//!   after a fault or a [`super::Controller::reset`]: the first fresh reading within
+//!   after a fault or a [`super::Controller::reset`]: a fresh reading within
 //!   `verify_tolerance_um` of a stable point the controller knows (and not moving) starts
-//!   the leg at once (a command to where it already rests ends verified); otherwise the
-//!   controller waits for the shuttle to come to rest and judges that rest first.
+//!   the leg at the next step (a command to where it already rests ends verified);
+//!   otherwise the controller waits for the shuttle to come to rest and judges that rest
+//!   first. A leg always starts at the step after the one that located or judged the
+//!   shuttle (the `Starting` phase): the costliest steps do not add up.
 //! - **Driving.** Each leg drives with the weakest usable force of its window (the
 //!   threshold plus margin plus half the resolution), ramped over `ramp_us`, until the
-//!   shuttle passes the
-//!   leg's release point, or will pass it before the next step at its measured speed (a
-//!   snapping shuttle moves several um per period); then it releases. The release point
-//!   is learned ([`super::learning`]): at first the table's point of no return (the
-//!   return path's when leaving an outer state of a design whose parts snap) plus 5 % of
-//!   the way on, later beyond every release that fell back. A drive that reaches no
-//!   release point within `timeout_us` releases and counts as no progress.
-//! - **Settling.** From the release until the shuttle first turns back, the controller
-//!   brakes: away from the target's stable point it applies `-gain * v` (v from the last
-//!   two readings), capped at 80 % of the table's threshold that would pull the state of
-//!   the basin the shuttle is in away, and by the actuator. A force against the velocity
-//!   only takes energy out, so the brake cannot carry the shuttle over a barrier; a
-//!   proportional (not bang-bang) brake keeps the sampled loop from reversing the shuttle
-//!   within a period and pumping energy in, and once the shuttle turns back the brake
-//!   stops for good (sampled every period it would lag the fast swing in the well). The
-//!   shuttle is **still** when its readings stayed within `verify_tolerance_um` of each
-//!   other for `settle_us / 5`; its rest position is the middle of those readings.
+//!   shuttle passes the leg's release point, or will pass it within the coming period at
+//!   its speed (a snapping shuttle moves several um per period: one more period of drive
+//!   would fling it into the far well). The release point is learned
+//!   ([`super::learning`]): at first the table's point of no return (the return path's
+//!   when leaving an outer state of a design whose parts snap) plus 5 % of the way on. A
+//!   drive that reaches no release point within `timeout_us` releases and counts as no
+//!   progress.
+//! - **Braking.** From the release (once the shuttle is past the release point) until it
+//!   first turns back, the controller brakes with `-gain * v`, on `v` the velocity
+//!   foreseen over the coming period (the last one carried on by its change: a brake on
+//!   the last period's speed lags the shuttle by a period), and not at all while the
+//!   shuttle is turning (the last and the foreseen velocity disagree) or too slow to
+//!   measure. While the shuttle falls in towards the target, the brake stays below half
+//!   the pull of the table's curve there, so that it cannot stop the shuttle just past
+//!   its point of no return and make it fall back. It is capped at 80 % of the table's
+//!   threshold that would pull the state of the basin the shuttle is in away, and by the
+//!   actuator; with the table's moving mass, the gain is at most half the mass over the
+//!   period (at most half the speed taken per period). A force against the velocity only
+//!   takes energy out; the center well's later swings are not braked (sampled at a
+//!   period of its own time scale the brake would lag and pump), an outer well's are, on
+//!   the swings away from its stable point (soft and slow, the brake keeps up; that is
+//!   where a shuttle that fell back would otherwise fly out of the well).
+//! - **Still.** The shuttle is still when its readings stayed within
+//!   `verify_tolerance_um` of each other for `settle_us / 5`; its rest position is the
+//!   middle of the readings of the second half of that time (the ringing decayed most).
 //! - **Judging a rest.** The rest belongs to the state whose learned stable point is
 //!   nearest (the device's own ordering D < C < U), and counts only within a band of the
 //!   state's table position ([`super::REST_BAND_FRACTION`]); it teaches the controller
 //!   that state's stable point. In the leg's target: verified, and the next leg starts
-//!   (through center) or the switch ends. Back where the leg started after a release: the
-//!   release fell back; the release point moves beyond the farthest point reached and
-//!   the leg is tried again (not a failed try while the release can still move). Anywhere
-//!   else (beyond the target, off every band, not still within `settle_us`, no progress):
-//!   a failed try, retried from where the shuttle rests with the force stepped within
-//!   the window by `1 / max_tries` of its usable range: stronger after no progress or
-//!   falling short, weaker after an overshoot. After `max_tries` failed tries of a leg
-//!   (or three times that many tries over the whole command) the switch ends in
+//!   (through center) or the switch ends. Back where the leg started after a release at
+//!   the release point: the release fell back; it moves beyond the farthest point reached
+//!   and the leg is tried again (not a failed try while the release can still move). Back
+//!   after an early release (made because the point would be passed within the period):
+//!   the next tries look half as far ahead. Back after passing the target's stable point
+//!   (through its well and over the barrier it came from), or beyond the target: too much
+//!   energy, a weaker force (at the weakest, a ramp twice as long) and a release moved
+//!   back if fall-backs had moved it on. Anywhere else (off every band, not still within
+//!   `settle_us`, no progress): a failed try, retried from where the shuttle rests, with
+//!   the force stepped within the window by `1 / max_tries` of its usable range (stronger
+//!   after no progress or falling short). After `max_tries` failed tries of a leg (or
+//!   three times that many tries over the whole command) the switch ends in
 //!   [`Fault::TriesExhausted`].
 //! - **Readings.** A reading that is NaN, outside the table's range widened by 25 % of
 //!   its span on each side (the outer wells are soft: a legitimate overshoot can leave
 //!   the table's range), time-stamped in the future, or older than `stale_after_us` (or
 //!   none at all for that long) is a fault at once ([`Fault::SensorNotFinite`],
 //!   [`Fault::SensorOutOfRange`], [`Fault::SensorFromFuture`], [`Fault::SensorStale`]),
-//!   never a position; the force is released at the same step.
+//!   never a position; the force is released at the same step. A caller's clock that goes
+//!   back drops the readings kept.
 
 use super::{
     driving, math, max_num, min_num, waiting, Activity, After, Brake, ClosedPhase, Controller,

@@ -12,8 +12,8 @@
 //!
 //! # The state machine in the types
 //!
-//! What the controller does is one [`Activity`] (private), each with the data that only it
-//! has: at rest in a state, faulted, or running a [`Job`] in one of its phases. Open loop
+//! What the controller does is one `Activity` (private), each with the data that only it
+//! has: at rest in a state, faulted, or running a `Job` in one of its phases. Open loop
 //! ([`open_loop`]): *holding* a force, then *waiting* out the settle time. Closed loop
 //! ([`closed_loop`]): *locating* the shuttle, *driving* a leg to its release point,
 //! *settling* (braking on the first swing, waiting for the shuttle to be still), and the
@@ -59,11 +59,11 @@
 //! Events go into a fixed-capacity log of [`EVENT_CAPACITY`] entries; when it is full
 //! the oldest entry is dropped and counted ([`Controller::events_dropped`]).
 
-mod closed_loop;
+pub mod closed_loop;
 mod config;
 mod events;
-mod learning;
-mod open_loop;
+pub mod learning;
+pub mod open_loop;
 
 use heapless::Deque;
 
