@@ -1,0 +1,692 @@
+//! Closed loop (position sensor): locate, drive to the release point, release, brake,
+//! come to rest, judge by the rest.
+//!
+//! - **Locating.** Every command starts from where the readings say the shuttle is, also
+//!   after a fault or a [`super::Controller::reset`]: the first fresh reading within
+//!   `verify_tolerance_um` of a stable point the controller knows (and not moving) starts
+//!   the leg at once (a command to where it already rests ends verified); otherwise the
+//!   controller waits for the shuttle to come to rest and judges that rest first.
+//! - **Driving.** Each leg drives with the weakest usable force of its window (the
+//!   threshold plus margin plus half the resolution), ramped over `ramp_us`, until the
+//!   shuttle passes the
+//!   leg's release point, or will pass it before the next step at its measured speed (a
+//!   snapping shuttle moves several um per period); then it releases. The release point
+//!   is learned ([`super::learning`]): at first the table's point of no return (the
+//!   return path's when leaving an outer state of a design whose parts snap) plus 5 % of
+//!   the way on, later beyond every release that fell back. A drive that reaches no
+//!   release point within `timeout_us` releases and counts as no progress.
+//! - **Settling.** From the release until the shuttle first turns back, the controller
+//!   brakes: away from the target's stable point it applies `-gain * v` (v from the last
+//!   two readings), capped at 80 % of the table's threshold that would pull the state of
+//!   the basin the shuttle is in away, and by the actuator. A force against the velocity
+//!   only takes energy out, so the brake cannot carry the shuttle over a barrier; a
+//!   proportional (not bang-bang) brake keeps the sampled loop from reversing the shuttle
+//!   within a period and pumping energy in, and once the shuttle turns back the brake
+//!   stops for good (sampled every period it would lag the fast swing in the well). The
+//!   shuttle is **still** when its readings stayed within `verify_tolerance_um` of each
+//!   other for `settle_us / 5`; its rest position is the middle of those readings.
+//! - **Judging a rest.** The rest belongs to the state whose learned stable point is
+//!   nearest (the device's own ordering D < C < U), and counts only within a band of the
+//!   state's table position ([`super::REST_BAND_FRACTION`]); it teaches the controller
+//!   that state's stable point. In the leg's target: verified, and the next leg starts
+//!   (through center) or the switch ends. Back where the leg started after a release: the
+//!   release fell back; the release point moves beyond the farthest point reached and
+//!   the leg is tried again (not a failed try while the release can still move). Anywhere
+//!   else (beyond the target, off every band, not still within `settle_us`, no progress):
+//!   a failed try, retried from where the shuttle rests with the force stepped within
+//!   the window by `1 / max_tries` of its usable range: stronger after no progress or
+//!   falling short, weaker after an overshoot. After `max_tries` failed tries of a leg
+//!   (or three times that many tries over the whole command) the switch ends in
+//!   [`Fault::TriesExhausted`].
+//! - **Readings.** A reading that is NaN, outside the table's range widened by 25 % of
+//!   its span on each side (the outer wells are soft: a legitimate overshoot can leave
+//!   the table's range), time-stamped in the future, or older than `stale_after_us` (or
+//!   none at all for that long) is a fault at once ([`Fault::SensorNotFinite`],
+//!   [`Fault::SensorOutOfRange`], [`Fault::SensorFromFuture`], [`Fault::SensorStale`]),
+//!   never a position; the force is released at the same step.
+
+use super::{
+    driving, math, max_num, min_num, waiting, Activity, After, Brake, ClosedPhase, Controller,
+    Dwell, Event, Fault, Inputs, Job, Leg, Outputs, Reading, State, NO_DWELL, TOTAL_TRIES_FACTOR,
+};
+
+/// A reading this close to a known stable point starts a leg at once only if the shuttle
+/// moves less than `verify_tolerance_um` in this many us at its measured speed.
+const SLOW_US: f32 = 10.0;
+
+/// Whether `x` lies beyond `mark` along the travel (upwards or downwards).
+#[inline(always)]
+fn beyond(upwards: bool, x: f32, mark: f32) -> bool {
+    if upwards {
+        x > mark
+    } else {
+        x < mark
+    }
+}
+
+/// While the shuttle falls in towards its target, the brake stays below this fraction of
+/// the pull of the device's curve there.
+const BRAKE_PULL_FRACTION: f32 = 0.5;
+
+/// How a failed try changes the force of the next.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Force {
+    Stronger,
+    Weaker,
+    Same,
+}
+
+impl Controller {
+    /// One closed-loop step. The phase's data is changed in place (a step that stays in
+    /// its phase copies nothing of the switch); only a step that ends a phase copies what
+    /// it needs.
+    pub(super) fn step_closed(&mut self, now_us: u64, inputs: Inputs) -> Outputs {
+        let Activity::Closed { job, .. } = &self.activity else {
+            return waiting(u64::MAX); // only called while a closed-loop switch runs
+        };
+        let started_us = job.started_us;
+        if let Some(r) = inputs.position {
+            if let Err(f) = self.check_reading(r, now_us) {
+                return self.fail(f, now_us);
+            }
+            // Accepted, the newest reading is at least as new as `r`: fresh, not stale.
+            self.accept(r);
+        } else {
+            let reading = self.last;
+            let fresh = self.have_reading
+                && (reading.at_us >= started_us || self.age_ok(reading.at_us, now_us));
+            let since = if fresh { reading.at_us } else { started_us };
+            if now_us.saturating_sub(since) > u64::from(self.cfg.stale_after_us) {
+                return self.fail(Fault::SensorStale, now_us);
+            }
+            if !fresh {
+                // No reading yet since the command: wait (released).
+                return waiting(self.next(now_us));
+            }
+        }
+        let reading = self.last;
+        match self.activity {
+            Activity::Closed {
+                job,
+                phase: ClosedPhase::Locating,
+            } => self.locate(job, reading.x_um, now_us),
+            Activity::Closed {
+                phase: ClosedPhase::Driving { leg, since_us },
+                ..
+            } => self.drive(leg, since_us, reading.x_um, now_us),
+            Activity::Closed {
+                job,
+                phase: ClosedPhase::Starting,
+            } => match job.known {
+                Some(from) => self.start_leg(job, from, now_us),
+                None => self.settle_anew(job, now_us),
+            },
+            _ => self.settle(reading, now_us),
+        }
+    }
+
+    /// The running job's phase becomes `phase`.
+    fn enter(&mut self, phase: ClosedPhase) {
+        if let Activity::Closed { phase: p, .. } = &mut self.activity {
+            *p = phase;
+        }
+    }
+
+    fn next(&self, now_us: u64) -> u64 {
+        now_us.saturating_add(u64::from(self.cfg.period_us))
+    }
+
+    /// The command's first fresh reading, at `x`.
+    fn locate(&mut self, mut job: Job, x: f32, now_us: u64) -> Outputs {
+        let (s, _) = self.learned.rest_state(&self.table.equilibria, x);
+        let tol = self.cfg.verify_tolerance_um;
+        let near = math::abs(x - self.learned.equilibria.position_um(s)) <= tol;
+        let slow = self
+            .velocity()
+            .is_none_or(|v| math::abs(v) * SLOW_US <= tol);
+        if near && slow {
+            job.known = Some(s);
+            if s == job.target {
+                self.log(Event::Verified {
+                    state: s,
+                    x_um: x,
+                    at_us: now_us,
+                });
+                return self.finish(s);
+            }
+            return self.start_next_step(job, now_us);
+        }
+        // Moving or off its stable points: let it come to rest first.
+        self.settle_anew(job, now_us)
+    }
+
+    /// Waits for the shuttle to rest, with no leg to follow.
+    fn settle_anew(&mut self, job: Job, now_us: u64) -> Outputs {
+        self.activity = Activity::Closed {
+            job,
+            phase: ClosedPhase::Settling {
+                after: After::Locating,
+                since_us: now_us,
+                dwell: NO_DWELL,
+            },
+        };
+        waiting(self.next(now_us))
+    }
+
+    /// The next leg (from `job.known`) starts at the next step: the step that judged a
+    /// rest has done its share (the worst step is what an interrupt budget must hold).
+    fn start_next_step(&mut self, job: Job, now_us: u64) -> Outputs {
+        self.activity = Activity::Closed {
+            job,
+            phase: ClosedPhase::Starting,
+        };
+        waiting(self.next(now_us))
+    }
+
+    /// Plans the next leg from `from` and starts driving it; ends the switch when `from`
+    /// is the target.
+    fn start_leg(&mut self, mut job: Job, from: State, now_us: u64) -> Outputs {
+        match self.plan_leg(&mut job, from) {
+            Some(leg) => self.begin(job, leg, now_us),
+            None => self.finish(from),
+        }
+    }
+
+    /// Starts driving `leg` at `now_us`.
+    fn begin(&mut self, job: Job, leg: Leg, now_us: u64) -> Outputs {
+        self.log_leg_start(&leg, now_us);
+        self.activity = Activity::Closed {
+            job,
+            phase: ClosedPhase::Driving {
+                leg,
+                since_us: now_us,
+            },
+        };
+        driving(self.ramped(leg.force_un, 0), self.next(now_us))
+    }
+
+    fn drive(&mut self, leg: Leg, since_us: u64, x: f32, now_us: u64) -> Outputs {
+        let next = self.next(now_us);
+        let on_the_point = matches!(
+            self.activity,
+            Activity::Closed {
+                job: Job {
+                    on_the_point: true,
+                    ..
+                },
+                ..
+            }
+        );
+        let v = self.velocity_ahead();
+        // Released when past the release point, or when it will be past it before the
+        // next step at its speed (a snapping shuttle moves several um per period: the
+        // drive of one more period would fling it into the far well).
+        let ahead = x + v.unwrap_or(0.0) * self.cfg.period_us as f32;
+        let past = beyond(leg.upwards, x, leg.release_um);
+        let early = !on_the_point && beyond(leg.upwards, ahead, leg.release_um);
+        if past || early {
+            self.log(Event::PointOfNoReturn {
+                x_um: x,
+                at_us: now_us,
+            });
+            self.log(Event::Released {
+                x_um: Some(x),
+                at_us: now_us,
+            });
+            let (brake, force) = match (past, v) {
+                (true, Some(v)) => (Brake::On, self.brake_force(leg.to, v, x, true)),
+                (true, None) => (Brake::On, 0.0),
+                (false, _) => (Brake::Pending, 0.0),
+            };
+            self.enter(ClosedPhase::Settling {
+                after: After::Released {
+                    leg,
+                    early: !past,
+                    reach_um: x,
+                    brake,
+                },
+                since_us: now_us,
+                dwell: NO_DWELL,
+            });
+            return driving(force, next);
+        }
+        let driven_us = now_us.saturating_sub(since_us);
+        if driven_us >= u64::from(self.cfg.timeout_us) {
+            self.log(Event::Released {
+                x_um: Some(x),
+                at_us: now_us,
+            });
+            self.enter(ClosedPhase::Settling {
+                after: After::TimedOut { leg },
+                since_us: now_us,
+                dwell: NO_DWELL,
+            });
+            return waiting(next);
+        }
+        driving(self.ramped(leg.force_un, driven_us), next)
+    }
+
+    fn settle(&mut self, reading: Reading, now_us: u64) -> Outputs {
+        let x = reading.x_um;
+        let tol = self.cfg.verify_tolerance_um;
+        let dwell_us = u64::from(self.dwell_us);
+        let settle_us = u64::from(self.cfg.settle_us);
+        let v = self.velocity_ahead();
+        // Updated in place: the dwell, the reach, the first swing's brake.
+        let Activity::Closed {
+            phase:
+                ClosedPhase::Settling {
+                    after,
+                    since_us,
+                    dwell,
+                },
+            ..
+        } = &mut self.activity
+        else {
+            return waiting(u64::MAX); // only called while settling
+        };
+        // `x` is never NaN here, so a NaN minimum means no dwell is open.
+        let lo = min_num(dwell.min_um, x);
+        let hi = max_num(dwell.max_um, x);
+        if dwell.min_um.is_nan() || hi - lo > tol {
+            *dwell = Dwell {
+                since_us: reading.at_us,
+                min_um: x,
+                max_um: x,
+                late_min_um: f32::NAN,
+                late_max_um: f32::NAN,
+            };
+        } else {
+            dwell.min_um = lo;
+            dwell.max_um = hi;
+            if reading.at_us.saturating_sub(dwell.since_us) >= dwell_us / 2 {
+                if dwell.late_min_um.is_nan() {
+                    dwell.late_min_um = x;
+                    dwell.late_max_um = x;
+                } else {
+                    dwell.late_min_um = min_num(dwell.late_min_um, x);
+                    dwell.late_max_um = max_num(dwell.late_max_um, x);
+                }
+            }
+        }
+        let still = reading.at_us.saturating_sub(dwell.since_us) >= dwell_us;
+        let timed_out = now_us.saturating_sub(*since_us) >= settle_us;
+        // Whom the brake of the first swing aims at, if it acts.
+        let mut first_swing = None;
+        let mut ring_down = true;
+        if let After::Released {
+            leg,
+            reach_um,
+            brake,
+            ..
+        } = after
+        {
+            if beyond(leg.upwards, x, *reach_um) {
+                *reach_um = x;
+            }
+            if *brake == Brake::Pending && beyond(leg.upwards, x, leg.release_um) {
+                *brake = Brake::On;
+            }
+            if let (Brake::On, Some(v)) = (*brake, v) {
+                // Brake on the first swing after the release (see the module docs).
+                let back = if leg.upwards { v < 0.0 } else { v > 0.0 };
+                if back {
+                    *brake = Brake::Off;
+                } else {
+                    first_swing = Some(leg.to);
+                }
+            }
+            ring_down = *brake == Brake::Off;
+        }
+        if !(still || timed_out) {
+            let Some(v) = v else {
+                return waiting(self.next(now_us));
+            };
+            let force = match first_swing {
+                Some(aim) => self.brake_force(aim, v, x, true),
+                // After the first swing: in an outer well (soft, slow: the sampled brake
+                // leads its swing by far less than a quarter period) the brake rings the
+                // shuttle down, on the swings away from the stable point (that is where a
+                // shuttle that fell back would otherwise fly out of the soft well).
+                None if ring_down => match self.learned.equilibria.classify(x) {
+                    Ok(here) if here != State::Center => self.brake_force(here, v, x, false),
+                    _ => 0.0,
+                },
+                None => 0.0,
+            };
+            return driving(force, self.next(now_us));
+        }
+        let (mut job, after, dwell) = match &self.activity {
+            Activity::Closed {
+                job,
+                phase: ClosedPhase::Settling { after, dwell, .. },
+            } => (*job, *after, *dwell),
+            _ => return waiting(u64::MAX),
+        };
+        let rest = if dwell.late_min_um.is_nan() {
+            0.5 * (dwell.min_um + dwell.max_um)
+        } else {
+            0.5 * (dwell.late_min_um + dwell.late_max_um)
+        };
+        if !still {
+            self.log(Event::Settled {
+                x_um: x,
+                at_us: now_us,
+            });
+            let (found, _) = self.learned.rest_state(&self.table.equilibria, x);
+            job.known = None;
+            return self.failed(
+                job,
+                Fault::NotAtRest { x_um: x },
+                found,
+                Force::Same,
+                now_us,
+            );
+        }
+        self.judge(job, after, rest, now_us)
+    }
+
+    /// The shuttle came to rest at `rest` after `after`: verified, next leg, moved
+    /// release, retry or fault.
+    fn judge(&mut self, mut job: Job, after: After, rest: f32, now_us: u64) -> Outputs {
+        let (found, in_band) = self.learned.rest_state(&self.table.equilibria, rest);
+        let verifies = in_band
+            && match after {
+                After::Released { leg, .. } | After::TimedOut { leg } => found == leg.to,
+                After::Locating => found == job.target,
+            };
+        if !verifies {
+            // A verified rest logs `Verified` only (it carries the rest position).
+            self.log(Event::Settled {
+                x_um: rest,
+                at_us: now_us,
+            });
+        }
+        if !in_band {
+            job.known = None;
+            let reason = Fault::NotAtStablePoint {
+                state: found,
+                x_um: rest,
+            };
+            return self.failed(job, reason, found, Force::Same, now_us);
+        }
+        job.known = Some(found);
+        self.learned.record_rest(found, rest);
+        let leg = match after {
+            After::Released { leg, .. } | After::TimedOut { leg } => leg,
+            After::Locating => {
+                if found == job.target {
+                    return self.verified(found, rest, now_us);
+                }
+                return self.start_next_step(job, now_us);
+            }
+        };
+        if found == leg.to {
+            job.failures = 0;
+            if found == job.target {
+                return self.verified(found, rest, now_us);
+            }
+            self.log(Event::Verified {
+                state: found,
+                x_um: rest,
+                at_us: now_us,
+            });
+            return self.start_next_step(job, now_us);
+        }
+        if found == leg.from {
+            return self.back_where_it_started(job, after, leg, found, now_us);
+        }
+        // Beyond the target (an overshoot) or elsewhere.
+        let e = &self.learned.equilibria;
+        let overshot = if leg.upwards {
+            e.position_um(found) > e.position_um(leg.to)
+        } else {
+            e.position_um(found) < e.position_um(leg.to)
+        };
+        let force = if overshot {
+            if let After::Released { .. } = after {
+                self.move_back(&leg, now_us);
+            }
+            Force::Weaker
+        } else {
+            Force::Stronger
+        };
+        let reason = Fault::WrongState {
+            expected: leg.to,
+            found,
+        };
+        self.failed(job, reason, found, force, now_us)
+    }
+
+    /// A try of `leg` came to rest where it started: no progress, a release that fell
+    /// back (the release moves on), an early release that fell back (the next tries
+    /// release on the point), or a shuttle that went past the target's stable point
+    /// and came back (too much energy: a weaker force).
+    fn back_where_it_started(
+        &mut self,
+        mut job: Job,
+        after: After,
+        leg: Leg,
+        found: State,
+        now_us: u64,
+    ) -> Outputs {
+        let (reach_um, early) = match after {
+            After::Released {
+                reach_um, early, ..
+            } => (reach_um, early),
+            _ => {
+                let reason = Fault::NoProgress {
+                    from: leg.from,
+                    to: leg.to,
+                };
+                return self.failed(job, reason, found, Force::Stronger, now_us);
+            }
+        };
+        let reason = Fault::WrongState {
+            expected: leg.to,
+            found,
+        };
+        let target_um = self.learned.equilibria.position_um(leg.to);
+        if beyond(leg.upwards, reach_um, target_um) {
+            // Through the target's well and back over the barrier it came from.
+            job.on_the_point = false;
+            self.move_back(&leg, now_us);
+            return self.failed(job, reason, found, Force::Weaker, now_us);
+        }
+        if early {
+            // The early release was too early: the next tries release on the point.
+            job.on_the_point = true;
+            return self.failed(job, reason, found, Force::Same, now_us);
+        }
+        let moved = self
+            .learned
+            .fell_back(self.table, leg.from, leg.to, reach_um);
+        let Some(release_um) = moved else {
+            // The release cannot move on, or the shuttle came back from deeper than a
+            // point of no return can lie: push harder.
+            return self.failed(job, reason, found, Force::Stronger, now_us);
+        };
+        self.log(Event::ReleaseMoved {
+            from: leg.from,
+            to: leg.to,
+            release_um,
+            at_us: now_us,
+        });
+        job.total = job.total.saturating_add(1);
+        if job.total >= self.total_limit() {
+            return self.exhausted(job, found, now_us);
+        }
+        self.start_next_step(job, now_us)
+    }
+
+    /// Too much energy on `leg`: a release that fall-backs had moved on moves back a step.
+    fn move_back(&mut self, leg: &Leg, now_us: u64) {
+        if let Some(release_um) = self.learned.overshot(self.table, leg.from, leg.to) {
+            self.log(Event::ReleaseMoved {
+                from: leg.from,
+                to: leg.to,
+                release_um,
+                at_us: now_us,
+            });
+        }
+    }
+
+    fn verified(&mut self, s: State, rest: f32, now_us: u64) -> Outputs {
+        self.log(Event::Verified {
+            state: s,
+            x_um: rest,
+            at_us: now_us,
+        });
+        self.finish(s)
+    }
+
+    fn total_limit(&self) -> u8 {
+        self.cfg.max_tries.saturating_mul(TOTAL_TRIES_FACTOR)
+    }
+
+    fn exhausted(&mut self, job: Job, found: State, now_us: u64) -> Outputs {
+        let fault = Fault::TriesExhausted {
+            target: job.aim,
+            found,
+            tries: job.failures,
+        };
+        self.fail(fault, now_us)
+    }
+
+    /// A failed try (`reason`), the shuttle resting in (or nearest) `found`: retried with
+    /// the force stepped as `force` says, or the switch ends in a fault.
+    fn failed(
+        &mut self,
+        mut job: Job,
+        reason: Fault,
+        found: State,
+        force: Force,
+        now_us: u64,
+    ) -> Outputs {
+        job.failures = job.failures.saturating_add(1);
+        job.total = job.total.saturating_add(1);
+        if job.failures >= self.cfg.max_tries || job.total >= self.total_limit() {
+            return self.exhausted(job, found, now_us);
+        }
+        let step = 1.0 / f32::from(math::max_u8(self.cfg.max_tries, 1));
+        job.level = match force {
+            Force::Stronger => math::min(job.level + step, 1.0),
+            Force::Weaker => math::max(job.level - step, 0.0),
+            Force::Same => job.level,
+        };
+        let leg = match job.known {
+            Some(s) => self.plan_leg(&mut job, s),
+            None => None,
+        };
+        self.log(Event::Retry {
+            try_no: job.failures.saturating_add(1),
+            force_un: leg.map_or(0.0, |l| l.force_un),
+            after: reason,
+            at_us: now_us,
+        });
+        match (leg, job.known) {
+            (Some(_), _) => self.start_next_step(job, now_us),
+            // At rest in the target after all (a leg that ended there the wrong way).
+            (None, Some(s)) => self.finish(s),
+            // Off every stable point: rest (or free) first.
+            (None, None) => self.settle_anew(job, now_us),
+        }
+    }
+
+    /// The drive force `driven_us` into a leg, ramped linearly up to `force_un` over
+    /// `ramp_us` so that the shuttle follows its curve up to the threshold instead of
+    /// being flung at the point of no return by a step.
+    fn ramped(&self, force_un: f32, driven_us: u64) -> f32 {
+        let ramp = self.cfg.ramp_us;
+        if ramp == 0 || driven_us >= u64::from(ramp) {
+            return force_un;
+        }
+        // driven_us < ramp_us <= u32::MAX here.
+        let t = driven_us as u32 as f32 + self.cfg.period_us as f32;
+        force_un * math::min(1.0, t / ramp as f32)
+    }
+
+    /// The shuttle's speed from the last two readings, um/us (worked out when the newer
+    /// was accepted).
+    #[inline]
+    pub(super) fn velocity(&self) -> Option<f32> {
+        if self.v_um_per_us.is_nan() {
+            None
+        } else {
+            Some(self.v_um_per_us)
+        }
+    }
+
+    /// The curve the shuttle follows towards `aim`: the return path's on the way in from
+    /// an outer state of a design whose parts snap, else the loading path's.
+    fn curve(&self, aim: State) -> &crate::table::ForceTable {
+        match (&self.table.return_path, aim) {
+            (Some(r), State::Center) => &r.force,
+            _ => &self.table.force,
+        }
+    }
+
+    /// |force| of the table's curve at `x`, uN: the pull towards `aim` while the shuttle
+    /// falls in (the return path's curve on the way in from an outer state of a design
+    /// whose parts snap). 0 outside the table.
+    fn pull_un(&self, aim: State, x: f32) -> f32 {
+        self.curve(aim).force_un(x).map_or(0.0, math::abs)
+    }
+
+    /// The shuttle's mean velocity over the coming period, um/us: the last two readings'
+    /// velocity (the mean over the last period) carried on by the change since the pair
+    /// before (when the readings are evenly spaced; else the last velocity). (Foreseeing
+    /// it with the table's curve and mass was tried: on a device unlike its table the
+    /// curve's force makes a phantom speed that the brake then pumps.)
+    fn velocity_ahead(&self) -> Option<f32> {
+        let v = self.velocity()?;
+        if self.prev_v.is_nan() || !self.even {
+            return Some(v);
+        }
+        Some(v + (v - self.prev_v))
+    }
+
+    /// Braking on the first swing after `leg`'s release (see the module docs); 0 when
+    /// not needed: within the tolerance of the target's stable point, or too slow to
+    /// measure. Acts in whichever basin the shuttle is in, capped by what would pull that
+    /// basin's state away. `v` is the foreseen velocity, um/us; `falling_in`: also while
+    /// the shuttle moves towards `aim`'s stable point (else only while it moves away).
+    fn brake_force(&self, aim: State, v: f32, x: f32, falling_in: bool) -> f32 {
+        let b = &self.brake;
+        // Too slow to measure, or turning within the coming period (the last period's
+        // velocity and the foreseen one disagree): no brake, which would push the turned
+        // shuttle on. (Written so that a NaN velocity brakes nothing.)
+        let last = self.v_um_per_us;
+        if !(last * v > 0.0 && math::abs(last) > b.v_min_um_per_us) {
+            return 0.0;
+        }
+        let e = &self.learned.equilibria;
+        let d = x - e.position_um(aim);
+        // Oppose the velocity: the brake only ever takes energy out. `want` and the caps
+        // are finite (a finite gain, a finite speed, limits checked by `new`).
+        let mut want = self.brake_gain * math::abs(v);
+        if d * v < 0.0 {
+            if !falling_in {
+                return 0.0;
+            }
+            // Falling in towards `aim`: never more than a part of the pull of the
+            // device there (as the table knows it), so that the brake cannot stop the
+            // shuttle just past its point of no return and make it fall back.
+            let pull = self.pull_un(aim, x);
+            want = min_num(want, BRAKE_PULL_FRACTION * pull);
+        }
+        // The basin the shuttle is in (`x` is finite here: checked on entry).
+        let here = if x < e.unstable_low_um {
+            0
+        } else if x > e.unstable_high_um {
+            2
+        } else {
+            1
+        };
+        if v > 0.0 {
+            -min_num(want, b.down_un.get(here).copied().unwrap_or(0.0))
+        } else {
+            min_num(want, b.up_un.get(here).copied().unwrap_or(0.0))
+        }
+    }
+}
