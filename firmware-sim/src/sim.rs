@@ -934,8 +934,26 @@ pub fn firmware_table_with(
         peak_force_un: peak as f32,
         max_table_error_un: g.max_error_un as f32,
         robust_windows,
-        dynamics: None,
-        return_path: None,
+        dynamics: g.dynamics.as_ref().map(|d| dttm_core::table::Dynamics {
+            mass_ng: d.mass_ng as f32,
+            damping_un_us_per_um: d.damping_un_us_per_um as f32,
+            center_crossing_us: d.center_crossing_us as f32,
+            max_period_us: d.max_period_us as f32,
+        }),
+        return_path: g
+            .return_path
+            .as_ref()
+            .map(|r| dttm_core::table::ReturnPath {
+                force: ForceTable {
+                    x_min_um: g.x_min_um as f32,
+                    step_um: g.step_um as f32,
+                    inv_step: (1.0 / g.step_um) as f32,
+                    coeffs: Box::leak(r.coeffs.clone().into_boxed_slice()),
+                    energy_pj: Box::leak(r.energies.clone().into_boxed_slice()),
+                },
+                unstable_low_um: r.unstable_low_um as f32,
+                unstable_high_um: r.unstable_high_um as f32,
+            }),
     };
     let t: &'static DeviceTable = Box::leak(Box::new(table));
     made.lock().expect("table list").push((key, prov, t));
