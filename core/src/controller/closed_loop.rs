@@ -69,6 +69,17 @@ use super::{
 /// moves less than `verify_tolerance_um` in this many us at its measured speed.
 const SLOW_US: f32 = 10.0;
 
+/// The velocity over the coming period from the last (`v`) and the one before (`prev_v`,
+/// NaN: unknown; `even`: the readings lay one period apart), um/us; NaN when `v` is.
+#[inline(always)]
+fn foresee(v: f32, prev_v: f32, even: bool) -> f32 {
+    if prev_v.is_nan() || !even {
+        v
+    } else {
+        v + (v - prev_v)
+    }
+}
+
 /// Whether `x` lies beyond `mark` along the travel (upwards or downwards).
 #[inline(always)]
 fn beyond(upwards: bool, x: f32, mark: f32) -> bool {
@@ -288,7 +299,6 @@ impl Controller {
         let tol = self.cfg.verify_tolerance_um;
         let dwell_us = u64::from(self.dwell_us);
         let settle_us = u64::from(self.cfg.settle_us);
-        let v = self.velocity_ahead();
         // Updated in place: the dwell, the reach, the first swing's brake.
         let Activity::Closed {
             phase:
@@ -328,6 +338,12 @@ impl Controller {
         }
         let still = reading.at_us.saturating_sub(dwell.since_us) >= dwell_us;
         let timed_out = now_us.saturating_sub(*since_us) >= settle_us;
+        if still || timed_out {
+            return self.settled(still, x, now_us);
+        }
+        // Not `velocity_ahead()`: the activity is borrowed (the fields are disjoint).
+        let v = foresee(self.v_um_per_us, self.prev_v, self.even);
+        let v = if v.is_nan() { None } else { Some(v) };
         // Whom the brake of the first swing aims at, if it acts.
         let mut first_swing = None;
         let mut ring_down = true;
@@ -355,24 +371,26 @@ impl Controller {
             }
             ring_down = *brake == Brake::Off;
         }
-        if !(still || timed_out) {
-            let Some(v) = v else {
-                return waiting(self.next(now_us));
-            };
-            let force = match first_swing {
-                Some(aim) => self.brake_force(aim, v, x, true),
-                // After the first swing: in an outer well (soft, slow: the sampled brake
-                // leads its swing by far less than a quarter period) the brake rings the
-                // shuttle down, on the swings away from the stable point (that is where a
-                // shuttle that fell back would otherwise fly out of the soft well).
-                None if ring_down => match self.learned.equilibria.classify(x) {
-                    Ok(here) if here != State::Center => self.brake_force(here, v, x, false),
-                    _ => 0.0,
-                },
-                None => 0.0,
-            };
-            return driving(force, self.next(now_us));
-        }
+        let Some(v) = v else {
+            return waiting(self.next(now_us));
+        };
+        let force = match first_swing {
+            Some(aim) => self.brake_force(aim, v, x, true),
+            // After the first swing: in an outer well (soft, slow: the sampled brake
+            // leads its swing by far less than a quarter period) the brake rings the
+            // shuttle down, on the swings away from the stable point (that is where a
+            // shuttle that fell back would otherwise fly out of the soft well).
+            None if ring_down => match self.learned.equilibria.classify(x) {
+                Ok(here) if here != State::Center => self.brake_force(here, v, x, false),
+                _ => 0.0,
+            },
+            None => 0.0,
+        };
+        driving(force, self.next(now_us))
+    }
+
+    /// The shuttle came to rest (`still`), or `settle_us` passed without: judge it.
+    fn settled(&mut self, still: bool, x: f32, now_us: u64) -> Outputs {
         let (mut job, after, dwell) = match &self.activity {
             Activity::Closed {
                 job,
@@ -659,11 +677,12 @@ impl Controller {
     /// it with the table's curve and mass was tried: on a device unlike its table the
     /// curve's force makes a phantom speed that the brake then pumps.)
     fn velocity_ahead(&self) -> Option<f32> {
-        let v = self.velocity()?;
-        if self.prev_v.is_nan() || !self.even {
-            return Some(v);
+        let v = foresee(self.v_um_per_us, self.prev_v, self.even);
+        if v.is_nan() {
+            None
+        } else {
+            Some(v)
         }
-        Some(v + (v - self.prev_v))
     }
 
     /// Braking on the first swing after `leg`'s release (see the module docs); 0 when
