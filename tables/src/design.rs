@@ -4,6 +4,14 @@
 //! every angle finite, the over-etch leaves every width positive. Reading a file either
 //! yields such a design or a [`DesignError`] that names the file and the key at fault.
 //! Nothing is ever written by this module.
+//!
+//! - [`params`]: names for the design's parameters (`upper.a_um`, `over_etch_um`), read
+//!   and written on a [`Design`].
+//! - [`tolerances`]: process tolerances (`[tolerances]` in a design file, `--tol`), checked
+//!   against the design they apply to.
+
+pub mod params;
+pub mod tolerances;
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -274,7 +282,7 @@ impl Design {
             .parse()
             .map_err(|e: toml::de::Error| err("", format!("not valid TOML: {}", e.message())))?;
 
-        // `tolerances` is read by `dttm variation` (explore::variation), checked here.
+        // `tolerances` is used by `dttm variation`; read and checked here.
         const SECTIONS: [&str; 7] = [
             "name",
             "material",
@@ -424,7 +432,7 @@ impl Design {
             .validate()
             .map_err(|(key, reason)| err(&key, reason))?;
         if let Some(t) = section("tolerances", false)? {
-            crate::explore::variation::Tolerances::from_table(t)
+            tolerances::Tolerances::from_table(t)
                 .and_then(|tol| tol.check(&design))
                 .map_err(|(key, reason)| err(&key, reason))?;
         }
