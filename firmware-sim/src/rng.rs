@@ -1,59 +1,43 @@
-//! A small deterministic random number generator (xoshiro256** seeded by SplitMix64).
+//! The simulator's deterministic random numbers: a thin wrapper over the workspace's one
+//! convention for seeded streams, [`dttm_tables::random`] (xoshiro256++ from
+//! `rand_xoshiro`, distributions from `rand_distr`).
 //!
 //! The simulator needs reproducible draws (device variation, sensor noise, dropouts)
 //! from one `u64` seed, the same on every platform and every run; nothing here is
-//! meant for cryptography. Each consumer gets its own stream ([`Rng::fork`]), so that
-//! adding noise to the sensor does not change which device was drawn.
+//! meant for cryptography. Each consumer gets its own stream ([`Rng::fork`], which is
+//! `dttm_tables::random::stream(seed, stream)`), so that adding noise to the sensor does
+//! not change which device was drawn.
 
-/// xoshiro256** (Blackman & Vigna), seeded through SplitMix64.
+use dttm_tables::random::{
+    stream, Distribution, Rng as _, SeedableRng, StandardNormal, StandardUniform, Uniform,
+    Xoshiro256PlusPlus,
+};
+
+/// A seeded generator: xoshiro256++ with the draws the simulator uses.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Rng {
-    s: [u64; 4],
-}
-
-fn splitmix64(state: &mut u64) -> u64 {
-    *state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    let mut z = *state;
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
+pub struct Rng(Xoshiro256PlusPlus);
 
 impl Rng {
-    /// A generator whose whole sequence is fixed by `seed`.
+    /// A generator whose whole sequence is fixed by `seed`
+    /// (`Xoshiro256PlusPlus::seed_from_u64(seed)`).
     pub fn new(seed: u64) -> Rng {
-        let mut st = seed;
-        let s = [
-            splitmix64(&mut st),
-            splitmix64(&mut st),
-            splitmix64(&mut st),
-            splitmix64(&mut st),
-        ];
-        Rng { s }
+        Rng(Xoshiro256PlusPlus::seed_from_u64(seed))
     }
 
-    /// An independent stream for one consumer, named by `stream` (fixed per consumer).
-    pub fn fork(seed: u64, stream: u64) -> Rng {
-        let mut st = seed ^ stream.wrapping_mul(0xd605_bbb5_8c8a_bbfd);
-        Rng::new(splitmix64(&mut st))
+    /// An independent stream for one consumer, named by `stream` (fixed per consumer):
+    /// [`dttm_tables::random::stream`]`(seed, stream)`.
+    pub fn fork(seed: u64, stream_id: u64) -> Rng {
+        Rng(stream(seed, stream_id))
     }
 
     /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
-        let result = self.s[1].wrapping_mul(5).rotate_left(7).wrapping_mul(9);
-        let t = self.s[1] << 17;
-        self.s[2] ^= self.s[0];
-        self.s[3] ^= self.s[1];
-        self.s[1] ^= self.s[2];
-        self.s[0] ^= self.s[3];
-        self.s[2] ^= t;
-        self.s[3] = self.s[3].rotate_left(45);
-        result
+        self.0.next_u64()
     }
 
     /// Uniform in [0, 1) with 53 random bits.
     pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+        StandardUniform.sample(&mut self.0)
     }
 
     /// Uniform in [lo, hi).
@@ -66,16 +50,13 @@ impl Rng {
         2.0 * self.uniform() - 1.0
     }
 
-    /// An integer in [0, n) (n > 0), by rejection so that it is unbiased.
+    /// An integer in [0, n) (n > 0), unbiased (rand's uniform integer sampling).
+    ///
+    /// # Panics
+    /// When `n` is 0: there is no integer in [0, 0).
     pub fn below(&mut self, n: u64) -> u64 {
         assert!(n > 0, "below(0)");
-        let zone = u64::MAX - u64::MAX % n;
-        loop {
-            let r = self.next_u64();
-            if r < zone {
-                return r % n;
-            }
-        }
+        Uniform::new(0, n).map_or(0, |u| u.sample(&mut self.0))
     }
 
     /// True with probability `p`.
@@ -83,12 +64,9 @@ impl Rng {
         p > 0.0 && self.uniform() < p
     }
 
-    /// A standard normal deviate (Box-Muller; one of the pair is discarded, which keeps
-    /// the generator's state the only state).
+    /// A standard normal deviate (rand_distr's ziggurat).
     pub fn normal(&mut self) -> f64 {
-        let u1 = 1.0 - self.uniform(); // (0, 1]
-        let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        StandardNormal.sample(&mut self.0)
     }
 }
 

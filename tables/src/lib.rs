@@ -13,6 +13,7 @@
 //!   the run-time choice between them ([`force_model::Model`], `[model] kind`).
 //! - [`compare`]: the PRBM against the beam model on one design (`dttm compare`).
 //! - [`codegen`]: the Rust source of a device's tables for `dttm-core` (build scripts).
+//! - [`random`]: the one convention for seeded random streams (Monte Carlo, simulator).
 //! - [`explore`]: design exploration: maps over two parameters, Monte Carlo over process
 //!   tolerances with robust switching windows, calibration to a measured device.
 //!
@@ -36,4 +37,5 @@ pub mod explore;
 pub mod force_model;
 pub mod model;
 pub mod plot;
+pub mod random;
 pub mod report;

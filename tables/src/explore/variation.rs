@@ -6,9 +6,10 @@
 //! draw: two parts of one die are not identical, and their difference is what closes the
 //! return windows.
 //!
-//! **Determinism.** Sample `i` draws from its own xoshiro256** stream, seeded by
-//! SplitMix64 from `(seed, i)`, and the parameters are drawn in a fixed order, so the
-//! result depends on the seed and the sample count only (not on threads or timing).
+//! **Determinism.** Sample `i` draws from its own stream, [`crate::random::stream`]`(seed,
+//! i)` (xoshiro256++; the workspace's one convention), and the parameters are drawn in a
+//! fixed order, so the result depends on the seed and the sample count only (not on
+//! threads or timing), and sample `i` is the same device whatever the sample count.
 //!
 //! **Nothing is dropped.** A sample whose solver fails is kept, counted and reported.
 //!
@@ -28,66 +29,38 @@ use std::io::{self, Write};
 
 pub use crate::design::tolerances::{Distribution, TolError, Tolerance, Tolerances, TRUNCATION_SD};
 
-/// SplitMix64: seeds the per-sample streams.
-fn splitmix64(state: &mut u64) -> u64 {
-    *state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    let mut z = *state;
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
-
-/// xoshiro256** (Blackman & Vigna): a small, fast generator with a 2^256 period.
+/// The random stream of one Monte Carlo sample: [`crate::random::stream`]`(seed, index)`,
+/// with the two deviations a tolerance can ask for.
 #[derive(Debug, Clone)]
-pub struct Rng {
-    s: [u64; 4],
-}
+pub struct Rng(crate::random::Xoshiro256PlusPlus);
 
 impl Rng {
     /// The stream of sample `index` under `seed`.
     pub fn for_sample(seed: u64, index: u64) -> Rng {
-        let mut st = seed ^ index.wrapping_mul(0xd1b5_4a32_d192_ed03);
-        let mut s = [0u64; 4];
-        for v in &mut s {
-            *v = splitmix64(&mut st);
-        }
-        Rng { s }
+        Rng(crate::random::stream(seed, index))
     }
 
     /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
-        let result = self.s[1].wrapping_mul(5).rotate_left(7).wrapping_mul(9);
-        let t = self.s[1] << 17;
-        self.s[2] ^= self.s[0];
-        self.s[3] ^= self.s[1];
-        self.s[1] ^= self.s[2];
-        self.s[0] ^= self.s[3];
-        self.s[2] ^= t;
-        self.s[3] = self.s[3].rotate_left(45);
-        result
+        use crate::random::Rng as _;
+        self.0.next_u64()
     }
 
-    /// Uniform on (0, 1].
-    pub fn uniform(&mut self) -> f64 {
-        ((self.next_u64() >> 11) + 1) as f64 / (1u64 << 53) as f64
-    }
-
-    /// Standard normal (Box-Muller), redrawn beyond ±`limit`.
+    /// Standard normal (rand_distr's ziggurat), redrawn beyond ±`limit`.
     pub fn normal_truncated(&mut self, limit: f64) -> f64 {
-        loop {
-            let (u1, u2) = (self.uniform(), self.uniform());
-            let z = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
-            if z.abs() <= limit {
-                return z;
-            }
-        }
+        crate::random::normal_truncated(&mut self.0, limit)
     }
 
-    /// One deviation in tolerances: normal (truncated) or uniform on [-1, 1].
+    /// One deviation in tolerances: normal (truncated at ±[`TRUNCATION_SD`]) or uniform
+    /// on [-1, 1).
     pub fn deviation(&mut self, d: Distribution) -> f64 {
+        use crate::random::Distribution as _;
         match d {
             Distribution::Normal => self.normal_truncated(TRUNCATION_SD),
-            Distribution::Uniform => 2.0 * self.uniform() - 1.0,
+            Distribution::Uniform => {
+                let u: f64 = crate::random::StandardUniform.sample(&mut self.0);
+                2.0 * u - 1.0
+            }
         }
     }
 }
