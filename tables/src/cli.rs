@@ -35,8 +35,16 @@ pub const EXIT_NOT_TRISTABLE: i32 = 3;
 /// The model found no converged energy minimum somewhere on the way.
 pub const EXIT_SOLVER: i32 = 4;
 
-/// Largest `--points` accepted by `curve`.
-pub const MAX_CURVE_POINTS: usize = 1_000_000;
+/// Largest `--points` accepted by `curve` (a 0.005 um spacing over its whole reach; the
+/// beam model solves them in about 2 s).
+pub const MAX_CURVE_POINTS: usize = 100_001;
+
+/// Largest |`--from-um`| and |`--to-um`| accepted by `curve`, um: twice the widest range
+/// any accepted design is analysed over (2.5 times the largest tip height, 100 um).
+pub const MAX_CURVE_REACH_UM: f64 = 500.0;
+
+/// Most `--intervals` of `dttm table` (a 20 KB table; dttm-core's default is 100).
+pub const MAX_TABLE_INTERVALS: usize = 1000;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -428,6 +436,13 @@ fn curve_cmd(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
             a.to_um
         )));
     }
+    for (flag, v) in [("--from-um", a.from_um), ("--to-um", a.to_um)] {
+        if v.abs() > MAX_CURVE_REACH_UM {
+            return Err(Failure::Usage(format!(
+                "{flag} must lie between -{MAX_CURVE_REACH_UM} and {MAX_CURVE_REACH_UM} um, found {v}"
+            )));
+        }
+    }
     if a.from_um >= a.to_um {
         return Err(Failure::Usage(format!(
             "--from-um ({}) must be less than --to-um ({})",
@@ -586,6 +601,13 @@ fn table_cmd(a: &TableArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
             )));
         }
     }
+    if let Some(n) = a.intervals {
+        if !(2..=MAX_TABLE_INTERVALS).contains(&n) {
+            return Err(Failure::Usage(format!(
+                "--intervals must lie between 2 and {MAX_TABLE_INTERVALS}, found {n}"
+            )));
+        }
+    }
     let design = load(&a.design)?;
     // The generator solves the model the design names (here set by --model).
     let _ = model_of(&design, err);
@@ -643,13 +665,7 @@ fn robust_spec(
     err: &mut dyn Write,
 ) -> Result<crate::codegen::RobustSpec, Failure> {
     use crate::explore::variation::{run, VariationOptions};
-    if a.samples == 0 || a.samples > explore_cmds::MAX_SAMPLES {
-        return Err(Failure::Usage(format!(
-            "--samples must be between 1 and {}, found {}",
-            explore_cmds::MAX_SAMPLES,
-            a.samples
-        )));
-    }
+    explore_cmds::check_samples(a.samples, design.model_kind)?;
     let tol = explore_cmds::load_tolerances(&a.design, &a.tol, a.distribution.as_deref())?;
     let options = VariationOptions {
         samples: a.samples,

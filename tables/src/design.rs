@@ -1,15 +1,50 @@
 //! Design files: the TOML description of a DTTM (DESIGN.md section 5).
 //!
-//! A [`Design`] is always valid once constructed: every length is positive and finite,
-//! every angle finite, the over-etch leaves every width positive. Reading a file either
-//! yields such a design or a [`DesignError`] that names the file and the key at fault.
-//! Nothing is ever written by this module.
+//! A [`Design`] is always valid once constructed: every number lies in its plausible
+//! range ([`KEY_RANGES`]), and the geometry is one the models can solve: the over-etch
+//! leaves every width at least [`MIN_ETCHED_WIDTH_UM`], the long segment's frame end lies
+//! at least [`MIN_FRAME_SPAN_UM`] beyond the short one's, and the as-fabricated tips stand
+//! at most [`MAX_TIP_HEIGHT_UM`] above their anchors. Reading a file either yields such a
+//! design or a [`DesignError`] that names the file, the key at fault and, for a number,
+//! its range. Nothing is ever written by this module.
 //!
-//! - [`params`]: names for the design's parameters (`upper.a_um`, `over_etch_um`), read
-//!   and written on a [`Design`].
-//! - [`tolerances`]: process tolerances (`[tolerances]` in a design file, `--tol`), checked
-//!   against the design they apply to.
-
+//! **Why ranges.** They are what real devices of this kind have (generously: the paper's
+//! device and designs many times larger or smaller pass), and they are what keeps every
+//! tool's cost bounded: the displacement range searched for equilibria is 2.5 times the
+//! tip height, so with the tip height at most 100 um no analysis solves more than
+//! 250 / 0.05 grid points a side, and no dimension is so small or so large next to
+//! another that a model's mesh degenerates or its numbers overflow.
+//!
+//! | key | unit | range | why |
+//! |---|---|---|---|
+//! | `material.youngs_modulus_gpa` | GPa | 1 .. 1200 | polymers (SU-8, about 4 GPa) to diamond (about 1100 GPa); polysilicon is 155-170 |
+//! | `model.gamma` | - | 0.5 .. 0.95 | PRBM characteristic radius factor: 0.65 in the paper, 0.74-0.86 in Howell's tables |
+//! | `model.k_theta` | - | 0.5 .. 5 | PRBM stiffness coefficient: 1.45 in the paper, 2.0-2.7 in Howell's tables |
+//! | `process.over_etch_um` | um | 0 .. 1 | removed from each side of every in-plane width: 0.1 in SUMMiT V |
+//! | `lc_um` | um | 10 .. 2000 | long segment (paper: 247); longer flexures do not stay in plane |
+//! | `wc_um` | um | 0.2 .. 20 | its drawn in-plane width (paper: 1.2); wider is no flexure at these lengths |
+//! | `hc_um` | um | 0.1 .. 100 | its thickness (paper: 4.65): thin films to thick SOI device layers |
+//! | `theta1o_deg` | deg | -30 .. 30 | its as-fabricated angle (paper: 3.87); the segments are shallow arches |
+//! | `ls_um` | um | 1 .. 1000 | short segment (paper: 19.3) |
+//! | `ws_um` | um | 0.2 .. 20 | its drawn width (paper: 1.0) |
+//! | `hs_um` | um | 0.1 .. 100 | its thickness (paper: 4.5) |
+//! | `theta2o_deg` | deg | -30 .. 30 | its as-fabricated angle (paper: 2.75) |
+//! | `lm_um` | um | 1 .. 2000 | horizontal offset of the long segment's shuttle end from the short one's anchor (paper: 30) |
+//! | `ln_um` | um | -1000 .. 1000 | vertical offset (paper: 6.3); either sign |
+//! | `a_um` | um | 0.5 .. 1000 | frame arm (the paper's device: 5; 20 makes it monostable) |
+//! | `b_um` | um | 1 .. 5000 | frame member (the paper's layout: 258.1) |
+//! | `wf_um` | um | 0.2 .. 100 | frame drawn width (5) |
+//! | `hf_um` | um | 0.1 .. 100 | frame thickness (4.5) |
+//!
+//! The part keys (`lc_um` ... `hf_um`) hold in `[upper]` and `[lower]` alike. Beyond the
+//! single numbers: `name` is not blank and has no control character (it goes into file
+//! names and generated source), and in a file it is at most [`MAX_NAME_BYTES`] bytes; `model.kind` is `"prbm"` or `"beam"`;
+//! every width less twice the over-etch is at least [`MIN_ETCHED_WIDTH_UM`] = 0.1 um;
+//! `lm_um + lc_um cos(theta1o) - ls_um cos(theta2o)` (how far the long segment's frame end
+//! lies beyond the short one's, so the frame member has a length) is at least
+//! [`MIN_FRAME_SPAN_UM`] = 1 um; and the tip height `lc_um |sin(theta1o)| + ls_um
+//! |sin(theta2o)|` is at most [`MAX_TIP_HEIGHT_UM`] = 100 um (the paper's: 17.6 um).
+//!
 pub mod params;
 pub mod tolerances;
 
@@ -70,6 +105,169 @@ pub const PART_KEYS: [&str; 14] = [
     "wf_um",
     "hf_um",
 ];
+
+/// The plausible range of one number of a design file (the module docs give the table).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KeyRange {
+    /// The dotted key (`material.youngs_modulus_gpa`), or a part key (`lc_um`), which holds
+    /// in `[upper]` and `[lower]`.
+    pub key: &'static str,
+    /// The unit (empty for a pure number).
+    pub unit: &'static str,
+    /// Smallest value accepted (inclusive).
+    pub min: f64,
+    /// Largest value accepted (inclusive).
+    pub max: f64,
+    /// Why, in a few words.
+    pub why: &'static str,
+}
+
+impl KeyRange {
+    /// `10 .. 2000 um`.
+    pub fn describe(&self) -> String {
+        let unit = if self.unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {}", self.unit)
+        };
+        format!("{} .. {}{unit}", self.min, self.max)
+    }
+
+    /// Whether `v` lies in the range (NaN does not).
+    pub fn contains(&self, v: f64) -> bool {
+        v >= self.min && v <= self.max
+    }
+
+    /// The row of the README's (and these docs') table of ranges.
+    pub fn markdown_row(&self) -> String {
+        format!(
+            "| `{}` | {} | {} .. {} | {} |",
+            self.key,
+            if self.unit.is_empty() { "-" } else { self.unit },
+            self.min,
+            self.max,
+            self.why
+        )
+    }
+}
+
+const fn range(
+    key: &'static str,
+    unit: &'static str,
+    min: f64,
+    max: f64,
+    why: &'static str,
+) -> KeyRange {
+    KeyRange {
+        key,
+        unit,
+        min,
+        max,
+        why,
+    }
+}
+
+/// The plausible range of every number of a design file: the four scalars, then the part
+/// keys in [`PART_KEYS`] order.
+pub const KEY_RANGES: [KeyRange; 18] = [
+    range("material.youngs_modulus_gpa", "GPa", 1.0, 1200.0, "polymers (SU-8, about 4 GPa) to diamond (about 1100 GPa); polysilicon is 155-170"),
+    range("model.gamma", "", 0.5, 0.95, "PRBM characteristic radius factor: 0.65 in the paper, 0.74-0.86 in Howell's tables"),
+    range("model.k_theta", "", 0.5, 5.0, "PRBM stiffness coefficient: 1.45 in the paper, 2.0-2.7 in Howell's tables"),
+    range("process.over_etch_um", "um", 0.0, 1.0, "removed from each side of every in-plane width: 0.1 in SUMMiT V"),
+    range("lc_um", "um", 10.0, 2000.0, "long segment (paper: 247); longer flexures do not stay in plane"),
+    range("wc_um", "um", 0.2, 20.0, "its drawn in-plane width (paper: 1.2); wider is no flexure at these lengths"),
+    range("hc_um", "um", 0.1, 100.0, "its thickness (paper: 4.65): thin films to thick SOI device layers"),
+    range("theta1o_deg", "deg", -30.0, 30.0, "its as-fabricated angle (paper: 3.87); the segments are shallow arches"),
+    range("ls_um", "um", 1.0, 1000.0, "short segment (paper: 19.3)"),
+    range("ws_um", "um", 0.2, 20.0, "its drawn width (paper: 1.0)"),
+    range("hs_um", "um", 0.1, 100.0, "its thickness (paper: 4.5)"),
+    range("theta2o_deg", "deg", -30.0, 30.0, "its as-fabricated angle (paper: 2.75)"),
+    range("lm_um", "um", 1.0, 2000.0, "horizontal offset of the long segment's shuttle end from the short one's anchor (paper: 30)"),
+    range("ln_um", "um", -1000.0, 1000.0, "vertical offset (paper: 6.3); either sign"),
+    range("a_um", "um", 0.5, 1000.0, "frame arm (the paper's device: 5; 20 makes it monostable)"),
+    range("b_um", "um", 1.0, 5000.0, "frame member (the paper's layout: 258.1)"),
+    range("wf_um", "um", 0.2, 100.0, "frame drawn width (5)"),
+    range("hf_um", "um", 0.1, 100.0, "frame thickness (4.5)"),
+];
+
+/// The range of a dotted key (`model.gamma`, `upper.lc_um`, `lower.a_um`), if it has one.
+pub fn key_range(dotted: &str) -> Option<&'static KeyRange> {
+    let key = match dotted.split_once('.') {
+        Some(("upper" | "lower", k)) => k,
+        _ => dotted,
+    };
+    KEY_RANGES.iter().find(|r| r.key == key)
+}
+
+/// Least in-plane width a segment or frame keeps after the over-etch, um: thinner than
+/// this a polysilicon beam is a few grains across, and the stiffness (which goes with the
+/// cube of the width) vanishes.
+pub const MIN_ETCHED_WIDTH_UM: f64 = 0.1;
+
+/// Least distance, along x, from the short segment's frame end to the long segment's
+/// (`lm_um + lc_um cos theta1o - ls_um cos theta2o`), um: the frame member must have a
+/// length, and the PRBM's frame link r3 (eq. (8)) must point away from the anchor.
+pub const MIN_FRAME_SPAN_UM: f64 = 1.0;
+
+/// Largest height of a part's as-fabricated tips above its anchor (`lc_um |sin theta1o| +
+/// ls_um |sin theta2o|`), um. The tools search 2.5 times this on either side of center for
+/// equilibria, so this bounds every analysis's cost; the paper's device has 17.6 um.
+pub const MAX_TIP_HEIGHT_UM: f64 = 100.0;
+
+/// Most bytes (UTF-8) of a design file's `name`: it goes into the tools' output file
+/// names, which a file system limits to 255 bytes.
+pub const MAX_NAME_BYTES: usize = 200;
+
+/// Checks one number against its range in [`KEY_RANGES`]; `length` asks for the older,
+/// plainer message for a length that is not positive.
+fn check_number(dotted: &str, v: f64, length: bool) -> Result<(), (String, String)> {
+    if !v.is_finite() {
+        return Err((dotted.into(), format!("must be finite, found {v}")));
+    }
+    if length && v <= 0.0 {
+        return Err((
+            dotted.into(),
+            format!(
+                "a length must be positive, found {} (plausible range {})",
+                short_number(v),
+                key_range(dotted).map_or_else(String::new, KeyRange::describe)
+            ),
+        ));
+    }
+    match key_range(dotted) {
+        Some(r) if !r.contains(v) => Err((
+            dotted.into(),
+            format!(
+                "must lie in the plausible range {}, found {}: {}",
+                r.describe(),
+                short_number(v),
+                r.why
+            ),
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// A number as a person reads it in a message: `1e9`, not a thousand digits.
+fn short_number(v: f64) -> String {
+    if v != 0.0 && !(1e-4..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// Why a design name is refused, if it is (its length is checked where a file is read).
+fn name_problem(name: &str) -> Option<String> {
+    if name.trim().is_empty() {
+        return Some("must be a non-empty string".into());
+    }
+    name.chars().find(|c| c.is_control()).map(|c| {
+        format!(
+            "must not contain control characters (it goes into file names and generated source), found {c:?}"
+        )
+    })
+}
 
 impl PartGeometry {
     /// The value of a key of [`PART_KEYS`].
@@ -299,8 +497,22 @@ impl Design {
         }
         let name = match root.get("name") {
             None => return Err(err("name", "missing key".into())),
-            Some(toml::Value::String(s)) if !s.trim().is_empty() => s.clone(),
-            Some(_) => return Err(err("name", "must be a non-empty string".into())),
+            Some(toml::Value::String(s)) if s.len() > MAX_NAME_BYTES => {
+                return Err(err(
+                    "name",
+                    format!(
+                        "must be at most {MAX_NAME_BYTES} bytes (it names output files), found {}",
+                        s.len()
+                    ),
+                ))
+            }
+            Some(toml::Value::String(s)) => s.clone(),
+            Some(other) => {
+                return Err(err(
+                    "name",
+                    format!("must be a non-empty string, found {}", other.type_str()),
+                ))
+            }
         };
         let section = |name: &str, required: bool| -> Result<Option<&toml::Table>, DesignError> {
             match root.get(name) {
@@ -340,12 +552,6 @@ impl Design {
         let material = section("material", true)?.expect("required");
         only_keys(material, "material", &["youngs_modulus_gpa"])?;
         let youngs_modulus_gpa = number(material, "material", "youngs_modulus_gpa")?;
-        if youngs_modulus_gpa <= 0.0 {
-            return Err(err(
-                "material.youngs_modulus_gpa",
-                format!("must be positive, found {youngs_modulus_gpa}"),
-            ));
-        }
         let model = section("model", true)?.expect("required");
         only_keys(model, "model", &["gamma", "k_theta", "kind"])?;
         let model_kind = match model.get("kind") {
@@ -364,28 +570,10 @@ impl Design {
             }
         };
         let gamma = number(model, "model", "gamma")?;
-        if !(gamma > 0.0 && gamma < 1.0) {
-            return Err(err(
-                "model.gamma",
-                format!("must lie strictly between 0 and 1, found {gamma}"),
-            ));
-        }
         let k_theta = number(model, "model", "k_theta")?;
-        if k_theta <= 0.0 {
-            return Err(err(
-                "model.k_theta",
-                format!("must be positive, found {k_theta}"),
-            ));
-        }
         let process = section("process", true)?.expect("required");
         only_keys(process, "process", &["over_etch_um"])?;
         let over_etch_um = number(process, "process", "over_etch_um")?;
-        if over_etch_um < 0.0 {
-            return Err(err(
-                "process.over_etch_um",
-                format!("must not be negative, found {over_etch_um}"),
-            ));
-        }
 
         let part = |sect: &str, table: &toml::Table| -> Result<PartGeometry, DesignError> {
             only_keys(table, sect, &PART_KEYS)?;
@@ -439,55 +627,66 @@ impl Design {
         Ok(design)
     }
 
-    /// Checks the ranges of every value; on failure returns the dotted key and the reason.
+    /// Checks every value against its range and the geometry against what the models
+    /// need (see the module docs); on failure returns the dotted key and the reason, which
+    /// names the range.
     ///
     /// Called by the parser; call it again after changing a design's fields by hand.
     pub fn validate(&self) -> Result<(), (String, String)> {
-        let scalars = [
-            ("material.youngs_modulus_gpa", self.youngs_modulus_gpa, true),
-            ("model.gamma", self.gamma, true),
-            ("model.k_theta", self.k_theta, true),
-            ("process.over_etch_um", self.over_etch_um, false),
-        ];
-        for (key, v, positive) in scalars {
-            if !v.is_finite() {
-                return Err((key.into(), format!("must be finite, found {v}")));
-            }
-            if (positive && v <= 0.0) || v < 0.0 {
-                return Err((key.into(), format!("must be positive, found {v}")));
-            }
+        if let Some(why) = name_problem(&self.name) {
+            return Err(("name".into(), why));
         }
-        if self.gamma >= 1.0 {
-            return Err((
-                "model.gamma".into(),
-                format!("must lie strictly between 0 and 1, found {}", self.gamma),
-            ));
+        let scalars = [
+            ("material.youngs_modulus_gpa", self.youngs_modulus_gpa),
+            ("model.gamma", self.gamma),
+            ("model.k_theta", self.k_theta),
+            ("process.over_etch_um", self.over_etch_um),
+        ];
+        for (key, v) in scalars {
+            check_number(key, v, false)?;
         }
         for (sect, g) in [("upper", &self.upper), ("lower", &self.lower)] {
             for key in PART_KEYS {
                 let v = g.get(key).expect("known key");
                 let dotted = format!("{sect}.{key}");
-                if !v.is_finite() {
-                    return Err((dotted, format!("must be finite, found {v}")));
+                check_number(&dotted, v, !PartGeometry::may_be_signed(key))?;
+                if PartGeometry::is_width(key) {
+                    let etched = v - 2.0 * self.over_etch_um;
+                    if etched < MIN_ETCHED_WIDTH_UM {
+                        return Err((
+                            dotted,
+                            format!(
+                                "width {v} um keeps {etched:.4} um after an over-etch of {} um per side; \
+                                 at least {MIN_ETCHED_WIDTH_UM} um must remain",
+                                self.over_etch_um
+                            ),
+                        ));
+                    }
                 }
-                if PartGeometry::is_angle(key) && v.abs() >= 45.0 {
-                    return Err((
-                        dotted,
-                        format!("must lie strictly between -45 and 45 degrees, found {v}"),
-                    ));
-                }
-                if !PartGeometry::may_be_signed(key) && v <= 0.0 {
-                    return Err((dotted, format!("a length must be positive, found {v}")));
-                }
-                if PartGeometry::is_width(key) && v - 2.0 * self.over_etch_um <= 0.0 {
-                    return Err((
-                        dotted,
-                        format!(
-                            "width {v} um leaves nothing after an over-etch of {} um per side",
-                            self.over_etch_um
-                        ),
-                    ));
-                }
+            }
+            let (s1, c1) = g.theta1o_deg.to_radians().sin_cos();
+            let (s2, c2) = g.theta2o_deg.to_radians().sin_cos();
+            let span = g.lm_um + g.lc_um * c1 - g.ls_um * c2;
+            if span < MIN_FRAME_SPAN_UM {
+                return Err((
+                    format!("{sect}.lm_um"),
+                    format!(
+                        "the long segment's frame end lies {span:.4} um beyond the short one's \
+                         (lm_um + lc_um cos theta1o - ls_um cos theta2o); it must be at least \
+                         {MIN_FRAME_SPAN_UM} um, or the frame member has no length"
+                    ),
+                ));
+            }
+            let tip = g.lc_um * s1.abs() + g.ls_um * s2.abs();
+            if tip > MAX_TIP_HEIGHT_UM {
+                return Err((
+                    format!("{sect}.lc_um"),
+                    format!(
+                        "the as-fabricated tips stand {tip:.4} um above their anchors \
+                         (lc_um |sin theta1o| + ls_um |sin theta2o|); at most {MAX_TIP_HEIGHT_UM} um \
+                         is accepted (the tools search 2.5 times this for equilibria)"
+                    ),
+                ));
             }
         }
         Ok(())
@@ -588,5 +787,114 @@ mod tests {
         assert!(e.to_string().contains("\"fem\""), "{e}");
         let e = refused("name = \"x\"\n");
         assert_eq!(e.key, "material");
+    }
+
+    #[test]
+    fn the_documented_table_of_ranges_is_the_one_enforced() {
+        let src = include_str!("design.rs");
+        for r in &KEY_RANGES {
+            let row = format!("//! {}", r.markdown_row());
+            assert!(src.contains(&row), "module docs lack the row\n{row}");
+        }
+        let keys: Vec<&str> = KEY_RANGES[4..].iter().map(|r| r.key).collect();
+        assert_eq!(keys, PART_KEYS, "part ranges in PART_KEYS order");
+        // The paper's device lies well inside every range.
+        let d = Design::paper_2009();
+        for r in &KEY_RANGES[..4] {
+            let v = params::Param::parse(r.key).unwrap().get(&d);
+            assert!(r.contains(v), "{} = {v} outside {}", r.key, r.describe());
+        }
+        for key in PART_KEYS {
+            let r = key_range(key).unwrap();
+            let v = d.upper.get(key).unwrap();
+            assert!(r.contains(v), "{key} = {v} outside {}", r.describe());
+        }
+    }
+
+    #[test]
+    fn refuses_values_outside_their_range_naming_key_and_range() {
+        let good = PAPER_2009_TOML;
+        for (from, to, key, range) in [
+            (
+                "lc_um = 247.0",
+                "lc_um = 1e9",
+                "upper.lc_um",
+                "10 .. 2000 um",
+            ),
+            (
+                "ls_um = 19.3",
+                "ls_um = 1e308",
+                "upper.ls_um",
+                "1 .. 1000 um",
+            ),
+            (
+                "a_um = 5.0",
+                "a_um = 1e-300",
+                "upper.a_um",
+                "0.5 .. 1000 um",
+            ),
+            ("a_um = 5.0", "a_um = 3e38", "upper.a_um", "0.5 .. 1000 um"),
+            (
+                "lc_um = 247.0",
+                "lc_um = 9999999",
+                "upper.lc_um",
+                "10 .. 2000 um",
+            ),
+            ("gamma = 0.65", "gamma = 0.2", "model.gamma", "0.5 .. 0.95"),
+            (
+                "theta1o_deg = 3.87",
+                "theta1o_deg = 44",
+                "upper.theta1o_deg",
+                "-30 .. 30 deg",
+            ),
+            (
+                "over_etch_um = 0.1",
+                "over_etch_um = 2",
+                "process.over_etch_um",
+                "0 .. 1 um",
+            ),
+        ] {
+            let e = refused(&good.replace(from, to));
+            assert_eq!(e.key, key, "{to}: {e}");
+            let msg = e.to_string();
+            assert!(
+                msg.contains(range) && msg.contains("bad.toml"),
+                "{to}: {msg}"
+            );
+        }
+        // The same in a [lower] table names the lower part.
+        let lower = format!(
+            "{good}\n[lower]\n{}",
+            good[good.find("lc_um").unwrap()..].replace("hf_um = 4.5", "hf_um = 500")
+        );
+        assert_eq!(refused(&lower).key, "lower.hf_um");
+    }
+
+    #[test]
+    fn refuses_geometry_the_models_cannot_solve() {
+        let good = PAPER_2009_TOML;
+        // The short segment reaching past the long one's frame end: no frame member.
+        let e = refused(&good.replace("ls_um = 19.3", "ls_um = 300"));
+        assert_eq!(e.key, "upper.lm_um", "{e}");
+        assert!(e.reason.contains("frame member"), "{e}");
+        // Tips far above their anchors: the searched range would be huge.
+        let e = refused(
+            &good
+                .replace("lc_um = 247.0", "lc_um = 1900")
+                .replace("theta1o_deg = 3.87", "theta1o_deg = 20"),
+        );
+        assert_eq!(e.key, "upper.lc_um", "{e}");
+        assert!(e.reason.contains("100 um"), "{e}");
+        // A width the over-etch leaves a sliver of.
+        let e = refused(&good.replace("wc_um = 1.2", "wc_um = 0.25"));
+        assert_eq!(e.key, "upper.wc_um", "{e}");
+        // Names that would break a file name or the generated source.
+        let e = refused(&good.replace("name = \"paper-2009\"", "name = \"a\\nb\""));
+        assert_eq!(e.key, "name", "{e}");
+        let long = format!("name = \"{}\"", "x".repeat(MAX_NAME_BYTES + 1));
+        assert_eq!(
+            refused(&good.replace("name = \"paper-2009\"", &long)).key,
+            "name"
+        );
     }
 }

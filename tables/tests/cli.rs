@@ -268,7 +268,29 @@ fn curve_refuses_bad_ranges_naming_the_option() {
 
 #[test]
 fn solver_failures_exit_4_with_the_position_and_reason() {
-    // Thousands of um are far beyond anything the beams can reach: no energy minimum.
+    // A stiff frame on shallow segments: a part snaps under displacement control, and
+    // the solver (following one branch of minima) says where it lost it. Displacements
+    // beyond reach are refused before anything is solved (exit 2, below).
+    let design = temp_path("snapping", "toml");
+    let text = PAPER_2009_TOML
+        .replace("youngs_modulus_gpa = 164.0", "youngs_modulus_gpa = 150.0")
+        .replace("over_etch_um = 0.1", "over_etch_um = 0.05")
+        .replace("lc_um = 247.0", "lc_um = 200.0")
+        .replace("wc_um = 1.2", "wc_um = 1.0")
+        .replace("theta1o_deg = 3.87", "theta1o_deg = 2.5")
+        .replace("ls_um = 19.3", "ls_um = 24.85")
+        .replace("ws_um = 1.0", "ws_um = 0.85")
+        .replace("theta2o_deg = 2.75", "theta2o_deg = 1.5")
+        .replace("a_um = 5.0", "a_um = 1.0");
+    std::fs::write(&design, text).unwrap();
+    let d = design.to_str().unwrap();
+    let r = dttm(&["curve", "--design", d, "--points", "3"]);
+    assert_eq!(r.code, 4, "{}", r.err);
+    assert!(r.err.contains("solver failure"), "{}", r.err);
+    assert!(r.err.contains("x = ") && r.err.contains(" um"), "{}", r.err);
+    assert!(r.out.is_empty(), "no partial CSV: {}", r.out);
+    let _ = std::fs::remove_file(design);
+
     let r = dttm(&[
         "curve",
         "--from-um",
@@ -278,10 +300,13 @@ fn solver_failures_exit_4_with_the_position_and_reason() {
         "--points",
         "3",
     ]);
-    assert_eq!(r.code, 4, "{}", r.err);
-    assert!(r.err.contains("solver failure"), "{}", r.err);
-    assert!(r.err.contains("x = ") && r.err.contains(" um"), "{}", r.err);
-    assert!(r.out.is_empty(), "no partial CSV: {}", r.out);
+    assert_eq!(r.code, 2, "{}", r.err);
+    assert!(
+        r.err.contains("--from-um") && r.err.contains("500"),
+        "{}",
+        r.err
+    );
+    assert!(r.out.is_empty(), "{}", r.out);
 }
 
 #[test]

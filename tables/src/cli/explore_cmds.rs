@@ -5,7 +5,8 @@
 //! outputs and the exit statuses are those of the parent module.
 
 use super::{default_path, load, write_file, DesignArg, Failure, Outcome, EXIT_OK};
-use crate::analysis::COARSE_GRID_STEP_UM;
+use crate::analysis::{COARSE_GRID_STEP_UM, GRID_STEP_UM};
+use crate::design::ModelKind;
 use crate::explore::map::{map_design, Axis, DesignMap};
 use clap::Args;
 use std::io::{IsTerminal, Write};
@@ -41,15 +42,62 @@ impl Progress {
     }
 }
 
+/// The grid of the root search lies between `dttm check`'s ([`GRID_STEP_UM`], finer
+/// would only cost time: roots and extremes are refined on any grid) and the
+/// continuation's largest step.
 fn check_grid_step(step: f64) -> Result<(), Failure> {
-    if !(step.is_finite() && step > 0.0 && step <= crate::model::MAX_STEP_UM) {
+    let max = crate::model::MAX_STEP_UM;
+    if !(step.is_finite() && (GRID_STEP_UM..=max).contains(&step)) {
         return Err(Failure::Usage(format!(
-            "--grid-step-um must be a number of um in (0, {}], found {step}",
-            crate::model::MAX_STEP_UM
+            "--grid-step-um must be a number of um between {GRID_STEP_UM} and {max}, found {step}"
         )));
     }
     Ok(())
 }
+
+/// Most devices one study analyses with the PRBM (`map` cells; `variation` and `table
+/// --robust` samples). The beam model costs about 40 times as much per device, so it gets
+/// a fortieth.
+pub(super) const MAX_MAP_CELLS_PRBM: usize = 40_000;
+/// Most Monte Carlo samples with the PRBM.
+pub(super) const MAX_SAMPLES_PRBM: usize = 100_000;
+/// The beam model's share of those limits.
+const BEAM_DIVISOR: usize = 40;
+
+fn device_limit(prbm: usize, kind: ModelKind) -> usize {
+    match kind {
+        ModelKind::Prbm => prbm,
+        ModelKind::Beam => prbm / BEAM_DIVISOR,
+    }
+}
+
+fn limit_words(prbm: usize, kind: ModelKind) -> String {
+    match kind {
+        ModelKind::Prbm => format!(
+            "{prbm} with the PRBM, {} with the beam model",
+            prbm / BEAM_DIVISOR
+        ),
+        ModelKind::Beam => format!(
+            "{} with the beam model, {prbm} with the PRBM",
+            prbm / BEAM_DIVISOR
+        ),
+    }
+}
+
+/// `--samples` of `variation` and `table --robust`: between 1 and the model's limit.
+pub(super) fn check_samples(n: usize, kind: ModelKind) -> Result<(), Failure> {
+    let max = device_limit(MAX_SAMPLES_PRBM, kind);
+    if n == 0 || n > max {
+        return Err(Failure::Usage(format!(
+            "--samples must be between 1 and {max} ({}), found {n}",
+            limit_words(MAX_SAMPLES_PRBM, kind)
+        )));
+    }
+    Ok(())
+}
+
+/// Largest side of the map's PNG, px.
+pub(super) const MAX_PNG_SIDE_PX: u32 = 4096;
 
 #[derive(Debug, Args)]
 pub(super) struct MapArgs {
@@ -91,6 +139,25 @@ pub(super) fn map_cmd(a: &MapArgs, out: &mut dyn Write, err: &mut dyn Write) -> 
         ));
     }
     let design = load(&a.design)?;
+    let max_cells = device_limit(MAX_MAP_CELLS_PRBM, design.model_kind);
+    if x.n * y.n > max_cells {
+        return Err(Failure::Usage(format!(
+            "--x and --y: a map of {} x {} = {} cells is more than {max_cells} ({})",
+            x.n,
+            y.n,
+            x.n * y.n,
+            limit_words(MAX_MAP_CELLS_PRBM, design.model_kind)
+        )));
+    }
+    let px = a
+        .png_cell_px
+        .unwrap_or_else(|| (600 / x.n.max(y.n)).clamp(1, 32) as u32);
+    let side = px as usize * x.n.max(y.n);
+    if side > MAX_PNG_SIDE_PX as usize {
+        return Err(Failure::Usage(format!(
+            "--png-cell-px: {px} px a cell makes a PNG {side} px across, more than {MAX_PNG_SIDE_PX}"
+        )));
+    }
     let started = Instant::now();
     let progress = Progress::new(x.n * y.n, "map");
     let m = map_design(&design, &x, &y, a.grid_step_um, &|| progress.tick());
@@ -111,9 +178,6 @@ pub(super) fn map_cmd(a: &MapArgs, out: &mut dyn Write, err: &mut dyn Write) -> 
         m.figure().to_svg().as_bytes(),
         "the SVG heat map",
     )?;
-    let px = a
-        .png_cell_px
-        .unwrap_or_else(|| (600 / x.n.max(y.n)).clamp(1, 32) as u32);
     write_file(&png_path, &m.raster(px).to_png(), "the PNG heat map")?;
 
     let summary = map_summary(&m, elapsed, &svg_path, &png_path, a.csv.as_deref());
@@ -245,9 +309,6 @@ pub(super) fn load_tolerances(
     Ok(tol)
 }
 
-/// Most samples `variation` accepts.
-pub(super) const MAX_SAMPLES: usize = 10_000_000;
-
 pub(super) fn variation_cmd(
     a: &VariationArgs,
     out: &mut dyn Write,
@@ -255,13 +316,8 @@ pub(super) fn variation_cmd(
 ) -> Outcome {
     use crate::explore::variation::{run, VariationOptions};
     check_grid_step(a.grid_step_um)?;
-    if a.samples == 0 || a.samples > MAX_SAMPLES {
-        return Err(Failure::Usage(format!(
-            "--samples must be between 1 and {MAX_SAMPLES}, found {}",
-            a.samples
-        )));
-    }
     let design = load(&a.design)?;
+    check_samples(a.samples, design.model_kind)?;
     let tol = load_tolerances(&a.design, &a.tol, a.distribution.as_deref())?;
     let options = VariationOptions {
         samples: a.samples,

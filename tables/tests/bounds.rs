@@ -1,0 +1,171 @@
+//! Bounded time on every accepted design: designs drawn across the whole plausible box
+//! of `dttm_tables::design::KEY_RANGES` (each number at its minimum, its maximum, or
+//! anywhere between, log-uniformly for the positive ones), each analysed as `dttm check`
+//! does, with both models, and timed.
+//!
+//! The fast test (`accepted_designs_across_the_box_solve_or_fail_cleanly`) runs a few
+//! designs in every `cargo test`: each ends in an analysis or a solver error, never a
+//! panic. The slow census behind `--ignored` measures the worst time per model, the
+//! figure the README's bounds rest on (release mode, it takes minutes):
+//!
+//! ```text
+//! DTTM_BOUNDS_DESIGNS=400 cargo test --release -p dttm-tables --test bounds -- --ignored --nocapture
+//! ```
+
+use dttm_tables::analysis::analyse;
+use dttm_tables::design::{key_range, Design, ModelKind, KEY_RANGES, PART_KEYS};
+use dttm_tables::force_model::Model;
+use dttm_tables::random::{stream, Distribution, StandardUniform, Xoshiro256PlusPlus};
+use std::time::Instant;
+
+/// A number of the range: its minimum, its maximum, or in between (log-uniform for a
+/// positive range, uniform otherwise), a quarter, a quarter and a half of the time.
+fn draw(rng: &mut Xoshiro256PlusPlus, min: f64, max: f64) -> f64 {
+    let u = |rng: &mut Xoshiro256PlusPlus| -> f64 { StandardUniform.sample(rng) };
+    let pick = u(rng);
+    if pick < 0.25 {
+        min
+    } else if pick < 0.5 {
+        max
+    } else if min > 0.0 {
+        (min.ln() + (max.ln() - min.ln()) * u(rng)).exp()
+    } else {
+        min + (max - min) * u(rng)
+    }
+}
+
+/// A valid design drawn across the box, `i`-th of stream `seed` (redrawn until valid;
+/// the over-etch and the widths are drawn together so most draws are).
+fn design(seed: u64, i: u64) -> Design {
+    let mut rng = stream(seed, i);
+    let base = Design::paper_2009();
+    for _ in 0..10_000 {
+        let mut d = base.clone();
+        let r = |k: &str| key_range(k).expect("a ranged key");
+        let mut num = |k: &str| {
+            let r = r(k);
+            draw(&mut rng, r.min, r.max)
+        };
+        d.youngs_modulus_gpa = num("material.youngs_modulus_gpa");
+        d.gamma = num("model.gamma");
+        d.k_theta = num("model.k_theta");
+        d.over_etch_um = num("process.over_etch_um");
+        for g in [&mut d.upper, &mut d.lower] {
+            for key in PART_KEYS {
+                *g.get_mut(key).expect("part key") = num(key);
+            }
+        }
+        let coin: f64 = StandardUniform.sample(&mut rng);
+        if coin < 0.5 {
+            d.lower = d.upper;
+        } else {
+            d.lower_is_mirror = false;
+        }
+        if d.validate().is_ok() {
+            return d;
+        }
+    }
+    panic!("no valid design in 10 000 draws of stream {i}");
+}
+
+/// A design near the paper's: every dimension and material number of each part scaled
+/// by its own factor in [0.5, 1.5] (where parts snap, and continuation works hardest),
+/// redrawn until valid.
+fn near_paper(seed: u64, i: u64) -> Design {
+    let mut rng = stream(seed ^ 0x9a9e_7000, i);
+    let base = Design::paper_2009();
+    loop {
+        let mut d = base.clone();
+        let mut f = || -> f64 {
+            let u: f64 = StandardUniform.sample(&mut rng);
+            0.5 + u
+        };
+        d.youngs_modulus_gpa *= f();
+        d.over_etch_um *= f();
+        for g in [&mut d.upper, &mut d.lower] {
+            for key in PART_KEYS {
+                *g.get_mut(key).expect("part key") *= f();
+            }
+        }
+        d.lower_is_mirror = false;
+        if d.validate().is_ok() {
+            return d;
+        }
+    }
+}
+
+fn outcome(d: &Design, kind: ModelKind) -> (f64, String) {
+    let m = Model::of_kind(d, kind);
+    let t = Instant::now();
+    let r = analyse(&m);
+    let secs = t.elapsed().as_secs_f64();
+    let what = match r {
+        Ok(a) if a.tristable.is_some() => "tristable".to_string(),
+        Ok(a) => format!(
+            "not tristable: {}",
+            a.not_tristable_because.unwrap_or_default()
+        ),
+        Err(e) => format!("solver error: {e}"),
+    };
+    (secs, what)
+}
+
+#[test]
+fn the_box_is_the_documented_one() {
+    assert_eq!(KEY_RANGES.len(), 4 + PART_KEYS.len());
+    let d = design(3, 0);
+    d.validate().expect("drawn designs are valid");
+}
+
+#[test]
+fn accepted_designs_across_the_box_solve_or_fail_cleanly() {
+    // Debug builds are slow: a handful of designs, PRBM only (the beam model's corners
+    // are in the census below and in the fuzz test's replayed corpus).
+    for i in 0..6 {
+        let d = design(11, i);
+        let (secs, what) = outcome(&d, ModelKind::Prbm);
+        assert!(!what.is_empty(), "design {i}");
+        eprintln!("design {i}: {secs:.3} s, {what}");
+    }
+}
+
+#[test]
+#[ignore = "a census of minutes in release mode: DTTM_BOUNDS_DESIGNS=N cargo test --release ... -- --ignored"]
+fn census_of_the_worst_time_per_model() {
+    let n: u64 = std::env::var("DTTM_BOUNDS_DESIGNS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(100);
+    let seed: u64 = std::env::var("DTTM_BOUNDS_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
+    type Family = (&'static str, fn(u64, u64) -> Design);
+    let families: [Family; 2] = [("whole box", design), ("paper +/-50 %", near_paper)];
+    for ((family, make), kind) in families
+        .iter()
+        .flat_map(|f| [(*f, ModelKind::Prbm), (*f, ModelKind::Beam)])
+    {
+        let mut worst: Vec<(f64, u64, String)> = Vec::new();
+        let mut total = 0.0;
+        for i in 0..n {
+            let d = make(seed, i);
+            let (secs, what) = outcome(&d, kind);
+            total += secs;
+            worst.push((secs, i, what));
+        }
+        worst.sort_by(|a, b| b.0.total_cmp(&a.0));
+        println!(
+            "{kind}, {family}: {n} designs, mean {:.4} s, worst {:.4} s",
+            total / n as f64,
+            worst[0].0
+        );
+        let failed = worst.iter().filter(|w| w.2.starts_with("solver")).count();
+        let tri = worst.iter().filter(|w| w.2 == "tristable").count();
+        println!("  {tri} tristable, {failed} solver errors");
+        for (secs, i, what) in worst.iter().take(3) {
+            println!("  {secs:.4} s  design {i}: {what}");
+            println!("    {}", design(seed, *i).to_toml().replace('\n', "\n    "));
+        }
+    }
+}
