@@ -13,7 +13,7 @@
 
 use dttm_tables::design::{key_range, Design, KEY_RANGES, PAPER_2009_TOML, PART_KEYS};
 use proptest::prelude::*;
-use proptest::test_runner::{Config, TestRunner};
+use proptest::test_runner::{Config, FileFailurePersistence, TestRunner};
 use std::path::{Path, PathBuf};
 
 mod common;
@@ -32,8 +32,11 @@ fn config(cases: u32) -> Config {
         cases,
         // Keep CI bounded even when a case fails: shrinking re-runs commands.
         max_shrink_iters: 256,
-        // Failures persist beside this file (fuzz.proptest-regressions) and replay first.
-        source_file: Some(file!()),
+        // Failures persist beside this file and replay first (the path is the package's:
+        // cargo runs integration tests in tables/).
+        failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
+            "tests/fuzz.proptest-regressions",
+        ))),
         ..Config::default()
     }
 }

@@ -8,8 +8,10 @@
 //! deviation (0.1 um for positions, 1 uN for forces unless told).
 //!
 //! The optimiser is Levenberg-Marquardt with a central finite-difference Jacobian in
-//! scaled variables, steps clamped to each parameter's bounds, a trial point that is not
-//! tristable rejected like one that raises the cost.
+//! scaled variables, steps clamped to each parameter's bounds (within its plausible range),
+//! a trial point that is not tristable rejected like one that raises the cost. It spends
+//! at most [`FitOptions::max_analyses`] device analyses (400 by default), which bounds
+//! its time; a fit stopped there says it did not converge.
 //!
 //! **Identifiability.** Before fitting, the Jacobian at the nominal design is examined
 //! column by column, in the order the parameters were asked for: a parameter the
@@ -115,6 +117,10 @@ pub struct FitOptions {
     pub grid_step_um: f64,
     /// Most Levenberg-Marquardt iterations.
     pub max_iterations: usize,
+    /// Most device analyses (each one solves a whole force curve) the fit may spend,
+    /// the nominal one and every Jacobian column included; when they are spent the fit
+    /// stops where it is and says it did not converge. This bounds its time.
+    pub max_analyses: usize,
 }
 
 impl Default for FitOptions {
@@ -125,6 +131,7 @@ impl Default for FitOptions {
             force_sd_un: 1.0,
             grid_step_um: COARSE_GRID_STEP_UM,
             max_iterations: 100,
+            max_analyses: 400,
         }
     }
 }
@@ -261,6 +268,16 @@ pub fn default_bounds(p: &Param, design: &Design) -> (f64, f64) {
     }
 }
 
+/// [`default_bounds`] within the key's plausible range ([`crate::design::KEY_RANGES`]), so
+/// that every trial design is one the design file could hold.
+fn bounds_in_range(p: &Param, design: &Design) -> (f64, f64) {
+    let (lo, hi) = default_bounds(p, design);
+    match crate::design::key_range(&p.dotted()) {
+        Some(r) if lo.max(r.min) <= hi.min(r.max) => (lo.max(r.min), hi.min(r.max)),
+        _ => (lo, hi),
+    }
+}
+
 /// Evaluates the observables of a design, `Err` when it is not tristable or fails.
 struct Problem<'a> {
     design: &'a Design,
@@ -269,9 +286,17 @@ struct Problem<'a> {
     scale: Vec<f64>,
     obs: Vec<(Observable, f64, f64)>, // observable, measured, sigma
     grid_step_um: f64,
+    /// Analyses made so far (shared by every problem of one fit) and how many may be.
+    spent: &'a std::cell::Cell<usize>,
+    budget: usize,
 }
 
 impl Problem<'_> {
+    /// Whether the fit's analyses are spent.
+    fn exhausted(&self) -> bool {
+        self.spent.get() >= self.budget
+    }
+
     fn design_at(&self, p: &[f64]) -> Result<Design, String> {
         let mut d = self.design.clone();
         for (param, v) in self.params.iter().zip(p) {
@@ -281,7 +306,20 @@ impl Problem<'_> {
         Ok(d)
     }
 
+    /// The analysis of the design at `p`, counted against the budget.
     fn analyse(&self, p: &[f64]) -> Result<(Design, Analysis), String> {
+        if self.exhausted() {
+            return Err(format!(
+                "the fit's {} device analyses are spent",
+                self.budget
+            ));
+        }
+        self.spent.set(self.spent.get() + 1);
+        self.evaluate(p)
+    }
+
+    /// The analysis of the design at `p`, not counted (the fitted design's own).
+    fn evaluate(&self, p: &[f64]) -> Result<(Design, Analysis), String> {
         let d = self.design_at(p)?;
         let device = Model::new(&d); // the model the design names
         let a = analyse_on_grid(&device, default_range_um(&device), self.grid_step_um)
@@ -432,7 +470,7 @@ pub fn calibrate(
             (o, v, s)
         })
         .collect();
-    let bounds: Vec<(f64, f64)> = params.iter().map(|p| default_bounds(p, design)).collect();
+    let bounds: Vec<(f64, f64)> = params.iter().map(|p| bounds_in_range(p, design)).collect();
     let start: Vec<f64> = params
         .iter()
         .zip(&bounds)
@@ -444,6 +482,7 @@ pub fn calibrate(
         .zip(&start)
         .map(|((_, (lo, hi)), v)| (0.1 * v.abs()).max(0.01 * (hi - lo)))
         .collect();
+    let spent = std::cell::Cell::new(0);
     let all = Problem {
         design,
         params: params.clone(),
@@ -451,6 +490,8 @@ pub fn calibrate(
         scale: scale.clone(),
         obs: obs.clone(),
         grid_step_um: opts.grid_step_um,
+        spent: &spent,
+        budget: opts.max_analyses,
     };
     let (_, nominal_analysis) = all.analyse(&start).map_err(|e| {
         CalibrateError::Start(format!(
@@ -527,6 +568,8 @@ pub fn calibrate(
         scale: kept.iter().map(|&i| scale[i]).collect(),
         obs: obs.clone(),
         grid_step_um: opts.grid_step_um,
+        spent: &spent,
+        budget: opts.max_analyses,
     };
     let mut p: Vec<f64> = kept.iter().map(|&i| start[i]).collect();
     let mut r = prob.residuals(&p).map_err(CalibrateError::Start)?;
@@ -536,7 +579,7 @@ pub fn calibrate(
     let mut iterations = 0;
     let n = p.len();
     let mut jac = prob.jacobian(&p).map_err(CalibrateError::Start)?;
-    while iterations < opts.max_iterations {
+    while iterations < opts.max_iterations && !prob.exhausted() {
         iterations += 1;
         // Normal equations in scaled variables.
         let a: Vec<Vec<f64>> = (0..n)
@@ -561,7 +604,7 @@ pub fn calibrate(
         }
         let mut accepted = false;
         let mut small_step = false;
-        while lambda < 1e12 {
+        while lambda < 1e12 && !prob.exhausted() {
             let damped: Vec<Vec<f64>> = free
                 .iter()
                 .map(|&i| {
@@ -609,13 +652,20 @@ pub fn calibrate(
                 _ => lambda *= 4.0,
             }
         }
+        if prob.exhausted() {
+            break; // not converged: the budget of analyses is spent
+        }
         if small_step || !accepted {
             converged = true;
             break;
         }
-        jac = prob.jacobian(&p).map_err(CalibrateError::Start)?;
+        jac = match prob.jacobian(&p) {
+            Ok(j) => j,
+            Err(_) if prob.exhausted() => break,
+            Err(e) => return Err(CalibrateError::Start(e)),
+        };
     }
-    let (mut fitted_design, analysis) = prob.analyse(&p).map_err(CalibrateError::Start)?;
+    let (mut fitted_design, analysis) = prob.evaluate(&p).map_err(CalibrateError::Start)?;
     fitted_design.name = format!("{}-calibrated", design.name);
 
     // Linearised standard deviations: (J^T J)^-1 in scaled variables.
@@ -676,7 +726,7 @@ impl Fit {
             if self.converged {
                 "converged"
             } else {
-                "NOT converged (iteration limit)"
+                "NOT converged (iteration or analysis limit)"
             },
             self.iterations
         );
