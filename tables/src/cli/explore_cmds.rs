@@ -96,8 +96,10 @@ pub(super) fn check_samples(n: usize, kind: ModelKind) -> Result<(), Failure> {
     Ok(())
 }
 
-/// Largest side of the map's PNG, px.
-pub(super) const MAX_PNG_SIDE_PX: u32 = 4096;
+/// The range of `map --png-scale`: at 4 the map's 960 px wide figure is 3840 px, inside
+/// the renderer's [`crate::explore::png::MAX_SIDE_PX`].
+const MIN_PNG_SCALE: f32 = 0.25;
+const MAX_PNG_SCALE: f32 = 4.0;
 
 #[derive(Debug, Args)]
 pub(super) struct MapArgs {
@@ -120,9 +122,10 @@ pub(super) struct MapArgs {
     /// Where to write the PNG heat map [default: the SVG's path with .png].
     #[arg(long, value_name = "PATH")]
     png: Option<PathBuf>,
-    /// Pixels per cell in the PNG [default: about 600 px across].
-    #[arg(long, value_name = "PX")]
-    png_cell_px: Option<u32>,
+    /// PNG pixels per SVG pixel: the PNG is the SVG heat map rendered (by resvg, text in
+    /// the bundled DejaVu Sans) at this scale, 0.25 to 4.
+    #[arg(long, value_name = "S", default_value_t = 2.0)]
+    png_scale: f32,
     /// Grid step of the search for equilibria, um (roots and extremes are refined on any
     /// grid; 0.05 is `dttm check`'s).
     #[arg(long, value_name = "UM", default_value_t = COARSE_GRID_STEP_UM)]
@@ -133,10 +136,11 @@ pub(super) fn map_cmd(a: &MapArgs, out: &mut dyn Write, err: &mut dyn Write) -> 
     let x = Axis::parse(&a.x).map_err(|m| Failure::Usage(format!("--x: {m}")))?;
     let y = Axis::parse(&a.y).map_err(|m| Failure::Usage(format!("--y: {m}")))?;
     check_grid_step(a.grid_step_um)?;
-    if a.png_cell_px == Some(0) || a.png_cell_px.is_some_and(|p| p > 64) {
-        return Err(Failure::Usage(
-            "--png-cell-px must be between 1 and 64".to_string(),
-        ));
+    if !(MIN_PNG_SCALE..=MAX_PNG_SCALE).contains(&a.png_scale) {
+        return Err(Failure::Usage(format!(
+            "--png-scale must lie between {MIN_PNG_SCALE} and {MAX_PNG_SCALE}, found {}",
+            a.png_scale
+        )));
     }
     let design = load(&a.design)?;
     let max_cells = device_limit(MAX_MAP_CELLS_PRBM, design.model_kind);
@@ -147,15 +151,6 @@ pub(super) fn map_cmd(a: &MapArgs, out: &mut dyn Write, err: &mut dyn Write) -> 
             y.n,
             x.n * y.n,
             limit_words(MAX_MAP_CELLS_PRBM, design.model_kind)
-        )));
-    }
-    let px = a
-        .png_cell_px
-        .unwrap_or_else(|| (600 / x.n.max(y.n)).clamp(1, 32) as u32);
-    let side = px as usize * x.n.max(y.n);
-    if side > MAX_PNG_SIDE_PX as usize {
-        return Err(Failure::Usage(format!(
-            "--png-cell-px: {px} px a cell makes a PNG {side} px across, more than {MAX_PNG_SIDE_PX}"
         )));
     }
     let started = Instant::now();
@@ -173,12 +168,11 @@ pub(super) fn map_cmd(a: &MapArgs, out: &mut dyn Write, err: &mut dyn Write) -> 
         .png
         .clone()
         .unwrap_or_else(|| svg_path.with_extension("png"));
-    write_file(
-        &svg_path,
-        m.figure().to_svg().as_bytes(),
-        "the SVG heat map",
-    )?;
-    write_file(&png_path, &m.raster(px).to_png(), "the PNG heat map")?;
+    let svg = m.figure().to_svg();
+    let png = crate::explore::png::svg_to_png(&svg, a.png_scale)
+        .map_err(|why| Failure::Io(format!("cannot make the PNG heat map: {why}")))?;
+    write_file(&svg_path, svg.as_bytes(), "the SVG heat map")?;
+    write_file(&png_path, &png, "the PNG heat map")?;
 
     let summary = map_summary(&m, elapsed, &svg_path, &png_path, a.csv.as_deref());
     match &a.csv {

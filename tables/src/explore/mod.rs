@@ -10,7 +10,8 @@
 //!   robust windows (the forces that switch every sampled device).
 //! - [`calibrate`]: the unknown parameters fitted to a real device's measured stable
 //!   positions and thresholds (`dttm calibrate`).
-//! - [`png`]: a dependency-free PNG writer for raster pictures (heat maps).
+//! - [`png`] (feature `png`, part of `cli`): PNG copies of the SVG figures, rendered by
+//!   resvg with a bundled font.
 //!
 //! Every study analyses many devices with
 //! [`analyse_on_grid`](crate::analysis::analyse_on_grid) at
@@ -25,6 +26,7 @@
 pub mod calibrate;
 pub mod map;
 pub mod params;
+#[cfg(feature = "png")]
 pub mod png;
 pub mod variation;
 
