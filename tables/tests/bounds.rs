@@ -169,3 +169,30 @@ fn census_of_the_worst_time_per_model() {
         }
     }
 }
+
+#[test]
+fn the_readme_states_the_ranges_the_code_enforces() {
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md"))
+        .expect("README.md");
+    for r in &KEY_RANGES {
+        let row = r.markdown_row();
+        assert!(readme.contains(&row), "README.md lacks the row\n{row}");
+    }
+    for rule in [
+        format!(
+            "keeps at least {} um",
+            dttm_tables::design::MIN_ETCHED_WIDTH_UM
+        ),
+        format!(
+            "at least {} um beyond",
+            dttm_tables::design::MIN_FRAME_SPAN_UM
+        ),
+        format!(
+            "at most {} um above their anchors",
+            dttm_tables::design::MAX_TIP_HEIGHT_UM
+        ),
+        format!("at most {} bytes", dttm_tables::design::MAX_NAME_BYTES),
+    ] {
+        assert!(readme.contains(&rule), "README.md does not say {rule:?}");
+    }
+}
