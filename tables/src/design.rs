@@ -35,11 +35,16 @@
 //! | `b_um` | um | 1 .. 5000 | frame member (the paper's layout: 258.1) |
 //! | `wf_um` | um | 0.2 .. 100 | frame drawn width (5) |
 //! | `hf_um` | um | 0.1 .. 100 | frame thickness (4.5) |
+//! | `dynamics.mass_ng` | ng | 1 .. 10000 | moving mass (the paper's device: about 20; DESIGN.md: 10-50); a large comb-drive stage is a few ug |
+//! | `dynamics.damping_un_us_per_um` | uN us/um | 0.001 .. 100 | viscous damping c (the simulator's 0.45 is Q 16 in air); near vacuum to squeeze-film damped |
+//! | `dynamics.quality_factor` | - | 0.1 .. 10000 | Q of small oscillations about center: about 10 in air, thousands in vacuum |
 //!
 //! The part keys (`lc_um` ... `hf_um`) hold in `[upper]` and `[lower]` alike. Beyond the
 //! single numbers: `name` is not blank and has no control character (it goes into file
 //! names and generated source), and in a file it is at most [`MAX_NAME_BYTES`] bytes; `model.kind` is `"prbm"` or `"beam"`;
 //! every width less twice the over-etch is at least [`MIN_ETCHED_WIDTH_UM`] = 0.1 um;
+//! each flexible segment is at least [`MIN_SLENDERNESS`] = 5 drawn widths long and no wider
+//! in plane than it is thick (else it is no in-plane flexure);
 //! `lm_um + lc_um cos(theta1o) - ls_um cos(theta2o)` (how far the long segment's frame end
 //! lies beyond the short one's, so the frame member has a length) is at least
 //! [`MIN_FRAME_SPAN_UM`] = 1 um; and the tip height `lc_um |sin(theta1o)| + ls_um
@@ -125,7 +130,7 @@ pub struct KeyRange {
 impl KeyRange {
     /// `10 .. 2000 um`.
     pub fn describe(&self) -> String {
-        let unit = if self.unit.is_empty() {
+        let unit = if self.unit.is_empty() || self.unit == "-" {
             String::new()
         } else {
             format!(" {}", self.unit)
@@ -190,19 +195,35 @@ pub const KEY_RANGES: [KeyRange; 18] = [
     range("hf_um", "um", 0.1, 100.0, "frame thickness (4.5)"),
 ];
 
-/// The range of a dotted key (`model.gamma`, `upper.lc_um`, `lower.a_um`), if it has one.
+/// The plausible range of every number of `[dynamics]`.
+pub const DYNAMICS_RANGES: [KeyRange; 3] = [
+    range("dynamics.mass_ng", "ng", 1.0, 10_000.0, "moving mass (the paper's device: about 20; DESIGN.md: 10-50); a large comb-drive stage is a few ug"),
+    range("dynamics.damping_un_us_per_um", "uN us/um", 0.001, 100.0, "viscous damping c (the simulator's 0.45 is Q 16 in air); near vacuum to squeeze-film damped"),
+    range("dynamics.quality_factor", "-", 0.1, 10_000.0, "Q of small oscillations about center: about 10 in air, thousands in vacuum"),
+];
+
+/// The range of a dotted key (`model.gamma`, `upper.lc_um`, `lower.a_um`,
+/// `dynamics.mass_ng`), if it has one.
 pub fn key_range(dotted: &str) -> Option<&'static KeyRange> {
     let key = match dotted.split_once('.') {
         Some(("upper" | "lower", k)) => k,
         _ => dotted,
     };
-    KEY_RANGES.iter().find(|r| r.key == key)
+    KEY_RANGES
+        .iter()
+        .chain(&DYNAMICS_RANGES)
+        .find(|r| r.key == key)
 }
 
 /// Least in-plane width a segment or frame keeps after the over-etch, um: thinner than
 /// this a polysilicon beam is a few grains across, and the stiffness (which goes with the
 /// cube of the width) vanishes.
 pub const MIN_ETCHED_WIDTH_UM: f64 = 0.1;
+
+/// Least length of a flexible segment in drawn widths (`lc_um / wc_um`, `ls_um / ws_um`):
+/// the PRBM's pivots and the beam model's Euler-Bernoulli elements describe slender
+/// segments (the paper's short segment is 19 widths long).
+pub const MIN_SLENDERNESS: f64 = 5.0;
 
 /// Least distance, along x, from the short segment's frame end to the long segment's
 /// (`lm_um + lc_um cos theta1o - ls_um cos theta2o`), um: the frame member must have a
@@ -218,17 +239,25 @@ pub const MAX_TIP_HEIGHT_UM: f64 = 100.0;
 /// names, which a file system limits to 255 bytes.
 pub const MAX_NAME_BYTES: usize = 200;
 
-/// Checks one number against its range in [`KEY_RANGES`]; `length` asks for the older,
-/// plainer message for a length that is not positive.
-fn check_number(dotted: &str, v: f64, length: bool) -> Result<(), (String, String)> {
+/// What a number must be before its range is looked at: `Some("a length")` and
+/// `Some("it")` ask for a positive value, with that plainer message first.
+type MustBePositive = Option<&'static str>;
+
+/// Checks one number against its range ([`KEY_RANGES`], [`DYNAMICS_RANGES`]).
+fn check_number(dotted: &str, v: f64, positive: MustBePositive) -> Result<(), (String, String)> {
     if !v.is_finite() {
         return Err((dotted.into(), format!("must be finite, found {v}")));
     }
-    if length && v <= 0.0 {
+    if let (Some(what), true) = (positive, v <= 0.0) {
+        let lead = if what == "it" {
+            "must be positive".to_string()
+        } else {
+            format!("{what} must be positive")
+        };
         return Err((
             dotted.into(),
             format!(
-                "a length must be positive, found {} (plausible range {})",
+                "{lead}, found {} (plausible range {})",
                 short_number(v),
                 key_range(dotted).map_or_else(String::new, KeyRange::describe)
             ),
@@ -481,7 +510,7 @@ impl Design {
             .map_err(|e: toml::de::Error| err("", format!("not valid TOML: {}", e.message())))?;
 
         // `tolerances` is used by `dttm variation`; read and checked here.
-        const SECTIONS: [&str; 7] = [
+        const SECTIONS: [&str; 8] = [
             "name",
             "material",
             "model",
@@ -489,6 +518,7 @@ impl Design {
             "upper",
             "lower",
             "tolerances",
+            "dynamics",
         ];
         for key in root.keys() {
             if !SECTIONS.contains(&key.as_str()) {
@@ -604,6 +634,39 @@ impl Design {
             Some(t) => (part("lower", t)?, false),
             None => (upper, true),
         };
+        let dynamics =
+            match section("dynamics", false)? {
+                None => None,
+                Some(t) => {
+                    only_keys(t, "dynamics", &DYNAMICS_KEYS)?;
+                    let mass_ng = number(t, "dynamics", "mass_ng")?;
+                    let damping = match (
+                    t.contains_key("quality_factor"),
+                    t.contains_key("damping_un_us_per_um"),
+                ) {
+                    (true, false) => {
+                        Damping::QualityFactor(number(t, "dynamics", "quality_factor")?)
+                    }
+                    (false, true) => {
+                        Damping::Coefficient(number(t, "dynamics", "damping_un_us_per_um")?)
+                    }
+                    (true, true) => return Err(err(
+                        "dynamics",
+                        "both quality_factor and damping_un_us_per_um are given: give exactly one"
+                            .into(),
+                    )),
+                    (false, false) => return Err(err(
+                        "dynamics",
+                        "missing key: give quality_factor (Q of small oscillations about the \
+                         center state) or damping_un_us_per_um"
+                            .into(),
+                    )),
+                };
+                    let spec = DynamicsSpec { mass_ng, damping };
+                    spec.validate().map_err(|(key, reason)| err(&key, reason))?;
+                    Some(spec)
+                }
+            };
         let design = Design {
             name,
             youngs_modulus_gpa,
@@ -614,7 +677,7 @@ impl Design {
             upper,
             lower,
             lower_is_mirror,
-            dynamics: None,
+            dynamics,
         };
         design
             .validate()
@@ -643,13 +706,17 @@ impl Design {
             ("process.over_etch_um", self.over_etch_um),
         ];
         for (key, v) in scalars {
-            check_number(key, v, false)?;
+            check_number(key, v, None)?;
+        }
+        if let Some(d) = &self.dynamics {
+            d.validate()?;
         }
         for (sect, g) in [("upper", &self.upper), ("lower", &self.lower)] {
             for key in PART_KEYS {
                 let v = g.get(key).expect("known key");
                 let dotted = format!("{sect}.{key}");
-                check_number(&dotted, v, !PartGeometry::may_be_signed(key))?;
+                let positive = (!PartGeometry::may_be_signed(key)).then_some("a length");
+                check_number(&dotted, v, positive)?;
                 if PartGeometry::is_width(key) {
                     let etched = v - 2.0 * self.over_etch_um;
                     if etched < MIN_ETCHED_WIDTH_UM {
@@ -662,6 +729,33 @@ impl Design {
                             ),
                         ));
                     }
+                }
+            }
+            for (seg, l, l_key, w, w_key, h, h_key) in [
+                ("long", g.lc_um, "lc_um", g.wc_um, "wc_um", g.hc_um, "hc_um"),
+                (
+                    "short", g.ls_um, "ls_um", g.ws_um, "ws_um", g.hs_um, "hs_um",
+                ),
+            ] {
+                if l < MIN_SLENDERNESS * w {
+                    return Err((
+                        format!("{sect}.{w_key}"),
+                        format!(
+                            "the {seg} segment ({l_key} = {l} um) is shorter than {MIN_SLENDERNESS} \
+                             widths ({w_key} = {w} um): no flexure, and the models' pivots and \
+                             beam elements need a slender segment"
+                        ),
+                    ));
+                }
+                if w > h {
+                    return Err((
+                        format!("{sect}.{w_key}"),
+                        format!(
+                            "the {seg} segment is wider in plane ({w_key} = {w} um) than it is \
+                             thick ({h_key} = {h} um): it would bend out of plane first, which the \
+                             planar models do not describe"
+                        ),
+                    ));
                 }
             }
             let (s1, c1) = g.theta1o_deg.to_radians().sin_cos();
@@ -735,7 +829,32 @@ impl Design {
         if !self.lower_is_mirror {
             part("lower", &self.lower);
         }
+        if let Some(d) = &self.dynamics {
+            s.push_str(&format!("\n[dynamics]\nmass_ng = {:?}\n", d.mass_ng));
+            match d.damping {
+                Damping::Coefficient(c) => s.push_str(&format!("damping_un_us_per_um = {c:?}\n")),
+                Damping::QualityFactor(q) => s.push_str(&format!("quality_factor = {q:?}\n")),
+            }
+        }
         s
+    }
+}
+
+/// The keys of `[dynamics]`: `mass_ng` and exactly one of the two damping keys.
+pub const DYNAMICS_KEYS: [&str; 3] = ["mass_ng", "quality_factor", "damping_un_us_per_um"];
+
+impl DynamicsSpec {
+    /// Checks that every value is positive, finite and in its range ([`DYNAMICS_RANGES`]);
+    /// on failure returns the dotted key and the reason.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let (damping_key, damping) = match self.damping {
+            Damping::Coefficient(c) => ("dynamics.damping_un_us_per_um", c),
+            Damping::QualityFactor(q) => ("dynamics.quality_factor", q),
+        };
+        for (key, v) in [("dynamics.mass_ng", self.mass_ng), (damping_key, damping)] {
+            check_number(key, v, Some("it"))?;
+        }
+        Ok(())
     }
 }
 
@@ -792,7 +911,7 @@ mod tests {
     #[test]
     fn the_documented_table_of_ranges_is_the_one_enforced() {
         let src = include_str!("design.rs");
-        for r in &KEY_RANGES {
+        for r in KEY_RANGES.iter().chain(&DYNAMICS_RANGES) {
             let row = format!("//! {}", r.markdown_row());
             assert!(src.contains(&row), "module docs lack the row\n{row}");
         }
@@ -863,9 +982,11 @@ mod tests {
             );
         }
         // The same in a [lower] table names the lower part.
+        let upper = &good[good.find("lc_um").unwrap()..];
+        let upper = &upper[..upper.find("\n[").unwrap_or(upper.len())];
         let lower = format!(
             "{good}\n[lower]\n{}",
-            good[good.find("lc_um").unwrap()..].replace("hf_um = 4.5", "hf_um = 500")
+            upper.replace("hf_um = 4.5", "hf_um = 500")
         );
         assert_eq!(refused(&lower).key, "lower.hf_um");
     }
@@ -896,5 +1017,111 @@ mod tests {
             refused(&good.replace("name = \"paper-2009\"", &long)).key,
             "name"
         );
+    }
+
+    #[test]
+    fn dynamics_are_read_and_written_back_outside_the_fingerprint() {
+        let d = Design::paper_2009();
+        assert_eq!(
+            d.dynamics,
+            Some(DynamicsSpec {
+                mass_ng: 20.0,
+                damping: Damping::Coefficient(0.45),
+            })
+        );
+        // The README's fingerprint of the paper's device: the dynamics do not enter it.
+        assert_eq!(format!("{:016x}", d.fingerprint()), "5439427cd595b218");
+        let mut q = d.clone();
+        q.dynamics = Some(DynamicsSpec {
+            mass_ng: 35.5,
+            damping: Damping::QualityFactor(12.0),
+        });
+        assert_eq!(q.fingerprint(), d.fingerprint());
+        for design in [d.clone(), q] {
+            let back = Design::from_toml_str(&design.to_toml(), Path::new("x.toml")).unwrap();
+            assert_eq!(back, design);
+        }
+        let mut none = d;
+        none.dynamics = None;
+        let text = none.to_toml();
+        assert!(!text.contains("[dynamics]"), "{text}");
+        assert_eq!(
+            Design::from_toml_str(&text, Path::new("x.toml")).unwrap(),
+            none
+        );
+    }
+
+    #[test]
+    fn dynamics_refusals_name_the_key() {
+        let good = PAPER_2009_TOML;
+        let c = "damping_un_us_per_um = 0.45";
+        let cases = [
+            (good.replace(c, ""), "dynamics", "missing key"),
+            (
+                good.replace(c, &format!("{c}\nquality_factor = 16.0")),
+                "dynamics",
+                "exactly one",
+            ),
+            (
+                good.replace("mass_ng = 20.0", ""),
+                "dynamics.mass_ng",
+                "missing key",
+            ),
+            (
+                good.replace("mass_ng = 20.0", "mass_ng = 0.0"),
+                "dynamics.mass_ng",
+                "positive",
+            ),
+            (
+                good.replace("mass_ng = 20.0", "mass_ng = -3"),
+                "dynamics.mass_ng",
+                "positive",
+            ),
+            (
+                good.replace("mass_ng = 20.0", "mass_ng = inf"),
+                "dynamics.mass_ng",
+                "finite",
+            ),
+            (
+                good.replace("mass_ng = 20.0", "mass_ng = \"heavy\""),
+                "dynamics.mass_ng",
+                "number",
+            ),
+            (
+                good.replace(c, "damping_un_us_per_um = nan"),
+                "dynamics.damping_un_us_per_um",
+                "finite",
+            ),
+            (
+                good.replace(c, "damping_un_us_per_um = 0"),
+                "dynamics.damping_un_us_per_um",
+                "positive",
+            ),
+            (
+                good.replace(c, "quality_factor = -16"),
+                "dynamics.quality_factor",
+                "positive",
+            ),
+            (
+                good.replace(c, "quality_fator = 16"),
+                "dynamics.quality_fator",
+                "unknown key",
+            ),
+            (
+                good.replace("[dynamics]", "dynamics = 3\n[nothing]"),
+                "nothing",
+                "unknown key",
+            ),
+        ];
+        for (text, key, why) in cases {
+            let e = refused(&text);
+            assert_eq!(e.key, key, "{e}");
+            assert!(e.to_string().contains(why), "{e}");
+            assert!(e.to_string().contains("bad.toml"), "{e}");
+        }
+        let without = &good[..good.find("\n[dynamics]").expect("the paper has [dynamics]")];
+        let e = refused(&format!("dynamics = 3\n{without}"));
+        assert_eq!(e.key, "dynamics");
+        assert!(e.to_string().contains("must be a table"), "{e}");
     }
 }

@@ -12,6 +12,9 @@
 //! - [`force_model`]: one interface over both models ([`force_model::ForceModel`]), and
 //!   the run-time choice between them ([`force_model::Model`], `[model] kind`).
 //! - [`compare`]: the PRBM against the beam model on one design (`dttm compare`).
+//! - [`dynamics`]: the shuttle's motion from the design file's `[dynamics]` (mass and
+//!   damping): natural frequencies, ring-down, the center-well crossing time, the
+//!   longest control period, and whether open-loop switching to center can work.
 //! - [`codegen`]: the Rust source of a device's tables for `dttm-core` (build scripts).
 //! - [`random`]: the one convention for seeded random streams (Monte Carlo, simulator).
 //! - [`explore`]: design exploration: maps over two parameters, Monte Carlo over process
@@ -33,9 +36,12 @@ pub mod cli;
 pub mod codegen;
 pub mod compare;
 pub mod design;
+pub mod dynamics;
 pub mod explore;
+pub(crate) mod fold;
 pub mod force_model;
 pub mod model;
+pub mod path;
 pub mod plot;
 pub mod random;
 pub mod report;

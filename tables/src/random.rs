@@ -24,7 +24,8 @@
 //! let mut a = stream(42, 7);
 //! let mut b = stream(42, 7);
 //! let z: f64 = StandardNormal.sample(&mut a);
-//! assert_eq!(z, StandardNormal.sample(&mut b));
+//! let w: f64 = StandardNormal.sample(&mut b);
+//! assert_eq!(z, w);
 //! ```
 
 pub use rand_distr::{Distribution, OpenClosed01, StandardNormal, StandardUniform, Uniform};

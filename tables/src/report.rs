@@ -6,8 +6,11 @@
 //! (twice the half model's), in uN, positive upwards, and the text says so.
 
 use crate::analysis::{Analysis, Extreme, Stability, State, Transition};
-use crate::design::Design;
+use crate::design::{Damping, Design};
+use crate::dynamics::{DeviceDynamics, DynamicsError, SAMPLES_PER_CROSSING};
 use crate::force_model::CurvePoint;
+use crate::model::PartName;
+use crate::path::{PathKind, SolvedPath};
 use crate::plot::{palette, Band, Figure, LegendPlace, Marker, Panel, Series, Shape, Side};
 use std::fmt::Write as _;
 
@@ -201,6 +204,7 @@ pub fn summary(design: &Design, analysis: &Analysis) -> String {
         );
     }
     let _ = writeln!(s);
+    snap_words(&mut s, analysis);
     let peak = peak_force(analysis);
     let _ = writeln!(
         s,
@@ -275,6 +279,208 @@ pub fn summary(design: &Design, analysis: &Analysis) -> String {
     s
 }
 
+/// What the report says about parts that snap (nothing when none does).
+fn snap_words(s: &mut String, analysis: &Analysis) {
+    if analysis.snaps.is_empty() {
+        return;
+    }
+    let part = |p: PartName| match p {
+        PartName::Upper => "upper part",
+        PartName::Lower => "lower part",
+    };
+    let _ = writeln!(
+        s,
+        "A part snaps: at a fixed position its energy over its two angles has two minima, and"
+    );
+    let _ = writeln!(
+        s,
+        "the one it sits on ends at a fold, where it jumps to the other. So the force depends"
+    );
+    let _ = writeln!(
+        s,
+        "on the direction of travel: the loading path (out from center) and the return path"
+    );
+    let _ = writeln!(s, "(in from an outer stable state) differ.");
+    for path in [PathKind::Loading, PathKind::Return] {
+        for sn in analysis.snaps.iter().filter(|sn| sn.path == path) {
+            let through = if sn.crosses_zero() {
+                "; the force changes sign through the snap, so the snap itself is the point of no return"
+            } else {
+                ""
+            };
+            let _ = writeln!(
+                s,
+                "  on the {} path the {} snaps at x = {} um: force {} -> {} uN, {:.3} pJ released{through}.",
+                path.as_str(),
+                part(sn.part),
+                signed(sn.x_um, 3),
+                signed(sn.force_before_un, 3),
+                signed(sn.force_after_un, 3),
+                sn.energy_released_pj
+            );
+        }
+    }
+    if let Some(t) = &analysis.tristable {
+        let _ = writeln!(
+            s,
+            "Points of no return: loading path {} and {} um, return path {} and {} um ({:.3} and {:.3} um apart).",
+            signed(t.unstable_low_um, 3),
+            signed(t.unstable_high_um, 3),
+            signed(t.return_unstable_low_um, 3),
+            signed(t.return_unstable_high_um, 3),
+            (t.return_unstable_low_um - t.unstable_low_um).abs(),
+            (t.return_unstable_high_um - t.unstable_high_um).abs()
+        );
+        let _ = writeln!(
+            s,
+            "Leaving center the loading path decides (the center -> up and center -> down thresholds);"
+        );
+        let _ = writeln!(
+            s,
+            "leaving an outer state the return path decides (its point of no return and the near bound"
+        );
+        let _ = writeln!(
+            s,
+            "of the up -> center and down -> center windows); a closed loop releases at the point"
+        );
+        let _ = writeln!(s, "of no return of the direction it travels.");
+        if analysis.has_return_path() {
+            let list = analysis
+                .return_equilibria
+                .iter()
+                .map(|e| format!("{} ({})", signed(e.x_um, 3), e.kind.as_str()))
+                .collect::<Vec<_>>()
+                .join(", ");
+            let _ = writeln!(s, "Return-path equilibria (um): {list}.");
+        }
+    }
+    let _ = writeln!(s);
+}
+
+/// The dynamics part of `dttm report` (from [`crate::dynamics::of_design`]): per stable
+/// state the natural frequency, Q and ring-down; the center-well crossing; the longest
+/// control period; whether open loop can switch to center. `None`: the design has no
+/// `[dynamics]`, and the text says the dynamics are unknown.
+pub fn dynamics_summary(dynamics: Option<&Result<DeviceDynamics, DynamicsError>>) -> String {
+    let mut s = String::new();
+    let d = match dynamics {
+        None => {
+            let _ = writeln!(s, "dynamics: unknown (the design file has no [dynamics])");
+            return s;
+        }
+        Some(Err(e)) => {
+            let _ = writeln!(s, "dynamics: not worked out: {e}");
+            return s;
+        }
+        Some(Ok(d)) => d,
+    };
+    let given = match d.damping_given {
+        Damping::Coefficient(_) => "as given".to_string(),
+        Damping::QualityFactor(q) => format!("from Q = {q} at center"),
+    };
+    let _ = writeln!(
+        s,
+        "Dynamics (m x'' + c x' + F(x) = f): mass {} ng, damping c = {:.4} uN us/um ({given})",
+        d.mass_ng, d.damping_un_us_per_um
+    );
+    let _ = writeln!(
+        s,
+        "  {:<8}  {:>9}  {:>17}  {:>18}  {:>6}  {:>14}  {:>13}",
+        "state",
+        "x (um)",
+        "stiffness (uN/um)",
+        "natural freq (kHz)",
+        "Q",
+        "ring-down (us)",
+        "to 1 % (us)"
+    );
+    for st in &d.states {
+        let _ = writeln!(
+            s,
+            "  {:<8}  {:>9}  {:>17}  {:>18.2}  {:>6.1}  {:>14.1}  {:>13.1}",
+            st.state.as_str(),
+            signed(st.x_um, 3),
+            signed(st.stiffness_un_per_um, 4),
+            st.natural_frequency_khz,
+            st.quality_factor,
+            st.ring_down_us,
+            st.settle_us
+        );
+    }
+    let _ = writeln!(
+        s,
+        "  (ring-down: the amplitude's 1/e time, 2m/c when underdamped; then the time to settle within 1 %)"
+    );
+    let side = d.crossing_side();
+    let c = if side == State::Up {
+        &d.crossing_from_up
+    } else {
+        &d.crossing_from_down
+    };
+    let _ = writeln!(
+        s,
+        "Center-well crossing: released at rest at {} um (5 % past the point of no return, in from {side}),",
+        signed(c.release_um, 3)
+    );
+    if c.passed_center {
+        let _ = writeln!(
+            s,
+            "  the shuttle first turns around beyond center after {:.3} us, at {} um (peak speed {:.2} um/us).",
+            c.crossing_us,
+            signed(c.turned_at_um, 3),
+            c.peak_speed_um_per_us
+        );
+    } else {
+        let _ = writeln!(
+            s,
+            "  the overdamped shuttle never passes center; it comes near it ({} um) after {:.3} us.",
+            signed(c.turned_at_um, 3),
+            c.crossing_us
+        );
+    }
+    let _ = writeln!(
+        s,
+        "Longest control period for the closed loop: {:.3} us (the crossing time / {} samples per crossing).",
+        d.max_period_us, SAMPLES_PER_CROSSING
+    );
+    let _ = writeln!(
+        s,
+        "Open loop to center (a constant force held, then released):"
+    );
+    for ol in &d.open_loop_to_center {
+        let verdict = format!(
+            "{} -> center: {}: {}.",
+            ol.from,
+            if ol.works { "CAN WORK" } else { "CANNOT WORK" },
+            ol.why
+        );
+        for (i, line) in wrap(&verdict, 88).iter().enumerate() {
+            let _ = writeln!(s, "{}{line}", if i == 0 { "  " } else { "    " });
+        }
+    }
+    s
+}
+
+/// `text` broken at spaces into lines of at most `width` characters (a longer word
+/// stays whole).
+fn wrap(text: &str, width: usize) -> Vec<String> {
+    let mut lines = Vec::new();
+    let mut line = String::new();
+    for word in text.split(' ') {
+        if !line.is_empty() && line.len() + 1 + word.len() > width {
+            lines.push(std::mem::take(&mut line));
+        }
+        if !line.is_empty() {
+            line.push(' ');
+        }
+        line.push_str(word);
+    }
+    if !line.is_empty() {
+        lines.push(line);
+    }
+    lines
+}
+
 /// The largest |F| over the analysed range: the sampled peak, or a refined threshold
 /// extreme when that is larger (the sampled grid can miss the top by a little).
 pub fn peak_force(analysis: &Analysis) -> Extreme {
@@ -319,8 +525,55 @@ pub fn plot_range_um(analysis: &Analysis) -> (f64, f64) {
 /// The report's figure: force (top) and energy (bottom) against displacement, sharing x,
 /// with equilibria (stable filled, unstable open) and the threshold extremes labelled.
 pub fn figure<P: CurvePoint>(design: &Design, analysis: &Analysis, curve: &[P]) -> Figure {
-    let force: Vec<(f64, f64)> = curve.iter().map(|p| (p.x_um(), p.force_un())).collect();
-    let energy: Vec<(f64, f64)> = curve.iter().map(|p| (p.x_um(), p.energy_pj())).collect();
+    let path = SolvedPath {
+        points: curve.to_vec(),
+        snaps: Vec::new(),
+    };
+    figure_paths(design, analysis, &path, None)
+}
+
+/// Points of a drawn line.
+type Polyline = Vec<(f64, f64)>;
+
+/// A path's (x, F) and (x, E) polylines in increasing x, each snap drawn as the jump it
+/// is (two points at its x).
+fn polylines<P: CurvePoint>(path: &SolvedPath<P>) -> (Polyline, Polyline) {
+    let mut pts: Vec<(f64, f64, f64, u8)> = path
+        .points
+        .iter()
+        .map(|p| (p.x_um(), p.force_un(), p.energy_pj(), 1))
+        .collect();
+    for sn in &path.snaps {
+        // In increasing x: the branch covering the smaller x first.
+        let outward = match sn.path {
+            PathKind::Loading => sn.x_um > 0.0,
+            PathKind::Return => sn.x_um < 0.0,
+        };
+        let (l, r) = if outward {
+            (&sn.before, &sn.after)
+        } else {
+            (&sn.after, &sn.before)
+        };
+        pts.push((l.x_um(), l.force_un(), l.energy_pj(), 0));
+        pts.push((r.x_um(), r.force_un(), r.energy_pj(), 2));
+    }
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.3.cmp(&b.3)));
+    (
+        pts.iter().map(|p| (p.0, p.1)).collect(),
+        pts.iter().map(|p| (p.0, p.2)).collect(),
+    )
+}
+
+/// [`figure`] from the loading path and, for a design whose parts snap, the return path
+/// (drawn dashed beside it), every snap marked.
+pub fn figure_paths<P: CurvePoint>(
+    design: &Design,
+    analysis: &Analysis,
+    loading: &SolvedPath<P>,
+    ret: Option<&SolvedPath<P>>,
+) -> Figure {
+    let curve = &loading.points;
+    let (force, energy) = polylines(loading);
     let (lo, hi) = curve
         .first()
         .zip(curve.last())
@@ -341,6 +594,39 @@ pub fn figure<P: CurvePoint>(design: &Design, analysis: &Analysis, curve: &[P]) 
     .x_range(lo, hi)
     .x_zero_line()
     .series(Series::line("strain energy", energy, palette::ORANGE).width(2.25));
+    if let Some(r) = ret.filter(|r| !r.snaps.is_empty()) {
+        let (rf, re) = polylines(r);
+        fp = fp.series(
+            Series::line("return path (in from up / down)", rf, palette::BLUE)
+                .width(1.5)
+                .dashed(),
+        );
+        ep = ep.series(
+            Series::line("return path", re, palette::ORANGE)
+                .width(1.5)
+                .dashed(),
+        );
+    }
+    let snaps = loading
+        .snaps
+        .iter()
+        .chain(ret.map(|r| r.snaps.as_slice()).unwrap_or_default());
+    for sn in snaps {
+        let who = match sn.part {
+            PartName::Upper => "upper",
+            PartName::Lower => "lower",
+        };
+        fp = fp.marker(
+            Marker::new(sn.x_um, sn.before.force_un(), palette::PURPLE)
+                .shape(Shape::Diamond)
+                .size(4.5)
+                .label(
+                    format!("{who} part snaps ({})", sn.path.as_str()),
+                    Side::Right,
+                )
+                .legend("a part snaps"),
+        );
+    }
 
     if let Some(t) = &analysis.tristable {
         let tr = t.transitions();

@@ -140,11 +140,13 @@ fn census_of_the_worst_time_per_model() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(1);
+    let only: Option<String> = std::env::var("DTTM_BOUNDS_MODEL").ok();
     type Family = (&'static str, fn(u64, u64) -> Design);
     let families: [Family; 2] = [("whole box", design), ("paper +/-50 %", near_paper)];
     for ((family, make), kind) in families
         .iter()
         .flat_map(|f| [(*f, ModelKind::Prbm), (*f, ModelKind::Beam)])
+        .filter(|(_, k)| only.as_deref().is_none_or(|m| m == k.as_str()))
     {
         let mut worst: Vec<(f64, u64, String)> = Vec::new();
         let mut total = 0.0;
@@ -163,6 +165,10 @@ fn census_of_the_worst_time_per_model() {
         let failed = worst.iter().filter(|w| w.2.starts_with("solver")).count();
         let tri = worst.iter().filter(|w| w.2 == "tristable").count();
         println!("  {tri} tristable, {failed} solver errors");
+        if let Some((_, i, what)) = worst.iter().find(|w| w.2.starts_with("solver")) {
+            println!("  a solver error, design {i}: {what}");
+            println!("    {}", make(seed, *i).to_toml().replace('\n', "\n    "));
+        }
         for (secs, i, what) in worst.iter().take(3) {
             println!("  {secs:.4} s  design {i}: {what}");
             println!("    {}", design(seed, *i).to_toml().replace('\n', "\n    "));
@@ -174,7 +180,10 @@ fn census_of_the_worst_time_per_model() {
 fn the_readme_states_the_ranges_the_code_enforces() {
     let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md"))
         .expect("README.md");
-    for r in &KEY_RANGES {
+    for r in KEY_RANGES
+        .iter()
+        .chain(&dttm_tables::design::DYNAMICS_RANGES)
+    {
         let row = r.markdown_row();
         assert!(readme.contains(&row), "README.md lacks the row\n{row}");
     }
@@ -192,6 +201,10 @@ fn the_readme_states_the_ranges_the_code_enforces() {
             dttm_tables::design::MAX_TIP_HEIGHT_UM
         ),
         format!("at most {} bytes", dttm_tables::design::MAX_NAME_BYTES),
+        format!(
+            "at least {} drawn widths long",
+            dttm_tables::design::MIN_SLENDERNESS
+        ),
     ] {
         assert!(readme.contains(&rule), "README.md does not say {rule:?}");
     }

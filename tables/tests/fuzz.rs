@@ -11,7 +11,9 @@
 //! file saying in its first comment what the answer must be).
 #![cfg(feature = "cli")]
 
-use dttm_tables::design::{key_range, Design, KEY_RANGES, PAPER_2009_TOML, PART_KEYS};
+use dttm_tables::design::{
+    key_range, Design, DYNAMICS_RANGES, KEY_RANGES, PAPER_2009_TOML, PART_KEYS,
+};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, FileFailurePersistence, TestRunner};
 use std::path::{Path, PathBuf};
@@ -57,6 +59,11 @@ fn keys() -> Vec<String> {
             "tolerances.hc_um",
             "tolerances.upper.theta1o_deg",
             "tolerances.distribution",
+            "dynamics.mass_ng",
+            "dynamics.damping_un_us_per_um",
+            "dynamics.quality_factor",
+            "dynamics.stiffness",
+            "dynamics",
             "upper.foo_um",
             "material.density",
             "extra",
@@ -90,7 +97,7 @@ fn interesting_floats() -> Vec<f64> {
         f64::INFINITY,
         f64::NEG_INFINITY,
     ];
-    for r in &KEY_RANGES {
+    for r in KEY_RANGES.iter().chain(&DYNAMICS_RANGES) {
         let eps = (r.max - r.min) * 1e-9;
         v.extend([r.min, r.max, r.min - eps, r.max + eps]);
     }
@@ -221,6 +228,7 @@ fn read(text: &str) -> Result<Option<Design>, TestCaseError> {
                     "after an over-etch",
                     "frame member",
                     "tips stand",
+                    "must be positive",
                 ]
                 .iter()
                 .any(|w| msg.contains(w));

@@ -123,6 +123,9 @@ impl std::error::Error for MapError {}
 pub enum CellStatus {
     /// Three stable positions separated by two unstable ones.
     Tristable,
+    /// Tristable, and a part snaps on the loading or the return path (its branch of
+    /// minima ends at a fold): the two paths differ.
+    TristableSnaps,
     /// One stable position.
     Monostable,
     /// Two stable positions.
@@ -135,8 +138,9 @@ pub enum CellStatus {
 
 impl CellStatus {
     /// All, in legend order.
-    pub const ALL: [CellStatus; 5] = [
+    pub const ALL: [CellStatus; 6] = [
         CellStatus::Tristable,
+        CellStatus::TristableSnaps,
         CellStatus::Bistable,
         CellStatus::Monostable,
         CellStatus::Other,
@@ -147,6 +151,7 @@ impl CellStatus {
     pub fn as_str(self) -> &'static str {
         match self {
             CellStatus::Tristable => "tristable",
+            CellStatus::TristableSnaps => "tristable_part_snaps",
             CellStatus::Monostable => "monostable",
             CellStatus::Bistable => "bistable",
             CellStatus::Other => "other",
@@ -154,10 +159,25 @@ impl CellStatus {
         }
     }
 
+    /// The class in words: `tristable, part snaps`, `solver error`, ...
+    pub fn label(self) -> &'static str {
+        match self {
+            CellStatus::TristableSnaps => "tristable, part snaps",
+            CellStatus::SolverError => "solver error",
+            s => s.as_str(),
+        }
+    }
+
+    /// Whether the device is tristable (whether or not a part snaps).
+    pub fn is_tristable(self) -> bool {
+        matches!(self, CellStatus::Tristable | CellStatus::TristableSnaps)
+    }
+
     /// The status of an analysed device.
     pub fn of(outcome: &Result<Analysis, SolveError>) -> CellStatus {
         match outcome {
             Err(_) => CellStatus::SolverError,
+            Ok(a) if a.tristable.is_some() && !a.snaps.is_empty() => CellStatus::TristableSnaps,
             Ok(a) if a.tristable.is_some() => CellStatus::Tristable,
             Ok(a) => match stable_positions(a).len() {
                 1 => CellStatus::Monostable,
@@ -388,11 +408,13 @@ const BANDS: [&str; 6] = [
 ];
 /// A tristable device whose return windows are not both open.
 const EMPTY_WINDOW: &str = "#f0b27a";
+/// The dot on a cell whose parts snap.
+const SNAP_DOT: &str = "#ffffff";
 
 /// Colour of a non-tristable status.
 pub fn status_colour(s: CellStatus) -> &'static str {
     match s {
-        CellStatus::Tristable => EMPTY_WINDOW,
+        CellStatus::Tristable | CellStatus::TristableSnaps => EMPTY_WINDOW,
         CellStatus::Bistable => "#9aa1ab",
         CellStatus::Monostable => "#d5d8dc",
         CellStatus::Other => "#5d6470",
@@ -504,7 +526,7 @@ impl DesignMap {
                 .cells
                 .iter()
                 .filter(|c| {
-                    c.status() == s
+                    same_colour_group(c.status(), s)
                         && scale
                             .colours
                             .iter()
@@ -513,17 +535,33 @@ impl DesignMap {
                 .map(|c| (c.x, c.y))
                 .collect();
             if n > 0 {
-                counts.push(format!("{} {n}", s.as_str().replace('_', " ")));
+                counts.push(format!("{} {n}", s.label()));
             }
-            if pts.is_empty() {
+            if pts.is_empty() || s == CellStatus::TristableSnaps {
                 continue;
             }
             let label = match s {
-                CellStatus::Tristable => "window shut".to_string(),
+                CellStatus::Tristable | CellStatus::TristableSnaps => "window shut".to_string(),
                 CellStatus::SolverError => "failed".to_string(),
-                s => s.as_str().to_string(),
+                s => s.label().to_string(),
             };
             panel = panel.series(Series::cells(label, pts, w, h, status_colour(s)));
+        }
+        // Cells whose parts snap: their window colour, and a dot on top.
+        let snapping: Vec<(f64, f64)> = self
+            .cells
+            .iter()
+            .filter(|c| c.status() == CellStatus::TristableSnaps)
+            .map(|c| (c.x, c.y))
+            .collect();
+        if !snapping.is_empty() {
+            panel = panel.series(Series::cells(
+                "tristable, part snaps (dot)",
+                snapping,
+                w * 0.3,
+                h * 0.3,
+                SNAP_DOT,
+            ));
         }
         let (nx, ny) = (
             self.x.param.get(&self.design),
@@ -559,6 +597,12 @@ impl DesignMap {
         .size(960.0, 620.0)
         .panel(panel)
     }
+}
+
+/// Whether a cell of status `c` takes the colour of status `s` (a tristable cell whose
+/// part snaps is coloured as a tristable one, and dotted).
+fn same_colour_group(c: CellStatus, s: CellStatus) -> bool {
+    c == s || (s == CellStatus::Tristable && c == CellStatus::TristableSnaps)
 }
 
 /// A short number for a legend.
