@@ -229,6 +229,8 @@ fn read(text: &str) -> Result<Option<Design>, TestCaseError> {
                     "frame member",
                     "tips stand",
                     "must be positive",
+                    "widths (",
+                    "wider in plane",
                 ]
                 .iter()
                 .any(|w| msg.contains(w));
