@@ -36,7 +36,8 @@ fn record() -> Vec<(u64, f32)> {
                     }),
                 },
             );
-            for _ in 0..50 {
+            // 0.02 us steps over one control period.
+            for _ in 0..(50 * cfg.period_us) {
                 let f = PAPER_2009.force.force_un(x.clamp(-31.0, 31.0)).unwrap();
                 v += (out.force_un - f - c * v) / m * 0.02;
                 x += v * 0.02;
