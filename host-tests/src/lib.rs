@@ -5,6 +5,9 @@
 //! - `physics.rs`: the model against the paper's table 4 and against itself (force is
 //!   the derivative of energy, equilibria are zeros, minima have a positive Hessian).
 //! - `random_designs.rs`: property tests over random valid designs.
+//! - `independent_plants.rs`: the closed loop on [`independent`]'s plant (adaptive
+//!   Dormand-Prince, actuator lag, a rough sensor, stops, a hysteretic curve) across
+//!   devices unlike the tables.
 #![deny(missing_docs)]
 
 use dttm_tables::design::Design;
@@ -18,3 +21,4 @@ pub fn paper_with_frame_arm(a_um: f64) -> Design {
 }
 
 pub mod foreign;
+pub mod independent;
