@@ -37,7 +37,7 @@
 //! nalgebra; this is 150 lines, checked in `tests/independent_plants.rs` against the
 //! closed form of a damped oscillator and against energy balance.
 
-use dttm_core::controller::{Controller, ControllerState, Event, Fault, Inputs, Reading};
+use dttm_core::controller::{Controller, ControllerState, Event, Fault, Inputs, Phase, Reading};
 use dttm_core::table::State;
 use dttm_tables::design::{Design, ModelKind};
 use dttm_tables::force_model::{CurvePoint, ForceModel, Model};
@@ -558,6 +558,8 @@ pub struct Plant {
     pub t_us: f64,
     /// Counts.
     pub counts: PlantCounts,
+    /// Work the actuator has done on the shuttle since the start, pJ.
+    pub actuator_work_pj: f64,
     /// The last accepted step, us (the next starts from it).
     h_us: f64,
 }
@@ -619,7 +621,10 @@ const D: [f64; 7] = [
     69997945.0 / 29380423.0,
 ];
 
-type Y = [f64; 3];
+/// x, v, the actuator's force, and the work the actuator has done on the shuttle (pJ; not
+/// error-controlled: it is an output, not a state the motion depends on).
+type Y = [f64; 4];
+const NY: usize = 4;
 
 /// One step's continuous extension: `y(theta)` for theta in 0..=1.
 struct Dense {
@@ -629,7 +634,7 @@ struct Dense {
 impl Dense {
     fn at(&self, th: f64) -> Y {
         let r = &self.r;
-        let mut y = [0.0; 3];
+        let mut y = [0.0; NY];
         for (i, yi) in y.iter_mut().enumerate() {
             *yi = r[0][i]
                 + th * (r[1][i] + (1.0 - th) * (r[2][i] + th * (r[3][i] + (1.0 - th) * r[4][i])));
@@ -652,6 +657,7 @@ impl Plant {
             branch: 0,
             t_us: 0.0,
             counts: PlantCounts::default(),
+            actuator_work_pj: 0.0,
             h_us: 0.05,
         }
     }
@@ -711,6 +717,7 @@ impl Plant {
             y[1],
             (fa - f - p.damping_un_us_per_um * y[1]) / p.mass_ng,
             dfa,
+            fa * y[1],
         ]
     }
 
@@ -756,19 +763,24 @@ impl Plant {
     /// Integrates `dt_us` under the last command.
     pub fn advance(&mut self, dt_us: f64) -> Result<(), PlantError> {
         let t_end = self.t_us + dt_us;
-        let mut y: Y = [self.x_um, self.v_um_per_us, self.actuator_un];
+        let mut y: Y = [
+            self.x_um,
+            self.v_um_per_us,
+            self.actuator_un,
+            self.actuator_work_pj,
+        ];
         let mut k1 = self.deriv(&y);
         while self.t_us < t_end - 1e-12 {
             let h = self.h_us.min(t_end - self.t_us);
             if h < 1e-9 {
                 return Err(PlantError::StepTooSmall { t_us: self.t_us });
             }
-            let mut k = [[0.0; 3]; 7];
+            let mut k = [[0.0; NY]; 7];
             k[0] = k1;
             for s in 1..7 {
                 let mut ys = y;
                 for (j, kj) in k.iter().enumerate().take(s) {
-                    for i in 0..3 {
+                    for i in 0..NY {
                         ys[i] += h * A[s][j] * kj[i];
                     }
                 }
@@ -777,7 +789,7 @@ impl Plant {
             // k[6] was evaluated at the fifth-order solution (FSAL).
             let mut y1 = y;
             for (j, kj) in k.iter().enumerate().take(6) {
-                for i in 0..3 {
+                for i in 0..NY {
                     y1[i] += h * A[6][j] * kj[i];
                 }
             }
@@ -794,8 +806,8 @@ impl Plant {
                 self.h_us = h * (0.9 * err.powf(-0.2)).max(0.2);
                 continue;
             }
-            let mut r = [[0.0; 3]; 5];
-            for i in 0..3 {
+            let mut r = [[0.0; NY]; 5];
+            for i in 0..NY {
                 r[0][i] = y[i];
                 r[1][i] = y1[i] - y[i];
                 r[2][i] = h * k[0][i] - r[1][i];
@@ -845,6 +857,7 @@ impl Plant {
         }
         self.x_um = y[0];
         self.v_um_per_us = y[1];
+        self.actuator_work_pj = y[3];
         self.actuator_un = if self.params.lag_us > 0.0 {
             y[2]
         } else {
@@ -1009,6 +1022,12 @@ pub struct Tally {
     pub retries: BTreeMap<String, usize>,
     /// Releases moved on after a fall-back.
     pub releases_moved: usize,
+    /// Settle phases (from a release until the controller leaves settling) in which the
+    /// actuator did net positive work on the shuttle beyond 1 pJ: the brake, which only
+    /// opposes the velocity it measured, pumped energy in.
+    pub pumping_settles: usize,
+    /// The most net work the actuator did in one settle phase, pJ.
+    pub max_settle_work_pj: f64,
     /// False claims.
     pub false_claims: usize,
     /// Truthful reports of another state.
@@ -1047,7 +1066,7 @@ impl fmt::Display for Tally {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "{}/{} verified ({:.2} %), {} faults {:?}, retries {:?}, {} releases moved, {} false claims, {} missed, {} timeouts, {} plant failures, {} limit violations, peak command {:.2} uN, longest switch {} us (mean {:.0}), max |x| {:.2} um",
+            "{}/{} verified ({:.2} %), {} faults {:?}, retries {:?}, {} releases moved, {} settles pumped (max {:+.1} pJ), {} false claims, {} missed, {} timeouts, {} plant failures, {} limit violations, peak command {:.2} uN, longest switch {} us (mean {:.0}), max |x| {:.2} um",
             self.verified,
             self.switches,
             self.success_pct(),
@@ -1055,6 +1074,8 @@ impl fmt::Display for Tally {
             self.faults,
             self.retries,
             self.releases_moved,
+            self.pumping_settles,
+            self.max_settle_work_pj,
             self.false_claims,
             self.missed,
             self.timeouts,
@@ -1165,9 +1186,26 @@ impl Rig {
                 self.ctrl.learned()
             );
         }
+        // Net actuator work over the current settle phase, pJ (None: not settling).
+        let mut settle_work: Option<f64> = None;
         let outcome = loop {
             let inputs = self.reading();
             let out = self.ctrl.step(self.now_us, inputs);
+            let settling = matches!(
+                self.ctrl.state(),
+                ControllerState::Switching {
+                    phase: Phase::Settling,
+                    ..
+                }
+            );
+            match (settling, settle_work) {
+                (true, None) => settle_work = Some(0.0),
+                (false, Some(w)) => {
+                    Self::count_settle(w, t);
+                    settle_work = None;
+                }
+                _ => {}
+            }
             self.apply(out.force_un, t);
             t.max_excursion_um = t.max_excursion_um.max(self.plant.x_um.abs());
             if trace {
@@ -1213,20 +1251,36 @@ impl Rig {
                     Err(f) => Outcome::Fault(f, fate),
                 };
             }
+            let w0 = self.plant.actuator_work_pj;
             if self.plant.advance(self.period_us as f64).is_err() {
                 break Outcome::PlantFailed;
+            }
+            if let Some(w) = settle_work.as_mut() {
+                *w += self.plant.actuator_work_pj - w0;
             }
             self.now_us += self.period_us;
             if self.now_us - start > self.max_switch_us {
                 break Outcome::Timeout;
             }
         };
+        if let Some(w) = settle_work {
+            Self::count_settle(w, t);
+        }
         if trace {
             eprintln!("switch #{no} ended: {outcome:?}");
         }
         let took = self.now_us - start;
         self.count(no, from, target, outcome, took, t);
         outcome
+    }
+
+    fn count_settle(work_pj: f64, t: &mut Tally) {
+        if work_pj > 1.0 {
+            t.pumping_settles += 1;
+        }
+        if work_pj > t.max_settle_work_pj || t.max_settle_work_pj == 0.0 {
+            t.max_settle_work_pj = t.max_settle_work_pj.max(work_pj);
+        }
     }
 
     fn count(
