@@ -41,9 +41,7 @@ use dttm_core::controller::{Controller, ControllerState, Event, Fault, Inputs, P
 use dttm_core::table::State;
 use dttm_tables::design::{Design, ModelKind};
 use dttm_tables::force_model::{CurvePoint, ForceModel, Model};
-use rand::SeedableRng;
-use rand_distr::{Distribution, Normal};
-use rand_xoshiro::Xoshiro256PlusPlus;
+use dttm_tables::random::{stream, Distribution, Rng, StandardNormal, Xoshiro256PlusPlus};
 use std::collections::BTreeMap;
 use std::fmt;
 
@@ -933,7 +931,6 @@ pub struct Sensor {
     pub noise_um: f64,
     /// Quantisation step, um (0: none).
     pub lsb_um: f64,
-    noise: Option<Normal<f64>>,
     rng: Xoshiro256PlusPlus,
 }
 
@@ -944,8 +941,7 @@ impl Sensor {
             offset_um,
             noise_um,
             lsb_um,
-            noise: (noise_um > 0.0).then(|| Normal::new(0.0, noise_um).expect("a finite sd")),
-            rng: Xoshiro256PlusPlus::seed_from_u64(seed),
+            rng: stream(seed, SENSOR_STREAM),
         }
     }
 
@@ -961,7 +957,12 @@ impl Sensor {
 
     /// One reading of a shuttle at `x_um`.
     pub fn read(&mut self, x_um: f64) -> f32 {
-        let noise = self.noise.map_or(0.0, |n| n.sample(&mut self.rng));
+        let noise = if self.noise_um > 0.0 {
+            let z: f64 = StandardNormal.sample(&mut self.rng);
+            self.noise_um * z
+        } else {
+            0.0
+        };
         let v = x_um + self.offset_um + noise;
         let q = if self.lsb_um > 0.0 {
             (v / self.lsb_um).round() * self.lsb_um
@@ -1129,7 +1130,7 @@ impl Rig {
             max_switch_us: 20_000,
             watch: Vec::new(),
             switch_no: 0,
-            rng: Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x5eed_1e55),
+            rng: stream(seed, TARGET_STREAM),
         }
     }
 
@@ -1346,9 +1347,12 @@ impl Rig {
 }
 
 fn next_u64(r: &mut Xoshiro256PlusPlus) -> u64 {
-    use rand::Rng;
     r.next_u64()
 }
+
+/// The ids of this module's random streams ([`dttm_tables::random::stream`]).
+const SENSOR_STREAM: u64 = 0x1d_5e50;
+const TARGET_STREAM: u64 = 0x1d_7a46;
 
 /// The events of a controller's log, drained (for a test that looks at them).
 pub fn drain_events(ctrl: &mut Controller) -> Vec<Event> {
