@@ -760,7 +760,9 @@ impl Plant {
 
     /// Integrates `dt_us` under the last command.
     pub fn advance(&mut self, dt_us: f64) -> Result<(), PlantError> {
-        let t_end = self.t_us + dt_us;
+        // Time within this call, us: an absolute clock of 1e5 us and more would leave a
+        // remainder below any step size in its rounding.
+        let mut t = 0.0;
         let mut y: Y = [
             self.x_um,
             self.v_um_per_us,
@@ -768,10 +770,13 @@ impl Plant {
             self.actuator_work_pj,
         ];
         let mut k1 = self.deriv(&y);
-        while self.t_us < t_end - 1e-12 {
-            let h = self.h_us.min(t_end - self.t_us);
-            if h < 1e-9 {
-                return Err(PlantError::StepTooSmall { t_us: self.t_us });
+        while t < dt_us * (1.0 - 1e-12) {
+            // The remainder of the period may be tiny; the step control's own size may not.
+            let h = self.h_us.min(dt_us - t);
+            if self.h_us < 1e-9 {
+                return Err(PlantError::StepTooSmall {
+                    t_us: self.t_us + t,
+                });
             }
             let mut k = [[0.0; NY]; 7];
             k[0] = k1;
@@ -823,7 +828,7 @@ impl Plant {
                 None => {
                     y = y1;
                     k1 = k[6];
-                    self.t_us += h;
+                    t += h;
                     // Only a full step sets the next: one cut short by the period's end
                     // says nothing of the scale.
                     if h >= self.h_us {
@@ -832,7 +837,7 @@ impl Plant {
                 }
                 Some((th, kind)) => {
                     y = dense.at(th);
-                    self.t_us += th * h;
+                    t += th * h;
                     match kind {
                         EventKind::Stop => {
                             let (lo, hi, e) = self.params.stops_um.expect("a stop event");
@@ -853,6 +858,7 @@ impl Plant {
                 }
             }
         }
+        self.t_us += dt_us;
         self.x_um = y[0];
         self.v_um_per_us = y[1];
         self.actuator_work_pj = y[3];
@@ -992,7 +998,7 @@ pub enum Outcome {
     /// Still running after the rig's limit.
     Timeout,
     /// The plant's integrator gave up.
-    PlantFailed,
+    PlantFailed(PlantError),
 }
 
 /// A short name of a fault's kind (with the states it names), for counts.
@@ -1253,8 +1259,8 @@ impl Rig {
                 };
             }
             let w0 = self.plant.actuator_work_pj;
-            if self.plant.advance(self.period_us as f64).is_err() {
-                break Outcome::PlantFailed;
+            if let Err(e) = self.plant.advance(self.period_us as f64) {
+                break Outcome::PlantFailed(e);
             }
             if let Some(w) = settle_work.as_mut() {
                 *w += self.plant.actuator_work_pj - w0;
@@ -1299,7 +1305,7 @@ impl Rig {
             Outcome::FalseClaim { .. } => t.false_claims += 1,
             Outcome::Missed(_) => t.missed += 1,
             Outcome::Timeout => t.timeouts += 1,
-            Outcome::PlantFailed => t.plant_failures += 1,
+            Outcome::PlantFailed(_) => t.plant_failures += 1,
         }
         let n = t.switches as f64;
         t.mean_us += (took as f64 - t.mean_us) / n.max(1.0);
@@ -1328,7 +1334,7 @@ impl Rig {
                 }
                 None => State::ALL[((draw >> 8) % 3) as usize],
             };
-            if self.switch(target, &mut t) == Outcome::PlantFailed {
+            if matches!(self.switch(target, &mut t), Outcome::PlantFailed(_)) {
                 break;
             }
             let gap = (next_u64(&mut self.rng) >> 16) % 41;

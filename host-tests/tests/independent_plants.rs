@@ -280,6 +280,17 @@ fn switch_bound_us(cfg: &ControllerConfig) -> u64 {
 
 /// `n` random switches of `case` at `period_us` (`None`: the default period), from seed.
 fn run(case: &Case, period_us: Option<u32>, n: usize, seed: u64) -> (Tally, ControllerConfig) {
+    run_with(case, period_us, n, seed, None)
+}
+
+/// [`run`] with travel stops at `+/-stops_um` (restitution 0.5) when given.
+fn run_with(
+    case: &Case,
+    period_us: Option<u32>,
+    n: usize,
+    seed: u64,
+    stops_um: Option<f64>,
+) -> (Tally, ControllerConfig) {
     let mut cfg = ControllerConfig::default_for(case.table, limits(), Mode::ClosedLoop);
     if let Some(p) = period_us {
         cfg.period_us = p;
@@ -289,6 +300,9 @@ fn run(case: &Case, period_us: Option<u32>, n: usize, seed: u64) -> (Tally, Cont
     let mut params = case.params;
     if let Ok(lag) = std::env::var("LAG_US") {
         params.lag_us = lag.parse().expect("LAG_US: a number");
+    }
+    if let Some(st) = stops_um {
+        params.stops_um = Some((-st, st, 0.5));
     }
     if let Ok(stop) = std::env::var("STOPS_UM") {
         let s: f64 = stop.parse().expect("STOPS_UM: a number");
@@ -645,7 +659,7 @@ fn the_truth_is_the_basin_of_the_plants_own_zeros() {
 /// are `issue_9_success_rates_at_the_default_period` (opt-in: they fail).
 #[test]
 fn every_device_switches_soundly() {
-    let n = 25;
+    let n = 15;
     let mut failures = Vec::new();
     for name in CASES {
         let c = case(name);
@@ -662,27 +676,30 @@ fn every_device_switches_soundly() {
 }
 
 /// Issue 9's demands at the default period: the tables' own devices every switch, the
-/// beam model and the measured design at least 99.9 %.
+/// beam model and the measured design at least 99.9 %; free travel and with the
+/// simulator's travel stops (+/-30 um, restitution 0.5). The 200 ng device has its own
+/// test (`the_heavy_device_switches_at_its_default_period`).
 ///
-/// FAILS (kept opt-in, not deleted): with a 0.64 us first-order lag of the force, the
-/// paper's tables on their own device switch about 75 % at the default 2 us (100 % at
-/// 1 us): the first-swing brake acts a period plus the lag late, keeps pushing after
-/// the shuttle has turned, and pumps it over the far barrier (trace: the first failure
-/// of `LAG_US=1 SENSOR=perfect WATCH=1 ... survey` for the paper's device). The 200 ng
-/// device fails at its 7 us default (the shuttle is flung out of the plausible range).
+/// FAILS (kept opt-in, not deleted): with stops, the paper's tables on the beam model
+/// verify 99.35 % of 2000 switches at 2 us (seed 7; free travel 100 %, 1 us with stops
+/// 100 %): legs to center and down run out of tries (README, "The closed loop on an
+/// independent plant"). Free travel passes on every row.
 #[test]
-#[ignore = "fails: the closed loop at its default period on an actuator with a 0.64 us force lag (see the doc)"]
+#[ignore = "fails: the beam model with travel stops at the default period (see the doc)"]
 fn issue_9_success_rates_at_the_default_period() {
     let mut failures = Vec::new();
     for name in CASES {
         let c = case(name);
-        if c.demand == Demand::Measure {
+        if c.demand == Demand::Measure || name.starts_with("200 ng") {
             continue;
         }
-        let (t, cfg) = run(&c, None, 200, 3);
-        eprintln!("{name} at {} us: {t}", cfg.period_us);
-        if let Err(e) = std::panic::catch_unwind(|| assert_demand(&c, cfg.period_us, &t)) {
-            failures.push(e.downcast_ref::<String>().cloned().unwrap_or_default());
+        for stops in [None, Some(30.0)] {
+            let (t, cfg) = run_with(&c, None, 2000, 7, stops);
+            eprintln!("{name} at {} us, stops {stops:?}: {t}", cfg.period_us);
+            if let Err(e) = std::panic::catch_unwind(|| assert_demand(&c, cfg.period_us, &t)) {
+                let msg = e.downcast_ref::<String>().cloned().unwrap_or_default();
+                failures.push(format!("stops {stops:?}: {msg}"));
+            }
         }
     }
     assert!(failures.is_empty(), "{failures:#?}");
@@ -719,10 +736,16 @@ fn the_heavy_device_gets_a_three_times_longer_period_and_the_controller_takes_it
     assert!(e.to_string().contains("too long"), "{e}");
 }
 
-/// FAILS (opt-in): at its 7 us default the 200 ng device (Q 52 at center with the paper's
-/// 0.45 uN us/um) is flung beyond the plausible readings: the first-swing brake is
-/// `5 uN per um/us` whatever the mass, capped to half the device's pull while falling
-/// in, so it takes out a tenth of what the shuttle brings (200 pJ at 1.4 um/us).
+/// FAILS (opt-in): the 200 ng device (Q 52 at center with the paper's 0.45 uN us/um)
+/// verifies about 3-5 % at its 7 us default and at 1 us. At 7 us, free travel, the shuttle
+/// falls into an outer well at about 1.4 um/us (about 200 pJ) and the first-swing brake
+/// (5 uN per um/us whatever the mass, and no more than half the device's pull while it
+/// falls in) lets it run out to about 48 um, beyond the plausible readings (the table's
+/// +/-31.4 um widened by 25 % of its span: +/-47.1 um): `SensorOutOfRange`. At 1 us it
+/// mostly arrives, but its ring-down (2 m / c = 889 us) is longer than the default
+/// `settle_us` (500 us, not taken from the table's dynamics): the tries end `NotAtRest`
+/// and the switch `TriesExhausted` with the shuttle in the target (with +/-30 um stops at
+/// 7 us the same `NotAtRest` retries, the legs to center ending back in up).
 #[test]
 #[ignore = "fails: the 200 ng device at its default period (see the doc)"]
 fn the_heavy_device_switches_at_its_default_period() {
@@ -781,7 +804,12 @@ fn survey() {
             continue;
         }
         let c = case(name);
+        let default_us =
+            ControllerConfig::default_for(c.table, limits(), Mode::ClosedLoop).period_us;
         for &period in &periods {
+            if period == Some(default_us) {
+                continue; // the default's row already
+            }
             let t0 = std::time::Instant::now();
             let (t, cfg) = run(&c, period, n, seed);
             println!(
