@@ -102,6 +102,16 @@ pub(crate) fn max_u32(a: u32, b: u32) -> u32 {
     }
 }
 
+/// The smaller of two `u32`.
+#[inline]
+pub(crate) fn min_u32(a: u32, b: u32) -> u32 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
 /// The larger of two `u8`.
 #[inline]
 pub(crate) fn max_u8(a: u8, b: u8) -> u8 {

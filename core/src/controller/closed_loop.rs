@@ -80,6 +80,10 @@ fn foresee(v: f32, prev_v: f32, even: bool) -> f32 {
     }
 }
 
+/// Early releases of one leg that may fall back before they count as failed tries (each
+/// halves how far ahead the next looks: after three, a sixteenth of the period).
+const MAX_EARLY_FALL_BACKS: u8 = 4;
+
 /// Whether `x` lies beyond `mark` along the travel (upwards or downwards).
 #[inline(always)]
 fn beyond(upwards: bool, x: f32, mark: f32) -> bool {
@@ -357,8 +361,14 @@ impl Controller {
             if beyond(leg.upwards, x, *reach_um) {
                 *reach_um = x;
             }
-            if *brake == Brake::Pending && beyond(leg.upwards, x, leg.release_um) {
-                *brake = Brake::On;
+            if *brake == Brake::Pending {
+                if beyond(leg.upwards, x, leg.release_um) {
+                    *brake = Brake::On;
+                } else if v.is_some_and(|v| if leg.upwards { v < 0.0 } else { v > 0.0 }) {
+                    // Fell back before the release point: the outer well's ring-down
+                    // brake catches it (it would fly out of the soft well).
+                    *brake = Brake::Off;
+                }
             }
             if let (Brake::On, Some(v)) = (*brake, v) {
                 // Brake on the first swing after the release (see the module docs).
@@ -458,6 +468,9 @@ impl Controller {
         };
         if found == leg.to {
             job.failures = 0;
+            let steps = job.level * f32::from(self.cfg.max_tries) + 0.5;
+            // `as` saturates; the level lies in 0 ..= 1.
+            self.learned.verified_at(leg.from, leg.to, steps as u8);
             if found == job.target {
                 return self.verified(found, rest, now_us);
             }
@@ -528,10 +541,20 @@ impl Controller {
             self.move_back(&leg, now_us);
             return self.failed(job, reason, found, Force::Weaker, now_us);
         }
-        if early {
-            // The early release was too early: the next tries look less far ahead.
+        // A shuttle that passed the release point and still came back (released early or
+        // on the point) shows that the point of no return lies beyond its reach: that is
+        // learned below. One released early that never reached the point says only that
+        // the release was too early.
+        let short = !beyond(leg.upwards, reach_um, leg.release_um);
+        if early && short && job.early_fell_back < MAX_EARLY_FALL_BACKS {
+            // The early release was too early: the next tries look half as far ahead.
+            // Not a failed try (the leg changed how it releases), as a moved release.
             job.early_fell_back = job.early_fell_back.saturating_add(1);
-            return self.failed(job, reason, found, Force::Same, now_us);
+            job.total = job.total.saturating_add(1);
+            if job.total >= self.total_limit() {
+                return self.exhausted(job, found, now_us);
+            }
+            return self.retry_next_step(job, Some(reason), now_us);
         }
         let moved = self
             .learned
@@ -706,7 +729,16 @@ impl Controller {
         let mut want = self.brake_gain * math::abs(v);
         if d * v < 0.0 {
             if !falling_in {
-                return 0.0;
+                // Ringing down: coming back in from beyond the stable point (from the
+                // side away from center, where a travel stop can send it back fast),
+                // the brake pushes away from center and cannot make it fall back; from
+                // the barrier's side it is the pull-capped case, not taken here.
+                let outside = d * (e.position_um(aim) - e.center_um) > 0.0;
+                return if outside {
+                    self.capped_brake(want, v, x)
+                } else {
+                    0.0
+                };
             }
             // Falling in towards `aim`: never more than a part of the pull of the
             // device there (as the table knows it), so that the brake cannot stop the
@@ -714,6 +746,13 @@ impl Controller {
             let pull = self.pull_un(aim, x);
             want = min_num(want, BRAKE_PULL_FRACTION * pull);
         }
+        self.capped_brake(want, v, x)
+    }
+
+    /// A brake of magnitude `want` against `v` at `x`, capped by the basin's limit.
+    fn capped_brake(&self, want: f32, v: f32, x: f32) -> f32 {
+        let b = &self.brake;
+        let e = &self.learned.equilibria;
         // The basin the shuttle is in (`x` is finite here: checked on entry).
         let here = if x < e.unstable_low_um {
             0

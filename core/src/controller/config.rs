@@ -140,13 +140,7 @@ impl ControllerConfig {
         } else {
             1.0
         };
-        let period_us = match &table.dynamics {
-            // The longest whole period the dynamics allow (`as` saturates, NaN -> 0); a
-            // period is at least 1 us.
-            Some(d) => math::max_u32(d.max_period_us as u32, 1),
-            None => DEFAULT_PERIOD_US,
-        };
-        ControllerConfig {
+        let mut cfg = ControllerConfig {
             limits,
             mode,
             route: Route::Auto,
@@ -157,9 +151,51 @@ impl ControllerConfig {
             max_tries: 3,
             stale_after_us: 20,
             verify_tolerance_um: tolerance,
-            period_us,
+            period_us: DEFAULT_PERIOD_US,
             brake_gain_un_us_per_um: 5.0,
             ramp_us: 30,
+        };
+        if let Some(d) = &table.dynamics {
+            cfg.scale_to(table, d);
+        }
+        cfg
+    }
+
+    /// The times and the brake of a table with dynamics, from its own time scales (the
+    /// paper's 20 ng device gets the figures above, a heavier shuttle longer ones):
+    /// the longest whole period the dynamics allow; a ramp of 1.75 periods of the center
+    /// well's small oscillations (at least 30 us); a settle of four ring-down times
+    /// `2 m / c` (at least 500 us, at most 20 ms); a hold of three (at least 300 us); a
+    /// drive timeout of ten ramps (at least 300 us); stale after four periods (at least
+    /// 20 us); and a braking gain of `BRAKE_GAIN_PER_MASS_PERIOD` times the mass over the
+    /// period (5 uN per um/us at 20 ng and 2 us).
+    fn scale_to(&mut self, table: &DeviceTable, d: &crate::table::Dynamics) {
+        // `as` saturates (NaN -> 0); a period is at least 1 us.
+        self.period_us = math::max_u32(d.max_period_us as u32, 1);
+        let period = self.period_us as f32;
+        let k_center = table
+            .force
+            .stiffness_un_per_um(table.equilibria.center_um)
+            .unwrap_or(f32::NAN);
+        let oscillation_us = 2.0 * core::f32::consts::PI * math::sqrtf(d.mass_ng / k_center);
+        let ring_down_us = 2.0 * d.mass_ng / d.damping_un_us_per_um;
+        // Each figure falls back to the default when its inputs are not finite numbers.
+        let at_least = |x: f32, floor: u32, ceiling: u32| -> u32 {
+            if x.is_finite() && x > floor as f32 {
+                // `as` saturates at u32::MAX.
+                math::min_u32(x as u32, ceiling)
+            } else {
+                floor
+            }
+        };
+        self.ramp_us = at_least(1.75 * oscillation_us, 30, 100_000);
+        self.settle_us = at_least(4.0 * ring_down_us, 500, 20_000);
+        self.hold_us = at_least(3.0 * ring_down_us, 300, 20_000);
+        self.timeout_us = at_least(10.0 * self.ramp_us as f32, 300, 1_000_000);
+        self.stale_after_us = at_least(4.0 * period, 20, 1_000_000);
+        let gain = super::BRAKE_GAIN_PER_MASS_PERIOD * d.mass_ng / period;
+        if gain.is_finite() && gain > 0.0 {
+            self.brake_gain_un_us_per_um = gain;
         }
     }
 }

@@ -22,10 +22,10 @@
 //!   the release moves there plus [`RELEASE_STEP_FRACTION`] of that distance (at least
 //!   that step beyond the old release), never farther than [`RELEASE_LIMIT_FRACTION`] of
 //!   the way from the table's point of no return to the target's learned stable point.
-//!   The moved release is kept for every later switch of that leg. Only a release made at
-//!   the release point teaches this (one made a little before it, because the shuttle
-//!   would pass it within the period, says nothing of the device), and only a reach
-//!   within that limit (a shuttle that came back from deeper was sent back by something
+//!   The moved release is kept for every later switch of that leg. Only a shuttle that got
+//!   past the release point teaches this (one released a little before it, because it
+//!   would pass it within the period, that never got there says nothing of the device),
+//!   and only a reach within that limit (a shuttle that came back from deeper was sent back by something
 //!   else). A release that overshoots the target moves a moved release back one step,
 //!   so that it cannot only ever move on.
 //!
@@ -68,6 +68,11 @@ pub struct Learned {
     pub release_um: [f32; 6],
     /// Releases that fell back, per leg (saturating).
     pub fell_back: [u8; 6],
+    /// The force level each leg starts at, in steps of `1 / max_tries` of its usable
+    /// range (0: the weakest force): the level of the leg's last verified try, so that a
+    /// device that needs more force than its table says does not pay for it with failed
+    /// tries on every switch.
+    pub level_steps: [u8; 6],
 }
 
 /// Index of a state in `rests`.
@@ -105,6 +110,21 @@ impl Learned {
             rests: [0; 3],
             release_um,
             fell_back: [0; 6],
+            level_steps: [0; 6],
+        }
+    }
+
+    /// The level steps the leg `from -> to` starts at.
+    pub(super) fn level_steps(&self, from: State, to: State) -> u8 {
+        window_index(from, to)
+            .and_then(|i| self.level_steps.get(i).copied())
+            .unwrap_or(0)
+    }
+
+    /// The leg `from -> to` verified at `steps`.
+    pub(super) fn verified_at(&mut self, from: State, to: State, steps: u8) {
+        if let Some(l) = window_index(from, to).and_then(|i| self.level_steps.get_mut(i)) {
+            *l = steps;
         }
     }
 

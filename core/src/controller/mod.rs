@@ -86,7 +86,7 @@ use events::EventLog;
 const BRAKE_FRACTION: f32 = 0.8;
 /// With a known mass, the braking gain is at most this fraction of mass / period: the
 /// sampled brake then at most halves the speed in one period.
-const BRAKE_GAIN_PER_MASS_PERIOD: f32 = 0.5;
+pub(super) const BRAKE_GAIN_PER_MASS_PERIOD: f32 = 0.5;
 /// The plausible range of readings is the table's range widened by this fraction of
 /// its span on each side.
 const RANGE_SLACK_FRACTION: f32 = 0.25;
@@ -706,9 +706,10 @@ impl Controller {
 
     fn initial_level(&self, from: State, to: State) -> f32 {
         if self.cfg.mode == Mode::ClosedLoop {
-            // The weakest force first: the least energy at the release; no progress
-            // steps it up.
-            return 0.0;
+            // The weakest force first (the least energy at the release; no progress
+            // steps it up), or the level the leg last verified at.
+            let steps = f32::from(self.learned.level_steps(from, to));
+            return math::min(steps / f32::from(math::max_u8(self.cfg.max_tries, 1)), 1.0);
         }
         let w = match config::window_index(from, to) {
             Some(i) => self.table.open_loop_windows().get(i),
