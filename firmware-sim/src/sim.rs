@@ -4,7 +4,17 @@
 //! [`Simulation::run_sequence`] commands one target after another and returns one
 //! [`SwitchOutcome`] per switch: what the controller reported, where the shuttle truly is
 //! (the basin of the *simulated* device, not of the firmware's table), and a
-//! [`Verdict`] comparing the two. The firmware-side loop ([`control_step`]) is the thin
+//! [`Verdict`] comparing the two.
+//!
+//! The firmware and the plant need not share a design or a model: the firmware's tables
+//! come from [`SimConfig::nominal`] (as its build script would make them), the plant from
+//! [`SimConfig::device_design`] (default: the same design) solved with
+//! [`SimConfig::device_model`] (default: that design's `[model] kind`), drawn within the
+//! process tolerances by [`SimConfig::variation`]. The truth that verdicts are judged
+//! against (stable points, basins) is always the plant's own model analysis
+//! ([`DenseForceTable::analysis`]), never the firmware's table. The plant's mass and
+//! damping come from the device design's `[dynamics]` when it has one
+//! ([`plant_dynamics`]), else from [`SimConfig::plant`]. The firmware-side loop ([`control_step`]) is the thin
 //! layer the firmware itself has: read the sensor, step the controller, command the
 //! force, through dttm-core's `ForceActuator` and `PositionSensor` traits. It differs
 //! from `dttm_core::hardware::switch_to` in one way: a sensor error is a missing reading
@@ -24,21 +34,35 @@ use dttm_core::controller::{
 use dttm_core::hardware::{ForceActuator, PositionSensor};
 use dttm_core::table::{DeviceTable, State};
 use dttm_tables::analysis::{self, Tristable};
-use dttm_tables::design::Design;
+use dttm_tables::design::{Damping, Design, ModelKind};
+use dttm_tables::force_model::{CurvePoint as _, ForceModel, Model};
 use std::fmt;
 use std::sync::Arc;
 
 /// Everything a simulation run is made of.
 #[derive(Debug, Clone)]
 pub struct SimConfig {
-    /// The nominal design (the firmware's table is made from it).
+    /// The firmware's design (its tables are made from it), and the simulated device's
+    /// unless `device_design` names another.
     pub nominal: Design,
     /// The firmware's tables (those of `nominal`).
     pub firmware: &'static DeviceTable,
-    /// Which device is simulated.
+    /// The simulated device's design when it is not `nominal` (`dttm-sim
+    /// --device-design`): the device that was fabricated, which the firmware's tables
+    /// only approximate.
+    pub device_design: Option<Design>,
+    /// The model the simulated device is solved with; `None`: its design's `[model]
+    /// kind` (`dttm-sim --device-model`).
+    pub device_model: Option<ModelKind>,
+    /// Which device is simulated, drawn around the device design.
     pub variation: Variation,
-    /// Mass and damping of the nominal device (the mass scales with the film thickness).
+    /// Travel stops of the plant, and its mass and damping unless the device design has
+    /// `[dynamics]` and `design_dynamics` is set (the mass scales with the film
+    /// thickness of the draw either way).
     pub plant: PlantParams,
+    /// Take the plant's mass and damping from the device design's `[dynamics]` when it
+    /// has one (default); `false`: always from `plant`.
+    pub design_dynamics: bool,
     /// The comb drives (their gain is set from the device's draw).
     pub actuator: ActuatorParams,
     /// The position readout.
@@ -54,9 +78,11 @@ pub struct SimConfig {
     pub seed: u64,
     /// Integration step, us.
     pub dt_us: f64,
-    /// Control period, us (default 1, dttm-core's default: at 2 us the controller cannot
-    /// brake the paper's shuttle reliably, see `ControllerConfig::default_for`).
-    pub period_us: u64,
+    /// Control period, us; `None`: the controller's default
+    /// (`ControllerConfig::default_for` the firmware's table). It must be a whole number
+    /// of integration steps, and the controller may refuse it (`Simulation::new` then
+    /// errs, naming the period).
+    pub period_us: Option<u64>,
     /// Idle time between two switches, us.
     pub gap_us: u64,
     /// The simulation's watchdog: a switch still running after this long is ended, us.
@@ -71,8 +97,11 @@ impl SimConfig {
         SimConfig {
             nominal: Design::paper_2009(),
             firmware: &dttm_core::devices::PAPER_2009,
+            device_design: None,
+            device_model: None,
             variation: Variation::Nominal,
             plant: PlantParams::default(),
+            design_dynamics: true,
             actuator: ActuatorParams::default(),
             sensor: SensorParams::default(),
             mode,
@@ -80,7 +109,7 @@ impl SimConfig {
             faults: Vec::new(),
             seed: 1,
             dt_us: DEFAULT_DT_US,
-            period_us: 1,
+            period_us: None,
             gap_us: 20,
             max_switch_us: 20_000,
             record_trace: false,
@@ -97,15 +126,106 @@ impl SimConfig {
         }
     }
 
-    /// The controller configuration this run uses.
+    /// The controller configuration this run uses (`controller`, else the defaults for
+    /// the firmware's table with `period_us` when given).
     pub fn controller_config(&self) -> ControllerConfig {
         self.controller.unwrap_or_else(|| {
             let mut c =
                 ControllerConfig::default_for(self.firmware, self.actuator_limits(), self.mode);
-            c.period_us = self.period_us as u32;
+            if let Some(p) = self.period_us {
+                c.period_us = u32::try_from(p).unwrap_or(u32::MAX);
+            }
             c
         })
     }
+
+    /// The simulated device's design (before the variation's draw).
+    pub fn device_design(&self) -> &Design {
+        self.device_design.as_ref().unwrap_or(&self.nominal)
+    }
+
+    /// The model the simulated device is solved with.
+    pub fn device_model(&self) -> ModelKind {
+        self.device_model.unwrap_or(self.device_design().model_kind)
+    }
+}
+
+/// Where the plant's mass and damping come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DynamicsSource {
+    /// The device design's `[dynamics]`.
+    DesignFile,
+    /// [`SimConfig::plant`]: the device design has no `[dynamics]`.
+    Defaults,
+    /// [`SimConfig::plant`], because [`SimConfig::design_dynamics`] is off.
+    Config,
+}
+
+impl DynamicsSource {
+    /// A phrase for reports.
+    pub fn describe(self) -> &'static str {
+        match self {
+            DynamicsSource::DesignFile => "from the device design's [dynamics]",
+            DynamicsSource::Defaults => {
+                "the simulator's defaults (the device design has no [dynamics])"
+            }
+            DynamicsSource::Config => "as configured",
+        }
+    }
+}
+
+/// The plant's mass and damping for a device design, before a draw scales the mass.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantDynamics {
+    /// Mass, damping and stops.
+    pub params: PlantParams,
+    /// Where mass and damping came from.
+    pub source: DynamicsSource,
+    /// The design's center stiffness under the device's model, uN/um (what a quality
+    /// factor is converted with).
+    pub center_stiffness_un_per_um: f64,
+}
+
+/// Mass and damping of the plant for `device` solved with `kind`: its `[dynamics]` when
+/// it has one (a quality factor Q at center becomes the coefficient c = sqrt(k m) / Q
+/// with the design's own center stiffness k under `kind`, not the firmware table's),
+/// else the mass and damping of `defaults`. The stops are `defaults`' either way. The
+/// coefficient is a property of the air film under the structure, so the draws of
+/// [`Variation`] keep it and change only the mass.
+pub fn plant_dynamics(
+    device: &Design,
+    kind: ModelKind,
+    defaults: PlantParams,
+) -> Result<PlantDynamics, SimError> {
+    let k = Model::of_kind(device, kind)
+        .at(0.0)
+        .map_err(|e| SimError::Solve(e.to_string()))?
+        .stiffness_un_per_um();
+    let mut params = defaults;
+    let source = match device.dynamics {
+        None => DynamicsSource::Defaults,
+        Some(d) => {
+            params.mass_ng = d.mass_ng;
+            params.damping_un_us_per_um = match d.damping {
+                Damping::Coefficient(c) => c,
+                Damping::QualityFactor(q) => {
+                    if k.is_nan() || k <= 0.0 {
+                        return Err(SimError::Settings(format!(
+                            "the quality factor {q} of design \"{}\" needs a stable center, but its center stiffness is {k} uN/um under the {kind} model",
+                            device.name
+                        )));
+                    }
+                    (k * d.mass_ng).sqrt() / q
+                }
+            };
+            DynamicsSource::DesignFile
+        }
+    };
+    Ok(PlantDynamics {
+        params,
+        source,
+        center_stiffness_un_per_um: k,
+    })
 }
 
 /// Why a simulation could not be set up.
@@ -313,6 +433,7 @@ pub struct Simulation {
     ctrl_cfg: ControllerConfig,
     instance: DeviceInstance,
     truth: Tristable,
+    dynamics: PlantDynamics,
     plant: Plant,
     actuator: CombDriveModel,
     sensor: CapacitiveSensor,
@@ -336,45 +457,79 @@ fn to_core(s: analysis::State) -> State {
 }
 
 impl Simulation {
-    /// Draws the device, solves its table (shared between runs of the same device),
-    /// builds the controller, and puts the shuttle at rest at center.
+    /// Draws the device around the device design, solves its table with the device's
+    /// model (shared between runs of the same device), takes its truth from that model's
+    /// analysis, builds the controller on the firmware's table, and puts the shuttle at
+    /// rest at center.
     pub fn new(cfg: SimConfig) -> Result<Simulation, SimError> {
-        if !(cfg.dt_us > 0.0 && cfg.period_us > 0) {
-            return Err(SimError::Settings(
-                "dt and the control period must be positive".into(),
-            ));
-        }
-        let steps = cfg.period_us as f64 / cfg.dt_us;
-        if (steps - steps.round()).abs() > 1e-9 {
+        let ctrl_cfg = cfg.controller_config();
+        let period = ctrl_cfg.period_us;
+        if !(cfg.dt_us > 0.0 && cfg.dt_us.is_finite()) {
             return Err(SimError::Settings(format!(
-                "the control period ({} us) must be a whole number of integration steps ({} us)",
-                cfg.period_us, cfg.dt_us
+                "the integration step ({} us) must be positive",
+                cfg.dt_us
             )));
         }
-        let instance = cfg
+        if period == 0 {
+            return Err(SimError::Settings(
+                "the control period (0 us) must be positive".into(),
+            ));
+        }
+        let steps = f64::from(period) / cfg.dt_us;
+        if (steps - steps.round()).abs() > 1e-9 {
+            return Err(SimError::Settings(format!(
+                "the control period ({period} us) must be a whole number of integration steps ({} us)",
+                cfg.dt_us
+            )));
+        }
+        let kind = cfg.device_model();
+        let mut instance = cfg
             .variation
-            .apply(&cfg.nominal)
+            .apply(cfg.device_design())
             .map_err(SimError::Design)?;
-        let table = DenseForceTable::shared(&instance.design)
-            .map_err(|e| SimError::Solve(e.to_string()))?;
-        let a = analysis::analyse(table.device()).map_err(|e| SimError::Solve(e.to_string()))?;
+        instance.design.model_kind = kind;
+        let table = DenseForceTable::shared_model(&instance.design, kind)
+            .map_err(|e| SimError::Solve(format!("{kind} model: {e}")))?;
+        let a = table
+            .analysis()
+            .map_err(|e| SimError::Solve(format!("{kind} model: {e}")))?;
         let truth = a.tristable.ok_or_else(|| {
-            SimError::NotTristable(a.not_tristable_because.clone().unwrap_or_default())
+            SimError::NotTristable(format!(
+                "{} ({kind} model): {}",
+                instance.design.name,
+                a.not_tristable_because.clone().unwrap_or_default()
+            ))
         })?;
-        let mut plant_params = cfg.plant;
+        let (lo, hi) = table.range_um();
+        if !(lo < truth.down_um && truth.up_um < hi) {
+            return Err(SimError::Solve(format!(
+                "the {kind} model solves {lo:.2} .. {hi:.2} um only, short of the stable points {:.3} / {:.3} um",
+                truth.down_um, truth.up_um
+            )));
+        }
+        let dynamics = if cfg.design_dynamics {
+            plant_dynamics(cfg.device_design(), kind, cfg.plant)?
+        } else {
+            PlantDynamics {
+                params: cfg.plant,
+                source: DynamicsSource::Config,
+                center_stiffness_un_per_um: f64::NAN,
+            }
+        };
+        let mut plant_params = dynamics.params;
         plant_params.mass_ng *= instance.mass_scale;
         let plant = Plant::new(DeviceCurve::new(table), plant_params, truth.center_um);
         let mut act_params = cfg.actuator;
         act_params.gain = [instance.comb_gain; 2];
         let actuator = CombDriveModel::new(act_params);
         let sensor = CapacitiveSensor::new(cfg.sensor, Rng::fork(cfg.seed, 0x5e750));
-        let ctrl_cfg = cfg.controller_config();
         let ctrl = Controller::new(cfg.firmware, ctrl_cfg, State::Center)
-            .map_err(|e| SimError::Config(e.to_string()))?;
+            .map_err(|e| SimError::Config(format!("{e} (control period {period} us)")))?;
         let mut sim = Simulation {
             ctrl_cfg,
             instance,
             truth,
+            dynamics,
             plant,
             actuator,
             sensor,
@@ -415,6 +570,68 @@ impl Simulation {
     /// The simulated device's equilibria and thresholds (from the full solver).
     pub fn truth(&self) -> &Tristable {
         &self.truth
+    }
+
+    /// The plant's mass and damping (before the draw's mass scale) and where they came
+    /// from.
+    pub fn dynamics(&self) -> &PlantDynamics {
+        &self.dynamics
+    }
+
+    /// One line on the simulated device: design, model, stable and unstable points (its
+    /// own analysis), mass, damping and Q at its center, and the table behind it.
+    pub fn plant_summary(&self) -> String {
+        let t = &self.truth;
+        let p = &self.plant.params;
+        let table = self.plant.curve.table();
+        let (lo, hi) = table.range_um();
+        let k_center = table
+            .lookup(t.center_um)
+            .map_or(f64::NAN, |c| c.stiffness_un_per_um);
+        format!(
+            "plant: \"{}\", {} model; stable {:.3} / {:.3} / {:.3} um, unstable {:.3} / {:.3} um; mass {:.2} ng, damping {:.3} uN us/um (Q {:.1} at center), {}; comb gain {:.4}; force table of {} nodes over {lo:.2} .. {hi:.2} um, solved in {:.2} s",
+            self.instance.design.name,
+            table.kind(),
+            t.down_um,
+            t.center_um,
+            t.up_um,
+            t.unstable_low_um,
+            t.unstable_high_um,
+            p.mass_ng,
+            p.damping_un_us_per_um,
+            p.quality_factor(k_center),
+            self.dynamics.source.describe(),
+            self.instance.comb_gain,
+            table.nodes(),
+            table.built_in().as_secs_f64(),
+        )
+    }
+
+    /// One line on what the firmware carries: its tables' design, model, fingerprint and
+    /// stable and unstable points, and the controller's mode and period.
+    pub fn firmware_summary(&self) -> String {
+        let f = self.cfg.firmware;
+        let e = &f.equilibria;
+        let model = match f.model {
+            dttm_core::table::ModelKind::Prbm => "PRBM",
+            dttm_core::table::ModelKind::Beam => "beam",
+            _ => "other",
+        };
+        format!(
+            "firmware: tables of \"{}\" ({model} model, fingerprint {:016x}); stable {:.3} / {:.3} / {:.3} um, unstable {:.3} / {:.3} um; {} loop, control period {} us",
+            f.name,
+            f.fingerprint,
+            e.down_um,
+            e.center_um,
+            e.up_um,
+            e.unstable_low_um,
+            e.unstable_high_um,
+            match self.ctrl_cfg.mode {
+                Mode::ClosedLoop => "closed",
+                Mode::OpenLoop => "open",
+            },
+            self.ctrl_cfg.period_us,
+        )
     }
 
     /// Simulated time, us.
@@ -534,11 +751,12 @@ impl Simulation {
     /// Integrates one control period.
     fn integrate_period(&mut self, tally: &mut Tally) {
         let dt = self.cfg.dt_us;
-        let steps = (self.cfg.period_us as f64 / dt).round() as usize;
+        let period = u64::from(self.ctrl_cfg.period_us);
+        let steps = (period as f64 / dt).round() as usize;
         let t0 = self.now_us as f64;
         let fault_due = self.schedule.iter().any(|s| {
-            (!s.started && s.start_us < t0 + self.cfg.period_us as f64)
-                || (s.started && !s.ended && s.end_us < t0 + self.cfg.period_us as f64)
+            (!s.started && s.start_us < t0 + period as f64)
+                || (s.started && !s.ended && s.end_us < t0 + period as f64)
         });
         self.shocks.retain(|&(s, w, _)| s + w >= t0);
         let shaking = !self.shocks.is_empty();
@@ -562,7 +780,7 @@ impl Simulation {
             self.plant.step(dt, f);
             tally.work_pj += f_mid_act * (self.plant.state.x_um - x_before);
         }
-        self.now_us += self.cfg.period_us;
+        self.now_us += period;
     }
 
     fn record(&mut self) {
@@ -858,7 +1076,9 @@ pub fn firmware_table_with(
     use std::sync::{Mutex, OnceLock};
     type Made = Mutex<Vec<(u64, String, &'static DeviceTable)>>;
     static MADE: OnceLock<Made> = OnceLock::new();
-    let key = design.fingerprint();
+    // The fingerprint leaves out the model: the same design under the beam model is
+    // another table.
+    let key = design.fingerprint() ^ (design.model_kind as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
     let prov = robust.map(|r| r.provenance.clone()).unwrap_or_default();
     let made = MADE.get_or_init(|| Mutex::new(Vec::new()));
     if let Some((_, _, t)) = made
@@ -914,8 +1134,11 @@ pub fn firmware_table_with(
     .fold(0.0, f64::max);
     let table = DeviceTable {
         name,
-        fingerprint: key,
-        model: ModelKind::Prbm,
+        fingerprint: design.fingerprint(),
+        model: match design.model_kind {
+            dttm_tables::design::ModelKind::Prbm => ModelKind::Prbm,
+            dttm_tables::design::ModelKind::Beam => ModelKind::Beam,
+        },
         force: ForceTable {
             x_min_um: g.x_min_um as f32,
             step_um: g.step_um as f32,
@@ -993,7 +1216,8 @@ pub fn robust_spec_for(
     })
 }
 
-/// Shared table handle (for callers that want to pre-build a device's table).
+/// Shared table handle (for callers that want to pre-build a device's table), under the
+/// model the design's `[model] kind` names.
 pub fn shared_table(design: &Design) -> Result<Arc<DenseForceTable>, SimError> {
     DenseForceTable::shared(design).map_err(|e| SimError::Solve(e.to_string()))
 }

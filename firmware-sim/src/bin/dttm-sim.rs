@@ -1,22 +1,29 @@
 //! `dttm-sim`: switch a simulated DTTM with dttm-core's controller and report each switch.
 //!
+//! The firmware's tables come from `--design` (default: the paper's device, PRBM); the
+//! simulated device (the plant) from `--device-design` (default: the same design) solved
+//! with `--device-model` (default: that design's `[model] kind`), so that the firmware
+//! can be run against a device its tables do not describe.
+//!
 //! Exit status: 0 when every switch reached its target and the controller said so (closed
 //! loop: verified by its sensor; open loop: the controller assumed it, the simulator
-//! checked it); 1 when any switch failed, reported a fault or made a false claim; 2 when
-//! the simulation could not be set up.
+//! checked it); 1 when any switch failed, reported a fault or made a false claim (in a
+//! `--period-sweep`: at any period, or a period the controller refused); 2 when the
+//! simulation could not be set up (a bad file, a device that is not tristable, a control
+//! period the controller refuses).
 
 use clap::{Parser, ValueEnum};
 use dttm_core::controller::Mode;
 use dttm_core::table::State;
 use dttm_firmware_sim::fault::FaultSpec;
 use dttm_firmware_sim::sim::{
-    firmware_table_for, firmware_table_with, random_targets, robust_spec_for, SimConfig,
+    firmware_table_for, firmware_table_with, random_targets, robust_spec_for, SimConfig, SimError,
     Simulation, Summary, SwitchOutcome,
 };
 use dttm_firmware_sim::trace;
 use dttm_firmware_sim::variation::{Tolerances, Variation};
 use dttm_tables::codegen::RobustSpec;
-use dttm_tables::design::Design;
+use dttm_tables::design::{Design, ModelKind};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::OnceLock;
@@ -26,6 +33,14 @@ use std::time::Instant;
 enum ModeArg {
     Open,
     Closed,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum ModelArg {
+    /// The paper's pseudo-rigid-body model.
+    Prbm,
+    /// The co-rotational beam model.
+    Beam,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -55,10 +70,11 @@ struct Args {
     /// Seed of the sensor noise, the random device and the random sequence.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Open loop (timed pulses) or closed loop (position sensor).
-    #[arg(long, value_enum, default_value_t = ModeArg::Closed)]
-    mode: ModeArg,
-    /// Which device to simulate around the nominal design.
+    /// Open loop (timed pulses) or closed loop (position sensor); default closed, and
+    /// with --matrix both unless given.
+    #[arg(long, value_enum)]
+    mode: Option<ModeArg>,
+    /// Which device to simulate around the device design.
     #[arg(long, value_enum, default_value_t = VaryArg::None)]
     vary: VaryArg,
     /// Over-etch tolerance, +/- um.
@@ -78,10 +94,32 @@ struct Args {
     /// Peak acceleration of a shock fault, g.
     #[arg(long, default_value_t = 150_000.0)]
     shock_g: f64,
-    /// The nominal design file (default: the paper's device); the firmware's tables are
-    /// made from it.
+    /// The firmware's design file (default: the paper's device); the firmware's tables
+    /// are made from it, and the simulated device too unless --device-design is given.
     #[arg(long)]
     design: Option<PathBuf>,
+    /// The simulated device's design file (default: --design): the device that was
+    /// fabricated, which the firmware's tables only approximate. Its [dynamics] (mass,
+    /// damping) drive the plant when present; --vary draws around it.
+    #[arg(long)]
+    device_design: Option<PathBuf>,
+    /// The model the simulated device is solved with (default: its design's [model]
+    /// kind, PRBM for the paper's device); the firmware's tables keep their own.
+    #[arg(long, value_enum)]
+    device_model: Option<ModelArg>,
+    /// The control period, us (default: the controller's default for the firmware's
+    /// tables). It must be a whole number of integration steps; a period the controller
+    /// refuses exits 2 with its reason.
+    #[arg(long, conflicts_with = "period_sweep")]
+    period_us: Option<u64>,
+    /// With --random: run the same random experiment (same devices, targets and sensor
+    /// noise) at each of these control periods, us, comma-separated (e.g. 1,2,3,5); one
+    /// line per period, then the longest period that keeps 99.9 %.
+    #[arg(long, value_delimiter = ',', requires = "random")]
+    period_sweep: Vec<u64>,
+    /// The plant's integration step (RK4), us.
+    #[arg(long, default_value_t = dttm_firmware_sim::plant::DEFAULT_DT_US)]
+    dt_us: f64,
     /// Run N random switches instead of --sequence and print the success rate.
     #[arg(long)]
     random: Option<usize>,
@@ -158,13 +196,45 @@ fn mode(m: ModeArg) -> Mode {
     }
 }
 
+fn default_mode(a: &Args) -> ModeArg {
+    a.mode.unwrap_or(ModeArg::Closed)
+}
+
+/// A design file, read once per process (every run of a matrix or sweep uses it).
+fn design_file(path: &PathBuf) -> Result<Design, String> {
+    static READ: OnceLock<std::sync::Mutex<Vec<(PathBuf, Design)>>> = OnceLock::new();
+    let read = READ.get_or_init(Default::default);
+    if let Some((_, d)) = read
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .iter()
+        .find(|(p, _)| p == path)
+    {
+        return Ok(d.clone());
+    }
+    let d = Design::from_file(path).map_err(|e| e.to_string())?;
+    read.lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .push((path.clone(), d.clone()));
+    Ok(d)
+}
+
 fn base_config(a: &Args) -> Result<SimConfig, String> {
-    let mut cfg = SimConfig::paper(mode(a.mode));
+    let mut cfg = SimConfig::paper(mode(default_mode(a)));
     if let Some(path) = &a.design {
-        let d = Design::from_file(path).map_err(|e| e.to_string())?;
+        let d = design_file(path)?;
         cfg.firmware = firmware_table_for(&d).map_err(|e| format!("{}: {e}", path.display()))?;
         cfg.nominal = d;
     }
+    if let Some(path) = &a.device_design {
+        cfg.device_design = Some(design_file(path)?);
+    }
+    cfg.device_model = a.device_model.map(|m| match m {
+        ModelArg::Prbm => ModelKind::Prbm,
+        ModelArg::Beam => ModelKind::Beam,
+    });
+    cfg.period_us = a.period_us;
+    cfg.dt_us = a.dt_us;
     if a.robust {
         cfg.firmware = firmware_table_with(&cfg.nominal, Some(robust_spec(a)?))?;
     }
@@ -185,7 +255,7 @@ fn base_config(a: &Args) -> Result<SimConfig, String> {
 
 fn base_nominal(a: &Args) -> Result<Design, String> {
     match &a.design {
-        Some(path) => Design::from_file(path).map_err(|e| e.to_string()),
+        Some(path) => design_file(path),
         None => Ok(Design::paper_2009()),
     }
 }
@@ -267,20 +337,8 @@ fn run_sequence(a: &Args) -> Result<bool, String> {
     cfg.variation = variation(a.vary, tolerances(a), a.seed);
     cfg.record_trace = !a.no_trace;
     let mut sim = Simulation::new(cfg).map_err(|e| e.to_string())?;
-    let d = sim.device();
-    let t = sim.truth();
-    println!(
-        "device: {} ({} loop); simulated stable points {:.3} / {:.3} / {:.3} um, unstable {:.3} / {:.3} um; comb gain {:.4}, mass {:.2} ng",
-        d.design.name,
-        if a.mode == ModeArg::Open { "open" } else { "closed" },
-        t.down_um,
-        t.center_um,
-        t.up_um,
-        t.unstable_low_um,
-        t.unstable_high_um,
-        d.comb_gain,
-        sim.plant().params.mass_ng
-    );
+    println!("{}", sim.plant_summary());
+    println!("{}", sim.firmware_summary());
     let outcomes = sim.run_sequence(&states);
     for o in &outcomes {
         println!("{}", outcome_line(o));
@@ -302,7 +360,7 @@ fn run_sequence(a: &Args) -> Result<bool, String> {
         let title = format!("dttm-sim: {}", a.sequence.join(" → "));
         let sub = format!(
             "{} loop, {}; seed {}",
-            if a.mode == ModeArg::Open {
+            if default_mode(a) == ModeArg::Open {
                 "open"
             } else {
                 "closed"
@@ -322,15 +380,35 @@ fn run_sequence(a: &Args) -> Result<bool, String> {
 }
 
 /// N random switches on one kind of device; returns the summary.
+/// The configuration of one device of a random run.
+fn run_config(
+    a: &Args,
+    m: ModeArg,
+    v: VaryArg,
+    period_us: Option<u64>,
+    d: usize,
+) -> Result<SimConfig, String> {
+    let mut cfg = base_config(a)?;
+    cfg.mode = mode(m);
+    cfg.variation = variation(v, tolerances(a), a.seed.wrapping_add(d as u64));
+    cfg.seed = a.seed.wrapping_add(d as u64);
+    if period_us.is_some() {
+        cfg.period_us = period_us;
+    }
+    Ok(cfg)
+}
+
+/// N random switches on one kind of device at one control period; returns the summary.
 fn random_run(
     a: &Args,
     m: ModeArg,
     v: VaryArg,
+    period_us: Option<u64>,
     n: usize,
 ) -> Result<(Summary, u64, Vec<SwitchOutcome>), String> {
     let mut total = Vec::with_capacity(n);
     let mut violations = 0;
-    let progress = progress_bar(n, m, v);
+    let progress = progress_bar(n, m, v, period_us);
     let devices = if v == VaryArg::Random {
         a.devices.max(1)
     } else {
@@ -338,10 +416,7 @@ fn random_run(
     };
     for d in 0..devices {
         let share = n / devices + usize::from(d < n % devices);
-        let mut cfg = base_config(a)?;
-        cfg.mode = mode(m);
-        cfg.variation = variation(v, tolerances(a), a.seed.wrapping_add(d as u64));
-        cfg.seed = a.seed.wrapping_add(d as u64);
+        let cfg = run_config(a, m, v, period_us, d)?;
         let mut sim = Simulation::new(cfg).map_err(|e| e.to_string())?;
         let targets = random_targets(share, a.seed.wrapping_add(1000 + d as u64), State::Center);
         // As `Simulation::run_sequence`, a switch at a time for the progress bar.
@@ -368,7 +443,12 @@ fn random_run(
 }
 
 /// A progress bar on standard error when it is a terminal (random runs take minutes).
-fn progress_bar(n: usize, m: ModeArg, v: VaryArg) -> Option<indicatif::ProgressBar> {
+fn progress_bar(
+    n: usize,
+    m: ModeArg,
+    v: VaryArg,
+    period_us: Option<u64>,
+) -> Option<indicatif::ProgressBar> {
     use std::io::IsTerminal;
     if !std::io::stderr().is_terminal() {
         return None;
@@ -386,7 +466,8 @@ fn progress_bar(n: usize, m: ModeArg, v: VaryArg) -> Option<indicatif::ProgressB
         VaryArg::Random => "random",
     };
     let mode = if m == ModeArg::Open { "open" } else { "closed" };
-    pb.set_message(format!("{mode} loop, {dev} devices"));
+    let period = period_us.map_or(String::new(), |p| format!(", {p} us period"));
+    pb.set_message(format!("{mode} loop, {dev} devices{period}"));
     Some(pb)
 }
 
@@ -426,22 +507,42 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
             println!("  {w}");
         }
     }
-    let combos: Vec<(ModeArg, VaryArg)> = if a.matrix {
-        let mut v = Vec::new();
-        for m in [ModeArg::Open, ModeArg::Closed] {
-            for d in [
-                VaryArg::None,
-                VaryArg::Soft,
-                VaryArg::Stiff,
-                VaryArg::Random,
-            ] {
-                v.push((m, d));
-            }
-        }
-        v
-    } else {
-        vec![(a.mode, a.vary)]
+    let modes = match (a.matrix, a.mode) {
+        (true, None) => vec![ModeArg::Open, ModeArg::Closed],
+        (_, m) => vec![m.unwrap_or(ModeArg::Closed)],
     };
+    let devices = if a.matrix {
+        vec![
+            VaryArg::None,
+            VaryArg::Soft,
+            VaryArg::Stiff,
+            VaryArg::Random,
+        ]
+    } else {
+        vec![a.vary]
+    };
+    let combos: Vec<(ModeArg, VaryArg)> = modes
+        .iter()
+        .flat_map(|&m| devices.iter().map(move |&d| (m, d)))
+        .collect();
+    let periods: Vec<Option<u64>> = if a.period_sweep.is_empty() {
+        vec![a.period_us]
+    } else {
+        a.period_sweep.iter().map(|&p| Some(p)).collect()
+    };
+    // What is simulated against what: the first combination's device, undrawn.
+    {
+        let cfg = run_config(a, combos[0].0, VaryArg::None, None, 0)?;
+        let sim = Simulation::new(cfg).map_err(|e| e.to_string())?;
+        println!("{}", sim.plant_summary());
+        println!("{}", sim.firmware_summary());
+        if combos.iter().any(|c| c.1 != VaryArg::None) {
+            println!(
+                "devices drawn around the plant's design: {}",
+                variation(VaryArg::Random, tolerances(a), a.seed).describe()
+            );
+        }
+    }
     if a.by_transition {
         // The forces open loop plans with this firmware table (robust or nominal).
         let mut cfg = base_config(a)?;
@@ -471,9 +572,10 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
     }
     let mut all_ok = true;
     println!(
-        "{:<7} {:<8} {:>8} {:>10} {:>9} {:>7} {:>7} {:>8} {:>10} {:>8}",
+        "{:<7} {:<8} {:>6} {:>8} {:>10} {:>9} {:>7} {:>7} {:>8} {:>10} {:>8}",
         "mode",
         "device",
+        "period",
         "switches",
         "success %",
         "verified",
@@ -483,35 +585,89 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
         "mean us",
         "wall s"
     );
-    for (m, v) in combos {
-        let t0 = Instant::now();
-        let (s, violations, outcomes) = random_run(a, m, v, n)?;
-        let dev = match v {
-            VaryArg::None => "nominal",
-            VaryArg::Soft => "soft",
-            VaryArg::Stiff => "stiff",
-            VaryArg::Random => "random",
-        };
-        println!(
-            "{:<7} {:<8} {:>8} {:>10.2} {:>9} {:>7} {:>7} {:>8} {:>10.0} {:>8.2}",
-            if m == ModeArg::Open { "open" } else { "closed" },
-            dev,
-            s.switches,
-            100.0 * s.success_rate(),
-            s.verified,
-            s.faults,
-            s.wrong,
-            s.timeouts,
-            s.mean_success_us,
-            t0.elapsed().as_secs_f64()
-        );
-        if violations > 0 {
-            println!("  the controller asked beyond the actuator's limits {violations} times");
+    let mut kept: Vec<((ModeArg, VaryArg), u64, bool)> = Vec::new();
+    let mut refusals = 0;
+    for &p in &periods {
+        for &(m, v) in &combos {
+            let dev = match v {
+                VaryArg::None => "nominal",
+                VaryArg::Soft => "soft",
+                VaryArg::Stiff => "stiff",
+                VaryArg::Random => "random",
+            };
+            let mode_s = if m == ModeArg::Open { "open" } else { "closed" };
+            // The period column: the one asked for, else the controller's default.
+            let cfg = run_config(a, m, v, p, 0)?;
+            let period = cfg.controller_config().period_us;
+            if !a.period_sweep.is_empty() {
+                // A period the controller refuses is a result of the sweep, not an error.
+                match Simulation::new(cfg) {
+                    Err(SimError::Config(e)) => {
+                        println!("{mode_s:<7} {dev:<8} {period:>6} refused by the controller: {e}");
+                        refusals += 1;
+                        all_ok = false;
+                        kept.push(((m, v), u64::from(period), false));
+                        continue;
+                    }
+                    Err(e) => return Err(e.to_string()),
+                    Ok(_) => {}
+                }
+            }
+            let t0 = Instant::now();
+            let (s, violations, outcomes) = random_run(a, m, v, p, n)?;
+            println!(
+                "{:<7} {:<8} {:>6} {:>8} {:>10.2} {:>9} {:>7} {:>7} {:>8} {:>10.0} {:>8.2}",
+                mode_s,
+                dev,
+                period,
+                s.switches,
+                100.0 * s.success_rate(),
+                s.verified,
+                s.faults,
+                s.wrong,
+                s.timeouts,
+                s.mean_success_us,
+                t0.elapsed().as_secs_f64()
+            );
+            if violations > 0 {
+                println!("  the controller asked beyond the actuator's limits {violations} times");
+            }
+            if a.by_transition {
+                print_by_transition(&outcomes);
+            }
+            all_ok &= s.successes == s.switches && violations == 0;
+            kept.push((
+                (m, v),
+                u64::from(period),
+                s.success_rate() >= 0.999 && s.wrong == 0,
+            ));
         }
-        if a.by_transition {
-            print_by_transition(&outcomes);
+    }
+    if !a.period_sweep.is_empty() {
+        if refusals == kept.len() {
+            return Err("the controller refused every period of the sweep".into());
         }
-        all_ok &= s.successes == s.switches && violations == 0;
+        for &(m, v) in &combos {
+            let mut these: Vec<(u64, bool)> = kept
+                .iter()
+                .filter(|k| k.0 == (m, v))
+                .map(|k| (k.1, k.2))
+                .collect();
+            these.sort_unstable();
+            // The longest period up to which every swept period keeps 99.9 %.
+            let longest = these.iter().take_while(|k| k.1).last().map(|k| k.0);
+            println!(
+                "{} loop, {} device(s): longest swept period keeping >= 99.9 % with no false claim: {}",
+                if m == ModeArg::Open { "open" } else { "closed" },
+                match v {
+                    VaryArg::None => "nominal",
+                    VaryArg::Soft => "soft-corner",
+                    VaryArg::Stiff => "stiff-corner",
+                    VaryArg::Random => "random",
+                },
+                longest.map_or("none".to_string(), |p| format!("{p} us"))
+            );
+        }
     }
     Ok(all_ok)
 }
