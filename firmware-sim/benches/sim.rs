@@ -1,12 +1,16 @@
 //! Simulated switches per second: closed-loop center <-> up on the nominal paper device
-//! (table solved once, outside the measurement), and the plant's integration step.
+//! (table solved once, outside the measurement), the plant's integration step, and the
+//! cost of a plant's dense force table (12 001 nodes over +/-60 um) under each model.
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use dttm_core::controller::Mode;
 use dttm_core::table::State;
-use dttm_firmware_sim::force_table::{DenseForceTable, DeviceCurve};
+use dttm_firmware_sim::force_table::{
+    DenseForceTable, DeviceCurve, DEFAULT_RANGE_UM, DEFAULT_STEP_UM,
+};
 use dttm_firmware_sim::plant::{Plant, PlantParams, DEFAULT_DT_US};
 use dttm_firmware_sim::sim::{random_targets, SimConfig, Simulation};
-use dttm_tables::design::Design;
+use dttm_tables::design::{Design, ModelKind};
+use dttm_tables::force_model::Model;
 use std::hint::black_box;
 
 fn switches(c: &mut Criterion) {
@@ -43,5 +47,25 @@ fn plant_step(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, switches, plant_step);
+fn plant_table(c: &mut Criterion) {
+    let mut g = c.benchmark_group("plant_table");
+    g.sample_size(10);
+    let design = Design::paper_2009();
+    for kind in ModelKind::ALL {
+        g.bench_function(kind.as_str(), |b| {
+            b.iter(|| {
+                let t = DenseForceTable::build_model(
+                    Model::of_kind(&design, kind),
+                    DEFAULT_RANGE_UM,
+                    DEFAULT_STEP_UM,
+                )
+                .expect("the paper device solves over the default range");
+                black_box(t.nodes())
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, switches, plant_step, plant_table);
 criterion_main!(benches);

@@ -2,18 +2,22 @@
 //! that runs dttm-core's switching controller against a simulated device.
 //!
 //! Layers, bottom up:
-//! - [`force_table`]: the simulated device's force-deflection curve, solved once by the
-//!   full PRBM solver of dttm-tables on a dense grid (0.01 um) and interpolated by cubic
-//!   Hermite polynomials (within 1e-8 uN of the solver); the solver itself beyond.
+//! - [`force_table`]: the simulated device's force-deflection curve, solved once by either
+//!   model of dttm-tables (the paper's PRBM, or the beam model) on a dense grid (0.01 um)
+//!   and interpolated by cubic Hermite polynomials (within 1e-8 uN of the PRBM solver,
+//!   2e-6 uN of the beam solver); the model itself beyond. The plant's design and model
+//!   need not be the firmware tables' ([`sim::SimConfig::device_design`],
+//!   [`sim::SimConfig::device_model`]).
 //! - [`plant`]: `m x'' + c x' + F(x) = f_actuator + f_disturbance`, integrated by RK4 in
-//!   fixed steps of 0.025 us; the module docs justify the step, the mass (20 ng), the
-//!   Couette damping (Q ~ 16 at center) and the travel stops (+/-30 um). Units: um, us,
-//!   uN, ng, pJ, consistent with no factor (1 ng um/us^2 = 1 uN).
+//!   fixed steps of 0.025 us; the module docs justify the step, the default mass (20 ng),
+//!   the Couette damping (Q ~ 16 at center) and the travel stops (+/-30 um); a device
+//!   design's `[dynamics]` replaces mass and damping ([`sim::plant_dynamics`]). Units:
+//!   um, us, uN, ng, pJ, consistent with no factor (1 ng um/us^2 = 1 uN).
 //! - [`actuator`] and [`sensor`]: a comb-drive pair (PWM duty -> voltage -> `k V^2`,
 //!   quantized, saturating only with an error, first-order lag) and a capacitive readout
 //!   (offset, noise, ADC, dropouts, NaN), implementing dttm-core's `ForceActuator` and
 //!   `PositionSensor`, so that the controller runs here as on hardware.
-//! - [`variation`]: devices drawn around the nominal design (over-etch, E, thickness),
+//! - [`variation`]: devices drawn around the device design (over-etch, E, thickness),
 //!   seeded; the tolerance corners.
 //! - [`fault`]: stuck shuttle, dead actuator, sensor dropout, power loss at any instant
 //!   (then a rebuilt controller), mechanical shock.

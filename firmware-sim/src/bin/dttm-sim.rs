@@ -99,11 +99,11 @@ struct Args {
     #[arg(long)]
     design: Option<PathBuf>,
     /// The simulated device's design file (default: --design): the device that was
-    /// fabricated, which the firmware's tables only approximate. Its [dynamics] (mass,
+    /// fabricated, which the firmware's tables only approximate. Its `[dynamics]` (mass,
     /// damping) drive the plant when present; --vary draws around it.
     #[arg(long)]
     device_design: Option<PathBuf>,
-    /// The model the simulated device is solved with (default: its design's [model]
+    /// The model the simulated device is solved with (default: its design's `[model]`
     /// kind, PRBM for the paper's device); the firmware's tables keep their own.
     #[arg(long, value_enum)]
     device_model: Option<ModelArg>,
