@@ -359,13 +359,16 @@ fn run_sequence(a: &Args) -> Result<bool, String> {
             .map_err(|e| format!("{}: {e}", csv.display()))?;
         let title = format!("dttm-sim: {}", a.sequence.join(" → "));
         let sub = format!(
-            "{} loop, {}; seed {}",
+            "{} loop, {} us period; device {} ({} model), tables of {}; seed {}",
             if default_mode(a) == ModeArg::Open {
                 "open"
             } else {
                 "closed"
             },
+            sim.controller_config().period_us,
             sim.device().design.name,
+            sim.device().design.model_kind,
+            sim.config().firmware.name,
             a.seed
         );
         std::fs::write(
@@ -572,7 +575,7 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
     }
     let mut all_ok = true;
     println!(
-        "{:<7} {:<8} {:>6} {:>8} {:>10} {:>9} {:>7} {:>7} {:>8} {:>10} {:>8}",
+        "{:<7} {:<8} {:>6} {:>8} {:>10} {:>9} {:>7} {:>12} {:>8} {:>10} {:>8}",
         "mode",
         "device",
         "period",
@@ -580,7 +583,7 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
         "success %",
         "verified",
         "faults",
-        "wrong",
+        "false claims",
         "timeouts",
         "mean us",
         "wall s"
@@ -616,7 +619,7 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
             let t0 = Instant::now();
             let (s, violations, outcomes) = random_run(a, m, v, p, n)?;
             println!(
-                "{:<7} {:<8} {:>6} {:>8} {:>10.2} {:>9} {:>7} {:>7} {:>8} {:>10.0} {:>8.2}",
+                "{:<7} {:<8} {:>6} {:>8} {:>10.2} {:>9} {:>7} {:>12} {:>8} {:>10.0} {:>8.2}",
                 mode_s,
                 dev,
                 period,
