@@ -382,8 +382,8 @@ fn run_sequence(a: &Args) -> Result<bool, String> {
     Ok(s.successes == s.switches && sim.actuator().violations == 0)
 }
 
-/// N random switches on one kind of device; returns the summary.
-/// The configuration of one device of a random run.
+/// The configuration of device `d` of a random run (`period_us`: the sweep's period, or
+/// `None` for --period-us or the default).
 fn run_config(
     a: &Args,
     m: ModeArg,
