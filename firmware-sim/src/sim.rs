@@ -205,19 +205,16 @@ pub fn plant_dynamics(
     let source = match device.dynamics {
         None => DynamicsSource::Defaults,
         Some(d) => {
-            params.mass_ng = d.mass_ng;
-            params.damping_un_us_per_um = match d.damping {
-                Damping::Coefficient(c) => c,
-                Damping::QualityFactor(q) => {
-                    if k.is_nan() || k <= 0.0 {
-                        return Err(SimError::Settings(format!(
-                            "the quality factor {q} of design \"{}\" needs a stable center, but its center stiffness is {k} uN/um under the {kind} model",
-                            device.name
-                        )));
-                    }
-                    (k * d.mass_ng).sqrt() / q
+            if let Damping::QualityFactor(q) = d.damping {
+                if k.is_nan() || k <= 0.0 {
+                    return Err(SimError::Settings(format!(
+                        "the quality factor {q} of design \"{}\" needs a stable center, but its center stiffness is {k} uN/um under the {kind} model",
+                        device.name
+                    )));
                 }
-            };
+            }
+            params.mass_ng = d.mass_ng;
+            params.damping_un_us_per_um = dttm_tables::dynamics::damping_coefficient(&d, k);
             DynamicsSource::DesignFile
         }
     };
@@ -1157,7 +1154,12 @@ pub fn firmware_table_with(
         peak_force_un: peak as f32,
         max_table_error_un: g.max_error_un as f32,
         robust_windows,
-        dynamics: None,
+        dynamics: g.dynamics.as_ref().map(|d| dttm_core::table::Dynamics {
+            mass_ng: d.mass_ng as f32,
+            damping_un_us_per_um: d.damping_un_us_per_um as f32,
+            center_crossing_us: d.center_crossing_us as f32,
+            max_period_us: d.max_period_us as f32,
+        }),
         return_path: None,
     };
     let t: &'static DeviceTable = Box::leak(Box::new(table));
