@@ -154,13 +154,24 @@ fn bad_device_options_and_refused_periods_exit_2_naming_them() {
         err.contains("control period (1 us)") && err.contains("0.3 us"),
         "{err}"
     );
-    // A period longer than the paper table's dynamics allow, once the tables carry them.
-    if let Some(d) = dttm_core::devices::PAPER_2009.dynamics {
-        if d.max_period_us < 10.0 {
-            let (code, _, err) = sim(&["--period-us", "10", "--no-trace"]);
-            assert_eq!(code, Some(2), "{err}");
-            assert!(err.contains("10 us"), "{err}");
-        }
+    // A 10 us period: longer than the paper table's dynamics allow (they say so once the
+    // table carries them). The tool reports what dttm-core's `Controller::new` decides:
+    // a refusal exits 2 naming the period; an accepted period runs (exit 0 or 1).
+    use dttm_core::controller::{Controller, ControllerConfig, Mode};
+    let table = &dttm_core::devices::PAPER_2009;
+    let mut cfg = ControllerConfig::default_for(
+        table,
+        dttm_firmware_sim::sim::SimConfig::paper(Mode::ClosedLoop).actuator_limits(),
+        Mode::ClosedLoop,
+    );
+    cfg.period_us = 10;
+    let refused = Controller::new(table, cfg, dttm_core::table::State::Center).is_err();
+    let (code, _, err) = sim(&["--period-us", "10", "--sequence", "center,up", "--no-trace"]);
+    if refused {
+        assert_eq!(code, Some(2), "{err}");
+        assert!(err.contains("10 us"), "{err}");
+    } else {
+        assert!(matches!(code, Some(0 | 1)), "{err}");
     }
     // A sweep needs --random, and takes no --period-us beside it.
     let (code, _, _) = sim(&["--period-sweep", "1,2", "--no-trace"]);

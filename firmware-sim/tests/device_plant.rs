@@ -94,8 +94,10 @@ fn the_measured_design_as_plant_keeps_the_paper_tables_in_the_firmware() {
     assert!((t.up_um - want.up_um).abs() < 1e-9);
     assert!((t.up_um - 19.650).abs() < 1e-3, "{}", t.up_um);
     assert!((t.unstable_high_um - 11.097).abs() < 1e-3);
-    assert_eq!(sim.device().design.upper.a_um, 10.46);
-    assert_eq!(sim.device().design.lower.a_um, 10.46);
+    // The frame arm `dttm calibrate` fits to the measured positions, in both parts.
+    let d = &sim.device().design;
+    assert!((d.upper.a_um - 10.46).abs() < 0.01, "{}", d.upper.a_um);
+    assert_eq!(d.lower.a_um, d.upper.a_um);
     assert_eq!(
         sim.config().firmware.fingerprint,
         Design::paper_2009().fingerprint()
@@ -122,7 +124,7 @@ fn tolerances_vary_the_device_design_not_the_firmwares() {
         cfg.variation = v;
         let sim = Simulation::new(cfg).unwrap();
         let d = &sim.device().design;
-        assert_eq!(d.upper.a_um, 10.46, "{}", v.describe());
+        assert_eq!(d.upper.a_um, measured().upper.a_um, "{}", v.describe());
         assert!(
             (d.over_etch_um - over_etch).abs() < 1e-12,
             "{}",
@@ -150,9 +152,16 @@ fn tolerances_vary_the_device_design_not_the_firmwares() {
 fn mass_and_damping_come_from_the_device_designs_dynamics() {
     let defaults = PlantParams::default();
     // No [dynamics]: the defaults, said so.
-    let d = plant_dynamics(&Design::paper_2009(), ModelKind::Prbm, defaults).unwrap();
+    let mut bare = Design::paper_2009();
+    bare.dynamics = None;
+    let d = plant_dynamics(&bare, ModelKind::Prbm, defaults).unwrap();
     assert_eq!(d.source, DynamicsSource::Defaults);
     assert_eq!(d.params, defaults);
+    // The paper's design file gives the simulator's values (20 ng, 0.45 uN us/um).
+    let d = plant_dynamics(&Design::paper_2009(), ModelKind::Prbm, defaults).unwrap();
+    assert_eq!(d.source, DynamicsSource::DesignFile);
+    assert_eq!(d.params.mass_ng, 20.0);
+    assert!((d.params.damping_un_us_per_um - 0.45).abs() < 1e-12);
     // A quality factor converts with the device's own center stiffness under its own
     // model: the beam model's 3.40 uN/um, not the PRBM table's 2.69.
     let mut dev = Design::paper_2009();
