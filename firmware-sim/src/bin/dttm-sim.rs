@@ -29,6 +29,22 @@ use std::process::ExitCode;
 use std::sync::OnceLock;
 use std::time::Instant;
 
+/// `println!` that does not panic when standard output goes away: a reader that closes
+/// the pipe (`dttm-sim --random 10000 | head`) ends the run quietly with status 0, as for
+/// the `dttm` tool; any other write error ends it with status 2.
+macro_rules! println {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = writeln!(std::io::stdout(), $($arg)*) {
+            if e.kind() == std::io::ErrorKind::BrokenPipe {
+                std::process::exit(0);
+            }
+            eprintln!("dttm-sim: cannot write to standard output: {e}");
+            std::process::exit(2);
+        }
+    }};
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum ModeArg {
     Open,
