@@ -135,8 +135,10 @@ pub struct Plant {
 }
 
 impl Plant {
-    /// A shuttle at rest at `x_um`.
-    pub fn new(curve: DeviceCurve, params: PlantParams, x_um: f64) -> Plant {
+    /// A shuttle at rest at `x_um` (reached from center: for a device whose parts snap,
+    /// on the branch the way out from center leads to).
+    pub fn new(mut curve: DeviceCurve, params: PlantParams, x_um: f64) -> Plant {
+        curve.observe(x_um);
         Plant {
             curve,
             params,
@@ -184,6 +186,19 @@ impl Plant {
                 }
             }
         }
+        // A part that reached its fold in this step has snapped: the next step's force is
+        // its new branch's.
+        self.curve.observe(self.state.x_um);
+    }
+
+    /// Puts the shuttle at rest at `x_um` (the parts on the branch that a slow way there
+    /// from where it was leads to).
+    pub fn place_at_rest(&mut self, x_um: f64) {
+        self.state = Shuttle {
+            x_um,
+            v_um_per_us: 0.0,
+        };
+        self.curve.observe(x_um);
     }
 
     /// Kinetic plus device energy, pJ (the device's energy is zero at x = 0).

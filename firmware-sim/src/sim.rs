@@ -585,8 +585,24 @@ impl Simulation {
         let k_center = table
             .lookup(t.center_um)
             .map_or(f64::NAN, |c| c.stiffness_un_per_um);
+        let loops: Vec<String> = table
+            .snap_loops()
+            .iter()
+            .flatten()
+            .map(|l| {
+                format!(
+                    "out at {:+.3} um, back in at {:+.3} um",
+                    l.outer_um, l.inner_um
+                )
+            })
+            .collect();
+        let snaps = if loops.is_empty() {
+            String::new()
+        } else {
+            format!("; parts snap ({}): both paths tabulated", loops.join("; "))
+        };
         format!(
-            "plant: \"{}\", {} model; stable {:.3} / {:.3} / {:.3} um, unstable {:.3} / {:.3} um; mass {:.2} ng, damping {:.3} uN us/um (Q {:.1} at center), {}; comb gain {:.4}; force table of {} nodes over {lo:.2} .. {hi:.2} um, solved in {:.2} s",
+            "plant: \"{}\", {} model; stable {:.3} / {:.3} / {:.3} um, unstable {:.3} / {:.3} um; mass {:.2} ng, damping {:.3} uN us/um (Q {:.1} at center), {}; comb gain {:.4}; force table of {} nodes over {lo:.2} .. {hi:.2} um, solved in {:.2} s{snaps}",
             self.instance.design.name,
             table.kind(),
             t.down_um,
@@ -954,8 +970,7 @@ impl Simulation {
             State::Center => self.truth.center_um,
             State::Up => self.truth.up_um,
         };
-        self.plant.state.x_um = x;
-        self.plant.state.v_um_per_us = 0.0;
+        self.plant.place_at_rest(x);
         let _ = ForceActuator::set_force_un(&mut self.actuator, 0.0);
         self.ctrl.reset(s);
         while self.ctrl.pop_event().is_some() {}
@@ -1057,8 +1072,9 @@ impl Summary {
 }
 
 /// The firmware tables of `design`, made at run time the way a firmware build script
-/// makes them (dttm-tables' generator), and kept for the rest of the process (the
-/// controller holds `&'static` tables). Made once per design.
+/// makes them (dttm-tables' generator: the loading path, the return path of a design
+/// whose parts snap, the dynamics of its `[dynamics]`), and kept for the rest of the
+/// process (the controller holds `&'static` tables). Made once per design.
 pub fn firmware_table_for(design: &Design) -> Result<&'static DeviceTable, String> {
     firmware_table_with(design, None)
 }
@@ -1160,7 +1176,20 @@ pub fn firmware_table_with(
             center_crossing_us: d.center_crossing_us as f32,
             max_period_us: d.max_period_us as f32,
         }),
-        return_path: None,
+        return_path: match &g.return_path {
+            None => None,
+            Some(r) => Some(dttm_core::table::ReturnPath {
+                force: ForceTable {
+                    x_min_um: g.x_min_um as f32,
+                    step_um: g.step_um as f32,
+                    inv_step: (1.0 / g.step_um) as f32,
+                    coeffs: Box::leak(r.coeffs.clone().into_boxed_slice()),
+                    energy_pj: Box::leak(r.energies.clone().into_boxed_slice()),
+                },
+                unstable_low_um: r.unstable_low_um as f32,
+                unstable_high_um: r.unstable_high_um as f32,
+            }),
+        },
     };
     let t: &'static DeviceTable = Box::leak(Box::new(table));
     made.lock().expect("table list").push((key, prov, t));

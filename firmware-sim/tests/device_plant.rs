@@ -12,6 +12,7 @@ use dttm_tables::analysis::{self, State as AState};
 use dttm_tables::beam::BeamDevice;
 use dttm_tables::design::{Damping, Design, DynamicsSpec, ModelKind};
 use dttm_tables::model::Device;
+use dttm_tables::path::PathKind;
 use std::path::Path;
 
 fn measured() -> Design {
@@ -273,4 +274,41 @@ fn on_a_device_unlike_its_tables_the_closed_loop_never_claims_a_false_state() {
         assert_eq!(sim.actuator().violations, 0);
         assert_eq!(sim.plant().curve.fallback_failures, 0);
     }
+}
+
+#[test]
+fn a_device_whose_parts_snap_is_simulated_on_both_its_paths() {
+    // designs/stiff-frame.toml: out from center a part snaps at +/-11.06 um, on the way
+    // back at +/-6.96 um; the firmware carries both paths too.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../designs/stiff-frame.toml");
+    let design = Design::from_file(&path).unwrap();
+    let fw = dttm_firmware_sim::sim::firmware_table_for(&design).unwrap();
+    let rp = fw.return_path.expect("the tables carry the return path");
+    assert!(
+        (f64::from(rp.unstable_high_um) - 8.598).abs() < 1e-3,
+        "{}",
+        rp.unstable_high_um
+    );
+    let mut cfg = SimConfig::paper(Mode::ClosedLoop);
+    cfg.firmware = fw;
+    cfg.nominal = design;
+    let mut sim = Simulation::new(cfg).unwrap();
+    let [_, high] = sim.plant().curve.table().snap_loops();
+    let high = high.expect("a loop above center");
+    let between = 0.5 * (high.inner_um + high.outer_um);
+    assert_eq!(sim.plant().curve.path_at(between), PathKind::Loading);
+    let up = sim.switch_to(State::Up);
+    assert_ne!(up.verdict, Verdict::Wrong, "{up:?}");
+    assert_eq!(up.actual, State::Up, "{up:?}");
+    // Past the fold and resting at up: the way back in is the return path.
+    assert_eq!(sim.plant().curve.path_at(between), PathKind::Return);
+    assert_eq!(sim.plant().curve.path_at(-between), PathKind::Loading);
+    sim.idle(20);
+    let back = sim.switch_to(State::Center);
+    assert_ne!(back.verdict, Verdict::Wrong, "{back:?}");
+    assert_eq!(back.actual, State::Center, "{back:?}");
+    assert_eq!(sim.plant().curve.path_at(between), PathKind::Loading);
+    // The truth's points of no return are the loading path's; the device rests at its
+    // stable points either way.
+    assert!((sim.truth().unstable_high_um - 10.241).abs() < 1e-3);
 }
