@@ -1176,9 +1176,10 @@ pub fn firmware_table_with(
             center_crossing_us: d.center_crossing_us as f32,
             max_period_us: d.max_period_us as f32,
         }),
-        return_path: match &g.return_path {
-            None => None,
-            Some(r) => Some(dttm_core::table::ReturnPath {
+        return_path: g
+            .return_path
+            .as_ref()
+            .map(|r| dttm_core::table::ReturnPath {
                 force: ForceTable {
                     x_min_um: g.x_min_um as f32,
                     step_um: g.step_um as f32,
@@ -1189,7 +1190,6 @@ pub fn firmware_table_with(
                 unstable_low_um: r.unstable_low_um as f32,
                 unstable_high_um: r.unstable_high_um as f32,
             }),
-        },
     };
     let t: &'static DeviceTable = Box::leak(Box::new(table));
     made.lock().expect("table list").push((key, prov, t));
