@@ -117,7 +117,15 @@ fn the_plant_can_be_another_model_or_design_than_the_tables() {
         fw.contains("\"paper-2009\" (PRBM model") && fw.contains("20.953"),
         "{fw}"
     );
-    assert!(fw.contains("control period 1 us"), "{fw}");
+    // The controller's default period for the paper's tables (from their dynamics).
+    use dttm_core::controller::{ControllerConfig, Mode};
+    let period = ControllerConfig::default_for(
+        &dttm_core::devices::PAPER_2009,
+        dttm_firmware_sim::sim::SimConfig::paper(Mode::ClosedLoop).actuator_limits(),
+        Mode::ClosedLoop,
+    )
+    .period_us;
+    assert!(fw.contains(&format!("control period {period} us")), "{fw}");
     exit_matches_summary(code, &text);
     assert!(!text.contains("WRONG CLAIM"), "{text}");
 

@@ -237,6 +237,7 @@ fn the_control_period_is_configurable_and_checked() {
         other => panic!("period 0 accepted: {:?}", other.err()),
     }
     let mut cfg = SimConfig::paper(Mode::ClosedLoop);
+    cfg.period_us = Some(1);
     cfg.dt_us = 0.3;
     match Simulation::new(cfg) {
         Err(SimError::Settings(e)) => assert!(e.contains("(1 us)") && e.contains("0.3"), "{e}"),
