@@ -520,8 +520,15 @@ impl Simulation {
         act_params.gain = [instance.comb_gain; 2];
         let actuator = CombDriveModel::new(act_params);
         let sensor = CapacitiveSensor::new(cfg.sensor, Rng::fork(cfg.seed, 0x5e750));
-        let ctrl = Controller::new(cfg.firmware, ctrl_cfg, State::Center)
-            .map_err(|e| SimError::Config(format!("{e} (control period {period} us)")))?;
+        let ctrl = Controller::new(cfg.firmware, ctrl_cfg, State::Center).map_err(|e| {
+            // Name the period unless the controller's reason does.
+            let e = e.to_string();
+            if e.contains(&format!("{period} us")) {
+                SimError::Config(e)
+            } else {
+                SimError::Config(format!("{e} (control period {period} us)"))
+            }
+        })?;
         let mut sim = Simulation {
             ctrl_cfg,
             instance,
@@ -630,8 +637,15 @@ impl Simulation {
             dttm_core::table::ModelKind::Beam => "beam",
             _ => "other",
         };
+        let dynamics = match &f.dynamics {
+            Some(d) => format!(
+                "dynamics {} ng, longest period {:.2} us",
+                d.mass_ng, d.max_period_us
+            ),
+            None => "no dynamics (no period refused for its length)".into(),
+        };
         format!(
-            "firmware: tables of \"{}\" ({model} model, fingerprint {:016x}); stable {:.3} / {:.3} / {:.3} um, unstable {:.3} / {:.3} um; {} loop, control period {} us",
+            "firmware: tables of \"{}\" ({model} model, fingerprint {:016x}); stable {:.3} / {:.3} / {:.3} um, unstable {:.3} / {:.3} um; {dynamics}; {} loop, control period {} us",
             f.name,
             f.fingerprint,
             e.down_um,

@@ -181,6 +181,21 @@ fn bad_device_options_and_refused_periods_exit_2_naming_them() {
     } else {
         assert!(matches!(code, Some(0 | 1)), "{err}");
     }
+    // Without the tables' dynamics nothing refuses it: the run says so and runs.
+    let (code, text, err) = sim(&[
+        "--period-us",
+        "10",
+        "--firmware-without-dynamics",
+        "--sequence",
+        "center,up",
+        "--no-trace",
+    ]);
+    assert!(matches!(code, Some(0 | 1)), "{err}");
+    let fw = text.lines().find(|l| l.starts_with("firmware:")).unwrap();
+    assert!(
+        fw.contains("no dynamics") && fw.contains("control period 10 us"),
+        "{fw}"
+    );
     // A sweep needs --random, and takes no --period-us beside it.
     let (code, _, _) = sim(&["--period-sweep", "1,2", "--no-trace"]);
     assert_eq!(code, Some(2));

@@ -14,7 +14,7 @@
 
 use clap::{Parser, ValueEnum};
 use dttm_core::controller::Mode;
-use dttm_core::table::State;
+use dttm_core::table::{DeviceTable, State};
 use dttm_firmware_sim::fault::FaultSpec;
 use dttm_firmware_sim::sim::{
     firmware_table_for, firmware_table_with, random_targets, robust_spec_for, SimConfig, SimError,
@@ -133,6 +133,11 @@ struct Args {
     /// line per period, then the longest period that keeps 99.9 %.
     #[arg(long, value_delimiter = ',', requires = "random")]
     period_sweep: Vec<u64>,
+    /// Give the firmware its tables without their dynamics (as a design file without
+    /// `[dynamics]` builds them): the controller then refuses no period for its length
+    /// (and defaults to 1 us), so that a sweep shows what a refused period would do.
+    #[arg(long)]
+    firmware_without_dynamics: bool,
     /// The plant's integration step (RK4), us.
     #[arg(long, default_value_t = dttm_firmware_sim::plant::DEFAULT_DT_US)]
     dt_us: f64,
@@ -254,6 +259,9 @@ fn base_config(a: &Args) -> Result<SimConfig, String> {
     if a.robust {
         cfg.firmware = firmware_table_with(&cfg.nominal, Some(robust_spec(a)?))?;
     }
+    if a.firmware_without_dynamics {
+        cfg.firmware = without_dynamics(cfg.firmware);
+    }
     cfg.seed = a.seed;
     if a.no_stops {
         cfg.plant.stop_um = None;
@@ -267,6 +275,26 @@ fn base_config(a: &Args) -> Result<SimConfig, String> {
         })
         .collect();
     Ok(cfg)
+}
+
+/// `table` with `dynamics: None`, made once per table.
+fn without_dynamics(table: &'static DeviceTable) -> &'static DeviceTable {
+    type Made = std::sync::Mutex<Vec<(usize, &'static DeviceTable)>>;
+    static MADE: OnceLock<Made> = OnceLock::new();
+    let key = table as *const DeviceTable as usize;
+    let mut made = MADE
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|p| p.into_inner());
+    if let Some((_, t)) = made.iter().find(|(k, _)| *k == key) {
+        return t;
+    }
+    let t: &'static DeviceTable = Box::leak(Box::new(DeviceTable {
+        dynamics: None,
+        ..*table
+    }));
+    made.push((key, t));
+    t
 }
 
 fn base_nominal(a: &Args) -> Result<Design, String> {
