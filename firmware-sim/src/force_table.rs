@@ -684,7 +684,14 @@ impl DeviceCurve {
     /// Whole-device force at `x_um`, uN.
     #[inline]
     pub fn force_un(&mut self, x_um: f64) -> f64 {
-        match self.table.force_un_on(self.path_at(x_um), x_um) {
+        let t = &*self.table;
+        // The integrator's hot path: a device whose paths are one needs no branch state.
+        let f = if t.ret.is_none() {
+            t.force_un(x_um)
+        } else {
+            t.force_un_on(self.path_at(x_um), x_um)
+        };
+        match f {
             Some(f) => f,
             None => self.fallback(x_um).0,
         }
