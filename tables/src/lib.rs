@@ -16,6 +16,7 @@
 //!   damping): natural frequencies, ring-down, the center-well crossing time, the
 //!   longest control period, and whether open-loop switching to center can work.
 //! - [`codegen`]: the Rust source of a device's tables for `dttm-core` (build scripts).
+//! - [`random`]: the one convention for seeded random streams (Monte Carlo, simulator).
 //! - [`explore`]: design exploration: maps over two parameters, Monte Carlo over process
 //!   tolerances with robust switching windows, calibration to a measured device.
 //!
@@ -42,4 +43,5 @@ pub mod force_model;
 pub mod model;
 pub mod path;
 pub mod plot;
+pub mod random;
 pub mod report;

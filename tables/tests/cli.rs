@@ -268,7 +268,16 @@ fn curve_refuses_bad_ranges_naming_the_option() {
 
 #[test]
 fn solver_failures_exit_4_with_the_position_and_reason() {
-    // Thousands of um are far beyond anything the beams can reach: no energy minimum.
+    // A design near the paper's on which Newton does not converge at x = +42.86 um (found
+    // by the bounds census): the analysis stops there and says so. Displacements beyond
+    // reach are refused before anything is solved (exit 2, below).
+    let design = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/newton-fails.toml");
+    let r = dttm(&["check", "--design", design]);
+    assert_eq!(r.code, 4, "{}", r.err);
+    assert!(r.err.contains("solver failure"), "{}", r.err);
+    assert!(r.err.contains("x = ") && r.err.contains(" um"), "{}", r.err);
+    assert!(r.out.is_empty(), "no partial output: {}", r.out);
+
     let r = dttm(&[
         "curve",
         "--from-um",
@@ -278,10 +287,13 @@ fn solver_failures_exit_4_with_the_position_and_reason() {
         "--points",
         "3",
     ]);
-    assert_eq!(r.code, 4, "{}", r.err);
-    assert!(r.err.contains("solver failure"), "{}", r.err);
-    assert!(r.err.contains("x = ") && r.err.contains(" um"), "{}", r.err);
-    assert!(r.out.is_empty(), "no partial CSV: {}", r.out);
+    assert_eq!(r.code, 2, "{}", r.err);
+    assert!(
+        r.err.contains("--from-um") && r.err.contains("500"),
+        "{}",
+        r.err
+    );
+    assert!(r.out.is_empty(), "{}", r.out);
 }
 
 #[test]

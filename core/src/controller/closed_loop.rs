@@ -2,48 +2,63 @@
 //! come to rest, judge by the rest.
 //!
 //! - **Locating.** Every command starts from where the readings say the shuttle is, also
-//!   after a fault or a [`super::Controller::reset`]: the first fresh reading within
+//!   after a fault or a [`super::Controller::reset`]: a fresh reading within
 //!   `verify_tolerance_um` of a stable point the controller knows (and not moving) starts
-//!   the leg at once (a command to where it already rests ends verified); otherwise the
-//!   controller waits for the shuttle to come to rest and judges that rest first.
+//!   the leg at the next step (a command to where it already rests ends verified);
+//!   otherwise the controller waits for the shuttle to come to rest and judges that rest
+//!   first. A leg always starts at the step after the one that located or judged the
+//!   shuttle (the `Starting` phase): the costliest steps do not add up.
 //! - **Driving.** Each leg drives with the weakest usable force of its window (the
 //!   threshold plus margin plus half the resolution), ramped over `ramp_us`, until the
-//!   shuttle passes the
-//!   leg's release point, or will pass it before the next step at its measured speed (a
-//!   snapping shuttle moves several um per period); then it releases. The release point
-//!   is learned ([`super::learning`]): at first the table's point of no return (the
-//!   return path's when leaving an outer state of a design whose parts snap) plus 5 % of
-//!   the way on, later beyond every release that fell back. A drive that reaches no
-//!   release point within `timeout_us` releases and counts as no progress.
-//! - **Settling.** From the release until the shuttle first turns back, the controller
-//!   brakes: away from the target's stable point it applies `-gain * v` (v from the last
-//!   two readings), capped at 80 % of the table's threshold that would pull the state of
-//!   the basin the shuttle is in away, and by the actuator. A force against the velocity
-//!   only takes energy out, so the brake cannot carry the shuttle over a barrier; a
-//!   proportional (not bang-bang) brake keeps the sampled loop from reversing the shuttle
-//!   within a period and pumping energy in, and once the shuttle turns back the brake
-//!   stops for good (sampled every period it would lag the fast swing in the well). The
-//!   shuttle is **still** when its readings stayed within `verify_tolerance_um` of each
-//!   other for `settle_us / 5`; its rest position is the middle of those readings.
+//!   shuttle passes the leg's release point, or will pass it within the coming period at
+//!   its speed (a snapping shuttle moves several um per period: one more period of drive
+//!   would fling it into the far well). The release point is learned
+//!   ([`super::learning`]): at first the table's point of no return (the return path's
+//!   when leaving an outer state of a design whose parts snap) plus 5 % of the way on. A
+//!   drive that reaches no release point within `timeout_us` releases and counts as no
+//!   progress.
+//! - **Braking.** From the release (once the shuttle is past the release point) until it
+//!   first turns back, the controller brakes with `-gain * v`, on `v` the velocity
+//!   foreseen over the coming period (the last one carried on by its change: a brake on
+//!   the last period's speed lags the shuttle by a period), and not at all while the
+//!   shuttle is turning (the last and the foreseen velocity disagree) or too slow to
+//!   measure. While the shuttle falls in towards the target, the brake stays below half
+//!   the pull of the table's curve there, so that it cannot stop the shuttle just past
+//!   its point of no return and make it fall back. It is capped at 80 % of the table's
+//!   threshold that would pull the state of the basin the shuttle is in away, and by the
+//!   actuator; with the table's moving mass, the gain is at most half the mass over the
+//!   period (at most half the speed taken per period). A force against the velocity only
+//!   takes energy out; the center well's later swings are not braked (sampled at a
+//!   period of its own time scale the brake would lag and pump), an outer well's are, on
+//!   the swings away from its stable point (soft and slow, the brake keeps up; that is
+//!   where a shuttle that fell back would otherwise fly out of the well).
+//! - **Still.** The shuttle is still when its readings stayed within
+//!   `verify_tolerance_um` of each other for `settle_us / 5`; its rest position is the
+//!   middle of the readings of the second half of that time (the ringing decayed most).
 //! - **Judging a rest.** The rest belongs to the state whose learned stable point is
 //!   nearest (the device's own ordering D < C < U), and counts only within a band of the
 //!   state's table position ([`super::REST_BAND_FRACTION`]); it teaches the controller
 //!   that state's stable point. In the leg's target: verified, and the next leg starts
-//!   (through center) or the switch ends. Back where the leg started after a release: the
-//!   release fell back; the release point moves beyond the farthest point reached and
-//!   the leg is tried again (not a failed try while the release can still move). Anywhere
-//!   else (beyond the target, off every band, not still within `settle_us`, no progress):
-//!   a failed try, retried from where the shuttle rests with the force stepped within
-//!   the window by `1 / max_tries` of its usable range: stronger after no progress or
-//!   falling short, weaker after an overshoot. After `max_tries` failed tries of a leg
-//!   (or three times that many tries over the whole command) the switch ends in
+//!   (through center) or the switch ends. Back where the leg started after a release at
+//!   the release point: the release fell back; it moves beyond the farthest point reached
+//!   and the leg is tried again (not a failed try while the release can still move). Back
+//!   after an early release (made because the point would be passed within the period):
+//!   the next tries look half as far ahead. Back after passing the target's stable point
+//!   (through its well and over the barrier it came from), or beyond the target: too much
+//!   energy, a weaker force (at the weakest, a ramp twice as long) and a release moved
+//!   back if fall-backs had moved it on. Anywhere else (off every band, not still within
+//!   `settle_us`, no progress): a failed try, retried from where the shuttle rests, with
+//!   the force stepped within the window by `1 / max_tries` of its usable range (stronger
+//!   after no progress or falling short). After `max_tries` failed tries of a leg (or
+//!   three times that many tries over the whole command) the switch ends in
 //!   [`Fault::TriesExhausted`].
 //! - **Readings.** A reading that is NaN, outside the table's range widened by 25 % of
 //!   its span on each side (the outer wells are soft: a legitimate overshoot can leave
 //!   the table's range), time-stamped in the future, or older than `stale_after_us` (or
 //!   none at all for that long) is a fault at once ([`Fault::SensorNotFinite`],
 //!   [`Fault::SensorOutOfRange`], [`Fault::SensorFromFuture`], [`Fault::SensorStale`]),
-//!   never a position; the force is released at the same step.
+//!   never a position; the force is released at the same step. A caller's clock that goes
+//!   back drops the readings kept.
 
 use super::{
     driving, math, max_num, min_num, waiting, Activity, After, Brake, ClosedPhase, Controller,
@@ -53,6 +68,17 @@ use super::{
 /// A reading this close to a known stable point starts a leg at once only if the shuttle
 /// moves less than `verify_tolerance_um` in this many us at its measured speed.
 const SLOW_US: f32 = 10.0;
+
+/// The velocity over the coming period from the last (`v`) and the one before (`prev_v`,
+/// NaN: unknown; `even`: the readings lay one period apart), um/us; NaN when `v` is.
+#[inline(always)]
+fn foresee(v: f32, prev_v: f32, even: bool) -> f32 {
+    if prev_v.is_nan() || !even {
+        v
+    } else {
+        v + (v - prev_v)
+    }
+}
 
 /// Whether `x` lies beyond `mark` along the travel (upwards or downwards).
 #[inline(always)]
@@ -115,10 +141,23 @@ impl Controller {
                 ..
             } => self.drive(leg, since_us, reading.x_um, now_us),
             Activity::Closed {
-                job,
-                phase: ClosedPhase::Starting,
+                mut job,
+                phase: ClosedPhase::Starting { retry },
             } => match job.known {
-                Some(from) => self.start_leg(job, from, now_us),
+                Some(from) => match self.plan_leg(&mut job, from) {
+                    Some(leg) => {
+                        if let Some(after) = retry {
+                            self.log(Event::Retry {
+                                try_no: job.failures.saturating_add(1),
+                                force_un: leg.force_un,
+                                after,
+                                at_us: now_us,
+                            });
+                        }
+                        self.begin(job, leg, now_us)
+                    }
+                    None => self.finish(from),
+                },
                 None => self.settle_anew(job, now_us),
             },
             _ => self.settle(reading, now_us),
@@ -176,20 +215,17 @@ impl Controller {
     /// The next leg (from `job.known`) starts at the next step: the step that judged a
     /// rest has done its share (the worst step is what an interrupt budget must hold).
     fn start_next_step(&mut self, job: Job, now_us: u64) -> Outputs {
-        self.activity = Activity::Closed {
-            job,
-            phase: ClosedPhase::Starting,
-        };
-        waiting(self.next(now_us))
+        self.retry_next_step(job, None, now_us)
     }
 
-    /// Plans the next leg from `from` and starts driving it; ends the switch when `from`
-    /// is the target.
-    fn start_leg(&mut self, mut job: Job, from: State, now_us: u64) -> Outputs {
-        match self.plan_leg(&mut job, from) {
-            Some(leg) => self.begin(job, leg, now_us),
-            None => self.finish(from),
-        }
+    /// [`Controller::start_next_step`], as a retry after `retry` (logged then, with the
+    /// force it plans).
+    fn retry_next_step(&mut self, job: Job, retry: Option<Fault>, now_us: u64) -> Outputs {
+        self.activity = Activity::Closed {
+            job,
+            phase: ClosedPhase::Starting { retry },
+        };
+        waiting(self.next(now_us))
     }
 
     /// Starts driving `leg` at `now_us`.
@@ -202,35 +238,27 @@ impl Controller {
                 since_us: now_us,
             },
         };
-        driving(self.ramped(leg.force_un, 0), self.next(now_us))
+        driving(self.ramped(&leg, 0), self.next(now_us))
     }
 
     fn drive(&mut self, leg: Leg, since_us: u64, x: f32, now_us: u64) -> Outputs {
         let next = self.next(now_us);
-        let on_the_point = matches!(
-            self.activity,
-            Activity::Closed {
-                job: Job {
-                    on_the_point: true,
-                    ..
-                },
-                ..
-            }
-        );
+        let halvings = match &self.activity {
+            Activity::Closed { job, .. } => job.early_fell_back,
+            _ => 0,
+        };
         let v = self.velocity_ahead();
         // Released when past the release point, or when it will be past it before the
         // next step at its speed (a snapping shuttle moves several um per period: the
-        // drive of one more period would fling it into the far well).
-        let ahead = x + v.unwrap_or(0.0) * self.cfg.period_us as f32;
+        // drive of one more period would fling it into the far well); after early
+        // releases that fell back, when it will be past it sooner than that.
+        let horizon = self.cfg.period_us as f32 / f32::from(1u8 << halvings.min(4));
+        let ahead = x + v.unwrap_or(0.0) * horizon;
         let past = beyond(leg.upwards, x, leg.release_um);
-        let early = !on_the_point && beyond(leg.upwards, ahead, leg.release_um);
+        let early = beyond(leg.upwards, ahead, leg.release_um);
         if past || early {
             self.log(Event::PointOfNoReturn {
                 x_um: x,
-                at_us: now_us,
-            });
-            self.log(Event::Released {
-                x_um: Some(x),
                 at_us: now_us,
             });
             let (brake, force) = match (past, v) {
@@ -263,7 +291,7 @@ impl Controller {
             });
             return waiting(next);
         }
-        driving(self.ramped(leg.force_un, driven_us), next)
+        driving(self.ramped(&leg, driven_us), next)
     }
 
     fn settle(&mut self, reading: Reading, now_us: u64) -> Outputs {
@@ -271,7 +299,6 @@ impl Controller {
         let tol = self.cfg.verify_tolerance_um;
         let dwell_us = u64::from(self.dwell_us);
         let settle_us = u64::from(self.cfg.settle_us);
-        let v = self.velocity_ahead();
         // Updated in place: the dwell, the reach, the first swing's brake.
         let Activity::Closed {
             phase:
@@ -311,6 +338,12 @@ impl Controller {
         }
         let still = reading.at_us.saturating_sub(dwell.since_us) >= dwell_us;
         let timed_out = now_us.saturating_sub(*since_us) >= settle_us;
+        if still || timed_out {
+            return self.settled(still, x, now_us);
+        }
+        // Not `velocity_ahead()`: the activity is borrowed (the fields are disjoint).
+        let v = foresee(self.v_um_per_us, self.prev_v, self.even);
+        let v = if v.is_nan() { None } else { Some(v) };
         // Whom the brake of the first swing aims at, if it acts.
         let mut first_swing = None;
         let mut ring_down = true;
@@ -338,24 +371,26 @@ impl Controller {
             }
             ring_down = *brake == Brake::Off;
         }
-        if !(still || timed_out) {
-            let Some(v) = v else {
-                return waiting(self.next(now_us));
-            };
-            let force = match first_swing {
-                Some(aim) => self.brake_force(aim, v, x, true),
-                // After the first swing: in an outer well (soft, slow: the sampled brake
-                // leads its swing by far less than a quarter period) the brake rings the
-                // shuttle down, on the swings away from the stable point (that is where a
-                // shuttle that fell back would otherwise fly out of the soft well).
-                None if ring_down => match self.learned.equilibria.classify(x) {
-                    Ok(here) if here != State::Center => self.brake_force(here, v, x, false),
-                    _ => 0.0,
-                },
-                None => 0.0,
-            };
-            return driving(force, self.next(now_us));
-        }
+        let Some(v) = v else {
+            return waiting(self.next(now_us));
+        };
+        let force = match first_swing {
+            Some(aim) => self.brake_force(aim, v, x, true),
+            // After the first swing: in an outer well (soft, slow: the sampled brake
+            // leads its swing by far less than a quarter period) the brake rings the
+            // shuttle down, on the swings away from the stable point (that is where a
+            // shuttle that fell back would otherwise fly out of the soft well).
+            None if ring_down => match self.learned.equilibria.classify(x) {
+                Ok(here) if here != State::Center => self.brake_force(here, v, x, false),
+                _ => 0.0,
+            },
+            None => 0.0,
+        };
+        driving(force, self.next(now_us))
+    }
+
+    /// The shuttle came to rest (`still`), or `settle_us` passed without: judge it.
+    fn settled(&mut self, still: bool, x: f32, now_us: u64) -> Outputs {
         let (mut job, after, dwell) = match &self.activity {
             Activity::Closed {
                 job,
@@ -489,13 +524,13 @@ impl Controller {
         let target_um = self.learned.equilibria.position_um(leg.to);
         if beyond(leg.upwards, reach_um, target_um) {
             // Through the target's well and back over the barrier it came from.
-            job.on_the_point = false;
+            job.early_fell_back = 0;
             self.move_back(&leg, now_us);
             return self.failed(job, reason, found, Force::Weaker, now_us);
         }
         if early {
-            // The early release was too early: the next tries release on the point.
-            job.on_the_point = true;
+            // The early release was too early: the next tries look less far ahead.
+            job.early_fell_back = job.early_fell_back.saturating_add(1);
             return self.failed(job, reason, found, Force::Same, now_us);
         }
         let moved = self
@@ -571,33 +606,36 @@ impl Controller {
         let step = 1.0 / f32::from(math::max_u8(self.cfg.max_tries, 1));
         job.level = match force {
             Force::Stronger => math::min(job.level + step, 1.0),
-            Force::Weaker => math::max(job.level - step, 0.0),
+            Force::Weaker => {
+                if job.level <= 0.0 {
+                    // Already the weakest force: a slower ramp brings less energy.
+                    job.slower = job.slower.saturating_add(1).min(3);
+                }
+                math::max(job.level - step, 0.0)
+            }
             Force::Same => job.level,
         };
-        let leg = match job.known {
-            Some(s) => self.plan_leg(&mut job, s),
-            None => None,
-        };
-        self.log(Event::Retry {
-            try_no: job.failures.saturating_add(1),
-            force_un: leg.map_or(0.0, |l| l.force_un),
-            after: reason,
-            at_us: now_us,
-        });
-        match (leg, job.known) {
-            (Some(_), _) => self.start_next_step(job, now_us),
-            // At rest in the target after all (a leg that ended there the wrong way).
-            (None, Some(s)) => self.finish(s),
+        match job.known {
+            // The retry starts (and is logged, with its force) at the next step.
+            Some(_) => self.retry_next_step(job, Some(reason), now_us),
             // Off every stable point: rest (or free) first.
-            (None, None) => self.settle_anew(job, now_us),
+            None => {
+                self.log(Event::Retry {
+                    try_no: job.failures.saturating_add(1),
+                    force_un: 0.0,
+                    after: reason,
+                    at_us: now_us,
+                });
+                self.settle_anew(job, now_us)
+            }
         }
     }
 
     /// The drive force `driven_us` into a leg, ramped linearly up to `force_un` over
     /// `ramp_us` so that the shuttle follows its curve up to the threshold instead of
     /// being flung at the point of no return by a step.
-    fn ramped(&self, force_un: f32, driven_us: u64) -> f32 {
-        let ramp = self.cfg.ramp_us;
+    fn ramped(&self, leg: &Leg, driven_us: u64) -> f32 {
+        let (force_un, ramp) = (leg.force_un, leg.ramp_us);
         if ramp == 0 || driven_us >= u64::from(ramp) {
             return force_un;
         }
@@ -639,11 +677,12 @@ impl Controller {
     /// it with the table's curve and mass was tried: on a device unlike its table the
     /// curve's force makes a phantom speed that the brake then pumps.)
     fn velocity_ahead(&self) -> Option<f32> {
-        let v = self.velocity()?;
-        if self.prev_v.is_nan() || !self.even {
-            return Some(v);
+        let v = foresee(self.v_um_per_us, self.prev_v, self.even);
+        if v.is_nan() {
+            None
+        } else {
+            Some(v)
         }
-        Some(v + (v - self.prev_v))
     }
 
     /// Braking on the first swing after `leg`'s release (see the module docs); 0 when
