@@ -160,4 +160,7 @@ fn the_runtime_firmware_table_of_the_paper_design_is_the_built_one() {
     assert_eq!(t.force.coeffs, p.force.coeffs);
     assert_eq!(t.windows, p.windows);
     assert_eq!(t.equilibria, p.equilibria);
+    assert_eq!(t.dynamics, p.dynamics);
+    assert!(t.dynamics.is_some(), "the paper's design has [dynamics]");
+    assert_eq!(t.model, p.model);
 }
