@@ -1101,11 +1101,12 @@ pub fn firmware_table_with(
 ) -> Result<&'static DeviceTable, String> {
     use dttm_core::table::{Equilibria, ForceTable, ModelKind, SwitchWindow};
     use std::sync::{Mutex, OnceLock};
-    type Made = Mutex<Vec<(u64, String, &'static DeviceTable)>>;
+    type Made = Mutex<Vec<(String, String, &'static DeviceTable)>>;
     static MADE: OnceLock<Made> = OnceLock::new();
-    // The fingerprint leaves out the model: the same design under the beam model is
-    // another table.
-    let key = design.fingerprint() ^ (design.model_kind as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    // Keyed by the whole design as its file would say it: the fingerprint leaves out the
+    // model, the name and `[dynamics]`, and each of them changes the table (the model its
+    // curve, the name its `name`, the dynamics its period limit).
+    let key = design.to_toml();
     let prov = robust.map(|r| r.provenance.clone()).unwrap_or_default();
     let made = MADE.get_or_init(|| Mutex::new(Vec::new()));
     if let Some((_, _, t)) = made

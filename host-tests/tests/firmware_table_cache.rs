@@ -1,15 +1,14 @@
 //! `dttm_firmware_sim::sim::firmware_table_for` keeps one table per design for the rest
 //! of the process. It must tell two designs apart whenever their tables differ.
 //!
-//! FAILS (opt-in, a separate process on purpose): the cache is keyed by
-//! `Design::fingerprint`, which leaves out `[dynamics]` (and the name), so the paper's
-//! design with `mass_ng = 200` asked after the paper's own gets the 20 ng table, with the
-//! 20 ng period limit.
+//! The cache was once keyed by `Design::fingerprint`, which leaves out `[dynamics]` (and
+//! the name): the paper's design with `mass_ng = 200` asked after the paper's own got the
+//! 20 ng table, with the 20 ng period limit. It is keyed by the whole design now. (A test
+//! file of its own: the cache lives for the process.)
 use dttm_firmware_sim::sim::firmware_table_for;
 use dttm_tables::design::{Damping, Design, DynamicsSpec};
 
 #[test]
-#[ignore = "fails: firmware_table_for's cache ignores [dynamics] (see the module docs)"]
 fn a_heavier_shuttle_gets_its_own_tables() {
     let paper = Design::paper_2009();
     let mut heavy = paper.clone();
