@@ -23,11 +23,11 @@
 //!
 //! Promises: inside its range the table's force is continuous with a continuous
 //! derivative (the Hermite interpolant is C1) on every interval but one holding a snap,
-//! where it is the straight line between the nodes (a cubic cannot follow the jump; the
-//! shuttle crosses such an interval in nanoseconds); its energy is exactly the integral of
-//! its force between snaps (node energies are accumulated from the cubics, anchored at the
-//! solver's energy at x = 0, and on each stretch beyond a snap at its middle: a snap
-//! releases energy), and the tests `matches_the_solver_between_nodes` (PRBM) and
+//! which is split at the model's snap x into the old branch up to its fold and the new one
+//! beyond ([`crate::hysteresis::SnapInterval`]: the force jumps there, as the model's);
+//! its energy is exactly the integral of its force between snaps (node energies are
+//! accumulated from the cubics, anchored at the solver's energy at x = 0, and on each
+//! stretch beyond a snap at its middle: a snap releases energy), and the tests `matches_the_solver_between_nodes` (PRBM) and
 //! `the_beam_table_matches_the_beam_solver_between_nodes` bound its error against the
 //! solver at interval midpoints and quarter points: on the paper's device, force within
 //! 1e-8 uN (PRBM, measured 3.9e-9 uN against a peak of 35 uN) and 2e-6 uN (beam model,
@@ -45,6 +45,7 @@
 //! travel stops (+/-30 um) keep a shuttle inside the table in every run the simulator's
 //! defaults make.
 
+use crate::hysteresis::SnapInterval;
 use dttm_tables::analysis::{self, Analysis};
 use dttm_tables::design::{Design, ModelKind};
 use dttm_tables::force_model::{CurvePoint as _, ForceModel, Model, ModelPoint};
@@ -114,6 +115,10 @@ struct PathTable {
     coeffs: Vec<[f64; 4]>,
     /// Energy at each node, pJ.
     energy_pj: Vec<f64>,
+    /// The intervals that hold a snap, each split at the model's snap x
+    /// ([`SnapInterval`]; their `coeffs` are the straight line between the nodes, unused
+    /// by the lookups). Empty for a path without snaps.
+    snapped: Vec<SnapInterval>,
 }
 
 impl PathTable {
@@ -175,7 +180,57 @@ impl PathTable {
             }
             first = last + 1;
         }
-        PathTable { coeffs, energy_pj }
+        // Each interval that holds a snap: the old branch up to the snap, the new one
+        // beyond (one snap per interval; a second in the same interval keeps the straight
+        // line between the nodes).
+        let mut snapped: Vec<SnapInterval> = Vec::new();
+        for snap in &path.snaps {
+            let Some(i) = (0..coeffs.len()).find(|&i| {
+                let (a, b) = (x0 + i as f64 * h, x0 + (i + 1) as f64 * h);
+                a <= snap.x_um && snap.x_um < b
+            }) else {
+                continue;
+            };
+            if snapped.iter().any(|s| s.index == i) {
+                snapped.retain(|s| s.index != i);
+                continue;
+            }
+            let mut si = SnapInterval::new(i, &pts[i], &pts[i + 1], snap);
+            si.set_node_energies(energy_pj[i], energy_pj[i + 1]);
+            snapped.push(si);
+        }
+        PathTable {
+            coeffs,
+            energy_pj,
+            snapped,
+        }
+    }
+
+    /// The split interval `i`, if it holds a snap.
+    #[inline]
+    fn snap_interval(&self, i: usize) -> Option<&SnapInterval> {
+        if self.snapped.is_empty() {
+            return None;
+        }
+        self.snapped.iter().find(|s| s.index == i)
+    }
+
+    /// The snap this path takes between `a_um` and `b_um` (either order; the nearer to
+    /// `a_um` when there are two), um.
+    #[inline]
+    fn snap_between(&self, a_um: f64, b_um: f64) -> Option<&SnapInterval> {
+        if self.snapped.is_empty() {
+            return None;
+        }
+        let (lo, hi) = if a_um <= b_um {
+            (a_um, b_um)
+        } else {
+            (b_um, a_um)
+        };
+        self.snapped
+            .iter()
+            .filter(|s| lo < s.s_um && s.s_um < hi)
+            .min_by(|p, q| (p.s_um - a_um).abs().total_cmp(&(q.s_um - a_um).abs()))
     }
 }
 
@@ -546,6 +601,16 @@ impl DenseForceTable {
         &self.snaps
     }
 
+    /// The grid intervals of `path` that hold a snap, each split at the model's snap x
+    /// (empty for a device whose parts do not snap, and for the return path of a table
+    /// without one).
+    pub fn snap_intervals(&self, path: PathKind) -> &[SnapInterval] {
+        match (path, &self.ret) {
+            (PathKind::Return, None) => &[],
+            _ => &self.path(path).snapped,
+        }
+    }
+
     #[inline]
     fn locate(&self, x_um: f64) -> Option<(usize, f64)> {
         let u = (x_um - self.x_min_um) * self.inv_step;
@@ -582,7 +647,14 @@ impl DenseForceTable {
     #[inline]
     pub fn lookup_on(&self, path: PathKind, x_um: f64) -> Option<CurvePoint> {
         let (i, t) = self.locate(x_um)?;
-        let c = &self.path(path).coeffs[i];
+        let p = self.path(path);
+        if let Some(si) = p.snap_interval(i) {
+            return Some(CurvePoint {
+                force_un: si.force_un(x_um),
+                stiffness_un_per_um: si.stiffness_un_per_um(x_um),
+            });
+        }
+        let c = &p.coeffs[i];
         Some(CurvePoint {
             force_un: c[0] + t * (c[1] + t * (c[2] + t * c[3])),
             stiffness_un_per_um: (c[1] + t * (2.0 * c[2] + t * 3.0 * c[3])) * self.inv_step,
@@ -599,7 +671,11 @@ impl DenseForceTable {
     #[inline]
     pub fn force_un_on(&self, path: PathKind, x_um: f64) -> Option<f64> {
         let (i, t) = self.locate(x_um)?;
-        let c = &self.path(path).coeffs[i];
+        let p = self.path(path);
+        if let Some(si) = p.snap_interval(i) {
+            return Some(si.force_un(x_um));
+        }
+        let c = &p.coeffs[i];
         Some(c[0] + t * (c[1] + t * (c[2] + t * c[3])))
     }
 
@@ -613,6 +689,9 @@ impl DenseForceTable {
     pub fn energy_pj_on(&self, path: PathKind, x_um: f64) -> Option<f64> {
         let (i, t) = self.locate(x_um)?;
         let p = self.path(path);
+        if let Some(si) = p.snap_interval(i) {
+            return Some(si.energy_pj(x_um));
+        }
         let c = &p.coeffs[i];
         let integral = t * (c[0] + t * (c[1] / 2.0 + t * (c[2] / 3.0 + t * c[3] / 4.0)));
         Some(p.energy_pj[i] + self.step_um * integral)
@@ -669,6 +748,67 @@ impl DeviceCurve {
                 }
             }
         }
+    }
+
+    /// As [`DeviceCurve::observe`] after an integration step: when the shuttle's move
+    /// to `x_um` took a part over a snap (the branch of a side changed), the energy the
+    /// snaps released, pJ (the old branch's energy at the snap less the new one's).
+    #[inline]
+    pub fn follow(&mut self, x_um: f64) -> Option<f64> {
+        let was = self.returning;
+        self.observe(x_um);
+        if was == self.returning {
+            return None;
+        }
+        Some(self.released_by(was))
+    }
+
+    #[cold]
+    fn released_by(&self, was: [bool; 2]) -> f64 {
+        let Some(r) = &self.table.ret else {
+            return 0.0;
+        };
+        let mut released = 0.0;
+        for ((l, was), now) in r.loops.iter().zip(was).zip(self.returning) {
+            let (Some(l), true) = (l, was != now) else {
+                continue;
+            };
+            // Out past the outer edge: the loading path's snap there; in past the inner
+            // edge: the return path's.
+            let (table, at) = if now {
+                (&self.table.loading, l.outer_um)
+            } else {
+                (&r.table, l.inner_um)
+            };
+            if let Some(si) = table.snapped.iter().find(|s| (s.s_um - at).abs() < 1e-9) {
+                released += si.released_pj();
+            }
+        }
+        released
+    }
+
+    /// Where a move from `from_um` to `to_um` takes a part over a snap of the branch it is
+    /// on (the snap's x, um), if it does: where an integration step must be split.
+    #[inline]
+    pub fn snap_crossed(&self, from_um: f64, to_um: f64) -> Option<f64> {
+        let path = self.table.path(self.path_at(from_um));
+        let si = path.snap_between(from_um, to_um)?;
+        // Only a snap on the side the shuttle starts on (the other side's parts are on
+        // a branch of their own; no step crosses the center and a snap at once).
+        ((si.s_um > 0.0) == (from_um > 0.0)).then_some(si.s_um)
+    }
+
+    /// Whether a move from `from_um` to `to_um` comes within four of its lengths of a snap
+    /// of the branch the parts are on (where the plant sub-steps).
+    #[inline]
+    pub fn snap_near(&self, from_um: f64, to_um: f64) -> bool {
+        let path = self.table.path(self.path_at(from_um));
+        if path.snapped.is_empty() {
+            return false;
+        }
+        let m = 4.0 * (to_um - from_um).abs();
+        path.snap_between(from_um.min(to_um) - m, from_um.max(to_um) + m)
+            .is_some()
     }
 
     /// The path whose force holds at `x_um` now.

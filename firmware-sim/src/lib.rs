@@ -8,6 +8,10 @@
 //!   2e-6 uN of the beam solver); the model itself beyond. The plant's design and model
 //!   need not be the firmware tables' ([`sim::SimConfig::device_design`],
 //!   [`sim::SimConfig::device_model`]).
+//! - [`hysteresis`]: a device whose parts snap: each branch exact up to the model's snap
+//!   x, the integration step split there, the energy a snap releases counted, the true
+//!   state judged on the branch the parts are on; [`releases`]: what each closed-loop
+//!   release did (went on, or fell back), judged by the truth.
 //! - [`plant`]: `m x'' + c x' + F(x) = f_actuator + f_disturbance`, integrated by RK4 in
 //!   fixed steps of 0.025 us; the module docs justify the step, the default mass (20 ng),
 //!   the Couette damping (Q ~ 16 at center) and the travel stops (+/-30 um); a device
@@ -38,7 +42,9 @@
 pub mod actuator;
 pub mod fault;
 pub mod force_table;
+pub mod hysteresis;
 pub mod plant;
+pub mod releases;
 pub mod rng;
 pub mod sensor;
 pub mod sim;

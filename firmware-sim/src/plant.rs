@@ -60,6 +60,16 @@ use crate::force_table::DeviceCurve;
 /// Default integration step, us (see the module docs for why).
 pub const DEFAULT_DT_US: f64 = 0.025;
 
+/// Sub-steps of a step that comes near a snap ([`Plant::step`]).
+pub const NEAR_SNAP_SUBSTEPS: usize = 64;
+
+/// The external force at the fraction `t` of a step, from its samples at the start, the
+/// middle and the end (the parabola through them).
+#[inline]
+fn within_step(f: [f64; 3], t: f64) -> f64 {
+    f[0] + t * (-3.0 * f[0] + 4.0 * f[1] - f[2]) + t * t * (2.0 * (f[0] + f[2]) - 4.0 * f[1])
+}
+
 /// Mass and damping of the moving structure.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlantParams {
@@ -132,6 +142,11 @@ pub struct Plant {
     pub stuck: bool,
     /// Times the shuttle hit a stop.
     pub impacts: u64,
+    /// Times a part snapped (a device whose parts snap; [`crate::hysteresis`]).
+    pub snaps: u64,
+    /// Energy the snaps released, pJ: taken from the shuttle's motion into the part's
+    /// ringing (without damping, kinetic plus device energy plus this stays constant).
+    pub snap_released_pj: f64,
 }
 
 impl Plant {
@@ -148,6 +163,8 @@ impl Plant {
             },
             stuck: false,
             impacts: 0,
+            snaps: 0,
+            snap_released_pj: 0.0,
         }
     }
 
@@ -157,16 +174,11 @@ impl Plant {
             / self.params.mass_ng
     }
 
-    /// One RK4 step of `dt_us` under the external force `f_ext_un` sampled at the start,
-    /// the middle and the end of the step (actuator plus disturbance, uN).
+    /// One RK4 step of `h` us from `s` under the external force sampled at the start, the
+    /// middle and the end of the step.
     #[inline]
-    pub fn step(&mut self, dt_us: f64, f_ext_un: [f64; 3]) {
-        if self.stuck {
-            self.state.v_um_per_us = 0.0;
-            return;
-        }
-        let (x, v) = (self.state.x_um, self.state.v_um_per_us);
-        let h = dt_us;
+    fn rk4(&mut self, s: Shuttle, h: f64, f_ext_un: [f64; 3]) -> Shuttle {
+        let (x, v) = (s.x_um, s.v_um_per_us);
         let a1 = self.accel(x, v, f_ext_un[0]);
         let (x2, v2) = (x + 0.5 * h * v, v + 0.5 * h * a1);
         let a2 = self.accel(x2, v2, f_ext_un[1]);
@@ -174,8 +186,46 @@ impl Plant {
         let a3 = self.accel(x3, v3, f_ext_un[1]);
         let (x4, v4) = (x + h * v3, v + h * a3);
         let a4 = self.accel(x4, v4, f_ext_un[2]);
-        self.state.x_um = x + h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4);
-        self.state.v_um_per_us = v + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
+        Shuttle {
+            x_um: x + h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4),
+            v_um_per_us: v + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
+        }
+    }
+
+    /// As [`Plant::rk4`], with the device's force taken at the stage's position clamped
+    /// to `[lo, hi]`: on one branch of a snap only (a stage of the step up to the snap
+    /// may land a hair beyond it, where the force has jumped to the new branch's).
+    fn rk4_within(&mut self, s: Shuttle, h: f64, f_ext_un: [f64; 3], lo: f64, hi: f64) -> Shuttle {
+        let (x, v) = (s.x_um, s.v_um_per_us);
+        let a1 = self.accel(x.clamp(lo, hi), v, f_ext_un[0]);
+        let (x2, v2) = (x + 0.5 * h * v, v + 0.5 * h * a1);
+        let a2 = self.accel(x2.clamp(lo, hi), v2, f_ext_un[1]);
+        let (x3, v3) = (x + 0.5 * h * v2, v + 0.5 * h * a2);
+        let a3 = self.accel(x3.clamp(lo, hi), v3, f_ext_un[1]);
+        let (x4, v4) = (x + h * v3, v + h * a3);
+        let a4 = self.accel(x4.clamp(lo, hi), v4, f_ext_un[2]);
+        Shuttle {
+            x_um: x + h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4),
+            v_um_per_us: v + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
+        }
+    }
+
+    /// One RK4 step of `dt_us` under the external force `f_ext_un` sampled at the start,
+    /// the middle and the end of the step (actuator plus disturbance, uN). A step that
+    /// carries the shuttle over a snap of the branch its parts are on is split at the
+    /// snap ([`crate::hysteresis`]): the device's force jumps there.
+    #[inline]
+    pub fn step(&mut self, dt_us: f64, f_ext_un: [f64; 3]) {
+        if self.stuck {
+            self.state.v_um_per_us = 0.0;
+            return;
+        }
+        let start = self.state;
+        let mut end = self.rk4(start, dt_us, f_ext_un);
+        if self.curve.snap_near(start.x_um, end.x_um) {
+            end = self.step_near_snap(start, dt_us, f_ext_un);
+        }
+        self.state = end;
         if let Some(stop) = self.params.stop_um {
             let s = &mut self.state;
             if s.x_um.abs() > stop {
@@ -188,7 +238,74 @@ impl Plant {
         }
         // A part that reached its fold in this step has snapped: the next step's force is
         // its new branch's.
-        self.curve.observe(self.state.x_um);
+        if let Some(released) = self.curve.follow(self.state.x_um) {
+            self.snaps += 1;
+            self.snap_released_pj += released;
+        }
+    }
+
+    /// A step that comes within four steps' length of a snap of the branch the parts are on:
+    /// [`NEAR_SNAP_SUBSTEPS`] RK4 sub-steps, each split at the snap if it crosses it. Near
+    /// its fold a branch's force goes as the square root of the distance to it, which an
+    /// RK4 step integrates to a fraction of a pJ of work only; the sub-steps take that
+    /// down by their number to the power 1.5.
+    #[cold]
+    fn step_near_snap(&mut self, start: Shuttle, dt_us: f64, f: [f64; 3]) -> Shuttle {
+        let n = NEAR_SNAP_SUBSTEPS;
+        let h = dt_us / n as f64;
+        let mut s = start;
+        for k in 0..n {
+            let (a, b) = (k as f64 / n as f64, (k + 1) as f64 / n as f64);
+            let sub = [
+                within_step(f, a),
+                within_step(f, 0.5 * (a + b)),
+                within_step(f, b),
+            ];
+            let next = self.rk4(s, h, sub);
+            s = match self.curve.snap_crossed(s.x_um, next.x_um) {
+                Some(x_snap) => self.step_through_snap(s, h, sub, x_snap),
+                None => next,
+            };
+        }
+        s
+    }
+
+    /// The step from `start` that crosses the snap at `s_um`: up to the snap (the
+    /// fraction of the step found by bisection, to 1e-12 us), then the rest of the step
+    /// from there on the branch the part snapped to. The external force within the step
+    /// is the parabola through its three samples.
+    #[cold]
+    fn step_through_snap(&mut self, start: Shuttle, dt_us: f64, f: [f64; 3], s_um: f64) -> Shuttle {
+        let sub = |a: f64, b: f64| {
+            [
+                within_step(f, a),
+                within_step(f, 0.5 * (a + b)),
+                within_step(f, b),
+            ]
+        };
+        let dir = s_um - start.x_um;
+        // Up to the snap every stage sees the old branch, from it on the new one (a
+        // hair, 1e-12 um, from the snap: the branch's own side of it).
+        let eps = 1e-12 * s_um.abs().max(1.0);
+        let (old, new) = if dir > 0.0 {
+            ((f64::NEG_INFINITY, s_um - eps), (s_um + eps, f64::INFINITY))
+        } else {
+            ((s_um + eps, f64::INFINITY), (f64::NEG_INFINITY, s_um - eps))
+        };
+        let (mut lo, mut hi) = (0.0f64, 1.0f64);
+        while (hi - lo) * dt_us > 1e-12 {
+            let mid = 0.5 * (lo + hi);
+            let x = self
+                .rk4_within(start, mid * dt_us, sub(0.0, mid), old.0, old.1)
+                .x_um;
+            if (x - s_um) * dir < 0.0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        let there = self.rk4_within(start, hi * dt_us, sub(0.0, hi), old.0, old.1);
+        self.rk4_within(there, (1.0 - hi) * dt_us, sub(hi, 1.0), new.0, new.1)
     }
 
     /// Puts the shuttle at rest at `x_um` (the parts on the branch that a slow way there

@@ -332,6 +332,15 @@ pub struct SwitchOutcome {
     /// Closed loop: the settled reading of the last `Event::Verified` of this switch, um
     /// (what a calibration records).
     pub verified_x_um: Option<f32>,
+    /// The controller's events during this switch, in order (its log, drained every
+    /// step).
+    pub events: Vec<Event>,
+    /// Every closed-loop release of this switch and what it led to, judged by the truth
+    /// ([`crate::releases`]).
+    pub releases: Vec<crate::releases::Release>,
+    /// Times a part of the device snapped during this switch (a device whose parts
+    /// snap), and the energy those snaps released, pJ.
+    pub snaps: (u64, f64),
 }
 
 /// One trace point (every control period).
@@ -630,8 +639,15 @@ impl Simulation {
             dttm_core::table::ModelKind::Beam => "beam",
             _ => "other",
         };
+        let ret = match &f.return_path {
+            Some(r) => format!(
+                "; return path: points of no return {:.3} / {:.3} um in from down / up",
+                r.unstable_low_um, r.unstable_high_um
+            ),
+            None => String::new(),
+        };
         format!(
-            "firmware: tables of \"{}\" ({model} model, fingerprint {:016x}); stable {:.3} / {:.3} / {:.3} um, unstable {:.3} / {:.3} um; {} loop, control period {} us",
+            "firmware: tables of \"{}\" ({model} model, fingerprint {:016x}); stable {:.3} / {:.3} / {:.3} um, unstable {:.3} / {:.3} um{ret}; {} loop, control period {} us",
             f.name,
             f.fingerprint,
             e.down_um,
@@ -657,9 +673,14 @@ impl Simulation {
         self.plant.state.x_um
     }
 
-    /// The basin the shuttle is in (of the simulated device).
+    /// The basin the shuttle is in (of the simulated device), on the branch its parts are
+    /// on: for a device whose parts snap, between the two paths' points of no return a
+    /// shuttle come in from an outer state belongs to that state, one come out from
+    /// center to center ([`crate::hysteresis::classify_on_branch`]).
     pub fn true_state(&self) -> State {
-        to_core(self.truth.classify(self.plant.state.x_um))
+        let x = self.plant.state.x_um;
+        let on = self.plant.curve.path_at(x);
+        to_core(crate::hysteresis::classify_on_branch(&self.truth, on, x))
     }
 
     /// The controller.
@@ -884,6 +905,10 @@ impl Simulation {
         let mut restarts = 0u32;
         let mut verified_event = false;
         let mut verified_x_um = None;
+        let mut events = Vec::new();
+        let t = &self.truth;
+        let mut watch = crate::releases::ReleaseWatch::new([t.down_um, t.center_um, t.up_um]);
+        let snaps_before = (self.plant.snaps, self.plant.snap_released_pj);
         let mut reported: Option<Result<State, Fault>> = None;
         if !self.powered {
             // Still off from a power loss before this switch: wait for power.
@@ -904,7 +929,10 @@ impl Simulation {
             if self.powered {
                 let out = self.firmware_step();
                 peak_command = peak_command.max(f64::from(out.force_un).abs());
+                watch.period(self.plant.state.x_um);
                 while let Some(ev) = self.ctrl.pop_event() {
+                    events.push(ev);
+                    watch.event(&ev, self.plant.state.x_um, self.true_state());
                     match ev {
                         Event::Retry { .. } => tries += 1,
                         Event::Verified { x_um, .. } => {
@@ -958,6 +986,12 @@ impl Simulation {
             faults: std::mem::take(&mut self.pending_faults),
             restarts,
             verified_x_um,
+            events,
+            releases: watch.finish(),
+            snaps: (
+                self.plant.snaps - snaps_before.0,
+                self.plant.snap_released_pj - snaps_before.1,
+            ),
         }
     }
 

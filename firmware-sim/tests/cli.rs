@@ -117,7 +117,8 @@ fn the_plant_can_be_another_model_or_design_than_the_tables() {
         fw.contains("\"paper-2009\" (PRBM model") && fw.contains("20.953"),
         "{fw}"
     );
-    assert!(fw.contains("control period 1 us"), "{fw}");
+    // The controller's default for tables with the paper's dynamics.
+    assert!(fw.contains("control period 2 us"), "{fw}");
     exit_matches_summary(code, &text);
     assert!(!text.contains("WRONG CLAIM"), "{text}");
 

@@ -16,6 +16,7 @@ use clap::{Parser, ValueEnum};
 use dttm_core::controller::Mode;
 use dttm_core::table::State;
 use dttm_firmware_sim::fault::FaultSpec;
+use dttm_firmware_sim::releases::ReleaseTotals;
 use dttm_firmware_sim::sim::{
     firmware_table_for, firmware_table_with, random_targets, robust_spec_for, SimConfig, SimError,
     Simulation, Summary, SwitchOutcome,
@@ -123,6 +124,12 @@ struct Args {
     /// kind, PRBM for the paper's device); the firmware's tables keep their own.
     #[arg(long, value_enum)]
     device_model: Option<ModelArg>,
+    /// Give the firmware its tables without the return path (as if they had been made
+    /// before the loading and return paths were told apart): on a design whose parts
+    /// snap, the closed loop then releases leaving an outer state at the loading path's
+    /// point of no return. To measure what the direction-aware release buys.
+    #[arg(long)]
+    firmware_without_return_path: bool,
     /// The control period, us (default: the controller's default for the firmware's
     /// tables). It must be a whole number of integration steps; a period the controller
     /// refuses exits 2 with its reason.
@@ -254,6 +261,9 @@ fn base_config(a: &Args) -> Result<SimConfig, String> {
     if a.robust {
         cfg.firmware = firmware_table_with(&cfg.nominal, Some(robust_spec(a)?))?;
     }
+    if a.firmware_without_return_path {
+        cfg.firmware = dttm_firmware_sim::hysteresis::without_return_path(cfg.firmware);
+    }
     cfg.seed = a.seed;
     if a.no_stops {
         cfg.plant.stop_um = None;
@@ -322,6 +332,42 @@ fn outcome_line(o: &SwitchOutcome) -> String {
     )
 }
 
+/// What the closed loop's releases did, and what the device's parts did.
+fn releases_line(outcomes: &[SwitchOutcome]) -> String {
+    let t = ReleaseTotals::of(outcomes.iter().flat_map(|o| &o.releases));
+    let moved = outcomes
+        .iter()
+        .flat_map(|o| &o.events)
+        .filter(|e| matches!(e, dttm_core::controller::Event::ReleaseMoved { .. }))
+        .count();
+    let (snaps, released_pj) = outcomes
+        .iter()
+        .fold((0, 0.0), |(n, e), o| (n + o.snaps.0, e + o.snaps.1));
+    let pct = |k: usize| {
+        if t.releases == 0 {
+            0.0
+        } else {
+            100.0 * k as f64 / t.releases as f64
+        }
+    };
+    let mut line = format!(
+        "releases: {}, {} on to the target, {} fell back ({:.2} %), {} through the target and back, {} beyond, {} unjudged; the controller moved a release {moved} times",
+        t.releases,
+        t.reached,
+        t.fell_back,
+        pct(t.fell_back),
+        t.through_and_back,
+        t.beyond,
+        t.unjudged,
+    );
+    if snaps > 0 {
+        line.push_str(&format!(
+            "; the device's parts snapped {snaps} times, releasing {released_pj:.1} pJ"
+        ));
+    }
+    line
+}
+
 fn print_summary(s: &Summary) {
     println!(
         "summary: {} switches, {} reached ({} verified by the sensor), {} faults reported, {} missed, {} false claims, {} timeouts; success rate {:.2} %; {} us simulated, mean successful switch {:.0} us, actuator energy {:.1} pJ, peak force {:.2} uN",
@@ -361,6 +407,7 @@ fn run_sequence(a: &Args) -> Result<bool, String> {
     }
     let s = Summary::of(&outcomes);
     print_summary(&s);
+    println!("{}", releases_line(&outcomes));
     if sim.actuator().violations > 0 {
         println!(
             "the controller asked the actuator beyond its limits {} times",
@@ -650,6 +697,9 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
             );
             if violations > 0 {
                 println!("  the controller asked beyond the actuator's limits {violations} times");
+            }
+            if m == ModeArg::Closed {
+                println!("  {}", releases_line(&outcomes));
             }
             if a.by_transition {
                 print_by_transition(&outcomes);
