@@ -5,7 +5,8 @@
 //! outputs and the exit statuses are those of the parent module.
 
 use super::{default_path, load, write_file, DesignArg, Failure, Outcome, EXIT_OK};
-use crate::analysis::COARSE_GRID_STEP_UM;
+use crate::analysis::{COARSE_GRID_STEP_UM, GRID_STEP_UM};
+use crate::design::ModelKind;
 use crate::explore::map::{map_design, Axis, DesignMap};
 use clap::Args;
 use std::io::{IsTerminal, Write};
@@ -41,15 +42,64 @@ impl Progress {
     }
 }
 
+/// The grid of the root search lies between `dttm check`'s ([`GRID_STEP_UM`], finer
+/// would only cost time: roots and extremes are refined on any grid) and the
+/// continuation's largest step.
 fn check_grid_step(step: f64) -> Result<(), Failure> {
-    if !(step.is_finite() && step > 0.0 && step <= crate::model::MAX_STEP_UM) {
+    let max = crate::model::MAX_STEP_UM;
+    if !(step.is_finite() && (GRID_STEP_UM..=max).contains(&step)) {
         return Err(Failure::Usage(format!(
-            "--grid-step-um must be a number of um in (0, {}], found {step}",
-            crate::model::MAX_STEP_UM
+            "--grid-step-um must be a number of um between {GRID_STEP_UM} and {max}, found {step}"
         )));
     }
     Ok(())
 }
+
+/// Most devices one study analyses with the PRBM (`map` cells; `variation` and `table
+/// --robust` samples). The beam model costs about 40 times as much per device, so it gets
+/// a fortieth.
+pub(super) const MAX_MAP_CELLS_PRBM: usize = 40_000;
+/// Most Monte Carlo samples with the PRBM.
+pub(super) const MAX_SAMPLES_PRBM: usize = 100_000;
+/// The beam model's share of those limits.
+const BEAM_DIVISOR: usize = 40;
+
+fn device_limit(prbm: usize, kind: ModelKind) -> usize {
+    match kind {
+        ModelKind::Prbm => prbm,
+        ModelKind::Beam => prbm / BEAM_DIVISOR,
+    }
+}
+
+fn limit_words(prbm: usize, kind: ModelKind) -> String {
+    match kind {
+        ModelKind::Prbm => format!(
+            "{prbm} with the PRBM, {} with the beam model",
+            prbm / BEAM_DIVISOR
+        ),
+        ModelKind::Beam => format!(
+            "{} with the beam model, {prbm} with the PRBM",
+            prbm / BEAM_DIVISOR
+        ),
+    }
+}
+
+/// `--samples` of `variation` and `table --robust`: between 1 and the model's limit.
+pub(super) fn check_samples(n: usize, kind: ModelKind) -> Result<(), Failure> {
+    let max = device_limit(MAX_SAMPLES_PRBM, kind);
+    if n == 0 || n > max {
+        return Err(Failure::Usage(format!(
+            "--samples must be between 1 and {max} ({}), found {n}",
+            limit_words(MAX_SAMPLES_PRBM, kind)
+        )));
+    }
+    Ok(())
+}
+
+/// The range of `map --png-scale`: at 4 the map's 960 px wide figure is 3840 px, inside
+/// the renderer's [`crate::explore::png::MAX_SIDE_PX`].
+const MIN_PNG_SCALE: f32 = 0.25;
+const MAX_PNG_SCALE: f32 = 4.0;
 
 #[derive(Debug, Args)]
 pub(super) struct MapArgs {
@@ -72,9 +122,10 @@ pub(super) struct MapArgs {
     /// Where to write the PNG heat map [default: the SVG's path with .png].
     #[arg(long, value_name = "PATH")]
     png: Option<PathBuf>,
-    /// Pixels per cell in the PNG [default: about 600 px across].
-    #[arg(long, value_name = "PX")]
-    png_cell_px: Option<u32>,
+    /// PNG pixels per SVG pixel: the PNG is the SVG heat map rendered (by resvg, text in
+    /// the bundled DejaVu Sans) at this scale, 0.25 to 4.
+    #[arg(long, value_name = "S", default_value_t = 2.0)]
+    png_scale: f32,
     /// Grid step of the search for equilibria, um (roots and extremes are refined on any
     /// grid; 0.05 is `dttm check`'s).
     #[arg(long, value_name = "UM", default_value_t = COARSE_GRID_STEP_UM)]
@@ -85,12 +136,23 @@ pub(super) fn map_cmd(a: &MapArgs, out: &mut dyn Write, err: &mut dyn Write) -> 
     let x = Axis::parse(&a.x).map_err(|m| Failure::Usage(format!("--x: {m}")))?;
     let y = Axis::parse(&a.y).map_err(|m| Failure::Usage(format!("--y: {m}")))?;
     check_grid_step(a.grid_step_um)?;
-    if a.png_cell_px == Some(0) || a.png_cell_px.is_some_and(|p| p > 64) {
-        return Err(Failure::Usage(
-            "--png-cell-px must be between 1 and 64".to_string(),
-        ));
+    if !(MIN_PNG_SCALE..=MAX_PNG_SCALE).contains(&a.png_scale) {
+        return Err(Failure::Usage(format!(
+            "--png-scale must lie between {MIN_PNG_SCALE} and {MAX_PNG_SCALE}, found {}",
+            a.png_scale
+        )));
     }
     let design = load(&a.design)?;
+    let max_cells = device_limit(MAX_MAP_CELLS_PRBM, design.model_kind);
+    if x.n * y.n > max_cells {
+        return Err(Failure::Usage(format!(
+            "--x and --y: a map of {} x {} = {} cells is more than {max_cells} ({})",
+            x.n,
+            y.n,
+            x.n * y.n,
+            limit_words(MAX_MAP_CELLS_PRBM, design.model_kind)
+        )));
+    }
     let started = Instant::now();
     let progress = Progress::new(x.n * y.n, "map");
     let m = map_design(&design, &x, &y, a.grid_step_um, &|| progress.tick());
@@ -106,15 +168,11 @@ pub(super) fn map_cmd(a: &MapArgs, out: &mut dyn Write, err: &mut dyn Write) -> 
         .png
         .clone()
         .unwrap_or_else(|| svg_path.with_extension("png"));
-    write_file(
-        &svg_path,
-        m.figure().to_svg().as_bytes(),
-        "the SVG heat map",
-    )?;
-    let px = a
-        .png_cell_px
-        .unwrap_or_else(|| (600 / x.n.max(y.n)).clamp(1, 32) as u32);
-    write_file(&png_path, &m.raster(px).to_png(), "the PNG heat map")?;
+    let svg = m.figure().to_svg();
+    let png = crate::explore::png::svg_to_png(&svg, a.png_scale)
+        .map_err(|why| Failure::Io(format!("cannot make the PNG heat map: {why}")))?;
+    write_file(&svg_path, svg.as_bytes(), "the SVG heat map")?;
+    write_file(&png_path, &png, "the PNG heat map")?;
 
     let summary = map_summary(&m, elapsed, &svg_path, &png_path, a.csv.as_deref());
     match &a.csv {
@@ -245,9 +303,6 @@ pub(super) fn load_tolerances(
     Ok(tol)
 }
 
-/// Most samples `variation` accepts.
-pub(super) const MAX_SAMPLES: usize = 10_000_000;
-
 pub(super) fn variation_cmd(
     a: &VariationArgs,
     out: &mut dyn Write,
@@ -255,13 +310,8 @@ pub(super) fn variation_cmd(
 ) -> Outcome {
     use crate::explore::variation::{run, VariationOptions};
     check_grid_step(a.grid_step_um)?;
-    if a.samples == 0 || a.samples > MAX_SAMPLES {
-        return Err(Failure::Usage(format!(
-            "--samples must be between 1 and {MAX_SAMPLES}, found {}",
-            a.samples
-        )));
-    }
     let design = load(&a.design)?;
+    check_samples(a.samples, design.model_kind)?;
     let tol = load_tolerances(&a.design, &a.tol, a.distribution.as_deref())?;
     let options = VariationOptions {
         samples: a.samples,
