@@ -49,6 +49,10 @@ pub struct Release {
     pub x_um: f32,
     /// The true position then, um.
     pub true_x_um: f64,
+    /// The true position one control period after the release, um (the controller
+    /// releases when the shuttle is past its release point or will be within the period;
+    /// NaN when the switch ended first).
+    pub next_x_um: f64,
     /// The farthest true position along the leg's travel until the judged rest, um.
     pub reach_um: f64,
     /// What the rest was, in truth.
@@ -91,6 +95,7 @@ impl ReleaseWatch {
                         to,
                         x_um,
                         true_x_um,
+                        next_x_um: f64::NAN,
                         reach_um: true_x_um,
                         outcome: ReleaseOutcome::Unjudged,
                     });
@@ -122,6 +127,9 @@ impl ReleaseWatch {
     /// The shuttle's true position at a control period.
     pub fn period(&mut self, true_x_um: f64) {
         if let Some(r) = &mut self.open {
+            if r.next_x_um.is_nan() {
+                r.next_x_um = true_x_um;
+            }
             let up = upwards(r.from, r.to);
             if (up && true_x_um > r.reach_um) || (!up && true_x_um < r.reach_um) {
                 r.reach_um = true_x_um;

@@ -42,7 +42,7 @@ fn main() {
             if std::env::var("DYN").is_ok() {
                 cfg.firmware = &PAPER_DYN;
             }
-            cfg.period_us = period;
+            cfg.period_us = Some(period);
             cfg.variation = *v;
             cfg.seed = 1 + d as u64;
             cfg.record_trace = true;
