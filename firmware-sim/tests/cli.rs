@@ -117,8 +117,15 @@ fn the_plant_can_be_another_model_or_design_than_the_tables() {
         fw.contains("\"paper-2009\" (PRBM model") && fw.contains("20.953"),
         "{fw}"
     );
-    // The controller's default for tables with the paper's dynamics.
-    assert!(fw.contains("control period 2 us"), "{fw}");
+    // The controller's default period for the paper's tables (from their dynamics).
+    use dttm_core::controller::{ControllerConfig, Mode};
+    let period = ControllerConfig::default_for(
+        &dttm_core::devices::PAPER_2009,
+        dttm_firmware_sim::sim::SimConfig::paper(Mode::ClosedLoop).actuator_limits(),
+        Mode::ClosedLoop,
+    )
+    .period_us;
+    assert!(fw.contains(&format!("control period {period} us")), "{fw}");
     exit_matches_summary(code, &text);
     assert!(!text.contains("WRONG CLAIM"), "{text}");
 
@@ -174,6 +181,21 @@ fn bad_device_options_and_refused_periods_exit_2_naming_them() {
     } else {
         assert!(matches!(code, Some(0 | 1)), "{err}");
     }
+    // Without the tables' dynamics nothing refuses it: the run says so and runs.
+    let (code, text, err) = sim(&[
+        "--period-us",
+        "10",
+        "--firmware-without-dynamics",
+        "--sequence",
+        "center,up",
+        "--no-trace",
+    ]);
+    assert!(matches!(code, Some(0 | 1)), "{err}");
+    let fw = text.lines().find(|l| l.starts_with("firmware:")).unwrap();
+    assert!(
+        fw.contains("no dynamics") && fw.contains("control period 10 us"),
+        "{fw}"
+    );
     // A sweep needs --random, and takes no --period-us beside it.
     let (code, _, _) = sim(&["--period-sweep", "1,2", "--no-trace"]);
     assert_eq!(code, Some(2));
