@@ -240,11 +240,8 @@ fn the_control_period_is_configurable_and_checked() {
     cfg.period_us = Some(1);
     cfg.dt_us = 0.3;
     match Simulation::new(cfg) {
-        Err(SimError::Settings(e)) => assert!(e.contains("(2 us)") && e.contains("0.3"), "{e}"),
-        other => panic!(
-            "2 us (the default) on 0.3 us steps accepted: {:?}",
-            other.err()
-        ),
+        Err(SimError::Settings(e)) => assert!(e.contains("(1 us)") && e.contains("0.3"), "{e}"),
+        other => panic!("1 us on 0.3 us steps accepted: {:?}", other.err()),
     }
 }
 
