@@ -27,15 +27,27 @@
 //!   up -> center (down -> center) window, less the margin the controller keeps at each
 //!   edge ([`MARGIN_FRACTION`] of the narrowest window, as
 //!   `ControllerConfig::default_for` does, with a perfect actuator), are each held for
-//!   [`HOLD_RING_DOWNS`] ring-down times and released. The switch can work if some force
+//!   [`HOLD_RING_DOWNS`] ring-down times (at most [`MAX_HOLD_US`], and what the step
+//!   budget below allows) and released. The switch can work if some force
 //!   ends at rest in the center basin; when none does, [`OpenLoopToCenter::why`] says
 //!   why in words.
 //!
-//! The motion is integrated with classical fourth-order Runge-Kutta at a fixed step
-//! ([`step_us`]: `0.02 / omega` at the curve's stiffest point, at most 0.025 us) on a
-//! [`Curve`]: a cubic Hermite table of the model's force and exact stiffness at
-//! [`CURVE_STEP_UM`] spacing (the simulator's scheme), whose energy is the exact
-//! integral of its force, so that energy bookkeeping is consistent with the motion. The
+//! The motion is integrated ([`Integration`]) on a [`Curve`]: a cubic Hermite table of
+//! the model's force and exact stiffness at [`CURVE_STEP_UM`] spacing (the simulator's
+//! scheme), whose energy is the exact integral of its force, so that energy bookkeeping
+//! is consistent with the motion. The scheme is classical fourth-order Runge-Kutta at a
+//! fixed step ([`step_us`]: `0.02 / omega` at the curve's stiffest point, a tenth of the
+//! damping time `m / c`, at most 0.025 us), the simulator's; for a strongly overdamped
+//! shuttle, where that step would be set by `m / c` (RK4's stability, not the motion),
+//! two-stage Radau IIA, L-stable, whose step follows the creep `|k| / c` instead
+//! (1 ng with c = 100 uN us/um: 0.14 us where RK4 needs 0.001 us).
+//!
+//! The work is bounded on every accepted design (the step budget,
+//! [`MAX_CROSSING_STEPS`], [`MAX_HOLD_STEPS`], [`MAX_FORCE_STEPS`]): where a hold at
+//! the preferred step would take more than [`MAX_HOLD_STEPS`], the step is lengthened
+//! (up to [`MAX_STEP_STRETCH`] times, still accurate) and beyond that the hold is
+//! shortened; a crossing that does not end within its budget is an error that says so.
+//! Nothing changes for designs within the budget (the paper's device among them). The
 //! curve is the model's one branch (the loading path out from center); for a design
 //! whose parts snap, the return path in from an outer state differs (DESIGN.md
 //! section 7) and is not used here.
@@ -98,7 +110,8 @@ pub const MARGIN_FRACTION: f64 = 0.1;
 pub const HOLD_RING_DOWNS: f64 = 5.0;
 
 /// The hold never lasts longer than this, us (a nearly undamped design would otherwise
-/// take millions of steps per force; its `why` then says the shuttle still moved).
+/// take millions of steps per force; its `why` then says the shuttle still moved). The
+/// step budget ([`MAX_HOLD_STEPS`]) may shorten it further.
 pub const MAX_HOLD_US: f64 = 2_000.0;
 
 /// After the release, the motion is followed for at most this long, us.
@@ -107,14 +120,29 @@ pub const MAX_SETTLE_US: f64 = 4_000.0;
 /// Node spacing of the Hermite table of the model's curve, um (the analysis grid).
 pub const CURVE_STEP_UM: f64 = 0.05;
 
-/// Largest integration step, us (the simulator's default).
+/// Largest RK4 step, us (the simulator's default), unless the step budget lengthens it.
 pub const MAX_STEP_US: f64 = 0.025;
 
 /// Settling is to this fraction of the amplitude.
 pub const SETTLE_FRACTION: f64 = 0.01;
 
-/// Integration steps any one motion may take before it is given up.
-const MAX_STEPS: usize = 4_000_000;
+/// The step budget, which bounds the time [`compute`] takes on any accepted design
+/// (together at most `2 MAX_CROSSING_STEPS + 2 OPEN_LOOP_FORCES MAX_FORCE_STEPS`, 4.3
+/// million steps). A crossing that takes more steps than this is given up (an error).
+pub const MAX_CROSSING_STEPS: usize = 500_000;
+
+/// Steps one held force (hold and release) may take: after the hold the motion is
+/// followed for what is left of them (and at most [`MAX_SETTLE_US`]).
+pub const MAX_FORCE_STEPS: usize = 40_000;
+
+/// Steps a hold may take. Where [`HOLD_RING_DOWNS`] ring-down times at the preferred
+/// step would take more, the step is lengthened, up to [`MAX_STEP_STRETCH`] times (still
+/// accurate: RK4 at 10 % of `1 / omega`), and beyond that the hold is shortened to what
+/// these steps cover (the report states the hold).
+pub const MAX_HOLD_STEPS: usize = 25_000;
+
+/// How far the budget may lengthen the preferred step ([`Integration::for_shuttle`]).
+pub const MAX_STEP_STRETCH: f64 = 5.0;
 
 /// Why the dynamics could not be worked out.
 #[derive(Debug, Clone, PartialEq)]
@@ -302,6 +330,26 @@ impl Curve {
         )
     }
 
+    /// Whole-device force and its derivative dF/dx (the tabulated cubic's own, so that an
+    /// implicit integrator's Newton iteration converges quadratically) at `x`, uN and
+    /// uN/um; `None` outside the range (or NaN).
+    #[inline]
+    pub fn force_and_stiffness(&self, x: f64) -> Option<(f64, f64)> {
+        let (i, t) = self.locate(x)?;
+        let h = self.step_um;
+        let (f0, f1) = (self.force_un[i], self.force_un[i + 1]);
+        let (k0, k1) = (self.stiffness_un_per_um[i], self.stiffness_un_per_um[i + 1]);
+        let (t2, t3) = (t * t, t * t * t);
+        let f = (2.0 * t3 - 3.0 * t2 + 1.0) * f0
+            + (t3 - 2.0 * t2 + t) * h * k0
+            + (-2.0 * t3 + 3.0 * t2) * f1
+            + (t3 - t2) * h * k1;
+        let df_dt = (6.0 * t2 - 6.0 * t) * (f0 - f1)
+            + (3.0 * t2 - 4.0 * t + 1.0) * h * k0
+            + (3.0 * t2 - 2.0 * t) * h * k1;
+        Some((f, df_dt / h))
+    }
+
     /// The integral of interval `i`'s cubic from its start to `t` (in units of the step).
     fn integral(&self, i: usize, t: f64) -> f64 {
         let h = self.step_um;
@@ -341,17 +389,190 @@ pub struct Shuttle<'a> {
     pub damping_un_us_per_um: f64,
 }
 
-/// The integration step for a shuttle on a curve, us: 2 % of `1 / omega` at the
+/// The RK4 integration step for a shuttle on a curve, us: 2 % of `1 / omega` at the
 /// curve's stiffest point (RK4 is accurate far below its stability limit of 2.8), a
 /// tenth of the damping time `m / c`, and at most [`MAX_STEP_US`].
 pub fn step_us(curve: &Curve, mass_ng: f64, damping_un_us_per_um: f64) -> f64 {
+    oscillation_step_us(curve, mass_ng).min(0.1 * mass_ng / damping_un_us_per_um)
+}
+
+/// RK4's step without the damping limit: `0.02 / omega` at the stiffest point, at most
+/// [`MAX_STEP_US`].
+fn oscillation_step_us(curve: &Curve, mass_ng: f64) -> f64 {
     let omega_max = (curve.max_abs_stiffness_un_per_um() / mass_ng).sqrt();
     let mut dt = MAX_STEP_US;
     if omega_max > 0.0 {
         dt = dt.min(0.02 / omega_max);
     }
-    dt.min(0.1 * mass_ng / damping_un_us_per_um)
+    dt
 }
+
+/// The rate of the motion an integrator has to follow where the stiffness is `k`, 1/us:
+/// `|k| / (c/2 + sqrt(c^2/4 + |k| m))`. Underdamped that is about `omega = sqrt(k/m)`;
+/// strongly overdamped, the slow root `|k| / c` of `m s^2 + c s + k = 0` (the creep,
+/// and at an unstable point its growth). The fast root, `c / m`, is the velocity's
+/// relaxation, which an L-stable integrator damps without following it.
+pub fn motion_rate_per_us(k_un_per_um: f64, mass_ng: f64, damping_un_us_per_um: f64) -> f64 {
+    let (k, c) = (k_un_per_um.abs(), damping_un_us_per_um);
+    k / (0.5 * c + (0.25 * c * c + k * mass_ng).sqrt())
+}
+
+/// How the motion is integrated: the scheme and its step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Integration {
+    /// Classical fourth-order Runge-Kutta at a fixed step ([`step_us`]): every design but
+    /// the strongly overdamped ones.
+    Rk4 {
+        /// The step, us.
+        step_us: f64,
+    },
+    /// Two-stage Radau IIA (order 3, L-stable, stiffly accurate; one 2 x 2 Newton
+    /// iteration per step) for a strongly overdamped shuttle, where RK4's step would be
+    /// set by the damping time `m / c` (its stability limit), far below the time scales
+    /// of the motion. Its step is 2 % of `1 / rate` at the curve's stiffest point
+    /// ([`motion_rate_per_us`]), independent of `m / c`. After every abrupt change (a
+    /// release, a force switched on or off) the steps start at `first_step_us` (a tenth
+    /// of `m / c`, RK4's step, so that the velocity's relaxation is followed too) and
+    /// double up to `step_us`.
+    RadauIia {
+        /// The largest step, us.
+        step_us: f64,
+        /// The first step after an abrupt change, us.
+        first_step_us: f64,
+    },
+}
+
+/// Radau IIA is used where its step is at least this many times RK4's (where RK4 would
+/// be held to a tenth of `m / c` for stability, not accuracy).
+const IMPLICIT_GAIN: f64 = 4.0;
+
+impl Integration {
+    /// The scheme and step for a shuttle of mass `mass_ng` and damping
+    /// `damping_un_us_per_um` on `curve`: RK4 at [`step_us`] unless its step is set by
+    /// the damping time and Radau IIA's step is more than [`IMPLICIT_GAIN`] times longer.
+    pub fn for_shuttle(curve: &Curve, mass_ng: f64, damping_un_us_per_um: f64) -> Integration {
+        let rk4 = step_us(curve, mass_ng, damping_un_us_per_um);
+        let rate = motion_rate_per_us(
+            curve.max_abs_stiffness_un_per_um(),
+            mass_ng,
+            damping_un_us_per_um,
+        );
+        let implicit = 0.02 / rate;
+        if rk4 < oscillation_step_us(curve, mass_ng) && implicit > IMPLICIT_GAIN * rk4 {
+            Integration::RadauIia {
+                step_us: implicit,
+                first_step_us: rk4,
+            }
+        } else {
+            Integration::Rk4 { step_us: rk4 }
+        }
+    }
+
+    /// The same scheme with its (largest) step `factor` times longer.
+    pub fn stretched(self, factor: f64) -> Integration {
+        match self {
+            Integration::Rk4 { step_us } => Integration::Rk4 {
+                step_us: step_us * factor,
+            },
+            Integration::RadauIia {
+                step_us,
+                first_step_us,
+            } => Integration::RadauIia {
+                step_us: step_us * factor,
+                first_step_us,
+            },
+        }
+    }
+
+    /// The (largest) step, us.
+    pub fn step_us(&self) -> f64 {
+        match *self {
+            Integration::Rk4 { step_us } | Integration::RadauIia { step_us, .. } => step_us,
+        }
+    }
+
+    /// The scheme's name, for reports.
+    pub fn scheme(&self) -> &'static str {
+        match self {
+            Integration::Rk4 { .. } => "RK4",
+            Integration::RadauIia { .. } => "Radau IIA",
+        }
+    }
+
+    /// The steps of a stretch of motion of `duration_us` that starts at an abrupt change
+    /// (infinite: as many as the caller takes). RK4: `round(duration / step)` steps, at
+    /// least one; Radau IIA: the ramp from the first step, then the largest, the last
+    /// one ending the stretch exactly.
+    fn steps(&self, duration_us: f64) -> Steps {
+        match *self {
+            Integration::Rk4 { step_us } => Steps::Fixed {
+                step_us,
+                left: (duration_us / step_us).round().max(1.0) as usize,
+            },
+            Integration::RadauIia {
+                step_us,
+                first_step_us,
+            } => Steps::Ramp {
+                next_us: first_step_us.min(step_us),
+                step_us,
+                left_us: duration_us,
+            },
+        }
+    }
+}
+
+/// The step sizes of one stretch of motion ([`Integration::steps`]).
+#[derive(Debug, Clone)]
+enum Steps {
+    Fixed {
+        step_us: f64,
+        left: usize,
+    },
+    Ramp {
+        next_us: f64,
+        step_us: f64,
+        left_us: f64,
+    },
+}
+
+impl Iterator for Steps {
+    type Item = f64;
+    fn next(&mut self) -> Option<f64> {
+        match self {
+            Steps::Fixed { step_us, left } => {
+                if *left == 0 {
+                    return None;
+                }
+                *left -= 1;
+                Some(*step_us)
+            }
+            Steps::Ramp {
+                next_us,
+                step_us,
+                left_us,
+            } => {
+                if left_us.is_nan() || *left_us <= 0.0 {
+                    return None;
+                }
+                let mut dt = *next_us;
+                // The last step takes what is left rather than leave a sliver.
+                if *left_us - dt < 0.5 * dt {
+                    dt = *left_us;
+                }
+                *left_us -= dt;
+                *next_us = (2.0 * *next_us).min(*step_us);
+                Some(dt)
+            }
+        }
+    }
+}
+
+/// Newton iterations of one Radau IIA step before it is split in two.
+const RADAU_NEWTON_ITERATIONS: usize = 12;
+
+/// How many times a Radau IIA step whose Newton iteration fails is halved before the
+/// step is given up (the shuttle then left the curve's range).
+const RADAU_MAX_SPLITS: u32 = 6;
 
 impl Shuttle<'_> {
     #[inline]
@@ -375,8 +596,88 @@ impl Shuttle<'_> {
             x_um: x + h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4),
             v_um_per_us: v + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
         };
-        self.curve.force_un(next.x_um)?;
+        self.curve.locate(next.x_um)?;
         Some(next)
+    }
+
+    /// One two-stage Radau IIA step of `dt_us` under the constant applied force
+    /// `f_ext_un` (split in halves, up to [`RADAU_MAX_SPLITS`] times, where its Newton
+    /// iteration does not converge); `None` when the shuttle leaves the curve's range.
+    pub fn implicit_step(&self, s: Motion, f_ext_un: f64, dt_us: f64) -> Option<Motion> {
+        self.radau_split(s, f_ext_un, dt_us, RADAU_MAX_SPLITS)
+    }
+
+    fn radau_split(&self, s: Motion, f: f64, h: f64, splits: u32) -> Option<Motion> {
+        if let Some(next) = self.radau(s, f, h) {
+            return Some(next);
+        }
+        if splits == 0 {
+            return None;
+        }
+        let mid = self.radau_split(s, f, 0.5 * h, splits - 1)?;
+        self.radau_split(mid, f, 0.5 * h, splits - 1)
+    }
+
+    /// Radau IIA with two stages at `h/3` and `h`, A = [[5/12, -1/12], [3/4, 1/4]]. With
+    /// the stage displacements `d = X - x` the stage velocities are `V = A^-1 d / h`, and
+    /// the stages' equations of motion `m A^-1 (V - v) / h = f - F(X) - c V` become two
+    /// equations in `d`:
+    /// `m/h^2 A^-2 d + c/h A^-1 d - (m v / h) A^-1 1 + F(x + d) - f = 0`, with
+    /// `A^-1 = [[3/2, 1/2], [-9/2, 5/2]]`, `A^-2 = [[0, 2], [-18, 4]]`, `A^-1 1 = [2, -2]`,
+    /// solved by Newton on the curve's own stiffness. Stiffly accurate: the step ends at
+    /// the second stage.
+    fn radau(&self, s: Motion, f: f64, h: f64) -> Option<Motion> {
+        let (m, c) = (self.mass_ng, self.damping_un_us_per_um);
+        let (p, q, mv) = (m / (h * h), c / h, m * s.v_um_per_us / h);
+        let x = s.x_um;
+        let mut d = [h * s.v_um_per_us / 3.0, h * s.v_um_per_us];
+        let tol = 1e-12 * (1.0 + x.abs());
+        for _ in 0..RADAU_NEWTON_ITERATIONS {
+            let (f1, k1) = self.curve.force_and_stiffness(x + d[0])?;
+            let (f2, k2) = self.curve.force_and_stiffness(x + d[1])?;
+            let r1 = p * (2.0 * d[1]) + q * (1.5 * d[0] + 0.5 * d[1]) - 2.0 * mv + f1 - f;
+            let r2 =
+                p * (-18.0 * d[0] + 4.0 * d[1]) + q * (-4.5 * d[0] + 2.5 * d[1]) + 2.0 * mv + f2
+                    - f;
+            let (j11, j12) = (1.5 * q + k1, 2.0 * p + 0.5 * q);
+            let (j21, j22) = (-18.0 * p - 4.5 * q, 4.0 * p + 2.5 * q + k2);
+            let det = j11 * j22 - j12 * j21;
+            if !(det.is_finite() && det != 0.0) {
+                return None;
+            }
+            let e1 = (-r1 * j22 + r2 * j12) / det;
+            let e2 = (-r2 * j11 + r1 * j21) / det;
+            if !(e1.is_finite() && e2.is_finite()) {
+                return None;
+            }
+            d[0] += e1;
+            d[1] += e2;
+            if e1.abs().max(e2.abs()) <= tol {
+                let next = Motion {
+                    x_um: x + d[1],
+                    v_um_per_us: (-4.5 * d[0] + 2.5 * d[1]) / h,
+                };
+                self.curve.locate(next.x_um)?;
+                return Some(next);
+            }
+        }
+        None
+    }
+
+    /// One step of `dt_us` of `integration`'s scheme; `None` when the shuttle leaves the
+    /// curve's range.
+    #[inline]
+    fn advance(
+        &self,
+        integration: &Integration,
+        s: Motion,
+        f_ext_un: f64,
+        dt_us: f64,
+    ) -> Option<Motion> {
+        match integration {
+            Integration::Rk4 { .. } => self.step(s, f_ext_un, dt_us),
+            Integration::RadauIia { .. } => self.implicit_step(s, f_ext_un, dt_us),
+        }
     }
 
     /// Kinetic plus the curve's energy, pJ.
@@ -392,7 +693,7 @@ impl Shuttle<'_> {
         release_um: f64,
         center_um: f64,
         near_um: f64,
-        dt_us: f64,
+        integration: Integration,
     ) -> Result<Crossing, DynamicsError> {
         let side = (release_um - center_um).signum();
         let mut s = Motion {
@@ -405,11 +706,16 @@ impl Shuttle<'_> {
         // The first time it came within `near_um` (it counts only if it never passes).
         let mut near_at: Option<(f64, f64)> = None;
         let settled_um = 1e-4 * (release_um - center_um).abs();
-        for _ in 0..MAX_STEPS {
-            let next = self.step(s, 0.0, dt_us).ok_or_else(|| {
+        for (taken, dt_us) in integration
+            .steps(f64::INFINITY)
+            .take(MAX_CROSSING_STEPS)
+            .enumerate()
+        {
+            let steps = taken + 1;
+            let next = self.advance(&integration, s, 0.0, dt_us).ok_or_else(|| {
                 DynamicsError::Motion(format!(
-                    "released at rest at {release_um:+.3} um, the shuttle left the model's range \
-                     near {:+.3} um before it crossed the center well",
+                    "released at rest at {release_um:+.3} um, the shuttle left the model's \
+                         range near {:+.3} um before it crossed the center well",
                     s.x_um
                 ))
             })?;
@@ -438,10 +744,29 @@ impl Shuttle<'_> {
                     turned_at_um: s.x_um + frac * (next.x_um - s.x_um),
                     passed_center: true,
                     peak_speed_um_per_us: peak_speed,
+                    steps,
                 });
             }
             if near_at.is_none() && (next.x_um - center_um).abs() <= near_um {
-                near_at = Some((t + dt_us, next.x_um));
+                // Where in the step it came within `near_um`: on the cubic through both
+                // ends' positions and velocities (exact to the step's fourth order).
+                let gap =
+                    |frac: f64| (hermite_um(s, next, dt_us, frac) - center_um) * side - near_um;
+                let frac = if gap(0.0) > 0.0 {
+                    let (mut lo, mut hi) = (0.0, 1.0);
+                    for _ in 0..60 {
+                        let mid = 0.5 * (lo + hi);
+                        if gap(mid) > 0.0 {
+                            lo = mid;
+                        } else {
+                            hi = mid;
+                        }
+                    }
+                    hi
+                } else {
+                    0.0
+                };
+                near_at = Some((t + frac * dt_us, hermite_um(s, next, dt_us, frac)));
             }
             // Creeping into the center without passing it: overdamped, it never will.
             if let (false, Some((t_near, x_near))) = (passed, near_at) {
@@ -454,6 +779,7 @@ impl Shuttle<'_> {
                         turned_at_um: x_near,
                         passed_center: false,
                         peak_speed_um_per_us: peak_speed,
+                        steps,
                     });
                 }
             }
@@ -462,8 +788,8 @@ impl Shuttle<'_> {
         }
         Err(DynamicsError::Motion(format!(
             "released at rest at {release_um:+.3} um, the shuttle had not crossed the center \
-             well after {:.0} us",
-            t
+             well after {t:.0} us ({MAX_CROSSING_STEPS} steps of {:.3e} us, the budget)",
+            integration.step_us()
         )))
     }
 
@@ -476,7 +802,7 @@ impl Shuttle<'_> {
         from: State,
         force_un: f64,
         hold_us: f64,
-        dt_us: f64,
+        integration: Integration,
     ) -> HeldForce {
         let far_um = match from {
             State::Up => tri.unstable_low_um,
@@ -491,13 +817,17 @@ impl Shuttle<'_> {
             force_un,
             ending: Ending::StillMoving,
             far_barrier_spare_pj: None,
+            steps: 0,
         };
-        let hold_steps = (hold_us / dt_us).round().max(1.0) as usize;
-        let settle_steps = ((MAX_SETTLE_US / dt_us).round() as usize).min(MAX_STEPS);
+        let hold_steps = integration.steps(hold_us).count();
+        let held = integration.steps(hold_us).map(|dt| (true, dt));
+        let released = integration
+            .steps(MAX_SETTLE_US)
+            .take(MAX_FORCE_STEPS.saturating_sub(hold_steps))
+            .map(|dt| (false, dt));
         let barrier = |u: f64| self.curve.energy_pj(u).unwrap_or(f64::INFINITY);
         let (e_low, e_high) = (barrier(tri.unstable_low_um), barrier(tri.unstable_high_um));
-        for n in 0..hold_steps + settle_steps {
-            let held = n < hold_steps;
+        for (held, dt_us) in held.chain(released) {
             if !held {
                 let e = self.energy_pj(s).unwrap_or(f64::INFINITY);
                 let basin = tri.classify(s.x_um);
@@ -512,7 +842,8 @@ impl Shuttle<'_> {
                 }
             }
             let f = if held { force_un } else { 0.0 };
-            let Some(next) = self.step(s, f, dt_us) else {
+            out.steps += 1;
+            let Some(next) = self.advance(&integration, s, f, dt_us) else {
                 out.ending = Ending::LeftRange {
                     x_um: s.x_um,
                     while_held: held,
@@ -533,6 +864,16 @@ impl Shuttle<'_> {
     }
 }
 
+/// The position at `frac` (0..1) of a step of `dt_us` from `a` to `b`: the cubic Hermite
+/// through both ends' positions and velocities, um.
+fn hermite_um(a: Motion, b: Motion, dt_us: f64, frac: f64) -> f64 {
+    let (t, t2, t3) = (frac, frac * frac, frac * frac * frac);
+    (2.0 * t3 - 3.0 * t2 + 1.0) * a.x_um
+        + (t3 - 2.0 * t2 + t) * dt_us * a.v_um_per_us
+        + (-2.0 * t3 + 3.0 * t2) * b.x_um
+        + (t3 - t2) * dt_us * b.v_um_per_us
+}
+
 /// A released shuttle's crossing of the center well.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Crossing {
@@ -546,6 +887,8 @@ pub struct Crossing {
     pub passed_center: bool,
     /// Its largest speed on the way, um/us.
     pub peak_speed_um_per_us: f64,
+    /// Integration steps taken.
+    pub steps: usize,
 }
 
 /// Where a shuttle ends after a held force and its release.
@@ -574,6 +917,8 @@ pub struct HeldForce {
     /// Kinetic energy when the shuttle first crossed the far barrier (the unstable point
     /// beyond the center), pJ; `None` if it never did.
     pub far_barrier_spare_pj: Option<f64>,
+    /// Integration steps taken.
+    pub steps: usize,
 }
 
 /// Whether open-loop switching from an outer state to center can work.
@@ -661,8 +1006,12 @@ pub struct DeviceDynamics {
     pub max_period_us: f64,
     /// Up -> center, then down -> center.
     pub open_loop_to_center: [OpenLoopToCenter; 2],
-    /// The integration step used, us.
+    /// The integration step used (the largest, for Radau IIA), us.
     pub step_us: f64,
+    /// The integration scheme and its step.
+    pub integration: Integration,
+    /// Integration steps taken in all (both crossings and every held force).
+    pub integration_steps: usize,
 }
 
 impl DeviceDynamics {
@@ -759,20 +1108,32 @@ pub fn compute_on_curve(
         mass_ng: m,
         damping_un_us_per_um: c,
     };
-    let dt = step_us(curve, m, c);
+    // The step budget: a hold of HOLD_RING_DOWNS ring-downs in at most MAX_HOLD_STEPS
+    // steps, the preferred step stretched (up to MAX_STEP_STRETCH times) where needed,
+    // the hold shortened beyond that.
+    let ring_down_max = states.iter().map(|s| s.ring_down_us).fold(0.0, f64::max);
+    let hold_wanted_us = (HOLD_RING_DOWNS * ring_down_max).min(MAX_HOLD_US);
+    let preferred = Integration::for_shuttle(curve, m, c);
+    let stretch = hold_wanted_us / (MAX_HOLD_STEPS as f64 * preferred.step_us());
+    let integration = if stretch > 1.0 {
+        preferred.stretched(stretch.min(MAX_STEP_STRETCH))
+    } else {
+        preferred
+    };
+    let hold_us = hold_wanted_us.min(MAX_HOLD_STEPS as f64 * integration.step_us());
     let cc = tri.center_um;
     let near = NEAR_FRACTION * (tri.unstable_high_um - cc).min(cc - tri.unstable_low_um);
     let from_up = shuttle.crossing_from(
         tri.unstable_high_um - PASS_FRACTION * (tri.unstable_high_um - cc),
         cc,
         near,
-        dt,
+        integration,
     )?;
     let from_down = shuttle.crossing_from(
         tri.unstable_low_um + PASS_FRACTION * (cc - tri.unstable_low_um),
         cc,
         near,
-        dt,
+        integration,
     )?;
     // The shorter side; a symmetric device's two sides agree to rounding: call it up.
     let center_crossing_us = if from_up.crossing_us <= from_down.crossing_us * (1.0 + 1e-9) {
@@ -781,8 +1142,6 @@ pub fn compute_on_curve(
         from_down.crossing_us
     };
 
-    let ring_down_max = states.iter().map(|s| s.ring_down_us).fold(0.0, f64::max);
-    let hold_us = (HOLD_RING_DOWNS * ring_down_max).min(MAX_HOLD_US);
     let transitions = tri.transitions();
     let margin = open_loop_margin_un(&transitions);
     let sweep = |from: State| {
@@ -790,8 +1149,16 @@ pub fn compute_on_curve(
             .iter()
             .find(|t| t.from == from && t.to == State::Center)
             .expect("a tristable device has both transitions to center");
-        open_loop_to_center(&shuttle, &tri, t, margin, hold_us, dt, &states)
+        open_loop_to_center(&shuttle, &tri, t, margin, hold_us, integration, &states)
     };
+    let open_loop_to_center = [sweep(State::Up), sweep(State::Down)];
+    let integration_steps = from_up.steps
+        + from_down.steps
+        + open_loop_to_center
+            .iter()
+            .flat_map(|o| &o.forces)
+            .map(|f| f.steps)
+            .sum::<usize>();
     Ok(DeviceDynamics {
         mass_ng: m,
         damping_un_us_per_um: c,
@@ -801,8 +1168,10 @@ pub fn compute_on_curve(
         crossing_from_down: from_down,
         center_crossing_us,
         max_period_us: center_crossing_us / SAMPLES_PER_CROSSING,
-        open_loop_to_center: [sweep(State::Up), sweep(State::Down)],
-        step_us: dt,
+        open_loop_to_center,
+        step_us: integration.step_us(),
+        integration,
+        integration_steps,
     })
 }
 
@@ -836,7 +1205,7 @@ fn open_loop_to_center(
     t: &Transition,
     margin_un: f64,
     hold_us: f64,
-    dt_us: f64,
+    integration: Integration,
     states: &[StateDynamics; 3],
 ) -> OpenLoopToCenter {
     let from = t.from;
@@ -878,7 +1247,7 @@ fn open_loop_to_center(
         let f = a + (b - a) * i as f64 / (OPEN_LOOP_FORCES - 1) as f64;
         result
             .forces
-            .push(shuttle.hold_and_release(tri, from, f, hold_us, dt_us));
+            .push(shuttle.hold_and_release(tri, from, f, hold_us, integration));
     }
     let n = result.forces.len();
     let ok = result.working_forces();
@@ -1048,8 +1417,9 @@ mod tests {
                 mass_ng: m,
                 damping_un_us_per_um: c,
             };
-            let dt = 0.01;
-            let x = s.crossing_from(5.0, 0.0, 0.5, dt).unwrap();
+            let x = s
+                .crossing_from(5.0, 0.0, 0.5, Integration::Rk4 { step_us: 0.01 })
+                .unwrap();
             // Starting at rest, v ~ e^(-c t / 2m) sin(omega_d t): v = 0 at pi / omega_d.
             let omega_d = omega * (1.0 - 1.0 / (4.0 * q * q)).sqrt();
             let expected = PI / omega_d;
@@ -1074,7 +1444,9 @@ mod tests {
             mass_ng: m,
             damping_un_us_per_um: c,
         };
-        let x = s.crossing_from(5.0, 0.0, 0.5, 0.01).unwrap();
+        let x = s
+            .crossing_from(5.0, 0.0, 0.5, Integration::Rk4 { step_us: 0.01 })
+            .unwrap();
         assert!(!x.passed_center && x.turned_at_um > 0.0 && x.turned_at_um <= 0.5);
         // x(t) = A e^{s1 t} + B e^{s2 t}, at rest at 5: check the time it reaches 0.5.
         let (s1, s2) = {
@@ -1083,6 +1455,221 @@ mod tests {
         };
         let pos = |t: f64| 5.0 * (s2 * (s1 * t).exp() - s1 * (s2 * t).exp()) / (s2 - s1);
         assert!(pos(x.crossing_us - 0.01) > 0.5 && pos(x.crossing_us + 1e-9) <= 0.5 + 1e-6);
+        // Within the step: the time it came within 0.5 um, from the cubic through both
+        // ends of the step, to far less than the step.
+        assert!(
+            (pos(x.crossing_us) - 0.5).abs() < 1e-8,
+            "at {} us it is at {} um",
+            x.crossing_us,
+            pos(x.crossing_us)
+        );
+    }
+
+    /// x(t) of `m x'' + c x' + k x = 0` released at rest at `x0`, overdamped: the two
+    /// real roots of `m s^2 + c s + k`.
+    fn overdamped_closed_form(k: f64, m: f64, c: f64, x0: f64) -> impl Fn(f64) -> f64 {
+        let d = (c * c - 4.0 * k * m).sqrt();
+        // The slow root without cancellation: 2k / (c + d).
+        let (s1, s2) = (-2.0 * k / (c + d), (-c - d) / (2.0 * m));
+        move |t: f64| x0 * (s2 * (s1 * t).exp() - s1 * (s2 * t).exp()) / (s2 - s1)
+    }
+
+    #[test]
+    fn a_strongly_overdamped_shuttle_is_integrated_implicitly_and_exactly() {
+        // The slowest corner of the accepted ranges: 1 ng, c = 100 uN us/um, Q = 0.014.
+        let (k, m, c) = (2.0, 1.0, 100.0);
+        let curve = Curve::from_fn(-20.0, 20.0, 400, |x| (k * x, k));
+        let integration = Integration::for_shuttle(&curve, m, c);
+        let Integration::RadauIia {
+            step_us: step,
+            first_step_us,
+        } = integration
+        else {
+            panic!("RK4 for 1 ng and c = 100: {integration:?}")
+        };
+        // RK4 would be held to a tenth of m/c; Radau IIA follows the creep, |k| / c.
+        assert_eq!(first_step_us, step_us(&curve, m, c));
+        assert!((step - 0.02 * c / k).abs() < 1e-3 * step, "{step}");
+        let s = Shuttle {
+            curve: &curve,
+            mass_ng: m,
+            damping_un_us_per_um: c,
+        };
+        // Every step from rest, against the closed form (the velocity's relaxation in
+        // the first 0.05 us included).
+        let exact = overdamped_closed_form(k, m, c, 5.0);
+        let mut state = Motion {
+            x_um: 5.0,
+            v_um_per_us: 0.0,
+        };
+        let mut t = 0.0;
+        let mut worst: f64 = 0.0;
+        for dt in integration.steps(200.0) {
+            state = s.implicit_step(state, 0.0, dt).unwrap();
+            t += dt;
+            worst = worst.max((state.x_um - exact(t)).abs());
+        }
+        assert!((t - 200.0).abs() < 1e-9, "the steps cover the stretch: {t}");
+        // Order 3 at 2 % of the creep time: 2e-6 of the release distance.
+        assert!(worst < 1e-5, "worst position error {worst} um");
+        // The crossing (never past center: within 0.5 um of it) against the closed form.
+        let x = s.crossing_from(5.0, 0.0, 0.5, integration).unwrap();
+        assert!(
+            !x.passed_center && (x.turned_at_um - 0.5).abs() < 1e-9,
+            "{x:?}"
+        );
+        let (mut lo, mut hi) = (0.0, 1e4);
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if exact(mid) > 0.5 {
+                lo = mid
+            } else {
+                hi = mid
+            }
+        }
+        assert!(
+            (x.crossing_us - lo).abs() < 1e-4,
+            "crossing {} us, closed form {lo} us",
+            x.crossing_us
+        );
+        // About 250 steps where RK4 at m/c / 10 takes 50 000 per 50 us.
+        assert!(x.steps < 1_000, "{} steps", x.steps);
+    }
+
+    #[test]
+    fn the_implicit_integration_agrees_with_rk4_on_the_paper_curve() {
+        // The paper's curve with the slowest [dynamics] corner: Radau IIA at its step
+        // against RK4 at a tenth of m/c (0.001 us), which takes 140 times as many steps.
+        let (_, device, a) = paper();
+        let tri = a.tristable.unwrap();
+        let curve = Curve::from_model(&device, a.range_um, CURVE_STEP_UM).unwrap();
+        let (m, c) = (1.0, 100.0);
+        let s = Shuttle {
+            curve: &curve,
+            mass_ng: m,
+            damping_un_us_per_um: c,
+        };
+        let implicit = Integration::for_shuttle(&curve, m, c);
+        assert!(
+            matches!(implicit, Integration::RadauIia { step_us, .. } if step_us > 0.1),
+            "{implicit:?}"
+        );
+        let rk4 = Integration::Rk4 {
+            step_us: step_us(&curve, m, c),
+        };
+        let release = 0.95 * tri.unstable_high_um;
+        let near = NEAR_FRACTION * tri.unstable_high_um;
+        let (xi, xr) = (
+            s.crossing_from(release, 0.0, near, implicit).unwrap(),
+            s.crossing_from(release, 0.0, near, rk4).unwrap(),
+        );
+        assert!(
+            (xi.crossing_us - xr.crossing_us).abs() < 1e-3,
+            "Radau IIA {xi:?}\nRK4 {xr:?}"
+        );
+        assert!(
+            xr.steps > 100 * xi.steps,
+            "{} vs {} steps",
+            xr.steps,
+            xi.steps
+        );
+        // Held forces (a short hold: RK4 is slow here) across the up -> center window
+        // and beyond it end alike, and where they are at the end of the hold agrees.
+        for f in [-20.0, -27.0, -31.0, -40.0] {
+            let (hi, hr) = (
+                s.hold_and_release(&tri, State::Up, f, 20.0, implicit),
+                s.hold_and_release(&tri, State::Up, f, 20.0, rk4),
+            );
+            assert_eq!(hi.ending, hr.ending, "{f} uN: {hi:?} vs {hr:?}");
+            assert_eq!(
+                hi.far_barrier_spare_pj.is_some(),
+                hr.far_barrier_spare_pj.is_some(),
+                "{f} uN"
+            );
+            let at_end = |integration: Integration| {
+                let mut st = Motion {
+                    x_um: tri.position_um(State::Up),
+                    v_um_per_us: 0.0,
+                };
+                for dt in integration.steps(20.0) {
+                    st = s.advance(&integration, st, f, dt).unwrap();
+                }
+                st
+            };
+            let (ei, er) = (at_end(implicit), at_end(rk4));
+            assert!(
+                (ei.x_um - er.x_um).abs() < 1e-4 && (ei.v_um_per_us - er.v_um_per_us).abs() < 1e-4,
+                "{f} uN after 20 us: Radau IIA {ei:?}, RK4 {er:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_step_budget_lengthens_the_step_then_shortens_the_hold() {
+        let (_, device, a) = paper();
+        let curve = Curve::from_model(&device, a.range_um, CURVE_STEP_UM).unwrap();
+        let bound = 2 * MAX_CROSSING_STEPS + 2 * OPEN_LOOP_FORCES * MAX_FORCE_STEPS;
+        // 10 ug, c = 0.001: a 2 ms hold at RK4's 0.025 us is 80 000 steps; a step 3.2
+        // times longer (0.08 us, still 0.3 % of 1 / omega) keeps the whole hold.
+        let heavy = DynamicsSpec {
+            mass_ng: 10_000.0,
+            damping: Damping::Coefficient(0.001),
+        };
+        let d = compute(&device, &a, &heavy).unwrap();
+        let preferred = Integration::for_shuttle(&curve, heavy.mass_ng, 0.001);
+        assert_eq!(
+            preferred,
+            Integration::Rk4 {
+                step_us: MAX_STEP_US
+            }
+        );
+        let stretch = d.step_us / MAX_STEP_US;
+        assert!((stretch - 3.2).abs() < 1e-9, "{d:?}");
+        assert!(d
+            .open_loop_to_center
+            .iter()
+            .all(|o| o.hold_us == MAX_HOLD_US));
+        assert!(d.integration_steps <= bound, "{}", d.integration_steps);
+        // 1 ng, c = 0.001: RK4's step is 0.0053 us (the stiffest point), a 2 ms hold
+        // 380 000 steps: five times the step and the hold 25 000 of them.
+        let light = DynamicsSpec {
+            mass_ng: 1.0,
+            damping: Damping::Coefficient(0.001),
+        };
+        let d = compute(&device, &a, &light).unwrap();
+        let preferred = Integration::for_shuttle(&curve, 1.0, 0.001);
+        assert!(
+            (d.step_us - MAX_STEP_STRETCH * preferred.step_us()).abs() < 1e-12,
+            "{d:?}"
+        );
+        for o in &d.open_loop_to_center {
+            assert!(
+                (o.hold_us - MAX_HOLD_STEPS as f64 * d.step_us).abs() < 1e-9 && o.hold_us < 700.0,
+                "{}",
+                o.hold_us
+            );
+            assert!(
+                o.why.contains(&format!("each held {:.0} us", o.hold_us)),
+                "{}",
+                o.why
+            );
+            assert!(o.forces.iter().all(|f| f.steps <= MAX_FORCE_STEPS));
+        }
+        assert!(d.integration_steps <= bound, "{}", d.integration_steps);
+        // A crossing that would take more than its budget is given up, and says so.
+        let well = Curve::from_fn(-20.0, 20.0, 400, |x| (2.0 * x, 2.0));
+        let s = Shuttle {
+            curve: &well,
+            mass_ng: 20.0,
+            damping_un_us_per_um: 0.45,
+        };
+        let e = s
+            .crossing_from(5.0, 0.0, 0.5, Integration::Rk4 { step_us: 1e-5 })
+            .unwrap_err();
+        assert!(
+            e.to_string().contains("500000 steps") && e.to_string().contains("the budget"),
+            "{e}"
+        );
     }
 
     fn paper() -> (Design, Device, Analysis) {
@@ -1139,8 +1726,9 @@ mod tests {
         };
         let dt = step_us(&curve, spec.mass_ng, c);
         let release = 0.95 * tri.unstable_high_um;
-        let coarse = s.crossing_from(release, 0.0, 1.0, dt).unwrap();
-        let fine = s.crossing_from(release, 0.0, 1.0, dt / 4.0).unwrap();
+        let rk4 = |step_us: f64| Integration::Rk4 { step_us };
+        let coarse = s.crossing_from(release, 0.0, 1.0, rk4(dt)).unwrap();
+        let fine = s.crossing_from(release, 0.0, 1.0, rk4(dt / 4.0)).unwrap();
         assert!(
             (coarse.crossing_us - fine.crossing_us).abs() < 2e-3,
             "{coarse:?} vs {fine:?}"
@@ -1148,7 +1736,7 @@ mod tests {
         // A finer table of the same curve changes it by little too.
         let dense = Curve::from_model(&device, a.range_um, CURVE_STEP_UM / 2.0).unwrap();
         let s2 = Shuttle { curve: &dense, ..s };
-        let dense_x = s2.crossing_from(release, 0.0, 1.0, dt / 4.0).unwrap();
+        let dense_x = s2.crossing_from(release, 0.0, 1.0, rk4(dt / 4.0)).unwrap();
         assert!(
             (dense_x.crossing_us - fine.crossing_us).abs() < 2e-3,
             "{dense_x:?} vs {fine:?}"
@@ -1158,7 +1746,9 @@ mod tests {
             damping_un_us_per_um: 0.0,
             ..s
         };
-        let x = free.crossing_from(release, 0.0, 1.0, dt / 4.0).unwrap();
+        let x = free
+            .crossing_from(release, 0.0, 1.0, rk4(dt / 4.0))
+            .unwrap();
         let (e0, e1) = (
             curve.energy_pj(release).unwrap(),
             curve.energy_pj(x.turned_at_um).unwrap(),

@@ -13,7 +13,10 @@
 //! ```
 
 use dttm_tables::analysis::analyse;
-use dttm_tables::design::{key_range, Design, ModelKind, KEY_RANGES, PART_KEYS};
+use dttm_tables::design::{
+    key_range, Damping, Design, DynamicsSpec, ModelKind, KEY_RANGES, PART_KEYS,
+};
+use dttm_tables::dynamics;
 use dttm_tables::force_model::Model;
 use dttm_tables::random::{stream, Distribution, StandardUniform, Xoshiro256PlusPlus};
 use std::time::Instant;
@@ -171,7 +174,7 @@ fn census_of_the_worst_time_per_model() {
         }
         for (secs, i, what) in worst.iter().take(3) {
             println!("  {secs:.4} s  design {i}: {what}");
-            println!("    {}", design(seed, *i).to_toml().replace('\n', "\n    "));
+            println!("    {}", make(seed, *i).to_toml().replace('\n', "\n    "));
         }
     }
 }
@@ -207,5 +210,114 @@ fn the_readme_states_the_ranges_the_code_enforces() {
         ),
     ] {
         assert!(readme.contains(&rule), "README.md does not say {rule:?}");
+    }
+}
+
+/// The `[dynamics]` of the census: the corners of the accepted ranges (mass at either
+/// end, the damping coefficient at either end, Q at either end) and one drawn across
+/// them.
+fn dynamics_specs(seed: u64, i: u64) -> Vec<DynamicsSpec> {
+    let r = |k: &str| *key_range(k).expect("a ranged key");
+    let (m, c, q) = (
+        r("dynamics.mass_ng"),
+        r("dynamics.damping_un_us_per_um"),
+        r("dynamics.quality_factor"),
+    );
+    let mut out = Vec::new();
+    for mass_ng in [m.min, m.max] {
+        for damping in [
+            Damping::Coefficient(c.min),
+            Damping::Coefficient(c.max),
+            Damping::QualityFactor(q.min),
+            Damping::QualityFactor(q.max),
+        ] {
+            out.push(DynamicsSpec { mass_ng, damping });
+        }
+    }
+    let mut rng = stream(seed ^ 0xd1a_0000, i);
+    let mass_ng = draw(&mut rng, m.min, m.max);
+    let coin: f64 = StandardUniform.sample(&mut rng);
+    let damping = if coin < 0.5 {
+        Damping::Coefficient(draw(&mut rng, c.min, c.max))
+    } else {
+        Damping::QualityFactor(draw(&mut rng, q.min, q.max))
+    };
+    out.push(DynamicsSpec { mass_ng, damping });
+    out
+}
+
+#[test]
+#[ignore = "a census of minutes in release mode: DTTM_BOUNDS_DESIGNS=N cargo test --release ... -- --ignored"]
+fn census_of_the_worst_dynamics_time() {
+    // N tristable designs of each family (the whole box has few: up to 50 N draws).
+    let n: u64 = std::env::var("DTTM_BOUNDS_DESIGNS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(100);
+    let seed: u64 = std::env::var("DTTM_BOUNDS_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
+    type Family = (&'static str, fn(u64, u64) -> Design);
+    let families: [Family; 2] = [("whole box", design), ("paper +/-50 %", near_paper)];
+    for (family, make) in families {
+        let mut worst: Vec<(f64, Design, String)> = Vec::new();
+        let (mut total, mut runs, mut tristable, mut drawn) = (0.0, 0usize, 0u64, 0u64);
+        let (mut most_steps, mut errors, mut budget) = (0usize, 0usize, 0usize);
+        while tristable < n && drawn < 50 * n {
+            let i = drawn;
+            drawn += 1;
+            let d = make(seed, i);
+            let m = Model::of_kind(&d, ModelKind::Prbm);
+            let Ok(a) = analyse(&m) else { continue };
+            if a.tristable.is_none() {
+                continue;
+            }
+            tristable += 1;
+            for spec in dynamics_specs(seed, i) {
+                let t = Instant::now();
+                let r = dynamics::compute(&m, &a, &spec);
+                let secs = t.elapsed().as_secs_f64();
+                total += secs;
+                runs += 1;
+                let what = match r {
+                    Ok(dd) => {
+                        most_steps = most_steps.max(dd.integration_steps);
+                        format!(
+                            "crossing {:.3} us, {} at {:.2e} us, {} steps",
+                            dd.center_crossing_us,
+                            dd.integration.scheme(),
+                            dd.step_us,
+                            dd.integration_steps
+                        )
+                    }
+                    Err(e) => {
+                        errors += 1;
+                        budget += usize::from(e.to_string().contains("the budget"));
+                        format!("error: {e}")
+                    }
+                };
+                let mut with = d.clone();
+                with.dynamics = Some(spec);
+                worst.push((secs, with, what));
+            }
+        }
+        worst.sort_by(|a, b| b.0.total_cmp(&a.0));
+        println!(
+            "dynamics, {family}: {tristable} tristable designs of {drawn} drawn, {runs} runs, \
+             mean {:.4} s, worst {:.4} s, most steps {most_steps}, {errors} errors \
+             ({budget} of them the step budget)",
+            total / runs.max(1) as f64,
+            worst.first().map_or(0.0, |w| w.0)
+        );
+        if let Some((_, d, what)) = worst.iter().find(|w| w.2.starts_with("error")) {
+            println!("  an error: {:?}: {what}", d.dynamics);
+        }
+        for (k, (secs, d, what)) in worst.iter().take(5).enumerate() {
+            println!("  {secs:.4} s  {:?}: {what}", d.dynamics);
+            if k == 0 {
+                println!("    {}", d.to_toml().replace('\n', "\n    "));
+            }
+        }
     }
 }

@@ -333,3 +333,63 @@ fn a_design_that_is_not_tristable_says_why_its_dynamics_are_not_worked_out() {
     let _ = std::fs::remove_file(path);
     let _ = std::fs::remove_file(plot);
 }
+
+#[test]
+fn the_slowest_corner_of_the_ranges_is_answered_within_the_step_budget() {
+    // The lightest shuttle with the strongest damping the ranges accept (1 ng, 100 uN
+    // us/um: Q 0.016 at center): RK4 would need a step of m / c / 10 = 0.001 us (57
+    // million steps, 6 s in release); the implicit scheme follows the creep instead.
+    let range = |k: &str| *dttm_tables::design::key_range(k).expect("a ranged key");
+    let (m, c) = (
+        range("dynamics.mass_ng").min,
+        range("dynamics.damping_un_us_per_um").max,
+    );
+    let text = without_dynamics()
+        + &format!("[dynamics]\nmass_ng = {m:?}\ndamping_un_us_per_um = {c:?}\n");
+    let path = write_design("slowest", &text);
+    let p = path.to_str().unwrap();
+    let design = dttm_tables::design::Design::from_file(&path).expect("an accepted design");
+    let device = dttm_tables::model::Device::new(&design);
+    let a = dttm_tables::analysis::analyse(&device).unwrap();
+    let d = dttm_tables::dynamics::compute(&device, &a, &design.dynamics.unwrap()).unwrap();
+    assert_eq!(d.integration.scheme(), "Radau IIA", "{:?}", d.integration);
+    // More than a hundred times RK4's step, m / c / 10.
+    assert!(d.step_us > 100.0 * 0.1 * m / c, "step {} us", d.step_us);
+    assert!(
+        d.integration_steps < 500_000,
+        "{} integration steps",
+        d.integration_steps
+    );
+    let up = d.state(dttm_tables::analysis::State::Up);
+    for ol in &d.open_loop_to_center {
+        // The hold is the full five ring-downs (the budget did not shorten it).
+        assert!(
+            (ol.hold_us - 5.0 * up.ring_down_us).abs() < 1e-9,
+            "{}",
+            ol.hold_us
+        );
+        assert!(ol.works && ol.working_forces() == 41, "{}", ol.why);
+    }
+
+    let r = dttm(&["check", "--json", "--design", p]);
+    assert_eq!(r.code, 0, "{}", r.err);
+    let dy = &json(&r.out)["dynamics"];
+    assert_eq!(num(&dy["center_crossing_us"]), d.center_crossing_us, "{dy}");
+    assert_eq!(dy["crossing_in_from_up"]["passed_center"], false, "{dy}");
+    let plot = temp_path("slowest", "svg");
+    let r = dttm(&["report", "--design", p, "--plot", plot.to_str().unwrap()]);
+    assert_eq!(r.code, 0, "{}", r.err);
+    for needle in [
+        "mass 1 ng, damping c = 100.0000 uN us/um (as given)",
+        "the overdamped shuttle never passes center",
+        "up -> center: CAN WORK: 41 of 41 constant forces",
+    ] {
+        assert!(r.out.contains(needle), "no {needle:?} in:\n{}", r.out);
+    }
+    let out = temp_path("slowest", "rs");
+    let r = dttm(&["table", "--design", p, "--out", out.to_str().unwrap()]);
+    assert_eq!(r.code, 0, "{}", r.err);
+    for f in [path, plot, out] {
+        let _ = std::fs::remove_file(f);
+    }
+}
