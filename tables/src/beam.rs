@@ -704,6 +704,9 @@ impl Equilibria for BeamChain {
             .fold(self.size, |m, v| m.max(v[0].abs()).max(v[1].abs()));
         1e-10 * (1.0 + a.max_axial) + 64.0 * f64::EPSILON * self.ka_max * reach
     }
+    fn arc_step_budget(&self, dx_um: f64) -> usize {
+        crate::fold::arc_step_budget(crate::fold::DENSE_MAX_ARC_STEPS, dx_um)
+    }
 }
 
 impl BranchModel for BeamChain {

@@ -41,6 +41,12 @@ pub(crate) trait Equilibria {
     fn weights(&self) -> Vec<f64>;
     /// The gradient's infinity norm at which (u, x) counts as stationary.
     fn gradient_tol(&self, u: &[f64], x: f64, eval: &Eval) -> f64;
+    /// Arclength steps one continuation over `dx_um` of shuttle travel may take before
+    /// it is given up ([`arc_step_budget`] of [`MAX_ARC_STEPS`]: a step of two unknowns
+    /// costs nothing).
+    fn arc_step_budget(&self, dx_um: f64) -> usize {
+        arc_step_budget(MAX_ARC_STEPS, dx_um)
+    }
 }
 
 /// Energy and derivatives of a part at (u, x).
@@ -80,8 +86,28 @@ pub(crate) const MAX_ARC_STEP_UM: f64 = 0.25;
 const FIRST_ARC_STEP_UM: f64 = 0.01;
 /// The smallest arclength step before the continuation gives up, um.
 const MIN_ARC_STEP_UM: f64 = 1e-9;
-/// Steps of one continuation at most.
-const MAX_ARC_STEPS: usize = 20_000;
+/// The base of a continuation's step budget for a model with few unknowns (the PRBM).
+pub(crate) const MAX_ARC_STEPS: usize = 20_000;
+/// The base of a continuation's step budget for a model with dense unknowns (the beam
+/// model: about 75, a step 0.1 ms). A continuation that solves takes far fewer: at most
+/// 74 steps over 600 beam designs across the whole box of ranges and within 50 % of the
+/// paper's (`tables/tests/bounds.rs`), 9 on the paper's designs, `stiff-frame.toml` and
+/// a = 1 um. One that crawls at a step of 1e-6 um where its corrector cannot converge
+/// further (an extreme design of the box) reaches nothing in 20 000 steps either.
+pub(crate) const DENSE_MAX_ARC_STEPS: usize = 1_000;
+
+/// The step budget of a continuation over `dx_um` of shuttle travel: `base` steps, plus
+/// four times the steps a straight walk at [`MAX_ARC_STEP_UM`] would take (a long walk
+/// is allowed its length).
+pub(crate) fn arc_step_budget(base: usize, dx_um: f64) -> usize {
+    let walk = (4.0 * dx_um.abs() / MAX_ARC_STEP_UM).ceil();
+    // A non-finite or absurd range adds nothing: the walk then has its base.
+    base + if walk.is_finite() && walk < 1e9 {
+        walk as usize
+    } else {
+        0
+    }
+}
 /// Two consecutive tangents must agree to this cosine, or the step is halved: the
 /// continuation never turns a corner in one step, so it cannot cross to another curve.
 const MIN_TANGENT_COS: f64 = 0.95;
@@ -393,7 +419,8 @@ pub(crate) fn follow_branch<S: Equilibria + ?Sized>(
     })?;
     let mut z = start.clone();
     let mut ds = FIRST_ARC_STEP_UM;
-    for _ in 0..MAX_ARC_STEPS {
+    let budget = sys.arc_step_budget(x_target - start.x);
+    for _ in 0..budget {
         let pred = scaled_step(&z, &w, &t, ds);
         let next = correct(sys, &pred, &t, 0.5 * ds + 1e-6).and_then(|(zn, evn)| {
             let tn = tangent(&evn, &w, &t)?;
@@ -425,7 +452,7 @@ pub(crate) fn follow_branch<S: Equilibria + ?Sized>(
         ds = (ds * 1.5).min(MAX_ARC_STEP_UM);
     }
     Err(format!(
-        "the arclength continuation did not reach x = {x_target:+.6} um in {MAX_ARC_STEPS} steps"
+        "the arclength continuation did not reach x = {x_target:+.6} um in {budget} steps"
     ))
 }
 
@@ -769,6 +796,53 @@ mod tests {
             panic!()
         };
         assert!((p.u[0].powi(3) - p.u[0] - 0.3).abs() < 1e-12 && p.u[0] < 0.0);
+    }
+
+    /// The cusp with a step budget of its own.
+    struct Budgeted(usize);
+    impl Equilibria for Budgeted {
+        fn dim(&self) -> usize {
+            1
+        }
+        fn eval(&self, u: &[f64], x: f64) -> Eval {
+            Cusp.eval(u, x)
+        }
+        fn energy_at(&self, u: &[f64], x: f64) -> f64 {
+            Cusp.energy_at(u, x)
+        }
+        fn weights(&self) -> Vec<f64> {
+            vec![1.0]
+        }
+        fn gradient_tol(&self, u: &[f64], x: f64, e: &Eval) -> f64 {
+            Cusp.gradient_tol(u, x, e)
+        }
+        fn arc_step_budget(&self, _: f64) -> usize {
+            self.0
+        }
+    }
+
+    #[test]
+    fn a_continuation_keeps_to_its_step_budget() {
+        // The budget grows with the range: the base, plus four steps per largest step.
+        assert_eq!(arc_step_budget(1_000, 0.05), 1_001);
+        assert_eq!(arc_step_budget(1_000, -250.0), 5_000);
+        assert_eq!(arc_step_budget(1_000, f64::NAN), 1_000);
+        assert_eq!(Cusp.arc_step_budget(0.05), MAX_ARC_STEPS + 1);
+        // From u = -1 at x = 0 to x = 0.3 on the left branch takes a few steps from the
+        // first, short one; with fewer allowed the walk is given up, and says so.
+        let start = Pt {
+            u: vec![-1.0],
+            x: 0.0,
+        };
+        assert!(matches!(
+            follow_branch(&Budgeted(50), &start, 0.3),
+            Ok(BranchEnd::Reached(_))
+        ));
+        let e = follow_branch(&Budgeted(3), &start, 0.3).unwrap_err();
+        assert!(
+            e.contains("did not reach x = +0.300000 um in 3 steps"),
+            "{e}"
+        );
     }
 
     #[test]

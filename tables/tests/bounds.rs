@@ -321,3 +321,26 @@ fn census_of_the_worst_dynamics_time() {
         }
     }
 }
+
+#[test]
+fn a_beam_continuation_that_crawls_is_given_up_within_its_step_budget() {
+    // The census's slowest beam design: its continuation crawled for 20 000 steps (1.8 s
+    // in release) before the budget was bounded by the range it covers, 1 000 steps plus
+    // four per 0.25 um (here 0.05 um: 1 001).
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/beam-continuation-crawls.toml"
+    );
+    let d = Design::from_file(std::path::Path::new(path)).expect("an accepted design");
+    let (secs, what) = outcome(&d, ModelKind::Beam);
+    eprintln!("{secs:.3} s: {what}");
+    assert!(
+        what.starts_with("solver error")
+            && what.contains(
+                "the arclength continuation did not reach x = +73.433032 um in 1001 steps"
+            ),
+        "{what}"
+    );
+    let (_, prbm) = outcome(&d, ModelKind::Prbm);
+    assert!(!prbm.starts_with("solver error"), "{prbm}");
+}
