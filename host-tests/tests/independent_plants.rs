@@ -680,12 +680,12 @@ fn every_device_switches_soundly() {
 /// simulator's travel stops (+/-30 um, restitution 0.5). The 200 ng device has its own
 /// test (`the_heavy_device_switches_at_its_default_period`).
 ///
-/// FAILS (kept opt-in, not deleted): with stops, the paper's tables on the beam model
-/// verify 99.35 % of 2000 switches at 2 us (seed 7; free travel 100 %, 1 us with stops
-/// 100 %): legs to center and down run out of tries (README, "The closed loop on an
-/// independent plant"). Free travel passes on every row.
+/// Opt-in for its length (2000 switches per row and travel mode: 41 s in release, far
+/// longer in the debug build `cargo test` makes); it passes with the current controller
+/// (`cargo test --release -p dttm-host-tests --test independent_plants -- --ignored
+/// issue_9`). Earlier controllers failed it on the beam model with stops (99.35 %).
 #[test]
-#[ignore = "fails: the beam model with travel stops at the default period (see the doc)"]
+#[ignore = "long: 2000 switches a row; run in release with --ignored (see the doc)"]
 fn issue_9_success_rates_at_the_default_period() {
     let mut failures = Vec::new();
     for name in CASES {
@@ -736,18 +736,12 @@ fn the_heavy_device_gets_a_three_times_longer_period_and_the_controller_takes_it
     assert!(e.to_string().contains("too long"), "{e}");
 }
 
-/// FAILS (opt-in): the 200 ng device (Q 52 at center with the paper's 0.45 uN us/um)
-/// verifies about 3-5 % at its 7 us default and at 1 us. At 7 us, free travel, the shuttle
-/// falls into an outer well at about 1.4 um/us (about 200 pJ) and the first-swing brake
-/// (5 uN per um/us whatever the mass, and no more than half the device's pull while it
-/// falls in) lets it run out to about 48 um, beyond the plausible readings (the table's
-/// +/-31.4 um widened by 25 % of its span: +/-47.1 um): `SensorOutOfRange`. At 1 us it
-/// mostly arrives, but its ring-down (2 m / c = 889 us) is longer than the default
-/// `settle_us` (500 us, not taken from the table's dynamics): the tries end `NotAtRest`
-/// and the switch `TriesExhausted` with the shuttle in the target (with +/-30 um stops at
-/// 7 us the same `NotAtRest` retries, the legs to center ending back in up).
+/// The 200 ng device (Q 52 at center with the paper's 0.45 uN us/um) at its own
+/// default period (7 us, from its tables' dynamics): settle, hold and braking follow the
+/// table's time scales (`ControllerConfig::default_for`). Earlier controllers, with
+/// fixed 1 us-scale defaults, verified 3-5 % here: the shuttle was flung beyond the
+/// plausible readings (`SensorOutOfRange`) or had not rung down when verified.
 #[test]
-#[ignore = "fails: the 200 ng device at its default period (see the doc)"]
 fn the_heavy_device_switches_at_its_default_period() {
     let c = case("200 ng tables on 200 ng PRBM");
     let (t, cfg) = run(&c, None, 50, 2);
@@ -756,25 +750,29 @@ fn the_heavy_device_switches_at_its_default_period() {
     assert_demand(&c, cfg.period_us, &t);
 }
 
-/// FAILS (opt-in): the stiff frame with the paper's `[dynamics]` gets no tables. The
-/// dynamics' center-well crossing (`dttm_tables::dynamics`) releases the shuttle at rest
-/// 5 % inside the point of no return (+9.621 um); on this device nothing captures it in
-/// the center well, it runs on over the far barrier and out of the model's range
-/// (-50.7 um) before it turns, and the generator refuses the whole design ("no table was
-/// made") instead of reporting that a release there does not stop at center.
+/// The stiff frame with the paper's `[dynamics]` gets tables. Its center-well crossing
+/// (`dttm_tables::dynamics`) once ran on the loading path, released 5 % inside the
+/// loading path's point of no return (+9.621 um): the shuttle ran over the far barrier
+/// and out of the model's range before it turned, and the generator refused the whole
+/// design. A shuttle in from up is on the return path and is released inside that
+/// path's point of no return now, and a crossing that leaves the range past the center
+/// ends there instead of failing.
 #[test]
-#[ignore = "fails: the table generator refuses a snapping design with dynamics (see the doc)"]
 fn stiff_frame_with_the_papers_dynamics_gets_tables() {
     let t = firmware_table_for(&stiff_frame_with_dynamics());
     assert!(t.is_ok(), "{t:?}");
+    let d = t.unwrap().dynamics.expect("the tables carry the dynamics");
+    assert!(
+        d.max_period_us > 1.0 && d.max_period_us.is_finite(),
+        "{d:?}"
+    );
 }
 
-/// FAILS (opt-in): likewise the asymmetric design (lower theta1o 4.5 degrees): released
-/// 5 % inside its upper point of no return, the shuttle crosses center and leaves the
-/// model's range below (its up barrier is higher than its down barrier), and no table
-/// is made.
+/// Likewise the asymmetric design (lower theta1o 4.5 degrees): released 5 % inside its
+/// upper point of no return, the shuttle crosses center and leaves the model's range
+/// below (its up barrier is higher than its down barrier); the crossing ends where it
+/// leaves, and the tables are made.
 #[test]
-#[ignore = "fails: the table generator refuses an asymmetric design with dynamics (see the doc)"]
 fn the_asymmetric_design_with_the_papers_dynamics_gets_tables() {
     let t = firmware_table_for(&asymmetric_with_dynamics());
     assert!(t.is_ok(), "{t:?}");

@@ -708,6 +708,7 @@ pub fn dynamics_json(
             "crossing_us": c.crossing_us,
             "turned_at_um": c.turned_at_um,
             "passed_center": c.passed_center,
+            "left_range": c.left_range,
             "peak_speed_um_per_us": c.peak_speed_um_per_us,
         })
     };

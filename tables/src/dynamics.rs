@@ -48,9 +48,12 @@
 //! (up to [`MAX_STEP_STRETCH`] times, still accurate) and beyond that the hold is
 //! shortened; a crossing that does not end within its budget is an error that says so.
 //! Nothing changes for designs within the budget (the paper's device among them). The
-//! curve is the model's one branch (the loading path out from center); for a design
-//! whose parts snap, the return path in from an outer state differs (DESIGN.md
-//! section 7) and is not used here.
+//! curve is the loading path out from center; for a design whose parts snap, a shuttle
+//! coming in from an outer state follows the return path on that side (DESIGN.md
+//! section 7), so each side's crossing and open-loop sweep run on that side's curve
+//! (the return path from its outer state to the center, the loading path beyond) and
+//! are released past the return path's point of no return, where the controller lets
+//! go in that direction.
 //! A shuttle is "trapped" in a basin once its mechanical energy (kinetic plus the
 //! curve's) lies below the energy of that basin's unstable edges: with no applied force
 //! and c > 0 that energy only falls, so the basin is where it comes to rest.
@@ -712,13 +715,27 @@ impl Shuttle<'_> {
             .enumerate()
         {
             let steps = taken + 1;
-            let next = self.advance(&integration, s, 0.0, dt_us).ok_or_else(|| {
-                DynamicsError::Motion(format!(
+            let Some(next) = self.advance(&integration, s, 0.0, dt_us) else {
+                if passed {
+                    // Flung out of the model's range beyond the center before it turned:
+                    // the crossing ends there, a shorter time than the true one, so the
+                    // period it allows errs safe.
+                    return Ok(Crossing {
+                        release_um,
+                        crossing_us: t,
+                        turned_at_um: s.x_um,
+                        passed_center: true,
+                        left_range: true,
+                        peak_speed_um_per_us: peak_speed,
+                        steps,
+                    });
+                }
+                return Err(DynamicsError::Motion(format!(
                     "released at rest at {release_um:+.3} um, the shuttle left the model's \
                          range near {:+.3} um before it crossed the center well",
                     s.x_um
-                ))
-            })?;
+                )));
+            };
             peak_speed = peak_speed.max(next.v_um_per_us.abs());
             if !passed && (next.x_um - center_um) * side <= 0.0 {
                 passed = true;
@@ -743,6 +760,7 @@ impl Shuttle<'_> {
                     crossing_us: t + frac * dt_us,
                     turned_at_um: s.x_um + frac * (next.x_um - s.x_um),
                     passed_center: true,
+                    left_range: false,
                     peak_speed_um_per_us: peak_speed,
                     steps,
                 });
@@ -778,6 +796,7 @@ impl Shuttle<'_> {
                         crossing_us: t_near,
                         turned_at_um: x_near,
                         passed_center: false,
+                        left_range: false,
                         peak_speed_um_per_us: peak_speed,
                         steps,
                     });
@@ -885,6 +904,9 @@ pub struct Crossing {
     pub turned_at_um: f64,
     /// False for an overdamped shuttle that came near the center without passing it.
     pub passed_center: bool,
+    /// True when, past the center, it left the model's range before it turned around
+    /// (`crossing_us` is then the time it left, and `turned_at_um` where).
+    pub left_range: bool,
     /// Its largest speed on the way, um/us.
     pub peak_speed_um_per_us: f64,
     /// Integration steps taken.
@@ -1049,7 +1071,47 @@ pub fn compute<M: ForceModel + ?Sized>(
         ));
     }
     let curve = Curve::from_model(model, analysis.range_um, CURVE_STEP_UM)?;
-    compute_on_curve(&curve, analysis, spec)
+    match analysis.tristable {
+        Some(tri) if analysis.has_return_path() => {
+            let (from_down, from_up) = inward_curves(model, analysis.range_um, &curve, &tri)?;
+            compute_on_sides(&from_down, &from_up, analysis, spec)
+        }
+        _ => compute_on_curve(&curve, analysis, spec),
+    }
+}
+
+/// For a design whose parts snap, the curves a shuttle coming in from down and from up
+/// follows (DESIGN.md section 7): the return path on the side it comes from (between
+/// its outer state and the center), the loading path everywhere else (past the center
+/// its parts are on the branches they have there leaving center). A shuttle that turns
+/// back outward before the center is then taken to retrace the return path, which is
+/// exact up to the return path's own snaps (the stiff-frame design's lie inside its
+/// points of no return, where the motion only goes on inward).
+fn inward_curves<M: ForceModel + ?Sized>(
+    model: &M,
+    range_um: (f64, f64),
+    loading: &Curve,
+    tri: &Tristable,
+) -> Result<(Curve, Curve), SolveError> {
+    let n = loading.intervals();
+    let xs = linspace(range_um.0, range_um.1, n + 1);
+    let ret = model.return_path(&xs, (tri.down_um, tri.up_um))?.points;
+    let side = |inside: &dyn Fn(f64) -> bool| {
+        let (f, k): (Vec<f64>, Vec<f64>) = xs
+            .iter()
+            .enumerate()
+            .map(|(i, &x)| {
+                if inside(x) {
+                    (ret[i].force_un(), ret[i].stiffness_un_per_um())
+                } else {
+                    (loading.force_un[i], loading.stiffness_un_per_um[i])
+                }
+            })
+            .unzip();
+        Curve::from_nodes(loading.x0_um, loading.step_um, f, k)
+    };
+    let c = tri.center_um;
+    Ok((side(&|x| x <= c), side(&|x| x >= c)))
 }
 
 /// The dynamics of a design that has `[dynamics]` (`None` when it has none: unknown).
@@ -1061,12 +1123,28 @@ pub fn of_design<M: ForceModel + ?Sized>(
     Some(compute(model, analysis, &spec))
 }
 
-/// [`compute`] on a given curve (which must hold the analysis's equilibria).
+/// [`compute`] on a given curve (which must hold the analysis's equilibria), the same
+/// curve both ways.
 pub fn compute_on_curve(
     curve: &Curve,
     analysis: &Analysis,
     spec: &DynamicsSpec,
 ) -> Result<DeviceDynamics, DynamicsError> {
+    compute_on_sides(curve, curve, analysis, spec)
+}
+
+/// [`compute`] on the curves a shuttle follows coming in from down and from up: each
+/// side's crossing and open-loop sweep run on its own curve, released past (and
+/// trapped behind) the point of no return of that direction (the return path's,
+/// `Tristable::return_unstable_*_um`, which are the loading path's when the two paths
+/// are one).
+pub fn compute_on_sides(
+    from_down_curve: &Curve,
+    from_up_curve: &Curve,
+    analysis: &Analysis,
+    spec: &DynamicsSpec,
+) -> Result<DeviceDynamics, DynamicsError> {
+    let curve = from_up_curve;
     let tri = analysis.tristable.ok_or_else(|| {
         DynamicsError::NotTristable(
             analysis
@@ -1104,9 +1182,22 @@ pub fn compute_on_curve(
         }
     });
     let shuttle = Shuttle {
-        curve,
+        curve: from_up_curve,
         mass_ng: m,
         damping_un_us_per_um: c,
+    };
+    let shuttle_down = Shuttle {
+        curve: from_down_curve,
+        ..shuttle
+    };
+    // Each direction's points of no return: the return path's on the side it comes from.
+    let tri_up = Tristable {
+        unstable_high_um: tri.return_unstable_high_um,
+        ..tri
+    };
+    let tri_down = Tristable {
+        unstable_low_um: tri.return_unstable_low_um,
+        ..tri
     };
     // The step budget: a hold of HOLD_RING_DOWNS ring-downs in at most MAX_HOLD_STEPS
     // steps, the preferred step stretched (up to MAX_STEP_STRETCH times) where needed,
@@ -1124,13 +1215,13 @@ pub fn compute_on_curve(
     let cc = tri.center_um;
     let near = NEAR_FRACTION * (tri.unstable_high_um - cc).min(cc - tri.unstable_low_um);
     let from_up = shuttle.crossing_from(
-        tri.unstable_high_um - PASS_FRACTION * (tri.unstable_high_um - cc),
+        tri_up.unstable_high_um - PASS_FRACTION * (tri_up.unstable_high_um - cc),
         cc,
         near,
         integration,
     )?;
-    let from_down = shuttle.crossing_from(
-        tri.unstable_low_um + PASS_FRACTION * (cc - tri.unstable_low_um),
+    let from_down = shuttle_down.crossing_from(
+        tri_down.unstable_low_um + PASS_FRACTION * (cc - tri_down.unstable_low_um),
         cc,
         near,
         integration,
@@ -1149,7 +1240,12 @@ pub fn compute_on_curve(
             .iter()
             .find(|t| t.from == from && t.to == State::Center)
             .expect("a tristable device has both transitions to center");
-        open_loop_to_center(&shuttle, &tri, t, margin, hold_us, integration, &states)
+        let (shuttle, tri) = if from == State::Up {
+            (&shuttle, &tri_up)
+        } else {
+            (&shuttle_down, &tri_down)
+        };
+        open_loop_to_center(shuttle, tri, t, margin, hold_us, integration, &states)
     };
     let open_loop_to_center = [sweep(State::Up), sweep(State::Down)];
     let integration_steps = from_up.steps
@@ -1399,6 +1495,37 @@ mod tests {
         }
         assert_eq!(curve.force_un(10.01), None);
         assert_eq!(curve.force_un(f64::NAN), None);
+    }
+
+    #[test]
+    fn a_crossing_flung_out_of_the_range_past_the_center_ends_there() {
+        // An undamped quadratic well tabulated only down to -2 um: released at +5 um the
+        // shuttle passes the center and would turn at -5 um; it leaves the table at -2
+        // um first, at time asin(2/5)/omega past the quarter period.
+        let (k, m) = (2.0, 20.0);
+        let curve = Curve::from_fn(-2.0, 20.0, 220, |x| (k * x, k));
+        let s = Shuttle {
+            curve: &curve,
+            mass_ng: m,
+            damping_un_us_per_um: 0.0,
+        };
+        let x = s
+            .crossing_from(5.0, 0.0, 0.5, Integration::Rk4 { step_us: 0.01 })
+            .unwrap();
+        assert!(x.left_range && x.passed_center, "{x:?}");
+        let omega = (k / m).sqrt();
+        let expected = (PI / 2.0 + (2.0f64 / 5.0).asin()) / omega;
+        assert!(
+            x.crossing_us <= expected && x.crossing_us > expected - 0.02,
+            "{x:?} against {expected}"
+        );
+        assert!(x.turned_at_um > -2.0 && x.turned_at_um < -1.9, "{x:?}");
+        // Released beyond the range's other end it fails: it never crossed.
+        let short = Curve::from_fn(0.5, 20.0, 200, |x| (k * x, k));
+        let s = Shuttle { curve: &short, ..s };
+        assert!(s
+            .crossing_from(5.0, 0.0, 0.5, Integration::Rk4 { step_us: 0.01 })
+            .is_err());
     }
 
     #[test]

@@ -422,7 +422,15 @@ pub fn dynamics_summary(dynamics: Option<&Result<DeviceDynamics, DynamicsError>>
         "Center-well crossing: released at rest at {} um (5 % past the point of no return, in from {side}),",
         signed(c.release_um, 3)
     );
-    if c.passed_center {
+    if c.left_range {
+        let _ = writeln!(
+            s,
+            "  the shuttle passes center and leaves the model's range at {} um after {:.3} us before it turns (peak speed {:.2} um/us): the crossing is taken to end there.",
+            signed(c.turned_at_um, 3),
+            c.crossing_us,
+            c.peak_speed_um_per_us
+        );
+    } else if c.passed_center {
         let _ = writeln!(
             s,
             "  the shuttle first turns around beyond center after {:.3} us, at {} um (peak speed {:.2} um/us).",

@@ -393,3 +393,61 @@ fn the_slowest_corner_of_the_ranges_is_answered_within_the_step_budget() {
         let _ = std::fs::remove_file(f);
     }
 }
+
+#[test]
+fn a_snapping_design_crosses_in_on_its_return_path() {
+    // designs/stiff-frame.toml: the parts snap, so a shuttle in from up is on the return
+    // path (point of no return +8.598 um, not the loading path's +10.241): the crossing
+    // is released 5 % inside the return path's point, and on the loading path it
+    // would have been released where the return path still pulls it back to up.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let text = std::fs::read_to_string(root.join("designs/stiff-frame.toml")).unwrap();
+    assert!(!text.contains("[dynamics]"));
+    let text = text + "\n[dynamics]\nmass_ng = 20.0\ndamping_un_us_per_um = 0.45\n";
+    let path = write_design("stiff-frame", &text);
+    let design = dttm_tables::design::Design::from_file(&path).expect("an accepted design");
+    let device = dttm_tables::model::Device::new(&design);
+    let a = dttm_tables::analysis::analyse(&device).unwrap();
+    assert!(a.has_return_path());
+    let tri = a.tristable.unwrap();
+    assert!(
+        tri.return_unstable_high_um < tri.unstable_high_um - 1.0,
+        "{tri:?}"
+    );
+    let d = dttm_tables::dynamics::compute(&device, &a, &design.dynamics.unwrap()).unwrap();
+    let expect_up = 0.95 * tri.return_unstable_high_um;
+    let expect_down = 0.95 * tri.return_unstable_low_um;
+    assert!(
+        (d.crossing_from_up.release_um - expect_up).abs() < 1e-9,
+        "released at {} um in from up, the return path's point of no return is {} um",
+        d.crossing_from_up.release_um,
+        tri.return_unstable_high_um
+    );
+    assert!(
+        (d.crossing_from_down.release_um - expect_down).abs() < 1e-9,
+        "released at {} um in from down",
+        d.crossing_from_down.release_um
+    );
+    // On the return path the force at the loading path's release point pushes the
+    // shuttle back out (towards up): released there it would never have crossed.
+    let loading_release = 0.95 * tri.unstable_high_um;
+    let pts = device
+        .return_path(&[loading_release], (tri.down_um, tri.up_um))
+        .unwrap()
+        .points;
+    use dttm_tables::force_model::CurvePoint;
+    assert!(
+        pts[0].force_un() < 0.0,
+        "return-path force {} uN at {loading_release} um",
+        pts[0].force_un()
+    );
+    // The symmetric design crosses alike both ways, and both passed the center.
+    assert!(d.crossing_from_up.passed_center && d.crossing_from_down.passed_center);
+    let (u, w) = (
+        d.crossing_from_up.crossing_us,
+        d.crossing_from_down.crossing_us,
+    );
+    assert!((u - w).abs() < 1e-6 * u, "{u} against {w} us");
+    assert!((d.max_period_us - d.center_crossing_us / 4.0).abs() < 1e-12);
+    let _ = std::fs::remove_file(path);
+}
