@@ -271,11 +271,13 @@ const CASES: [&str; 13] = [
 ];
 
 /// The longest a switch may take by the configuration: every try of the command (three
-/// times `max_tries`) a drive to its timeout and a settle to its limit, and a first
-/// settle to locate the shuttle.
+/// times `max_tries`) a drive to its timeout and a settle to its limit (twice
+/// `settle_us`: a shuttle still ringing in its target's basin is given a second), and a
+/// first settle to locate the shuttle.
 fn switch_bound_us(cfg: &ControllerConfig) -> u64 {
     let tries = 3 * u64::from(cfg.max_tries) + 1;
-    tries * u64::from(cfg.timeout_us + cfg.settle_us + cfg.ramp_us) + u64::from(cfg.settle_us)
+    let settle = 2 * u64::from(cfg.settle_us);
+    tries * (u64::from(cfg.timeout_us + cfg.ramp_us) + settle) + settle
 }
 
 /// `n` random switches of `case` at `period_us` (`None`: the default period), from seed.

@@ -35,6 +35,9 @@
 //! - **Still.** The shuttle is still when its readings stayed within
 //!   `verify_tolerance_um` of each other for `settle_us / 5`; its rest position is the
 //!   middle of the readings of the second half of that time (the ringing decayed most).
+//!   A shuttle not yet still when `settle_us` ends, but ringing in the basin it should
+//!   rest in (by the learned stable points), gets one more `settle_us` (a device less
+//!   damped than its table rings down more slowly); only then is it not at rest.
 //! - **Judging a rest.** The rest belongs to the state whose learned stable point is
 //!   nearest (the device's own ordering D < C < U), and counts only within a band of the
 //!   state's table position ([`super::REST_BAND_FRACTION`]); it teaches the controller
@@ -47,7 +50,7 @@
 //!   (through its well and over the barrier it came from), or beyond the target: too much
 //!   energy, a weaker force (at the weakest, a ramp twice as long) and a release moved
 //!   back if fall-backs had moved it on. Anywhere else (off every band, not still within
-//!   `settle_us`, no progress): a failed try, retried from where the shuttle rests, with
+//!   `settle_us` (twice that in the target's basin), no progress): a failed try, retried from where the shuttle rests, with
 //!   the force stepped within the window by `1 / max_tries` of its usable range (stronger
 //!   after no progress or falling short). After `max_tries` failed tries of a leg (or
 //!   three times that many tries over the whole command) the switch ends in
@@ -211,6 +214,7 @@ impl Controller {
                 after: After::Locating,
                 since_us: now_us,
                 dwell: NO_DWELL,
+                extended: false,
             },
         };
         waiting(self.next(now_us))
@@ -279,6 +283,7 @@ impl Controller {
                 },
                 since_us: now_us,
                 dwell: NO_DWELL,
+                extended: false,
             });
             return driving(force, next);
         }
@@ -292,6 +297,7 @@ impl Controller {
                 after: After::TimedOut { leg },
                 since_us: now_us,
                 dwell: NO_DWELL,
+                extended: false,
             });
             return waiting(next);
         }
@@ -310,6 +316,7 @@ impl Controller {
                     after,
                     since_us,
                     dwell,
+                    extended,
                 },
             ..
         } = &mut self.activity
@@ -341,7 +348,24 @@ impl Controller {
             }
         }
         let still = reading.at_us.saturating_sub(dwell.since_us) >= dwell_us;
-        let timed_out = now_us.saturating_sub(*since_us) >= settle_us;
+        let mut timed_out = now_us.saturating_sub(*since_us) >= settle_us;
+        if timed_out && !still && !*extended {
+            // Still ringing at the limit, but in the basin it should rest in (by what
+            // the controller knows of the device; any basin when it only locates the
+            // shuttle): a device less damped than its table rings down more slowly.
+            // One more `settle_us` before it counts as not at rest (a failed try).
+            let in_aim = match after {
+                After::Released { leg, .. } | After::TimedOut { leg } => {
+                    self.learned.equilibria.classify(x) == Ok(leg.to)
+                }
+                After::Locating => true,
+            };
+            if in_aim {
+                *extended = true;
+                *since_us = now_us;
+                timed_out = false;
+            }
+        }
         if still || timed_out {
             return self.settled(still, x, now_us);
         }

@@ -62,8 +62,9 @@ pub struct ControllerConfig {
     /// Open loop: how long each force is held, us (> 0).
     pub hold_us: u32,
     /// Wait after a release before the outcome is judged, us (> 0). Closed loop: the
-    /// longest wait for the shuttle to come to rest; it ends as soon as the shuttle has
-    /// been still for `settle_us / 5`.
+    /// longest wait for the shuttle to come to rest (twice this when it is still ringing
+    /// in the basin it should rest in at the end of the first); it ends as soon as the
+    /// shuttle has been still for `settle_us / 5`.
     pub settle_us: u32,
     /// Closed loop: longest drive of one try before it counts as no progress, us (> 0).
     pub timeout_us: u32,

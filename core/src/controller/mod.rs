@@ -263,11 +263,14 @@ enum ClosedPhase {
     Starting { retry: Option<Fault> },
     /// Driving `leg` since `since_us`.
     Driving { leg: Leg, since_us: u64 },
-    /// Force released since `since_us`; waiting for the shuttle to be still.
+    /// Force released since `since_us`; waiting for the shuttle to be still
+    /// (`extended`: the wait was given a second `settle_us`, the shuttle still ringing
+    /// in the basin it should rest in).
     Settling {
         after: After,
         since_us: u64,
         dwell: Dwell,
+        extended: bool,
     },
 }
 
