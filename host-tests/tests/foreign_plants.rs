@@ -189,3 +189,35 @@ fn no_fault_sticks() {
     assert_eq!(o, Outcome::Verified);
     assert_eq!(plant.state(), State::Down);
 }
+
+#[test]
+fn stepped_every_microsecond_with_the_default_configuration() {
+    // The harness as a firmware engineer would write it: the default
+    // configuration (whose period is 2 us, from the table's dynamics) stepped every 1 us,
+    // faster than configured, with a fresh reading each time. Every switch must still
+    // verify on the devices unlike the tables.
+    let paper = Design::paper_2009();
+    let mut measured = paper.clone();
+    measured.upper.a_um = 10.46;
+    measured.lower.a_um = 10.46;
+    let devices = [
+        ("paper PRBM", table_curve()),
+        (
+            "beam model",
+            Curve::from_model(&paper, ModelKind::Beam, 32.0),
+        ),
+        (
+            "a_um = 10.46 (measured positions)",
+            Curve::from_model(&measured, ModelKind::Prbm, 40.0),
+        ),
+    ];
+    for (name, curve) in devices {
+        let mut plant = Plant::new(curve, 20.0, 16.0);
+        let (mut ctrl, period) = controller();
+        assert_eq!(period, 2, "the default period of the paper's tables");
+        let run = random_switches(&mut ctrl, &mut plant, &mut 0, 150, 5, 1);
+        eprintln!("{name}, stepped every 1 us: {run:?}");
+        assert_eq!(run.false_claims, 0, "{name}: {run:?}");
+        assert_eq!(run.verified, run.switches, "{name}: {run:?}");
+    }
+}
