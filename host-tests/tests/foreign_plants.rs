@@ -129,13 +129,14 @@ fn a_release_that_falls_back_is_moved_beyond_the_reach_and_kept() {
     );
 }
 
-#[test]
-fn the_beam_model_and_the_measured_design_switch_on_the_papers_tables() {
+/// The beam model of the paper's design and the design with the frame fitted to the
+/// paper's measured positions.
+fn beam_and_measured() -> [(&'static str, Curve); 2] {
     let paper = Design::paper_2009();
     let mut measured = paper.clone();
     measured.upper.a_um = 10.46;
     measured.lower.a_um = 10.46;
-    let devices = [
+    [
         (
             "beam model",
             Curve::from_model(&paper, ModelKind::Beam, 32.0),
@@ -144,8 +145,12 @@ fn the_beam_model_and_the_measured_design_switch_on_the_papers_tables() {
             "a_um = 10.46 (measured positions)",
             Curve::from_model(&measured, ModelKind::Prbm, 40.0),
         ),
-    ];
-    for (name, curve) in devices {
+    ]
+}
+
+#[test]
+fn the_beam_model_and_the_measured_design_switch_on_the_papers_tables() {
+    for (name, curve) in beam_and_measured() {
         let mut plant = Plant::new(curve, 20.0, 16.0);
         let (mut ctrl, period) = controller();
         let run = random_switches(&mut ctrl, &mut plant, &mut 0, 120, 1, period);
@@ -196,21 +201,7 @@ fn stepped_every_microsecond_with_the_default_configuration() {
     // configuration (whose period is 2 us, from the table's dynamics) stepped every 1 us,
     // faster than configured, with a fresh reading each time. Every switch must still
     // verify on the devices unlike the tables.
-    let paper = Design::paper_2009();
-    let mut measured = paper.clone();
-    measured.upper.a_um = 10.46;
-    measured.lower.a_um = 10.46;
-    let devices = [
-        ("paper PRBM", table_curve()),
-        (
-            "beam model",
-            Curve::from_model(&paper, ModelKind::Beam, 32.0),
-        ),
-        (
-            "a_um = 10.46 (measured positions)",
-            Curve::from_model(&measured, ModelKind::Prbm, 40.0),
-        ),
-    ];
+    let devices = std::iter::once(("paper PRBM", table_curve())).chain(beam_and_measured());
     for (name, curve) in devices {
         let mut plant = Plant::new(curve, 20.0, 16.0);
         let (mut ctrl, period) = controller();
