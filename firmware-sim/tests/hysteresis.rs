@@ -201,64 +201,52 @@ fn the_branch_switches_where_the_model_snaps() {
         let mut c = DeviceCurve::new(t.clone());
         // Out from center to beyond the outer state, in steps of 1e-4 um.
         let xs: Vec<f64> = (0..=250_000).map(|i| sign * i as f64 * step).collect();
-        let (at, jump, released, flips) = walk(&mut c, &xs);
-        assert!(
-            (at - out.x_um).abs() < 1e-3,
-            "out: the force jumps at {at} um, the model snaps at {} um",
-            out.x_um
-        );
-        let want = (out.force_after_un() - out.force_before_un()).abs();
-        assert!(
-            (jump - want).abs() < 0.05,
-            "out: jump {jump} against {want} uN"
-        );
-        assert_eq!(flips, 1, "out: one snap");
-        eprintln!(
-            "out: {released} pJ released, the model {} pJ; jump {jump} uN, the model {want} uN",
-            out.energy_released_pj()
-        );
-        assert!(
-            (released - out.energy_released_pj()).abs() < 1e-3,
-            "out: {released} pJ released against the model's {} pJ",
-            out.energy_released_pj()
-        );
+        let at_out = walk_through_snap("out", &mut c, &xs, out);
         assert_eq!(c.path_at(sign * 9.0), PathKind::Return);
         // Back in to center.
-        let xs: Vec<f64> = (0..=250_000)
-            .rev()
-            .map(|i| sign * i as f64 * step)
-            .collect();
-        let (at, jump, released, flips) = walk(&mut c, &xs);
-        assert!(
-            (at - back.x_um).abs() < 1e-3,
-            "back: the force jumps at {at} um, the model snaps at {} um",
-            back.x_um
-        );
-        let want = (back.force_after_un() - back.force_before_un()).abs();
-        assert!(
-            (jump - want).abs() < 0.05,
-            "back: jump {jump} against {want} uN"
-        );
-        assert_eq!(flips, 1, "back: one snap");
-        eprintln!(
-            "back: {released} pJ released, the model {} pJ; jump {jump} uN, the model {want} uN",
-            back.energy_released_pj()
-        );
-        assert!(
-            (released - back.energy_released_pj()).abs() < 1e-3,
-            "back: {released} pJ against {} pJ",
-            back.energy_released_pj()
-        );
+        let xs: Vec<f64> = xs.into_iter().rev().collect();
+        let at_back = walk_through_snap("back", &mut c, &xs, back);
         assert_eq!(c.path_at(sign * 9.0), PathKind::Loading);
         eprintln!(
-            "{}: out at {:.6} (model {:.6}), back at {:.6} (model {:.6})",
+            "{}: out at {at_out:.6} (model {:.6}), back at {at_back:.6} (model {:.6})",
             if positive { "up" } else { "down" },
             out.x_um,
-            out.x_um,
-            back.x_um,
             back.x_um
         );
     }
+}
+
+/// Walks `curve` along `xs` (`what`: "out" or "back") through the one snap `snap` of the
+/// model: the force jumps once, where the model snaps, by the model's jump, and the
+/// energy released is the model's. Returns where the force jumped, um.
+fn walk_through_snap<P: dttm_tables::force_model::CurvePoint>(
+    what: &str,
+    curve: &mut DeviceCurve,
+    xs: &[f64],
+    snap: &Snap<P>,
+) -> f64 {
+    let (at, jump, released, flips) = walk(curve, xs);
+    assert!(
+        (at - snap.x_um).abs() < 1e-3,
+        "{what}: the force jumps at {at} um, the model snaps at {} um",
+        snap.x_um
+    );
+    let want = (snap.force_after_un() - snap.force_before_un()).abs();
+    assert!(
+        (jump - want).abs() < 0.05,
+        "{what}: jump {jump} against {want} uN"
+    );
+    assert_eq!(flips, 1, "{what}: one snap");
+    eprintln!(
+        "{what}: {released} pJ released, the model {} pJ; jump {jump} uN, the model {want} uN",
+        snap.energy_released_pj()
+    );
+    assert!(
+        (released - snap.energy_released_pj()).abs() < 1e-3,
+        "{what}: {released} pJ released against the model's {} pJ",
+        snap.energy_released_pj()
+    );
+    at
 }
 
 /// Without damping or stops, kinetic plus device energy plus what the snaps released is

@@ -1144,7 +1144,6 @@ pub fn compute_on_sides(
     analysis: &Analysis,
     spec: &DynamicsSpec,
 ) -> Result<DeviceDynamics, DynamicsError> {
-    let curve = from_up_curve;
     let tri = analysis.tristable.ok_or_else(|| {
         DynamicsError::NotTristable(
             analysis
@@ -1204,7 +1203,15 @@ pub fn compute_on_sides(
     // the hold shortened beyond that.
     let ring_down_max = states.iter().map(|s| s.ring_down_us).fold(0.0, f64::max);
     let hold_wanted_us = (HOLD_RING_DOWNS * ring_down_max).min(MAX_HOLD_US);
-    let preferred = Integration::for_shuttle(curve, m, c);
+    // One step for both sides: the one the stiffer curve needs.
+    let stiffer = if from_down_curve.max_abs_stiffness_un_per_um()
+        > from_up_curve.max_abs_stiffness_un_per_um()
+    {
+        from_down_curve
+    } else {
+        from_up_curve
+    };
+    let preferred = Integration::for_shuttle(stiffer, m, c);
     let stretch = hold_wanted_us / (MAX_HOLD_STEPS as f64 * preferred.step_us());
     let integration = if stretch > 1.0 {
         preferred.stretched(stretch.min(MAX_STEP_STRETCH))

@@ -132,17 +132,22 @@ fn accepted_designs_across_the_box_solve_or_fail_cleanly() {
     }
 }
 
+/// A census's designs per family (`DTTM_BOUNDS_DESIGNS`, default 100) and seed
+/// (`DTTM_BOUNDS_SEED`, default 1).
+fn census_size_and_seed() -> (u64, u64) {
+    let var = |name: &str, default: u64| {
+        std::env::var(name)
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(default)
+    };
+    (var("DTTM_BOUNDS_DESIGNS", 100), var("DTTM_BOUNDS_SEED", 1))
+}
+
 #[test]
 #[ignore = "a census of minutes in release mode: DTTM_BOUNDS_DESIGNS=N cargo test --release ... -- --ignored"]
 fn census_of_the_worst_time_per_model() {
-    let n: u64 = std::env::var("DTTM_BOUNDS_DESIGNS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(100);
-    let seed: u64 = std::env::var("DTTM_BOUNDS_SEED")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(1);
+    let (n, seed) = census_size_and_seed();
     let only: Option<String> = std::env::var("DTTM_BOUNDS_MODEL").ok();
     type Family = (&'static str, fn(u64, u64) -> Design);
     let families: [Family; 2] = [("whole box", design), ("paper +/-50 %", near_paper)];
@@ -250,14 +255,7 @@ fn dynamics_specs(seed: u64, i: u64) -> Vec<DynamicsSpec> {
 #[ignore = "a census of minutes in release mode: DTTM_BOUNDS_DESIGNS=N cargo test --release ... -- --ignored"]
 fn census_of_the_worst_dynamics_time() {
     // N tristable designs of each family (the whole box has few: up to 50 N draws).
-    let n: u64 = std::env::var("DTTM_BOUNDS_DESIGNS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(100);
-    let seed: u64 = std::env::var("DTTM_BOUNDS_SEED")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(1);
+    let (n, seed) = census_size_and_seed();
     type Family = (&'static str, fn(u64, u64) -> Design);
     let families: [Family; 2] = [("whole box", design), ("paper +/-50 %", near_paper)];
     for (family, make) in families {
