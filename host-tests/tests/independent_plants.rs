@@ -707,6 +707,20 @@ fn issue_9_success_rates_at_the_default_period() {
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
+/// A device less damped than its tables (Q 30 at center, damping 0.245 against the
+/// tables' 0.45 uN us/um) at the default 2 us. The center well's restoring force turns
+/// the shuttle within a period; a brake held through that turn, and the actuator's lag
+/// after it, pushed it back over the barrier it came from or on over the far one (86.55 %
+/// of 2000 switches before the brake gave way to the turn the table's force foretells).
+#[test]
+fn a_less_damped_device_switches_at_the_default_period() {
+    let c = case("paper tables on PRBM Q 30");
+    let (t, cfg) = run(&c, None, 200, 7);
+    assert_eq!(cfg.period_us, 2);
+    assert_sound(&c, cfg.period_us, &t, &cfg);
+    assert_eq!(t.verified, t.switches, "{t}");
+}
+
 #[test]
 fn the_heavy_device_gets_a_three_times_longer_period_and_the_controller_takes_it() {
     let heavy = firmware_table_for(&heavy()).unwrap();

@@ -18,20 +18,26 @@
 //!   drive that reaches no release point within `timeout_us` releases and counts as no
 //!   progress.
 //! - **Braking.** From the release (once the shuttle is past the release point) until it
-//!   first turns back, the controller brakes with `-gain * v`, on `v` the velocity
-//!   foreseen over the coming period (the last one carried on by its change: a brake on
-//!   the last period's speed lags the shuttle by a period), and not at all while the
-//!   shuttle is turning (the last and the foreseen velocity disagree) or too slow to
-//!   measure. While the shuttle falls in towards the target, the brake stays below half
-//!   the pull of the table's curve there, so that it cannot stop the shuttle just past
+//!   first turns back, the controller brakes with `-gain * v`, on `v` the velocity foreseen
+//!   over the coming period (the last one carried on by its change: a brake on the last
+//!   period's speed lags the shuttle by a period), and not at all while the shuttle is
+//!   turning (the last and the foreseen velocity disagree) or too slow to measure. With the
+//!   table's dynamics known, not either when the table's force at the shuttle (and its
+//!   mass) turns it within the coming period: by the readings alone the turn is seen a
+//!   period late, and a brake held through it and the actuator's lag after it pushes the
+//!   turned shuttle on (in the center well that sent a device less damped than its table
+//!   back over a barrier); in the center well the brake stays on if the shuttle has the
+//!   energy to cross the barrier ahead all the same (more than the least work the force
+//!   does up to it). While the shuttle falls in towards the target, the brake stays below
+//!   half the pull of the table's curve there, so that it cannot stop the shuttle just past
 //!   its point of no return and make it fall back. It is capped at 80 % of the table's
 //!   threshold that would pull the state of the basin the shuttle is in away, and by the
 //!   actuator; with the table's moving mass, the gain is at most half the mass over the
 //!   period (at most half the speed taken per period). A force against the velocity only
-//!   takes energy out; the center well's later swings are not braked (sampled at a
-//!   period of its own time scale the brake would lag and pump), an outer well's are, on
-//!   the swings away from its stable point (soft and slow, the brake keeps up; that is
-//!   where a shuttle that fell back would otherwise fly out of the well).
+//!   takes energy out; the center well's later swings are not braked (sampled at a period
+//!   of its own time scale the brake would lag and pump), an outer well's are, on the
+//!   swings away from its stable point (soft and slow, the brake keeps up; that is where a
+//!   shuttle that fell back would otherwise fly out of the well).
 //! - **Still.** The shuttle is still when its readings stayed within
 //!   `verify_tolerance_um` of each other for `settle_us / 5`; its rest position is the
 //!   middle of the readings of the second half of that time (the ringing decayed most).
@@ -711,18 +717,12 @@ impl Controller {
         }
     }
 
-    /// |force| of the table's curve at `x`, uN: the pull towards `aim` while the shuttle
-    /// falls in (the return path's curve on the way in from an outer state of a design
-    /// whose parts snap). 0 outside the table.
-    fn pull_un(&self, aim: State, x: f32) -> f32 {
-        self.curve(aim).force_un(x).map_or(0.0, math::abs)
-    }
-
     /// The shuttle's mean velocity over the coming period, um/us: the last two readings'
     /// velocity (the mean over the last period) carried on by the change since the pair
     /// before (when the readings are evenly spaced; else the last velocity). (Foreseeing
     /// it with the table's curve and mass was tried: on a device unlike its table the
-    /// curve's force makes a phantom speed that the brake then pumps.)
+    /// curve's force makes a phantom speed that the brake then pumps. The curve and mass
+    /// only ever take a brake away, when they foretell a turn: see `brake_force`.)
     fn velocity_ahead(&self) -> Option<f32> {
         let v = foresee(self.v_um_per_us, self.prev_v, self.even);
         if v.is_nan() {
@@ -747,6 +747,42 @@ impl Controller {
             return 0.0;
         }
         let e = &self.learned.equilibria;
+        // The table's force at `x` on the curve the shuttle follows towards `aim` (the
+        // return path's on the way in from an outer state of a design whose parts
+        // snap); looked up once, for the turn and for the pull below.
+        let f = self.curve(aim).force_un(x);
+        if let Some(dy) = &self.table.dynamics {
+            // No brake when the device's own force turns the shuttle within the coming
+            // period: a brake held through the turn (and the actuator's lag after it)
+            // pushes the turned shuttle on. Sampled at a period of the center well's own
+            // time scale, the readings' velocity tells a turn a period late (the
+            // restoring force grows from 0 to its peak within a period). By the table's
+            // force `f` at `x` and its mass: the velocity now (the last is the mean over
+            // the period before) and at the end of the coming period.
+            let f = f.unwrap_or(0.0);
+            let per_mass = self.cfg.period_us as f32 / dy.mass_ng;
+            let v_now = last - 0.5 * f * per_mass;
+            let v_end = v_now - f * per_mass;
+            if v_end * last <= 0.0 {
+                // In the center well, unless the shuttle has the energy to cross the
+                // barrier ahead all the same: more kinetic energy than the least work the
+                // force does from here to the barrier (the triangle under a curve that
+                // bulges above it between its peak and its zero). Near the barrier the
+                // force falls as the shuttle climbs, and turns it later than the force
+                // here tells, or not at all.
+                let inside = x > e.unstable_low_um && x < e.unstable_high_um;
+                let barrier = if last < 0.0 {
+                    e.unstable_low_um
+                } else {
+                    e.unstable_high_um
+                };
+                let work = 0.5 * math::abs(f * (barrier - x));
+                let kinetic = 0.5 * dy.mass_ng * v_now * v_now;
+                if !inside || kinetic < work {
+                    return 0.0;
+                }
+            }
+        }
         let d = x - e.position_um(aim);
         // Oppose the velocity: the brake only ever takes energy out. `want` and the caps
         // are finite (a finite gain, a finite speed, limits checked by `new`).
@@ -767,7 +803,7 @@ impl Controller {
             // Falling in towards `aim`: never more than a part of the pull of the
             // device there (as the table knows it), so that the brake cannot stop the
             // shuttle just past its point of no return and make it fall back.
-            let pull = self.pull_un(aim, x);
+            let pull = f.map_or(0.0, math::abs);
             want = min_num(want, BRAKE_PULL_FRACTION * pull);
         }
         self.capped_brake(want, v, x)
