@@ -4,7 +4,7 @@
 #
 # With the rustup target thumbv7em-none-eabihf installed, plain cargo builds it. Without
 # it (this machine: no target can be downloaded), Debian's rustc-web builds `core` for
-# the target from rust-web-src (DESIGN.md section 6); this script installs what it needs.
+# the target from rust-web-src (docs/firmware.md); this script installs what it needs.
 #
 #   firmware/run.sh              # libm backend (default)
 #   FEATURES=micromath firmware/run.sh

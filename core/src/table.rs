@@ -200,7 +200,7 @@ impl Equilibria {
     }
 }
 
-/// The constant forces that move the shuttle from `from` to `to` (DESIGN.md section 4):
+/// The constant forces that move the shuttle from `from` to `to` (docs/switching.md):
 /// those strictly between `force_min_un` and `force_max_un`; `None` is unbounded.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -268,7 +268,7 @@ pub struct Dynamics {
     pub max_period_us: f32,
 }
 
-/// For a design whose parts snap (DESIGN.md section 7): the return path, the curve a
+/// For a design whose parts snap (docs/model.md): the return path, the curve a
 /// shuttle follows in from an outer stable state with its parts on the branches they
 /// have there, and its points of no return. `None` in a table whose loading and return
 /// paths are one curve.

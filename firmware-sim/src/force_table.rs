@@ -10,7 +10,7 @@
 //! fitted intervals): the point of the simulator is to run the firmware against a device
 //! it does not know exactly, whose model may not even be the tables' one.
 //!
-//! A device whose parts snap (DESIGN.md section 7) has two paths: the loading path out
+//! A device whose parts snap (docs/model.md) has two paths: the loading path out
 //! from center, and the return path in from an outer stable state, which differ between
 //! the return path's snap (nearer center) and the loading path's on each side: a
 //! hysteresis loop ([`SnapLoop`]). The table then holds both paths, and [`DeviceCurve`]

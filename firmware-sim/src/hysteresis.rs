@@ -2,7 +2,7 @@
 //! snap, the step that crosses a snap split there, the energy a snap releases counted, and
 //! the true state judged on the branch the parts are on.
 //!
-//! Where a part snaps (DESIGN.md section 7), the force of its path jumps at one x: the
+//! Where a part snaps (docs/model.md), the force of its path jumps at one x: the
 //! part's branch of minima ends at a fold and the part falls onto another branch. The
 //! plant's tables ([`crate::force_table`]) hold the loading and the return path on a grid
 //! of 0.01 um; the grid interval that holds a snap is represented here by two pieces that

@@ -13,7 +13,7 @@
 //! - Mass 20 ng ([`PlantParams::DEFAULT_MASS_NG`]). A solid polysilicon plate of
 //!   300 x 30 x 4.5 um (2330 kg/m^3 = 2.33e-3 ng/um^3) is 94 ng; real shuttles are
 //!   perforated with release holes, and the beams and comb fingers add part of their
-//!   mass: DESIGN.md section 4 says 10-50 ng. With the paper's center stiffness of
+//!   mass: docs/switching.md says 10-50 ng. With the paper's center stiffness of
 //!   2.69 uN/um this gives omega_0 = sqrt(k/m) = 0.367 rad/us,
 //!   f_0 = 58 kHz ("tens of kHz").
 //! - Damping 0.45 uN*us/um ([`PlantParams::couette_damping`]): Couette flow under the

@@ -11,7 +11,7 @@
 //!
 //! Default tolerances and why: over-etch 0.1 +/- 0.03 um (SUMMiT V's nominal 0.1 um
 //! per side varies by a few tens of nm across wafers); E 164 +/- 6 GPa (the measured
-//! 155-170 GPa of Sandia polysilicon, DESIGN.md section 3); thickness +/- 0.15 um (a few
+//! 155-170 GPa of Sandia polysilicon, docs/model.md); thickness +/- 0.15 um (a few
 //! percent of a 4.5 um film). The paper device stays tristable over this whole box;
 //! its center -> up threshold runs from ~30.5 uN (soft corner) to ~40 uN (stiff corner)
 //! against 35.1 nominal, and the up -> center window moves with it.

@@ -12,7 +12,7 @@ use core::cell::Cell;
 use dttm_core::hardware::{ForceActuator, PositionSensor};
 use dttm_core::table::{DeviceTable, State};
 
-/// Moving mass, ng (DESIGN.md section 4: 10-50 ng).
+/// Moving mass, ng (docs/switching.md: 10-50 ng).
 pub const MASS_NG: f32 = 20.0;
 /// Quality factor at the center state.
 pub const Q: f32 = 10.0;

@@ -1,4 +1,4 @@
-//! The closed loop of the paper's tables on devices unlike them (DESIGN.md section 7):
+//! The closed loop of the paper's tables on devices unlike them (docs/model.md):
 //! plants whose force curve is another model's (the beam model of the paper's design),
 //! another design's (the frame fitted to the paper's measured positions), or the
 //! table's own curve warped so that its stable points lie 10 % inward and its points of

@@ -2,7 +2,7 @@
 //! adaptive Dormand-Prince, a clamped spline of the model's curve, a 0.64 us actuator lag with
 //! 0.11 uN steps, a sensor with a +0.1 um offset, 0.03 um rms noise and a 0.025 um LSB, a
 //! hysteretic curve for a design whose parts snap, the truth from the plant's own zeros),
-//! across devices unlike the tables (DESIGN.md section 7, issue 9).
+//! across devices unlike the tables (docs/model.md, issue 9).
 //!
 //! First the plant itself is checked against independent computation (the spline against
 //! the solver point by point, the integrator against the closed form of a damped

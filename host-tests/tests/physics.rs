@@ -24,7 +24,7 @@ fn table_4_stable_positions() {
 
 #[test]
 fn agrees_with_the_independent_implementation_quoted_in_the_design_notes() {
-    // DESIGN.md section 3: stable about +/-20.96, unstable about +/-9.54 um, whole-device
+    // docs/model.md: stable about +/-20.96, unstable about +/-9.54 um, whole-device
     // peak about 35.1 uN near +/-4.75 um.
     let a = analyse(&paper()).unwrap();
     let t = a.tristable.unwrap();

@@ -54,7 +54,7 @@ fn run(seed: u64, return_path: bool) -> (Simulation, Vec<SwitchOutcome>) {
     (sim, out)
 }
 
-/// The point of no return of a leg's direction (DESIGN.md section 7): leaving center the
+/// The point of no return of a leg's direction (docs/model.md): leaving center the
 /// loading path's, leaving up or down the return path's; the plant's truth, um.
 fn device_pnr_um(sim: &Simulation, from: State, to: State) -> f64 {
     let t = sim.truth();

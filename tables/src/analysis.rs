@@ -1,4 +1,4 @@
-//! Equilibria, tristability and the switching thresholds of DESIGN.md section 4.
+//! Equilibria, tristability and the switching thresholds of docs/switching.md.
 //!
 //! The force curve is sampled on a grid over the analysis range, every sign change of
 //! the force is refined to 1e-6 um (safeguarded Newton with the exact stiffness), and
@@ -142,7 +142,7 @@ impl Transition {
 ///
 /// Positions and the thresholds leaving center come from the loading path; the
 /// extremes that bound a switch leaving an outer state come from the return path, which
-/// is the loading path for a design whose parts do not snap (DESIGN.md section 7). A
+/// is the loading path for a design whose parts do not snap (docs/model.md). A
 /// point of no return is an unstable zero of its path's force, or a snap through which
 /// the force changes sign.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -183,7 +183,7 @@ impl Tristable {
         }
     }
 
-    /// The six transitions of DESIGN.md section 4.
+    /// The six transitions of docs/switching.md.
     pub fn transitions(&self) -> Vec<Transition> {
         let t = |from, to, lo: Option<Extreme>, hi: Option<Extreme>| Transition {
             from,

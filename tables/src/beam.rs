@@ -3,7 +3,7 @@
 //! paper's pseudo-rigid-body model.
 //!
 //! One part is a chain of beams, walked from the substrate to the shuttle (figure 4 and
-//! DESIGN.md section 3, in the part's own frame, the short segment's anchor at the origin):
+//! docs/model.md, in the part's own frame, the short segment's anchor at the origin):
 //!
 //! 1. the short segment L_s at theta2o, clamped to the substrate at its anchor;
 //! 2. the frame of eq. (11) as its own elastic members: an arm of length a along the

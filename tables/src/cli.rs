@@ -1,4 +1,4 @@
-//! The `dttm` command-line tool (DESIGN.md section 5), callable in-process through [`run`].
+//! The `dttm` command-line tool (docs/design-files.md), callable in-process through [`run`].
 //!
 //! Subcommands: `report` (a person's summary and an SVG plot), `curve` (CSV of the force
 //! curve), `check` (equilibria and switching thresholds, text or JSON) and `table` (the
@@ -87,7 +87,7 @@ enum Command {
 
 #[derive(Debug, Args)]
 struct DesignArg {
-    /// Design file (TOML, DESIGN.md section 5); default: the paper's device.
+    /// Design file (TOML, docs/design-files.md); default: the paper's device.
     #[arg(long, value_name = "FILE")]
     design: Option<PathBuf>,
     /// The model: `prbm` (the paper's pseudo-rigid-body model) or `beam` (co-rotational
@@ -111,7 +111,7 @@ struct ReportArgs {
 
 #[derive(Debug, Args)]
 struct CompareArgs {
-    /// Design file (TOML, DESIGN.md section 5); default: the paper's device.
+    /// Design file (TOML, docs/design-files.md); default: the paper's device.
     #[arg(long, value_name = "FILE")]
     design: Option<PathBuf>,
     /// Where to write the SVG plot [default: dttm-compare-<name>.svg in the current directory].
@@ -584,7 +584,7 @@ fn outer_states(_design: &Design, model: &Model) -> Result<Option<(f64, f64)>, F
     Ok(analysis.tristable.map(|t| (t.down_um, t.up_um)))
 }
 
-/// The JSON document of `check --json` (DESIGN.md section 5, with extra fields).
+/// The JSON document of `check --json` (docs/design-files.md, with extra fields).
 pub fn check_json(
     design: &Design,
     analysis: &Analysis,

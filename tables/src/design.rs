@@ -1,4 +1,4 @@
-//! Design files: the TOML description of a DTTM (DESIGN.md section 5).
+//! Design files: the TOML description of a DTTM (docs/design-files.md).
 //!
 //! A [`Design`] is always valid once constructed: every number lies in its plausible
 //! range ([`KEY_RANGES`]), and the geometry is one the models can solve: the over-etch
@@ -35,7 +35,7 @@
 //! | `b_um` | um | 1 .. 5000 | frame member (the paper's layout: 258.1) |
 //! | `wf_um` | um | 0.2 .. 100 | frame drawn width (5) |
 //! | `hf_um` | um | 0.1 .. 100 | frame thickness (4.5) |
-//! | `dynamics.mass_ng` | ng | 1 .. 10000 | moving mass (the paper's device: about 20; DESIGN.md: 10-50); a large comb-drive stage is a few ug |
+//! | `dynamics.mass_ng` | ng | 1 .. 10000 | moving mass (the paper's device: about 20; docs/model.md: 10-50); a large comb-drive stage is a few ug |
 //! | `dynamics.damping_un_us_per_um` | uN us/um | 0.001 .. 100 | viscous damping c (the simulator's 0.45 is Q 16 in air); near vacuum to squeeze-film damped |
 //! | `dynamics.quality_factor` | - | 0.1 .. 10000 | Q of small oscillations about center: about 10 in air, thousands in vacuum |
 //!
@@ -197,7 +197,7 @@ pub const KEY_RANGES: [KeyRange; 18] = [
 
 /// The plausible range of every number of `[dynamics]`.
 pub const DYNAMICS_RANGES: [KeyRange; 3] = [
-    range("dynamics.mass_ng", "ng", 1.0, 10_000.0, "moving mass (the paper's device: about 20; DESIGN.md: 10-50); a large comb-drive stage is a few ug"),
+    range("dynamics.mass_ng", "ng", 1.0, 10_000.0, "moving mass (the paper's device: about 20; docs/model.md: 10-50); a large comb-drive stage is a few ug"),
     range("dynamics.damping_un_us_per_um", "uN us/um", 0.001, 100.0, "viscous damping c (the simulator's 0.45 is Q 16 in air); near vacuum to squeeze-film damped"),
     range("dynamics.quality_factor", "-", 0.1, 10_000.0, "Q of small oscillations about center: about 10 in air, thousands in vacuum"),
 ];

@@ -1,5 +1,5 @@
 //! The shuttle's motion, and what it demands of a controller (the design file's
-//! `[dynamics]`, issue 9).
+//! `[dynamics]`).
 //!
 //! The moving structure obeys `m x'' + c x' + F(x) = f(t)`: mass `m` (ng), viscous
 //! damping `c` (uN us/um), the model's whole-device force curve `F` (the force that
@@ -49,8 +49,7 @@
 //! shortened; a crossing that does not end within its budget is an error that says so.
 //! Nothing changes for designs within the budget (the paper's device among them). The
 //! curve is the loading path out from center; for a design whose parts snap, a shuttle
-//! coming in from an outer state follows the return path on that side (DESIGN.md
-//! section 7), so each side's crossing and open-loop sweep run on that side's curve
+//! coming in from an outer state follows the return path on that side (docs/model.md), so each side's crossing and open-loop sweep run on that side's curve
 //! (the return path from its outer state to the center, the loading path beyond) and
 //! are released past the return path's point of no return, where the controller lets
 //! go in that direction.
@@ -1081,7 +1080,7 @@ pub fn compute<M: ForceModel + ?Sized>(
 }
 
 /// For a design whose parts snap, the curves a shuttle coming in from down and from up
-/// follows (DESIGN.md section 7): the return path on the side it comes from (between
+/// follows (docs/model.md): the return path on the side it comes from (between
 /// its outer state and the center), the loading path everywhere else (past the center
 /// its parts are on the branches they have there leaving center). A shuttle that turns
 /// back outward before the center is then taken to retrace the return path, which is

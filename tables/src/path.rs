@@ -1,4 +1,4 @@
-//! The two paths a shuttle takes, and where a part snaps on them (DESIGN.md section 7).
+//! The two paths a shuttle takes, and where a part snaps on them (docs/model.md).
 //!
 //! At a fixed shuttle position a part's energy over its free unknowns can have two
 //! minima; the one the part sits on can end at a fold, where the part snaps to the other.

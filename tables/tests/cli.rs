@@ -1,5 +1,5 @@
 //! The `dttm` tool end to end, through `cli::run` in-process (and once as a process):
-//! exit statuses, messages, the JSON contract of DESIGN.md section 5, the CSV, the plot.
+//! exit statuses, messages, the JSON contract of docs/design-files.md, the CSV, the plot.
 #![cfg(feature = "cli")]
 
 use dttm_tables::design::PAPER_2009_TOML;
@@ -75,7 +75,7 @@ fn check_json_on_the_paper_design() {
     let threshold_up = num(&cu["force_min_uN"]);
     assert!(threshold_up > 0.0);
     assert!(cu["force_max_uN"].is_null());
-    // The DESIGN.md orientation values: a peak of about 35.1 uN near +4.75 um.
+    // The independent implementation's values (docs/validation.md): a peak of about 35.1 uN near +4.75 um.
     assert!((threshold_up - 35.1).abs() < 1.0, "{threshold_up}");
 
     let cd = transition(&doc, "center", "down");

@@ -97,7 +97,7 @@ pub struct ControllerConfig {
 
 /// The control period [`ControllerConfig::default_for`] picks for a table without
 /// dynamics, us: the period that worked on every device tried at 20 ng (the lightest
-/// shuttle DESIGN.md expects is 10 ng, whose time scales are 0.7 times as long; a table
+/// shuttle docs/model.md expects is 10 ng, whose time scales are 0.7 times as long; a table
 /// with dynamics gets the longest period they allow instead).
 pub const DEFAULT_PERIOD_US: u32 = 1;
 

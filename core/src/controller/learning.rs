@@ -1,7 +1,7 @@
 //! What the closed loop learns about the device it drives, and the rules it learns by.
 //!
 //! A fabricated device differs from its tables by more than process tolerances
-//! (DESIGN.md section 7): its stable points lie 1-3 um from the table's, its points of no
+//! (docs/model.md): its stable points lie 1-3 um from the table's, its points of no
 //! return up to 2 um off either way. The tables give a first guess and the ordering of
 //! the states D < C < U; the rest the controller learns from the switches it makes:
 //!

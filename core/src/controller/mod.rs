@@ -1,5 +1,5 @@
 //! The switching state machine: which force to apply, for how long, and whether the
-//! switch worked (DESIGN.md sections 4 and 7).
+//! switch worked (docs/switching.md).
 //!
 //! [`Controller::step`] is a pure function of the controller's state, the time the caller
 //! passes in and the latest sensor reading; it returns the force to command and, once a

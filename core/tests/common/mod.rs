@@ -6,7 +6,7 @@ use dttm_core::controller::{ActuatorLimits, Controller, Fault, Inputs, Outputs, 
 use dttm_core::devices::PAPER_2009;
 use dttm_core::table::{DeviceTable, State};
 
-/// Shuttle mass, ng (DESIGN.md: 10-50 ng).
+/// Shuttle mass, ng (docs/model.md: 10-50 ng).
 pub const MASS_NG: f32 = 20.0;
 /// Quality factor at the center state.
 pub const Q: f32 = 10.0;
