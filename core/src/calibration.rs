@@ -58,7 +58,7 @@ pub enum CalibrationError {
     },
     /// The measured position lies too far from its state's table position.
     OutOfBounds {
-        /// The state.
+        /// The state the position was reported for.
         state: State,
         /// The position, um.
         x_um: f32,

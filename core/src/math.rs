@@ -21,8 +21,8 @@ compile_error!(
 );
 
 // Stand-ins so that a build without a backend stops at the message above alone.
+/// No backend: the crate does not build (the `compile_error!` above says why).
 #[cfg(not(any(feature = "libm", feature = "micromath")))]
-#[allow(missing_docs)]
 pub const BACKEND: &str = "none";
 #[cfg(not(any(feature = "libm", feature = "micromath")))]
 fn backend_sqrtf(x: f32) -> f32 {

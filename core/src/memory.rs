@@ -152,28 +152,28 @@ pub type WriteProducer<'a> = heapless::spsc::Producer<'a, WriteRequest>;
 pub enum MemoryError {
     /// The cell index is beyond N or the bank has no such cell.
     NoSuchCell {
-        /// The index.
+        /// The index asked for (`u16::MAX` for a cell of a word beyond index 65 535).
         cell: u16,
     },
     /// The journal failed.
     Journal,
     /// A cell's sensor failed or gave a reading that is not a number.
     Sensor {
-        /// The cell.
+        /// The index of the cell whose sensor failed.
         cell: u16,
     },
     /// The switch of a cell failed; its journal entry stays open.
     Switch {
-        /// The cell.
+        /// The index of the cell being written.
         cell: u16,
         /// The trit being written.
         target: State,
-        /// Why.
+        /// The fault the switch ended in.
         fault: Fault,
     },
     /// The switch ended but the cell reads another trit; its journal entry stays open.
     Verify {
-        /// The cell.
+        /// The index of the cell being written.
         cell: u16,
         /// The trit being written.
         target: State,

@@ -451,7 +451,7 @@ const IMPLICIT_GAIN: f64 = 4.0;
 impl Integration {
     /// The scheme and step for a shuttle of mass `mass_ng` and damping
     /// `damping_un_us_per_um` on `curve`: RK4 at [`step_us`] unless its step is set by
-    /// the damping time and Radau IIA's step is more than [`IMPLICIT_GAIN`] times longer.
+    /// the damping time and Radau IIA's step is more than 4 times longer.
     pub fn for_shuttle(curve: &Curve, mass_ng: f64, damping_un_us_per_um: f64) -> Integration {
         let rk4 = step_us(curve, mass_ng, damping_un_us_per_um);
         let rate = motion_rate_per_us(
@@ -603,7 +603,7 @@ impl Shuttle<'_> {
     }
 
     /// One two-stage Radau IIA step of `dt_us` under the constant applied force
-    /// `f_ext_un` (split in halves, up to [`RADAU_MAX_SPLITS`] times, where its Newton
+    /// `f_ext_un` (split in halves, up to 6 times, where its Newton
     /// iteration does not converge); `None` when the shuttle leaves the curve's range.
     pub fn implicit_step(&self, s: Motion, f_ext_un: f64, dt_us: f64) -> Option<Motion> {
         self.radau_split(s, f_ext_un, dt_us, RADAU_MAX_SPLITS)

@@ -226,7 +226,8 @@ pub(super) fn shortest_basin_half_width(table: &DeviceTable) -> f32 {
 pub enum ConfigReason {
     /// A number is NaN, infinite, negative or zero where it must not be.
     BadNumber {
-        /// The field's name.
+        /// The offending field of [`ControllerConfig`], e.g. `"limits.max_up_un"` or
+        /// `"settle_us"`.
         field: &'static str,
     },
     /// The switch needs more force than the actuator has.
@@ -273,7 +274,7 @@ pub struct ConfigError {
     /// The transition `(from, to)` that cannot be made, or `None` for a number or a
     /// table fault that concerns no single transition.
     pub transition: Option<(State, State)>,
-    /// Why.
+    /// What makes the configuration unusable.
     pub reason: ConfigReason,
 }
 

@@ -58,9 +58,9 @@ pub enum Fault {
     Command(CommandError),
     /// A try drove for `timeout_us` without reaching its release point.
     NoProgress {
-        /// Leg start.
+        /// The state the leg started from.
         from: State,
-        /// Leg target.
+        /// The state the leg drove towards.
         to: State,
     },
     /// A try came to rest in the wrong state.
@@ -85,12 +85,12 @@ pub enum Fault {
         target: State,
         /// Where the shuttle was after the last try.
         found: State,
-        /// Tries made.
+        /// Tries of the leg made, the last one included.
         tries: u8,
     },
     /// The shuttle did not come to rest within `settle_us`.
     NotAtRest {
-        /// The last reading, um.
+        /// The last accepted reading, um.
         x_um: f32,
     },
 }
@@ -139,22 +139,22 @@ impl core::error::Error for Fault {}
 pub enum Event {
     /// A leg started.
     SwitchStarted {
-        /// Start state.
+        /// The state the leg starts from.
         from: State,
-        /// Leg target.
+        /// The state the leg drives towards.
         to: State,
-        /// Force applied, uN.
+        /// The leg's force, uN (closed loop: reached at the end of the ramp).
         force_un: f32,
-        /// Time, us.
+        /// When, us: the `now_us` of the call that logged it (the caller's clock).
         at_us: u64,
     },
     /// Closed loop: the shuttle reached the leg's release point (the point of no return
     /// as the controller knows it), or would pass it within the coming period, and the
     /// drive was released there (a release for any other reason logs [`Event::Released`]).
     PointOfNoReturn {
-        /// Position, um.
+        /// The reading the drive was released at, um.
         x_um: f32,
-        /// Time, us.
+        /// When, us: the `now_us` of the call that logged it (the caller's clock).
         at_us: u64,
     },
     /// The drive force was released: open loop at the end of the hold, closed loop after
@@ -162,15 +162,17 @@ pub enum Event {
     Released {
         /// Position (closed loop), um.
         x_um: Option<f32>,
-        /// Time, us.
+        /// When, us: the `now_us` of the call that logged it (the caller's clock).
         at_us: u64,
     },
-    /// Closed loop: the shuttle came to rest, and the rest did not verify the try (a
-    /// rest that does logs [`Event::Verified`] only, with the same position and time).
+    /// Closed loop: a settle ended without verifying the try: the shuttle came to rest
+    /// outside the target's band, or not at all within the settle time (a rest that
+    /// verifies logs [`Event::Verified`] only, with the same position and time).
     Settled {
-        /// Rest position (the middle of the readings while still), um.
+        /// Rest position (the middle of the readings while still), um; when the shuttle
+        /// did not come to rest within the settle time, the last reading.
         x_um: f32,
-        /// Time, us.
+        /// When, us: the `now_us` of the call that logged it (the caller's clock).
         at_us: u64,
     },
     /// Closed loop: the shuttle came to rest in this state (what a calibration records).
@@ -179,14 +181,14 @@ pub enum Event {
         state: State,
         /// Rest position, um.
         x_um: f32,
-        /// Time, us.
+        /// When, us: the `now_us` of the call that logged it (the caller's clock).
         at_us: u64,
     },
     /// Open loop: the leg ended; its state is assumed, not measured.
     Unverified {
         /// The state assumed.
         state: State,
-        /// Time, us.
+        /// When, us: the `now_us` of the call that logged it (the caller's clock).
         at_us: u64,
     },
     /// A try failed and another starts.
@@ -197,27 +199,27 @@ pub enum Event {
         force_un: f32,
         /// Why the previous one failed.
         after: Fault,
-        /// Time, us.
+        /// When, us: the `now_us` of the call that logged it (the caller's clock).
         at_us: u64,
     },
     /// Closed loop: a release fell back (the shuttle returned to where it started), so
     /// the point of no return lies beyond the farthest point it reached; this leg now
     /// releases later, from this switch on.
     ReleaseMoved {
-        /// Leg start.
+        /// The state the leg starts from.
         from: State,
-        /// Leg target.
+        /// The state the leg drives towards.
         to: State,
         /// The new release point, um.
         release_um: f32,
-        /// Time, us.
+        /// When, us: the `now_us` of the call that logged it (the caller's clock).
         at_us: u64,
     },
     /// The switch ended in a fault.
     Fault {
-        /// The fault.
+        /// What the switch ended in.
         fault: Fault,
-        /// Time, us.
+        /// When, us: the `now_us` of the call that logged it (the caller's clock).
         at_us: u64,
     },
 }

@@ -149,11 +149,11 @@ pub enum ControllerState {
     /// A switch runs. `from -> to` is the current leg (while locating or settling without
     /// a leg: the last known state, or the target, and the target).
     Switching {
-        /// Leg start.
+        /// The state the leg starts from.
         from: State,
-        /// Leg target.
+        /// The state the leg drives towards.
         to: State,
-        /// Phase.
+        /// Whether the controller is locating the shuttle, driving or settling.
         phase: Phase,
     },
     /// The last switch failed; the state is unknown.
