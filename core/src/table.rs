@@ -2,11 +2,12 @@
 //!
 //! A [`ForceTable`] holds the whole-device force F(x) on a uniform grid as one cubic
 //! polynomial per interval, in Horner form in the local coordinate `t` in [0, 1]:
-//! `F = c0 + t (c1 + t (c2 + t c3))`. The coefficients are those of the cubic Hermite
-//! interpolant of the full solver's force and exact stiffness at the nodes, computed at
-//! build time by `dttm-tables`, so a lookup costs one multiply-add chain. Stiffness is
-//! the polynomial's derivative and energy its integral (plus the energy at the interval's
-//! start), so the three are consistent by construction.
+//! `F = c0 + t (c1 + t (c2 + t c3))`. Each cubic passes through the full solver's force
+//! at both nodes of its interval (the force is continuous across nodes) and fits the
+//! solver's force between them by least squares; `dttm-tables` computes the coefficients
+//! at build time, so a lookup costs one multiply-add chain. Stiffness is the polynomial's
+//! derivative (it may step a little at a node) and energy its integral (plus the energy
+//! at the interval's start), so the three are consistent by construction.
 //!
 //! Promises: no lookup panics, allocates or loops. Every input has a defined answer:
 //! NaN is [`TableError::NotFinite`]; a position outside `[x_min_um, x_max_um]` is

@@ -1,8 +1,9 @@
 //! The generator of `dttm-core`'s lookup tables.
 //!
 //! [`generate`] solves a design with the full model, fits one cubic per table interval
-//! (the Hermite interpolant of the solver's force and exact stiffness at the nodes, in
-//! Horner form), integrates it for the energies, checks the result against the solver on
+//! (through the solver's force at both nodes, and by least squares to the
+//! [`FIT_POINTS_PER_INTERVAL`] solver points of the interval; in Horner form), integrates
+//! it for the energies, checks the result against the solver on
 //! a dense grid, and returns the Rust source of a `dttm_core::table::DeviceTable`
 //! static. [`write_table_for_build`] is the one call a build script makes.
 //!
@@ -39,7 +40,7 @@ pub struct TableOptions {
     /// Path of the `dttm-core` crate as seen by the generated code (`::dttm_core`, or
     /// `crate` inside dttm-core itself).
     pub crate_path: String,
-    /// Number of cubic intervals.
+    /// Number of cubic intervals (2 ..= 65 536; [`DEFAULT_INTERVALS`] by default).
     pub intervals: usize,
     /// Table range, um; `None`: from the stable positions, half their distance beyond each.
     pub range_um: Option<(f64, f64)>,
@@ -76,7 +77,8 @@ impl Default for TableOptions {
 pub struct GeneratedTable {
     /// The Rust source (a "generated, do not edit" header and one `pub static`).
     pub source: String,
-    /// The identifier of the static.
+    /// The identifier of the static (the options' `ident`, or [`ident_for`] the design's
+    /// name).
     pub ident: String,
     /// Bytes of table data in the firmware (coefficients and energies, f32).
     pub bytes: usize,
@@ -94,7 +96,7 @@ pub struct GeneratedTable {
     pub coeffs: Vec<[f32; 4]>,
     /// The f32 node energies as emitted, pJ.
     pub energies: Vec<f32>,
-    /// Node positions, um.
+    /// Position of the first node, um (the nodes lie `step_um` apart).
     pub x_min_um: f64,
     /// Node spacing, um.
     pub step_um: f64,
@@ -224,7 +226,8 @@ impl From<SolveError> for TableGenError {
     }
 }
 
-/// An identifier for a design name: upper case, every other character `_`.
+/// An identifier for a design name: ASCII letters and digits in upper case, every other
+/// character `_`, and `DEVICE_` in front of a name that is empty or starts with a digit.
 pub fn ident_for(name: &str) -> String {
     let mut s: String = name
         .chars()
@@ -251,7 +254,9 @@ pub fn default_range_um(t: &Tristable) -> (f64, f64) {
     )
 }
 
-/// Generates the tables of a design.
+/// Generates the tables of a design with the model its `[model] kind` names. Refused
+/// when the options are unusable (intervals, range, identifier, robust windows) or the
+/// design is not tristable; the solver's and the dynamics' errors pass through.
 pub fn generate(design: &Design, opts: &TableOptions) -> Result<GeneratedTable, TableGenError> {
     if opts.intervals < 2 || opts.intervals > 65_536 {
         return Err(TableGenError::Options(format!(
