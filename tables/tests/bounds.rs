@@ -6,7 +6,7 @@
 //! The fast test (`accepted_designs_across_the_box_solve_or_fail_cleanly`) runs a few
 //! designs in every `cargo test`: each ends in an analysis or a solver error, never a
 //! panic. The slow census behind `--ignored` measures the worst time per model, the
-//! figure the README's bounds rest on (release mode, it takes minutes):
+//! figure the bounds of docs/benchmarks.md rest on (release mode, it takes minutes):
 //!
 //! ```text
 //! DTTM_BOUNDS_DESIGNS=400 cargo test --release -p dttm-tables --test bounds -- --ignored --nocapture
@@ -185,15 +185,18 @@ fn census_of_the_worst_time_per_model() {
 }
 
 #[test]
-fn the_readme_states_the_ranges_the_code_enforces() {
-    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md"))
-        .expect("README.md");
+fn the_design_file_reference_states_the_ranges_the_code_enforces() {
+    let doc = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../docs/design-files.md"
+    ))
+    .expect("docs/design-files.md");
     for r in KEY_RANGES
         .iter()
         .chain(&dttm_tables::design::DYNAMICS_RANGES)
     {
         let row = r.markdown_row();
-        assert!(readme.contains(&row), "README.md lacks the row\n{row}");
+        assert!(doc.contains(&row), "docs/design-files.md lacks the row\n{row}");
     }
     for rule in [
         format!(
@@ -214,7 +217,7 @@ fn the_readme_states_the_ranges_the_code_enforces() {
             dttm_tables::design::MIN_SLENDERNESS
         ),
     ] {
-        assert!(readme.contains(&rule), "README.md does not say {rule:?}");
+        assert!(doc.contains(&rule), "docs/design-files.md does not say {rule:?}");
     }
 }
 
