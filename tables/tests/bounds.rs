@@ -196,7 +196,10 @@ fn the_design_file_reference_states_the_ranges_the_code_enforces() {
         .chain(&dttm_tables::design::DYNAMICS_RANGES)
     {
         let row = r.markdown_row();
-        assert!(doc.contains(&row), "docs/design-files.md lacks the row\n{row}");
+        assert!(
+            doc.contains(&row),
+            "docs/design-files.md lacks the row\n{row}"
+        );
     }
     for rule in [
         format!(
@@ -217,7 +220,10 @@ fn the_design_file_reference_states_the_ranges_the_code_enforces() {
             dttm_tables::design::MIN_SLENDERNESS
         ),
     ] {
-        assert!(doc.contains(&rule), "docs/design-files.md does not say {rule:?}");
+        assert!(
+            doc.contains(&rule),
+            "docs/design-files.md does not say {rule:?}"
+        );
     }
 }
 
