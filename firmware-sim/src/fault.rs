@@ -122,10 +122,11 @@ impl FromStr for FaultSpec {
         let (head, duration) = match s.split_once(':') {
             Some((h, d)) => (
                 h,
-                Some(
-                    d.parse::<u64>()
-                        .map_err(|_| format!("`{d}` is not a duration in whole us"))?,
-                ),
+                Some(match d.trim_end_matches("us").parse::<u64>() {
+                    Ok(0) => return Err(format!("`{d}`: a fault lasts at least 1 us")),
+                    Ok(v) => v,
+                    Err(_) => return Err(format!("`{d}` is not a duration in whole us")),
+                }),
             ),
             None => (s, None),
         };
@@ -202,5 +203,19 @@ mod tests {
             .contains("unknown fault"));
         assert!("shock@sx".parse::<FaultSpec>().is_err());
         assert!("shock@-3".parse::<FaultSpec>().is_err());
+    }
+
+    #[test]
+    fn refuses_a_fault_of_no_duration_and_a_time_before_the_start() {
+        let e = "dropout@s0:0".parse::<FaultSpec>().unwrap_err();
+        assert!(e.contains("at least 1 us"), "{e}");
+        let e = "stuck@s1+-5".parse::<FaultSpec>().unwrap_err();
+        assert!(e.contains("`-5` is not a time in us"), "{e}");
+        let e = "stuck@s-1".parse::<FaultSpec>().unwrap_err();
+        assert!(e.contains("`-1` is not a switch index"), "{e}");
+        assert_eq!(
+            "dropout@s0:40us".parse::<FaultSpec>().unwrap().duration_us,
+            Some(40)
+        );
     }
 }

@@ -356,6 +356,11 @@ pub struct TracePoint {
     pub command_un: f64,
     /// What the controller was doing.
     pub state: TraceState,
+    /// The sensor reading the controller was given at this step, um: `None` when it had
+    /// none (a dropout, open loop, no power), NaN for a corrupted sample.
+    pub sensor_um: Option<f32>,
+    /// The switch running (its [`SwitchOutcome::index`]); `None` between switches.
+    pub switch: Option<usize>,
 }
 
 /// The controller's activity in a trace.
@@ -417,6 +422,21 @@ pub fn control_step<A: ForceActuator, S: PositionSensor>(
     out
 }
 
+/// The sensor, keeping the reading it gave (what the controller saw, for the trace).
+struct Seen<'a> {
+    sensor: &'a mut CapacitiveSensor,
+    reading: Option<f32>,
+}
+
+impl PositionSensor for Seen<'_> {
+    type Error = crate::sensor::SensorError;
+    fn read_um(&mut self) -> Result<f32, Self::Error> {
+        let r = self.sensor.read_um();
+        self.reading = r.ok();
+        r
+    }
+}
+
 #[derive(Debug, Clone, Copy)]
 struct Scheduled {
     spec: FaultSpec,
@@ -451,6 +471,11 @@ pub struct Simulation {
     pending_faults: Vec<FaultKind>,
     shocks: Vec<(f64, f64, f64)>, // (start, width, peak force)
     switch_index: usize,
+    /// The switch running, for the trace.
+    in_switch: Option<usize>,
+    /// The reading the last control step gave the controller (taken by the next trace
+    /// point).
+    last_reading: Option<f32>,
     trace: Vec<TracePoint>,
 }
 
@@ -554,6 +579,8 @@ impl Simulation {
             pending_faults: Vec::new(),
             shocks: Vec::new(),
             switch_index: 0,
+            in_switch: None,
+            last_reading: None,
             trace: Vec::new(),
             cfg,
         };
@@ -723,6 +750,26 @@ impl Simulation {
         &self.trace
     }
 
+    /// The faults of [`SimConfig::faults`] that have not started so far: one at an
+    /// absolute time the run has not reached, one in a switch that has not started (or
+    /// at an offset its switch, and the run, ended before).
+    pub fn faults_not_started(&self) -> Vec<FaultSpec> {
+        let mut out: Vec<FaultSpec> = self
+            .schedule
+            .iter()
+            .filter(|s| !s.started)
+            .map(|s| s.spec)
+            .collect();
+        for spec in &self.cfg.faults {
+            if let FaultTime::InSwitch { index, .. } = spec.at {
+                if index >= self.switch_index {
+                    out.push(*spec);
+                }
+            }
+        }
+        out
+    }
+
     fn schedule_fault(&mut self, spec: FaultSpec, start_us: f64) {
         let end_us = spec
             .duration_us
@@ -843,19 +890,28 @@ impl Simulation {
                     0.0
                 },
                 state: self.trace_state(),
+                sensor_um: self.last_reading.take(),
+                switch: self.in_switch,
             };
             self.trace.push(p);
         }
+        self.last_reading = None;
     }
 
     /// One control step (when powered).
     fn firmware_step(&mut self) -> Outputs {
         self.sensor.truth_um = self.plant.state.x_um;
+        let mut seen = Seen {
+            sensor: &mut self.sensor,
+            reading: None,
+        };
         let sensor = match self.ctrl_cfg.mode {
-            Mode::ClosedLoop => Some(&mut self.sensor),
+            Mode::ClosedLoop => Some(&mut seen),
             Mode::OpenLoop => None,
         };
-        control_step(&mut self.ctrl, &mut self.actuator, sensor, self.now_us)
+        let out = control_step(&mut self.ctrl, &mut self.actuator, sensor, self.now_us);
+        self.last_reading = seen.reading;
+        out
     }
 
     /// Power is back: the firmware boots, builds a new controller (it remembers only
@@ -898,6 +954,7 @@ impl Simulation {
     pub fn switch_to(&mut self, target: State) -> SwitchOutcome {
         let index = self.switch_index;
         self.switch_index += 1;
+        self.in_switch = Some(index);
         let start = self.now_us;
         for spec in self.cfg.faults.clone() {
             if let FaultTime::InSwitch {
@@ -983,6 +1040,7 @@ impl Simulation {
             Some(Ok(_)) if self.ctrl_cfg.mode == Mode::ClosedLoop => Verdict::Verified,
             Some(Ok(_)) => Verdict::Reached,
         };
+        self.in_switch = None;
         SwitchOutcome {
             index,
             from,
