@@ -10,12 +10,16 @@
 //! checked it); 1 when any switch failed, reported a fault or made a false claim (in a
 //! `--period-sweep`: at any period, or a period the controller refused); 2 when the
 //! simulation could not be set up (a bad file, a device that is not tristable, a control
-//! period the controller refuses).
+//! period the controller refuses or that is not a whole number of microseconds and of
+//! integration steps, a fault scheduled in a switch the run does not make, an output
+//! file that cannot be written, any other unusable option), each refused before anything
+//! runs and named in the message; and 2 too when a fault at an absolute time was never
+//! injected because the run ended first (after the run's report).
 
 use clap::{Parser, ValueEnum};
-use dttm_core::controller::Mode;
+use dttm_core::controller::{Controller, ControllerConfig, Mode};
 use dttm_core::table::{DeviceTable, State};
-use dttm_firmware_sim::fault::FaultSpec;
+use dttm_firmware_sim::fault::{FaultSpec, FaultTime};
 use dttm_firmware_sim::releases::ReleaseTotals;
 use dttm_firmware_sim::sim::{
     firmware_table_for, firmware_table_with, random_targets, robust_spec_for, SimConfig, SimError,
@@ -74,7 +78,7 @@ enum VaryArg {
 
 /// Simulate switching a double tensural tristable mechanism with dttm-core's controller.
 #[derive(Debug, Parser)]
-#[command(name = "dttm-sim", version)]
+#[command(name = "dttm-sim", version, allow_negative_numbers = true)]
 struct Args {
     /// States to visit, comma-separated; the shuttle starts at center (a leading
     /// `center` is the starting point, not a switch).
@@ -84,8 +88,9 @@ struct Args {
         value_delimiter = ','
     )]
     sequence: Vec<String>,
-    /// Seed of the sensor noise, the random device and the random sequence.
-    #[arg(long, default_value_t = 1)]
+    /// Seed of the sensor noise, the random device and the random sequence (a whole
+    /// number, 0 to 18446744073709551615).
+    #[arg(long, default_value_t = 1, value_parser = parse_seed)]
     seed: u64,
     /// Open loop (timed pulses) or closed loop (position sensor); default closed, and
     /// with --matrix both unless given.
@@ -95,21 +100,22 @@ struct Args {
     #[arg(long, value_enum, default_value_t = VaryArg::None)]
     vary: VaryArg,
     /// Over-etch tolerance, +/- um.
-    #[arg(long, default_value_t = Tolerances::default().over_etch_um)]
+    #[arg(long, default_value_t = Tolerances::default().over_etch_um, value_parser = parse_tolerance)]
     tol_over_etch_um: f64,
     /// Young's modulus tolerance, +/- GPa.
-    #[arg(long, default_value_t = Tolerances::default().youngs_modulus_gpa)]
+    #[arg(long, default_value_t = Tolerances::default().youngs_modulus_gpa, value_parser = parse_tolerance)]
     tol_e_gpa: f64,
     /// Film thickness tolerance, +/- um.
-    #[arg(long, default_value_t = Tolerances::default().thickness_um)]
+    #[arg(long, default_value_t = Tolerances::default().thickness_um, value_parser = parse_tolerance)]
     tol_thickness_um: f64,
     /// Inject a fault: KIND[@WHEN][:DURATION_US], KIND one of stuck, dead-actuator,
     /// dropout, power-loss, shock; WHEN `T` (absolute, us) or `sN[+T]` (T us into switch
-    /// N, 0-based; default s0+20). Repeatable.
+    /// N, 0-based; default s0+20), DURATION at least 1. A fault in a switch the run does
+    /// not make is refused. Repeatable.
     #[arg(long)]
     fault: Vec<FaultSpec>,
     /// Peak acceleration of a shock fault, g.
-    #[arg(long, default_value_t = 150_000.0)]
+    #[arg(long, default_value_t = 150_000.0, value_parser = parse_finite)]
     shock_g: f64,
     /// The firmware's design file (default: the paper's device); the firmware's tables
     /// are made from it, and the simulated device too unless --device-design is given.
@@ -131,39 +137,70 @@ struct Args {
     #[arg(long)]
     firmware_without_return_path: bool,
     /// The control period, us (default: the controller's default for the firmware's
-    /// tables). It must be a whole number of integration steps; a period the controller
-    /// refuses exits 2 with its reason.
-    #[arg(long, conflicts_with = "period_sweep")]
-    period_us: Option<u64>,
+    /// tables). The controller's clock counts whole microseconds, so it must be a whole
+    /// number of them, and of integration steps (--dt-us); a period that is not, or that
+    /// the controller refuses, exits 2 with the reason and the nearest periods that run.
+    #[arg(
+        long,
+        conflicts_with = "period_sweep",
+        value_parser = parse_period,
+        allow_hyphen_values = true
+    )]
+    period_us: Option<f64>,
     /// With --random: run the same random experiment (same devices, targets and sensor
     /// noise) at each of these control periods, us, comma-separated (e.g. 1,2,3,5); one
-    /// line per period, then the longest period that keeps 99.9 %.
-    #[arg(long, value_delimiter = ',', requires = "random")]
-    period_sweep: Vec<u64>,
+    /// line per period, then the longest period that keeps 99.9 %. Each must be a whole
+    /// number of microseconds and of integration steps; one the controller refuses is a
+    /// line that says so.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        requires = "random",
+        value_parser = parse_period,
+        allow_hyphen_values = true
+    )]
+    period_sweep: Vec<f64>,
+    /// --period-us once checked: whole microseconds.
+    #[arg(skip)]
+    period_whole_us: Option<u64>,
+    /// --period-sweep once checked.
+    #[arg(skip)]
+    sweep_whole_us: Vec<u64>,
     /// Give the firmware its tables without their dynamics (as a design file without
     /// `[dynamics]` builds them): the controller then refuses no period for its length
     /// (and defaults to 1 us), so that a sweep shows what a refused period would do.
     #[arg(long)]
     firmware_without_dynamics: bool,
     /// The plant's integration step (RK4), us.
-    #[arg(long, default_value_t = dttm_firmware_sim::plant::DEFAULT_DT_US)]
+    #[arg(long, default_value_t = dttm_firmware_sim::plant::DEFAULT_DT_US, value_parser = parse_dt)]
     dt_us: f64,
-    /// Run N random switches instead of --sequence and print the success rate.
-    #[arg(long)]
+    /// Run N random switches instead of --sequence and print the success rate (N from 1
+    /// to 1000000).
+    #[arg(long, value_parser = parse_switches)]
     random: Option<usize>,
     /// With --random: run every combination of open/closed loop and nominal, soft
     /// corner, stiff corner and randomly drawn devices.
     #[arg(long)]
     matrix: bool,
-    /// With --random and random devices: how many devices to draw.
-    #[arg(long, default_value_t = 20)]
-    devices: usize,
+    /// With --random and random devices: how many devices to draw (at least 1, at most
+    /// the number of switches: each device makes a share of them; default 20, or N when
+    /// --random N is fewer).
+    #[arg(long, value_parser = parse_devices)]
+    devices: Option<usize>,
     /// Free travel (no stops at +/-30 um).
     #[arg(long)]
     no_stops: bool,
-    /// Where to write the trace CSV and SVG.
+    /// Where to write the trace CSV and SVG (dttm-sim-trace.csv, dttm-sim-trace.svg),
+    /// unless --trace or --plot names the file.
     #[arg(long, default_value = ".")]
     out_dir: PathBuf,
+    /// The trace CSV's file (default: OUT_DIR/dttm-sim-trace.csv); its columns are
+    /// described in docs/simulator-trace.md.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["no_trace", "random"])]
+    trace: Option<PathBuf>,
+    /// The plot's SVG file (default: OUT_DIR/dttm-sim-trace.svg).
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["no_trace", "random"])]
+    plot: Option<PathBuf>,
     /// Write no trace files.
     #[arg(long)]
     no_trace: bool,
@@ -195,6 +232,410 @@ fn parse_state(s: &str) -> Result<State, String> {
         "up" => Ok(State::Up),
         other => Err(format!("unknown state `{other}` (down, center, up)")),
     }
+}
+
+/// The most switches one `--random` run makes: each row keeps every switch's outcome,
+/// and 10 000 switches take about 20 s.
+const MAX_SWITCHES: usize = 1_000_000;
+
+fn parse_seed(s: &str) -> Result<u64, String> {
+    s.trim()
+        .parse::<u64>()
+        .map_err(|_| format!("the seed is a whole number from 0 to {}", u64::MAX))
+}
+
+fn parse_switches(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<u64>() {
+        Ok(0) => Err("no switch to run: give at least 1".into()),
+        Ok(n) if n <= MAX_SWITCHES as u64 => Ok(n as usize),
+        Ok(_) => Err(format!(
+            "at most {MAX_SWITCHES} switches per run (10 000 take about 20 s)"
+        )),
+        Err(_) => Err(format!(
+            "the number of switches is a whole number from 1 to {MAX_SWITCHES}"
+        )),
+    }
+}
+
+fn parse_devices(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<u64>() {
+        Ok(0) => Err("no device to draw: give at least 1".into()),
+        Ok(n) if n <= MAX_SWITCHES as u64 => Ok(n as usize),
+        _ => Err(format!(
+            "the number of devices is a whole number from 1 to {MAX_SWITCHES}"
+        )),
+    }
+}
+
+/// A decimal number of microseconds, positive and finite (whether the controller and
+/// the plant can run it is [`check_period`]'s).
+fn parse_period(s: &str) -> Result<f64, String> {
+    let t = s.trim().trim_end_matches("us").trim_end();
+    match t.parse::<f64>() {
+        Ok(v) if v.is_nan() => Err("the control period must be a number of microseconds".into()),
+        Ok(v) if v.is_infinite() => Err(format!("the control period ({t} us) must be finite")),
+        Ok(v) if v <= 0.0 => Err(format!("the control period ({t} us) must be positive")),
+        Ok(v) => Ok(v),
+        Err(_) => Err(format!("`{t}` is not a number of microseconds")),
+    }
+}
+
+fn parse_dt(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err("the integration step is a positive number of microseconds".into()),
+    }
+}
+
+fn parse_tolerance(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        _ => Err("a tolerance is a finite number, 0 or more (it is +/- that much)".into()),
+    }
+}
+
+fn parse_finite(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        _ => Err("a finite number is needed".into()),
+    }
+}
+
+/// `--sequence`'s targets (a leading `center` is the start): refused when a state is
+/// unknown, when nothing is left to switch to, or when a state repeats the one before
+/// it (a switch to where the shuttle already is).
+fn sequence_targets(a: &Args) -> Result<Vec<State>, String> {
+    let given = a.sequence.join(",");
+    if a.sequence.iter().all(|s| s.trim().is_empty()) {
+        return Err(
+            "--sequence is empty: name the states to visit, e.g. --sequence center,up,down".into(),
+        );
+    }
+    let mut states = a
+        .sequence
+        .iter()
+        .map(|s| parse_state(s).map_err(|e| format!("--sequence {given}: {e}")))
+        .collect::<Result<Vec<_>, _>>()?;
+    if states.first() == Some(&State::Center) {
+        states.remove(0);
+    }
+    if states.is_empty() {
+        return Err(format!(
+            "--sequence {given}: the shuttle starts at center, so this makes no switch; name a state to switch to, e.g. --sequence center,up"
+        ));
+    }
+    let mut at = State::Center;
+    for (i, &s) in states.iter().enumerate() {
+        if s == at {
+            return Err(format!(
+                "--sequence {given}: switch {i} would switch from {at} to {s}, where the shuttle already is"
+            ));
+        }
+        at = s;
+    }
+    Ok(states)
+}
+
+/// Refuses a `--fault` in a switch the run does not make (`switches`: how many switches
+/// one simulated device makes; `what`: the run, for the message).
+fn check_fault_switches(a: &Args, switches: usize, what: &str) -> Result<(), String> {
+    for f in &a.fault {
+        if let FaultTime::InSwitch { index, .. } = f.at {
+            if index >= switches {
+                return Err(format!(
+                    "--fault {}: there is no switch {index}: {what} makes {switches} switch{} (s0{})",
+                    fault_name(f),
+                    if switches == 1 { "" } else { "es" },
+                    if switches > 1 {
+                        format!(" to s{}", switches - 1)
+                    } else {
+                        String::new()
+                    }
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// A fault as it is written on the command line.
+fn fault_name(f: &FaultSpec) -> String {
+    let when = match f.at {
+        FaultTime::AtUs(t) => format!("{t}"),
+        FaultTime::InSwitch {
+            index,
+            offset_us: 0.0,
+        } => format!("s{index}"),
+        FaultTime::InSwitch { index, offset_us } => format!("s{index}+{offset_us}"),
+    };
+    let dur = match (f.duration_us, f.kind.default_duration_us()) {
+        (d, def) if d == def => String::new(),
+        (Some(d), _) => format!(":{d}"),
+        (None, _) => String::new(),
+    };
+    format!("{}@{when}{dur}", f.kind)
+}
+
+/// Whether the run can use a control period of `p` us in each of `modes`: a whole
+/// number of integration steps, and accepted by the controller (its reason otherwise).
+fn runnable(cfg: &SimConfig, modes: &[Mode], p: u64) -> Result<(), String> {
+    let steps = p as f64 / cfg.dt_us;
+    if (steps - steps.round()).abs() > 1e-9 {
+        return Err(format!(
+            "{p} us is not a whole number of integration steps ({} us)",
+            cfg.dt_us
+        ));
+    }
+    let period =
+        u32::try_from(p).map_err(|_| format!("{p} us is beyond the controller's clock"))?;
+    for &m in modes {
+        let mut c = ControllerConfig::default_for(cfg.firmware, cfg.actuator_limits(), m);
+        c.period_us = period;
+        Controller::new(cfg.firmware, c, State::Center).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// The nearest periods at or below and at or above `p` that [`runnable`] accepts, with the
+/// reason the whole period just above `p` is refused when none above it runs.
+fn nearest_runnable(
+    cfg: &SimConfig,
+    modes: &[Mode],
+    p: f64,
+) -> (Option<u64>, Option<u64>, Option<String>) {
+    const SEARCH: u64 = 1000;
+    let lo = p.floor().min(u32::MAX as f64) as u64;
+    // Below: from `p` down, or from the longest period the tables' dynamics allow the
+    // closed loop when that is shorter (the controller checks it again).
+    let cap = match (&cfg.firmware.dynamics, modes.contains(&Mode::ClosedLoop)) {
+        (Some(d), true) if d.max_period_us.is_finite() && d.max_period_us >= 1.0 => {
+            lo.min(d.max_period_us as u64)
+        }
+        _ => lo,
+    };
+    let below = (1..=cap)
+        .rev()
+        .take(SEARCH as usize)
+        .find(|&q| runnable(cfg, modes, q).is_ok());
+    // Above: the next whole period (after `p` itself when it is whole).
+    let hi = if p.fract() == 0.0 {
+        lo + 1
+    } else {
+        p.ceil().min(u32::MAX as f64) as u64
+    };
+    let above = (hi..hi.saturating_add(SEARCH)).find(|&q| runnable(cfg, modes, q).is_ok());
+    let why = match above {
+        Some(_) => None,
+        None => runnable(cfg, modes, hi).err(),
+    };
+    (below, above, why)
+}
+
+/// "use 1 or 2 us", "use 2 us", ...: the nearest periods that run (`explain`: say why
+/// none above `p` does).
+fn suggest(cfg: &SimConfig, modes: &[Mode], p: f64, explain: bool) -> String {
+    match nearest_runnable(cfg, modes, p) {
+        (Some(b), Some(c), _) if b != c => format!("use {b} or {c} us"),
+        (Some(b), Some(_), _) | (None, Some(b), _) => format!("use {b} us"),
+        (Some(b), None, Some(why)) if explain => {
+            format!("use {b} us, the longest that runs here ({why})")
+        }
+        (Some(b), None, _) => format!("use {b} us, the longest that runs here"),
+        (None, None, _) => {
+            let dt = cfg.dt_us;
+            let first = (1..=1000u64).find(|&q| {
+                let steps = q as f64 / dt;
+                (steps - steps.round()).abs() <= 1e-9
+            });
+            match first {
+                Some(q) => format!(
+                    "no period runs with --dt-us {dt}: the shortest whole number of microseconds that is a whole number of its steps, {q} us, is refused ({}); pick an integration step that divides a shorter one (the default 0.025 us divides every whole microsecond)",
+                    runnable(cfg, modes, q).err().unwrap_or_default()
+                ),
+                None => format!(
+                    "no whole number of microseconds up to 1000 is a whole number of --dt-us {dt} steps; pick an integration step that divides one (the default 0.025 us divides every whole microsecond)"
+                ),
+            }
+        }
+    }
+}
+
+/// Checks a control period given as `flag` (`--period-us`, `--period-sweep`): a whole
+/// number of microseconds (the controller's clock tick), no more than the controller's
+/// clock holds, and a whole number of integration steps; with `controller`, also one the
+/// controller accepts in each of `modes`. The message names the flag, the period and the
+/// nearest periods that run.
+fn check_period(
+    cfg: &SimConfig,
+    modes: &[Mode],
+    flag: &str,
+    p: f64,
+    controller: bool,
+) -> Result<u64, String> {
+    if p.fract() != 0.0 {
+        return Err(format!(
+            "{flag} {p}: {p} us is not a whole number of microseconds, the controller's clock tick: {}",
+            suggest(cfg, modes, p, true)
+        ));
+    }
+    if p > f64::from(u32::MAX) {
+        return Err(format!(
+            "{flag} {p}: the controller's period is at most {} us: {}",
+            u32::MAX,
+            suggest(cfg, modes, p, false)
+        ));
+    }
+    let whole = p as u64;
+    let steps = p / cfg.dt_us;
+    if (steps - steps.round()).abs() > 1e-9 {
+        return Err(format!(
+            "{flag} {whole}: the control period ({whole} us) must be a whole number of integration steps ({} us): {}",
+            cfg.dt_us,
+            suggest(cfg, modes, p, true)
+        ));
+    }
+    if controller {
+        if let Err(e) = runnable(cfg, modes, whole) {
+            let e = if e.contains(&format!("{whole} us")) {
+                e
+            } else {
+                format!("{e} (control period {whole} us)")
+            };
+            return Err(format!(
+                "{flag} {whole}: the controller refused its configuration: {e}: {}",
+                suggest(cfg, modes, p, false)
+            ));
+        }
+    }
+    Ok(whole)
+}
+
+/// How many devices a random run of `n` switches draws: --devices, default 20 or `n`
+/// when fewer.
+fn random_device_count(a: &Args, n: usize) -> usize {
+    a.devices.unwrap_or(20.min(n)).max(1)
+}
+
+/// The modes a run uses.
+fn run_modes(a: &Args) -> Vec<ModeArg> {
+    match (a.random.is_some() && a.matrix, a.mode) {
+        (true, None) => vec![ModeArg::Open, ModeArg::Closed],
+        (_, m) => vec![m.unwrap_or(ModeArg::Closed)],
+    }
+}
+
+/// The trace files a sequence run writes: (CSV, SVG).
+fn output_paths(a: &Args) -> (PathBuf, PathBuf) {
+    (
+        a.trace
+            .clone()
+            .unwrap_or_else(|| a.out_dir.join("dttm-sim-trace.csv")),
+        a.plot
+            .clone()
+            .unwrap_or_else(|| a.out_dir.join("dttm-sim-trace.svg")),
+    )
+}
+
+/// Makes sure `path` can be written (`flag` names it in the message): its folder is made
+/// when missing (as for --out-dir), an existing file is opened for writing, a new one is
+/// created and removed again.
+fn check_writable(flag: &str, path: &std::path::Path) -> Result<(), String> {
+    let fail = |e: std::io::Error| format!("{flag} {}: cannot write there: {e}", path.display());
+    if path.is_dir() {
+        return Err(format!(
+            "{flag} {}: is a folder, not a file",
+            path.display()
+        ));
+    }
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        // The nearest part of the folder that exists must be a folder.
+        if let Some(file) = dir.ancestors().find(|d| d.exists()).filter(|d| !d.is_dir()) {
+            return Err(format!(
+                "{flag} {}: cannot write there: {} is a file, not a folder",
+                path.display(),
+                file.display()
+            ));
+        }
+        std::fs::create_dir_all(dir).map_err(fail)?;
+    }
+    let existed = path.exists();
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(path)
+        .map_err(fail)?;
+    if !existed {
+        let _ = std::fs::remove_file(path);
+    }
+    Ok(())
+}
+
+/// Checks every option before anything runs, and fills in the checked periods.
+fn check_args(a: &mut Args) -> Result<(), String> {
+    match a.random {
+        None => {
+            let states = sequence_targets(a)?;
+            check_fault_switches(
+                a,
+                states.len(),
+                &format!("--sequence {}", a.sequence.join(",")),
+            )?;
+        }
+        Some(n) => {
+            let random_devices = a.vary == VaryArg::Random || a.matrix;
+            if let Some(d) = a.devices.filter(|&d| random_devices && d > n) {
+                return Err(format!(
+                    "--devices {d}: more devices than the {n} switches of --random {n} (each device makes a share of them): give at most {n}"
+                ));
+            }
+            let devices = random_device_count(a, n);
+            // Each device makes its share of the switches; a fault counts switches per
+            // device.
+            let share = if random_devices {
+                n.div_ceil(devices)
+            } else {
+                n
+            };
+            let what = if random_devices && devices > 1 {
+                format!("--random {n} over {devices} random devices (each device)")
+            } else {
+                format!("--random {n}")
+            };
+            check_fault_switches(a, share, &what)?;
+        }
+    }
+    let cfg = base_config(a)?;
+    let modes: Vec<Mode> = run_modes(a).into_iter().map(mode).collect();
+    if let Some(p) = a.period_us {
+        a.period_whole_us = Some(check_period(&cfg, &modes, "--period-us", p, true)?);
+    }
+    // A swept period the controller refuses is a line of the sweep, not an error.
+    a.sweep_whole_us = a
+        .period_sweep
+        .iter()
+        .map(|&p| check_period(&cfg, &modes, "--period-sweep", p, false))
+        .collect::<Result<_, _>>()?;
+    if a.random.is_none() && !a.no_trace {
+        let (csv, svg) = output_paths(a);
+        check_writable(
+            if a.trace.is_some() {
+                "--trace"
+            } else {
+                "--out-dir"
+            },
+            &csv,
+        )?;
+        check_writable(
+            if a.plot.is_some() {
+                "--plot"
+            } else {
+                "--out-dir"
+            },
+            &svg,
+        )?;
+    }
+    Ok(())
 }
 
 fn tolerances(a: &Args) -> Tolerances {
@@ -250,18 +691,19 @@ fn design_file(path: &PathBuf) -> Result<Design, String> {
 fn base_config(a: &Args) -> Result<SimConfig, String> {
     let mut cfg = SimConfig::paper(mode(default_mode(a)));
     if let Some(path) = &a.design {
-        let d = design_file(path)?;
-        cfg.firmware = firmware_table_for(&d).map_err(|e| format!("{}: {e}", path.display()))?;
+        let d = design_file(path).map_err(|e| format!("--design {e}"))?;
+        cfg.firmware =
+            firmware_table_for(&d).map_err(|e| format!("--design {}: {e}", path.display()))?;
         cfg.nominal = d;
     }
     if let Some(path) = &a.device_design {
-        cfg.device_design = Some(design_file(path)?);
+        cfg.device_design = Some(design_file(path).map_err(|e| format!("--device-design {e}"))?);
     }
     cfg.device_model = a.device_model.map(|m| match m {
         ModelArg::Prbm => ModelKind::Prbm,
         ModelArg::Beam => ModelKind::Beam,
     });
-    cfg.period_us = a.period_us;
+    cfg.period_us = a.period_whole_us;
     cfg.dt_us = a.dt_us;
     if a.robust {
         cfg.firmware = firmware_table_with(&cfg.nominal, Some(robust_spec(a)?))?;
@@ -415,14 +857,7 @@ fn print_summary(s: &Summary) {
 }
 
 fn run_sequence(a: &Args) -> Result<bool, String> {
-    let mut states = a
-        .sequence
-        .iter()
-        .map(|s| parse_state(s))
-        .collect::<Result<Vec<_>, _>>()?;
-    if states.first() == Some(&State::Center) {
-        states.remove(0);
-    }
+    let states = sequence_targets(a)?;
     let mut cfg = base_config(a)?;
     cfg.variation = variation(a.vary, tolerances(a), a.seed);
     cfg.record_trace = !a.no_trace;
@@ -443,13 +878,12 @@ fn run_sequence(a: &Args) -> Result<bool, String> {
         );
     }
     if !a.no_trace {
-        std::fs::create_dir_all(&a.out_dir).map_err(|e| format!("{}: {e}", a.out_dir.display()))?;
-        let csv = a.out_dir.join("dttm-sim-trace.csv");
-        let svg = a.out_dir.join("dttm-sim-trace.svg");
+        let (csv, svg) = output_paths(a);
         std::fs::write(&csv, trace::to_csv(sim.trace()))
             .map_err(|e| format!("{}: {e}", csv.display()))?;
-        let title = format!("dttm-sim: {}", a.sequence.join(" → "));
-        let sub = format!(
+        let (title, mut lines) =
+            trace::headline(State::Center, &outcomes, default_mode(a) == ModeArg::Open);
+        lines.push(format!(
             "{} loop, {} us period; device {} ({} model), tables of {}; seed {}",
             if default_mode(a) == ModeArg::Open {
                 "open"
@@ -461,16 +895,37 @@ fn run_sequence(a: &Args) -> Result<bool, String> {
             sim.device().design.model_kind,
             sim.config().firmware.name,
             a.seed
-        );
+        ));
         std::fs::write(
             &svg,
-            trace::to_svg(&title, &sub, sim.trace(), sim.truth(), &outcomes),
+            trace::to_svg(
+                &title,
+                &lines.join("\n"),
+                sim.trace(),
+                sim.truth(),
+                &outcomes,
+            ),
         )
         .map_err(|e| format!("{}: {e}", svg.display()))?;
         println!("trace: {}", csv.display());
         println!("plot: {}", svg.display());
     }
+    never_injected(&sim, "the run")?;
     Ok(s.successes == s.switches && sim.actuator().violations == 0)
+}
+
+/// Refuses a run whose faults did not all happen: one at an absolute time after the run
+/// ended (the other kinds are refused before the run).
+fn never_injected(sim: &Simulation, what: &str) -> Result<(), String> {
+    let missed = sim.faults_not_started();
+    match missed.first() {
+        None => Ok(()),
+        Some(f) => Err(format!(
+            "--fault {}: never injected: {what} ended at {} us, before it was due; no fault was simulated there",
+            fault_name(f),
+            sim.now_us()
+        )),
+    }
 }
 
 /// The configuration of device `d` of a random run (`period_us`: the sweep's period, or
@@ -492,6 +947,9 @@ fn run_config(
     Ok(cfg)
 }
 
+/// Set when a random run's fault was never injected on some device.
+static NOT_INJECTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
 /// N random switches on one kind of device at one control period; returns the summary.
 fn random_run(
     a: &Args,
@@ -502,9 +960,10 @@ fn random_run(
 ) -> Result<(Summary, u64, Vec<SwitchOutcome>), String> {
     let mut total = Vec::with_capacity(n);
     let mut violations = 0;
+    let mut not_injected: Option<(String, usize)> = None;
     let progress = progress_bar(n, m, v, period_us);
     let devices = if v == VaryArg::Random {
-        a.devices.max(1)
+        random_device_count(a, n)
     } else {
         1
     };
@@ -529,6 +988,16 @@ fn random_run(
             }
         }
         violations += sim.actuator().violations;
+        if let Some(f) = sim.faults_not_started().first() {
+            let e = not_injected.get_or_insert((fault_name(f), 0));
+            e.1 += 1;
+        }
+    }
+    if let Some((f, k)) = not_injected {
+        println!(
+            "  --fault {f}: never injected on {k} of {devices} device(s): their runs ended before it was due"
+        );
+        NOT_INJECTED.store(true, std::sync::atomic::Ordering::Relaxed);
     }
     if let Some(p) = progress {
         p.finish_and_clear();
@@ -601,10 +1070,7 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
             println!("  {w}");
         }
     }
-    let modes = match (a.matrix, a.mode) {
-        (true, None) => vec![ModeArg::Open, ModeArg::Closed],
-        (_, m) => vec![m.unwrap_or(ModeArg::Closed)],
-    };
+    let modes = run_modes(a);
     let devices = if a.matrix {
         vec![
             VaryArg::None,
@@ -619,10 +1085,10 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
         .iter()
         .flat_map(|&m| devices.iter().map(move |&d| (m, d)))
         .collect();
-    let periods: Vec<Option<u64>> = if a.period_sweep.is_empty() {
-        vec![a.period_us]
+    let periods: Vec<Option<u64>> = if a.sweep_whole_us.is_empty() {
+        vec![a.period_whole_us]
     } else {
-        a.period_sweep.iter().map(|&p| Some(p)).collect()
+        a.sweep_whole_us.iter().map(|&p| Some(p)).collect()
     };
     // What is simulated against what: the first combination's device, undrawn.
     {
@@ -770,11 +1236,21 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
 }
 
 fn main() -> ExitCode {
-    let a = Args::parse();
+    let mut a = Args::parse();
+    if let Err(e) = check_args(&mut a) {
+        eprintln!("dttm-sim: {e}");
+        return ExitCode::from(2);
+    }
     let result = match a.random {
         Some(n) => run_random(&a, n),
         None => run_sequence(&a),
     };
+    if result.is_ok() && NOT_INJECTED.load(std::sync::atomic::Ordering::Relaxed) {
+        eprintln!(
+            "dttm-sim: a --fault was never injected (see above): no fault was simulated there"
+        );
+        return ExitCode::from(2);
+    }
     match result {
         Ok(true) => ExitCode::SUCCESS,
         Ok(false) => ExitCode::from(1),
