@@ -479,6 +479,30 @@ mod tests {
     }
 
     #[test]
+    fn csv_rows_leave_a_missing_reading_and_switch_empty_and_write_nan() {
+        use crate::sim::TraceState;
+        let p = |sensor_um, switch| TracePoint {
+            t_us: 4.0,
+            x_um: 1.5,
+            force_un: -2.0,
+            command_un: -2.25,
+            state: TraceState::Idle(State::Up),
+            sensor_um,
+            switch,
+        };
+        let csv = to_csv(&[
+            p(Some(1.5312), Some(3)),
+            p(None, None),
+            p(Some(f32::NAN), Some(0)),
+        ]);
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines[0], CSV_HEADER);
+        assert_eq!(lines[1], "4,1.50000,-2.0000,idle-up,-2.2500,1.5312,3");
+        assert_eq!(lines[2], "4,1.50000,-2.0000,idle-up,-2.2500,,");
+        assert_eq!(lines[3], "4,1.50000,-2.0000,idle-up,-2.2500,NaN,0");
+    }
+
+    #[test]
     fn long_sequences_wrap_within_the_text_column() {
         let words: Vec<String> = (0..60)
             .map(|i| ["center", "up", "down"][i % 3].into())

@@ -405,6 +405,10 @@ fn inputs_a_user_mistypes_exit_2_naming_them_before_anything_runs() {
         &["--device-design /nonexistent/device.toml"],
     );
     refused(&["--dt-us", "-0.1", "--no-trace"], &["--dt-us"]);
+    refused(
+        &["--dt-us", "1e-9", "--no-trace"],
+        &["--dt-us", "at least 0.001 us"],
+    );
     refused(&["--tol-e-gpa", "nan", "--no-trace"], &["--tol-e-gpa"]);
     // Output files that cannot be written: under a file, or a folder.
     let dir = scratch("unwritable");

@@ -171,7 +171,7 @@ struct Args {
     /// (and defaults to 1 us), so that a sweep shows what a refused period would do.
     #[arg(long)]
     firmware_without_dynamics: bool,
-    /// The plant's integration step (RK4), us.
+    /// The plant's integration step (RK4), us (at least 0.001).
     #[arg(long, default_value_t = dttm_firmware_sim::plant::DEFAULT_DT_US, value_parser = parse_dt)]
     dt_us: f64,
     /// Run N random switches instead of --sequence and print the success rate (N from 1
@@ -280,9 +280,16 @@ fn parse_period(s: &str) -> Result<f64, String> {
     }
 }
 
+/// The finest integration step a run takes, us (25 times finer than the default).
+const MIN_DT_US: f64 = 0.001;
+
 fn parse_dt(s: &str) -> Result<f64, String> {
     match s.trim().parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        Ok(v) if v.is_finite() && v >= MIN_DT_US => Ok(v),
+        Ok(v) if v.is_finite() && v > 0.0 => Err(format!(
+            "the integration step is at least {MIN_DT_US} us (the default is {} us; a step n times finer makes the run n times longer)",
+            dttm_firmware_sim::plant::DEFAULT_DT_US
+        )),
         _ => Err("the integration step is a positive number of microseconds".into()),
     }
 }
