@@ -16,6 +16,10 @@
 //! runs and named in the message; and 2 too when a fault at an absolute time was never
 //! injected because the run ended first (after the run's report).
 
+// The `///` comments on the options are their `--help` texts, where brackets are the
+// command line's own syntax (`KIND[@WHEN]`), not links.
+#![allow(rustdoc::broken_intra_doc_links)]
+
 use clap::{Parser, ValueEnum};
 use dttm_core::controller::{Controller, ControllerConfig, Mode};
 use dttm_core::table::{DeviceTable, State};
