@@ -50,9 +50,11 @@
 //! [`MIN_FRAME_SPAN_UM`] = 1 um; and the tip height `lc_um |sin(theta1o)| + ls_um
 //! |sin(theta2o)|` is at most [`MAX_TIP_HEIGHT_UM`] = 100 um (the paper's: 17.6 um).
 //!
+mod file;
 pub mod params;
 pub mod tolerances;
 
+use serde::Deserialize;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
@@ -61,7 +63,8 @@ use std::path::{Path, PathBuf};
 /// Lengths in micrometres, angles in degrees. For the lower part the values are given in
 /// its own mirrored frame: the same numbers as the upper part describe a symmetric device
 /// (so `theta1o_deg` of `[lower]` is `-theta5o`, `theta2o_deg` is `-theta6o`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PartGeometry {
     /// Long segment length L_c.
     pub lc_um: f64,
@@ -220,6 +223,10 @@ pub fn key_range(dotted: &str) -> Option<&'static KeyRange> {
 /// cube of the width) vanishes.
 pub const MIN_ETCHED_WIDTH_UM: f64 = 0.1;
 
+/// The rounding within which a width after the over-etch is compared with
+/// [`MIN_ETCHED_WIDTH_UM`], um (0.3 - 2 x 0.1 is 0.09999999999999998 in floating point).
+const ETCH_TOLERANCE_UM: f64 = 1e-9;
+
 /// Least length of a flexible segment in drawn widths (`lc_um / wc_um`, `ls_um / ws_um`):
 /// the PRBM's pivots and the beam model's Euler-Bernoulli elements describe slender
 /// segments (the paper's short segment is 19 widths long).
@@ -283,6 +290,18 @@ fn short_number(v: f64) -> String {
         format!("{v:e}")
     } else {
         format!("{v}")
+    }
+}
+
+/// A length in um to the nanometre, without trailing zeros: `0.09`, not
+/// `0.09000000000000001`.
+fn to_nanometre(v: f64) -> String {
+    let s = format!("{v:.9}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" {
+        "0".into()
+    } else {
+        s.into()
     }
 }
 
@@ -460,21 +479,25 @@ pub struct DesignError {
     pub key: String,
     /// What is wrong.
     pub reason: String,
+    /// Where in the file, when the TOML parser or a value's type placed it: line and
+    /// column, both counted from 1 (the column in characters).
+    pub at: Option<(usize, usize)>,
 }
 
 impl fmt::Display for DesignError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        if self.key.is_empty() {
-            write!(f, "{}: {}", self.file.display(), self.reason)
-        } else {
-            write!(
-                f,
-                "{}: key `{}`: {}",
-                self.file.display(),
-                self.key,
-                self.reason
-            )
+        write!(f, "{}: ", self.file.display())?;
+        if !self.key.is_empty() {
+            write!(f, "key `{}`", self.key)?;
         }
+        if let Some((line, column)) = self.at {
+            let sep = if self.key.is_empty() { "" } else { " " };
+            write!(f, "{sep}at line {line}, column {column}")?;
+        }
+        if !self.key.is_empty() || self.at.is_some() {
+            write!(f, ": ")?;
+        }
+        f.write_str(&self.reason)
     }
 }
 
@@ -494,200 +517,15 @@ impl Design {
             file: path.to_path_buf(),
             key: String::new(),
             reason: format!("cannot read the file: {e}"),
+            at: None,
         })?;
         Design::from_toml_str(&text, path)
     }
 
-    /// Parses and validates a design from TOML text; `file` names it in errors.
+    /// Parses and validates a design from TOML text; `file` names it in errors (with the
+    /// key, and where the TOML parser placed it, the line and column).
     pub fn from_toml_str(text: &str, file: &Path) -> Result<Design, DesignError> {
-        let err = |key: &str, reason: String| DesignError {
-            file: file.to_path_buf(),
-            key: key.to_string(),
-            reason,
-        };
-        let root: toml::Table = text
-            .parse()
-            .map_err(|e: toml::de::Error| err("", format!("not valid TOML: {}", e.message())))?;
-
-        // `tolerances` is used by `dttm variation`; read and checked here.
-        const SECTIONS: [&str; 8] = [
-            "name",
-            "material",
-            "model",
-            "process",
-            "upper",
-            "lower",
-            "tolerances",
-            "dynamics",
-        ];
-        for key in root.keys() {
-            if !SECTIONS.contains(&key.as_str()) {
-                return Err(err(key, "unknown key".into()));
-            }
-        }
-        let name = match root.get("name") {
-            None => return Err(err("name", "missing key".into())),
-            Some(toml::Value::String(s)) if s.len() > MAX_NAME_BYTES => {
-                return Err(err(
-                    "name",
-                    format!(
-                        "must be at most {MAX_NAME_BYTES} bytes (it names output files), found {}",
-                        s.len()
-                    ),
-                ))
-            }
-            Some(toml::Value::String(s)) => s.clone(),
-            Some(other) => {
-                return Err(err(
-                    "name",
-                    format!("must be a non-empty string, found {}", other.type_str()),
-                ))
-            }
-        };
-        let section = |name: &str, required: bool| -> Result<Option<&toml::Table>, DesignError> {
-            match root.get(name) {
-                None if required => Err(err(name, "missing table".into())),
-                None => Ok(None),
-                Some(toml::Value::Table(t)) => Ok(Some(t)),
-                Some(_) => Err(err(name, "must be a table".into())),
-            }
-        };
-        let number = |table: &toml::Table, sect: &str, key: &str| -> Result<f64, DesignError> {
-            let dotted = format!("{sect}.{key}");
-            let v = match table.get(key) {
-                None => return Err(err(&dotted, "missing key".into())),
-                Some(toml::Value::Float(f)) => *f,
-                Some(toml::Value::Integer(i)) => *i as f64,
-                Some(other) => {
-                    return Err(err(
-                        &dotted,
-                        format!("must be a number, found {}", other.type_str()),
-                    ))
-                }
-            };
-            if !v.is_finite() {
-                return Err(err(&dotted, format!("must be finite, found {v}")));
-            }
-            Ok(v)
-        };
-        let only_keys = |table: &toml::Table, sect: &str, keys: &[&str]| {
-            for key in table.keys() {
-                if !keys.contains(&key.as_str()) {
-                    return Err(err(&format!("{sect}.{key}"), "unknown key".into()));
-                }
-            }
-            Ok(())
-        };
-
-        let material = section("material", true)?.expect("required");
-        only_keys(material, "material", &["youngs_modulus_gpa"])?;
-        let youngs_modulus_gpa = number(material, "material", "youngs_modulus_gpa")?;
-        let model = section("model", true)?.expect("required");
-        only_keys(model, "model", &["gamma", "k_theta", "kind"])?;
-        let model_kind = match model.get("kind") {
-            None => ModelKind::Prbm,
-            Some(toml::Value::String(s)) => ModelKind::parse(s).ok_or_else(|| {
-                err(
-                    "model.kind",
-                    format!("must be \"prbm\" or \"beam\", found {s:?}"),
-                )
-            })?,
-            Some(other) => {
-                return Err(err(
-                    "model.kind",
-                    format!("must be \"prbm\" or \"beam\", found {}", other.type_str()),
-                ))
-            }
-        };
-        let gamma = number(model, "model", "gamma")?;
-        let k_theta = number(model, "model", "k_theta")?;
-        let process = section("process", true)?.expect("required");
-        only_keys(process, "process", &["over_etch_um"])?;
-        let over_etch_um = number(process, "process", "over_etch_um")?;
-
-        let part = |sect: &str, table: &toml::Table| -> Result<PartGeometry, DesignError> {
-            only_keys(table, sect, &PART_KEYS)?;
-            let mut g = PartGeometry {
-                lc_um: 0.0,
-                wc_um: 0.0,
-                hc_um: 0.0,
-                theta1o_deg: 0.0,
-                ls_um: 0.0,
-                ws_um: 0.0,
-                hs_um: 0.0,
-                theta2o_deg: 0.0,
-                lm_um: 0.0,
-                ln_um: 0.0,
-                a_um: 0.0,
-                b_um: 0.0,
-                wf_um: 0.0,
-                hf_um: 0.0,
-            };
-            for key in PART_KEYS {
-                let v = number(table, sect, key)?;
-                *g.get_mut(key).expect("known key") = v;
-            }
-            Ok(g)
-        };
-        let upper = part("upper", section("upper", true)?.expect("required"))?;
-        let (lower, lower_is_mirror) = match section("lower", false)? {
-            Some(t) => (part("lower", t)?, false),
-            None => (upper, true),
-        };
-        let dynamics =
-            match section("dynamics", false)? {
-                None => None,
-                Some(t) => {
-                    only_keys(t, "dynamics", &DYNAMICS_KEYS)?;
-                    let mass_ng = number(t, "dynamics", "mass_ng")?;
-                    let damping = match (
-                    t.contains_key("quality_factor"),
-                    t.contains_key("damping_un_us_per_um"),
-                ) {
-                    (true, false) => {
-                        Damping::QualityFactor(number(t, "dynamics", "quality_factor")?)
-                    }
-                    (false, true) => {
-                        Damping::Coefficient(number(t, "dynamics", "damping_un_us_per_um")?)
-                    }
-                    (true, true) => return Err(err(
-                        "dynamics",
-                        "both quality_factor and damping_un_us_per_um are given: give exactly one"
-                            .into(),
-                    )),
-                    (false, false) => return Err(err(
-                        "dynamics",
-                        "missing key: give quality_factor (Q of small oscillations about the \
-                         center state) or damping_un_us_per_um"
-                            .into(),
-                    )),
-                };
-                    let spec = DynamicsSpec { mass_ng, damping };
-                    spec.validate().map_err(|(key, reason)| err(&key, reason))?;
-                    Some(spec)
-                }
-            };
-        let design = Design {
-            name,
-            youngs_modulus_gpa,
-            gamma,
-            k_theta,
-            model_kind,
-            over_etch_um,
-            upper,
-            lower,
-            lower_is_mirror,
-            dynamics,
-        };
-        design
-            .validate()
-            .map_err(|(key, reason)| err(&key, reason))?;
-        if let Some(t) = section("tolerances", false)? {
-            tolerances::Tolerances::from_table(t)
-                .and_then(|tol| tol.check(&design))
-                .map_err(|(key, reason)| err(&key, reason))?;
-        }
-        Ok(design)
+        file::read(text, file)
     }
 
     /// Checks every value against its range and the geometry against what the models
@@ -719,12 +557,15 @@ impl Design {
                 check_number(&dotted, v, positive)?;
                 if PartGeometry::is_width(key) {
                     let etched = v - 2.0 * self.over_etch_um;
-                    if etched < MIN_ETCHED_WIDTH_UM {
+                    // Compared within rounding: 0.3 - 2 x 0.1 keeps 0.1 um, which is enough.
+                    if etched < MIN_ETCHED_WIDTH_UM - ETCH_TOLERANCE_UM {
                         return Err((
                             dotted,
                             format!(
-                                "width {v} um keeps {etched:.4} um after an over-etch of {} um per side; \
-                                 at least {MIN_ETCHED_WIDTH_UM} um must remain",
+                                "width {v} um keeps {} um after an over-etch of {} um per side \
+                                 ({v} - 2 x {}), less than the {MIN_ETCHED_WIDTH_UM} um that must remain",
+                                to_nanometre(etched),
+                                self.over_etch_um,
                                 self.over_etch_um
                             ),
                         ));
@@ -1048,6 +889,59 @@ mod tests {
         assert_eq!(
             Design::from_toml_str(&text, Path::new("x.toml")).unwrap(),
             none
+        );
+    }
+
+    #[test]
+    fn toml_and_type_errors_name_the_line_column_and_key() {
+        let good = PAPER_2009_TOML;
+        let line_of =
+            |text: &str, needle: &str| text[..text.find(needle).unwrap()].matches('\n').count() + 1;
+        let wc = line_of(good, "wc_um = 1.2");
+        for (to, col, why) in [
+            ("wc_um = 1,2", 10, "not valid TOML"),
+            ("wc_um = 1.2\nwc_um = 1.3", 1, "duplicate key"),
+            (
+                "wc_um = \"wide\"",
+                9,
+                "must be a number, found string \"wide\"",
+            ),
+            ("wc_um = [1.2]", 9, "must be a number"),
+        ] {
+            let e = refused(&good.replace("wc_um = 1.2", to));
+            let line = if to.contains("1.3") { wc + 1 } else { wc };
+            assert_eq!(e.key, "upper.wc_um", "{to}: {e}");
+            assert_eq!(e.at, Some((line, col)), "{to}: {e}");
+            let msg = e.to_string();
+            let at = format!("bad.toml: key `upper.wc_um` at line {line}, column {col}: ");
+            assert!(msg.starts_with(&at) && msg.contains(why), "{to}: {msg}");
+        }
+        // Unknown and missing keys in a table are placed too, and named as before.
+        let e = refused(&good.replace("wc_um = 1.2", "wc_uum = 1.2"));
+        assert_eq!(
+            (e.key.as_str(), e.reason.as_str()),
+            ("upper.wc_uum", "unknown key")
+        );
+        assert_eq!(e.at, Some((wc, 1)), "{e}");
+        let e = refused(&good.replace("\n[upper]\n", "\n[[upper]]\n"));
+        assert_eq!(e.key, "upper", "{e}");
+        assert!(e.reason.contains("must be a table"), "{e}");
+        let e = refused(&good.replace("k_theta = 1.45", "k_theta = 1.45\nkind = 3"));
+        assert_eq!(e.key, "model.kind", "{e}");
+        assert!(e.reason.contains("\"prbm\" or \"beam\""), "{e}");
+    }
+
+    #[test]
+    fn the_over_etch_check_says_the_comparison_it_makes() {
+        let good = PAPER_2009_TOML;
+        // 0.3 - 2 x 0.1 keeps the 0.1 um that must remain (within rounding).
+        let d = Design::from_toml_str(&good.replace("wc_um = 1.2", "wc_um = 0.3"), Path::new("x"));
+        assert_eq!(d.unwrap().upper.wc_um, 0.3);
+        let e = refused(&good.replace("wc_um = 1.2", "wc_um = 0.29"));
+        assert_eq!(e.key, "upper.wc_um");
+        assert!(
+            e.reason.contains("keeps 0.09 um") && e.reason.contains("less than the 0.1 um"),
+            "{e}"
         );
     }
 

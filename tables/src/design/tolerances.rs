@@ -157,9 +157,16 @@ impl Tolerances {
             file: file.to_path_buf(),
             key,
             reason,
+            at: None,
         };
         let root: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-            err(String::new(), format!("not valid TOML: {}", e.message()))
+            let (key, reason, at) = super::file::toml_refusal(text, e);
+            DesignError {
+                file: file.to_path_buf(),
+                key,
+                reason,
+                at,
+            }
         })?;
         match root.get("tolerances") {
             None => Ok(None),
