@@ -283,9 +283,14 @@ pub struct Analysis {
     /// Every zero of the loading path's force in the range, in increasing x.
     pub equilibria: Vec<Equilibrium>,
     /// Every zero of the return path's force, in increasing x: the same as `equilibria`
-    /// when the two paths are one (no part snaps between the outer states), and for a
-    /// device that is not tristable (the return path starts at outer stable states).
+    /// when the two paths are one (no part snaps between the outer stable states); empty
+    /// when there is no return path (`return_from_um` is `None`).
     pub return_equilibria: Vec<Equilibrium>,
+    /// The outer stable states the return path comes in from, (below, above) center: the
+    /// loading path's stable zeros farthest out, 0 on a side with none (that side of the
+    /// return path is the loading path). `None` when no stable zero lies off center (a
+    /// monostable device): then there is no return path.
+    pub return_from_um: Option<(f64, f64)>,
     /// Every snap on either path, loading first, each in increasing x.
     pub snaps: Vec<SnapEvent>,
     /// Present when the device is tristable.
@@ -389,22 +394,27 @@ pub fn analyse_on_grid<M: ForceModel + ?Sized>(
         force_un: peak.p.force_un(),
     };
     let mut snaps: Vec<SnapEvent> = load.snaps.clone();
-    let mut return_equilibria = load_f.equilibria.clone();
+    // The return path, in from the outer stable states the device has.
+    let return_from_um = outer_stable_states(&load_f.separators);
+    let ret = match return_from_um {
+        // It differs from the loading path only when a part snaps between those states.
+        Some((d, u)) if load.snaps.iter().any(|s| s.x_um > d && s.x_um < u) => {
+            let rp = device.return_path(&xs, (d, u))?;
+            let nodes = PathNodes::new(device, rp, PathKind::Return, coarse)?;
+            let f = nodes.features(device)?;
+            snaps.extend(nodes.snaps.iter().copied());
+            Some((nodes, f))
+        }
+        _ => None,
+    };
+    let return_equilibria = match (&ret, return_from_um) {
+        (Some((_, f)), _) => f.equilibria.clone(),
+        (None, Some(_)) => load_f.equilibria.clone(),
+        (None, None) => Vec::new(),
+    };
 
     let (tristable, why) = match classify(&load_f.separators) {
         Ok([d, um, cc, up, u]) => {
-            // The return path differs only when a part snaps between the outer states.
-            let differs = load.snaps.iter().any(|s| s.x_um > d && s.x_um < u);
-            let ret = if differs {
-                let rp = device.return_path(&xs, (d, u))?;
-                let nodes = PathNodes::new(device, rp, PathKind::Return, coarse)?;
-                let f = nodes.features(device)?;
-                snaps.extend(nodes.snaps.iter().copied());
-                return_equilibria = f.equilibria.clone();
-                Some((nodes, f))
-            } else {
-                None
-            };
             // The return path's points of no return: the separator nearest each outer state.
             let (rum, rup) = match &ret {
                 None => (um, up),
@@ -449,6 +459,7 @@ pub fn analyse_on_grid<M: ForceModel + ?Sized>(
         range_um: (lo, hi),
         equilibria: load_f.equilibria,
         return_equilibria,
+        return_from_um,
         snaps,
         tristable,
         not_tristable_because: why,
@@ -738,6 +749,17 @@ impl<P: CurvePoint> PathNodes<P> {
             force_un: best.force_un(),
         })
     }
+}
+
+/// The outer stable states the return path starts from: the stable zeros of the loading
+/// path farthest below and above center, 0 on a side that has none (no shuttle comes in
+/// from there: that side of the return path is the loading path); `None` when no stable
+/// zero lies off center.
+fn outer_stable_states(seps: &[Separator]) -> Option<(f64, f64)> {
+    let stable = || seps.iter().filter(|s| s.kind == 'S').map(|s| s.x_um);
+    let down = stable().filter(|&x| x < 0.0).reduce(f64::min);
+    let up = stable().filter(|&x| x > 0.0).reduce(f64::max);
+    (down.is_some() || up.is_some()).then(|| (down.unwrap_or(0.0), up.unwrap_or(0.0)))
 }
 
 /// The five positions D, u-, C, u+, U (a point of no return may be a snap through which

@@ -7,8 +7,8 @@
 //!
 //! Exit status: [`EXIT_OK`] 0, [`EXIT_IO`] 1 (an output could not be written),
 //! [`EXIT_USAGE`] 2 (bad arguments or a refused design file), [`EXIT_NOT_TRISTABLE`] 3
-//! (a valid design that is not tristable), [`EXIT_SOLVER`] 4 (the model failed to
-//! converge). Promise: when the design or the arguments are refused, no file is written.
+//! (a valid design that is not tristable; for `calibrate`, measurements its best fit
+//! cannot explain), [`EXIT_SOLVER`] 4 (the model failed to converge). Promise: when the design or the arguments are refused, no file is written.
 
 use crate::analysis::{analyse, Analysis, Extreme};
 use crate::codegen::{generate, ident_for, TableGenError, TableOptions};
@@ -31,7 +31,8 @@ pub const EXIT_OK: i32 = 0;
 pub const EXIT_IO: i32 = 1;
 /// Bad arguments, or a design file that was refused.
 pub const EXIT_USAGE: i32 = 2;
-/// The design is valid but not tristable.
+/// The design is valid but not tristable (for `calibrate`: its best fit does not explain
+/// the measurements).
 pub const EXIT_NOT_TRISTABLE: i32 = 3;
 /// The model found no converged energy minimum somewhere on the way.
 pub const EXIT_SOLVER: i32 = 4;
@@ -56,7 +57,8 @@ pub const MAX_TABLE_INTERVALS: usize = 1000;
                   Howell 2009).\n\nAll forces are whole-device forces in uN, positive upwards; \
                   positions in um; energies in pJ. Without --design, the paper's device is used.\n\n\
                   Exit status: 0 ok, 1 output not written, 2 bad arguments or design file, \
-                  3 valid design but not tristable, 4 solver failure."
+                  3 valid design but not tristable (calibrate: measurements the fit cannot \
+                  explain), 4 solver failure."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -81,7 +83,8 @@ enum Command {
     Map(explore_cmds::MapArgs),
     /// Monte Carlo over process tolerances: distributions, tristable share, robust windows.
     Variation(explore_cmds::VariationArgs),
-    /// Fits the unknown parameters (frame, E, over-etch) to a device's measured positions.
+    /// Fits the unknown parameters (frame, E, over-etch) to a device's measured positions
+    /// (exit 3 when the best fit leaves a residual beyond 5 measurement sds).
     Calibrate(explore_cmds::CalibrateArgs),
 }
 
@@ -124,24 +127,41 @@ struct CurveArgs {
     #[command(flatten)]
     design: DesignArg,
     /// First displacement, um.
-    #[arg(long, value_name = "A", default_value_t = -30.0, allow_negative_numbers = true)]
+    #[arg(long, value_name = "A", default_value_t = -30.0, allow_hyphen_values = true)]
     from_um: f64,
     /// Last displacement, um.
     #[arg(
         long,
         value_name = "B",
         default_value_t = 30.0,
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     to_um: f64,
     /// Number of evenly spaced points, from A to B inclusive (at least 2).
-    #[arg(long, value_name = "N", default_value_t = 601)]
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 601,
+        allow_hyphen_values = true
+    )]
     points: usize,
     /// Which path: `loading` (out from center, each part snapping where its branch ends),
     /// `return` (in from the outer stable states, each part starting on the branch it has
     /// there), or `all` (every branch of equilibria, with its stability: columns `branch`
-    /// and `stability` follow). When a part snaps on the path, a `snap` column follows and
-    /// each snap adds two rows at its x: the state before and after.
+    /// and `stability` follow).
+    ///
+    /// When a part snaps on the path, a `snap` column follows and each snap adds two rows
+    /// at its x: the state before (`upper snaps (before)`) and after. On the before row
+    /// the stiffness is written `-inf`: that is the fold, where the part's branch ends and
+    /// dF/dx along it diverges (the part's energy has a singular Hessian there).
+    ///
+    /// `--path all` labels each branch `U<i>L<j>`: the upper part on stretch i of its
+    /// equilibrium curves and the lower part on stretch j. A stretch is a piece of one
+    /// part's curve between two folds (one stability throughout); each part's stretches
+    /// are numbered in the order they were traced, from 0, the stretch through the
+    /// as-fabricated state first, so `U0L0` is the branch through center. `stability` is
+    /// `stable` when both parts sit at a minimum of their energy (a state the device can
+    /// hold under displacement control), else `unstable`.
     #[arg(long, value_name = "PATH", default_value = "loading", value_parser = ["loading", "return", "all"])]
     path: String,
 }
@@ -150,7 +170,10 @@ struct CurveArgs {
 struct CheckArgs {
     #[command(flatten)]
     design: DesignArg,
-    /// Print JSON instead of text.
+    /// Print JSON instead of text. A design that cannot be checked (a file missing or
+    /// refused, a solver failure) gives `{"error": {"kind", "message", "exit_status", ...}}`
+    /// on stdout (with `file`, `key`, `line`, `column` for a refused design file; `x_um`,
+    /// `part` for a solver failure), the message on stderr, and the same exit status.
     #[arg(long)]
     json: bool,
 }
@@ -163,7 +186,7 @@ struct TableArgs {
     #[arg(long, value_name = "NAME")]
     ident: Option<String>,
     /// Number of cubic intervals in the table [default: the generator's].
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
     intervals: Option<usize>,
     /// Path of dttm-core as the generated code sees it [default: ::dttm_core].
     #[arg(long, value_name = "PATH")]
@@ -184,10 +207,20 @@ struct TableArgs {
     #[arg(long, value_name = "normal|uniform", requires = "robust")]
     distribution: Option<String>,
     /// With --robust: number of sampled devices.
-    #[arg(long, value_name = "N", default_value_t = 1000)]
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 1000,
+        allow_hyphen_values = true
+    )]
     samples: usize,
     /// With --robust: seed of the random streams.
-    #[arg(long, value_name = "S", default_value_t = 1)]
+    #[arg(
+        long,
+        value_name = "S",
+        default_value_t = 1,
+        allow_hyphen_values = true
+    )]
     seed: u64,
 }
 
@@ -201,6 +234,8 @@ enum Failure {
     Io(String),
     /// The dynamics could not be worked out (exit status 4, like the solver).
     Dynamics(String),
+    /// `calibrate`: the fit does not explain the measurements (exit status 3).
+    Unexplained(String),
     /// stdout was closed by the reader (`dttm curve | head`): stop quietly.
     BrokenPipe,
 }
@@ -209,7 +244,7 @@ impl Failure {
     fn code(&self) -> i32 {
         match self {
             Failure::Usage(_) | Failure::Design(_) => EXIT_USAGE,
-            Failure::NotTristable(_) => EXIT_NOT_TRISTABLE,
+            Failure::NotTristable(_) | Failure::Unexplained(_) => EXIT_NOT_TRISTABLE,
             Failure::Solve(_) | Failure::Dynamics(_) => EXIT_SOLVER,
             Failure::Io(_) => EXIT_IO,
             Failure::BrokenPipe => EXIT_OK,
@@ -217,12 +252,53 @@ impl Failure {
     }
     fn message(&self) -> Option<String> {
         match self {
-            Failure::Usage(m) | Failure::Io(m) | Failure::Dynamics(m) => Some(m.clone()),
+            Failure::Usage(m) | Failure::Io(m) | Failure::Dynamics(m) | Failure::Unexplained(m) => {
+                Some(m.clone())
+            }
             Failure::Design(e) => Some(e.to_string()),
             Failure::Solve(e) => Some(format!("solver failure: {e}")),
             Failure::NotTristable(m) => Some(m.clone()),
             Failure::BrokenPipe => None,
         }
+    }
+}
+
+impl Failure {
+    /// The error as `check --json` prints it: `{"error": {"kind", "message",
+    /// "exit_status", ...}}`, with the file, key, line and column of a refused design file
+    /// and the position and part of a solver failure; `None` for a closed stdout.
+    fn json(&self) -> Option<Value> {
+        let message = self.message()?;
+        let mut e = json!({
+            "kind": match self {
+                Failure::Usage(_) => "usage",
+                Failure::Design(_) => "design",
+                Failure::Solve(_) => "solver",
+                Failure::NotTristable(_) => "not_tristable",
+                Failure::Io(_) => "io",
+                Failure::Dynamics(_) => "dynamics",
+                Failure::Unexplained(_) => "unexplained",
+                Failure::BrokenPipe => return None,
+            },
+            "message": message,
+            "exit_status": self.code(),
+        });
+        match self {
+            Failure::Design(d) => {
+                e["file"] = json!(d.file.display().to_string());
+                e["key"] = json!((!d.key.is_empty()).then_some(&d.key));
+                e["reason"] = json!(d.reason);
+                e["line"] = json!(d.at.map(|a| a.0));
+                e["column"] = json!(d.at.map(|a| a.1));
+            }
+            Failure::Solve(s) => {
+                e["x_um"] = json!(s.x_um);
+                e["part"] = json!(part_word(s.part));
+                e["reason"] = json!(s.reason);
+            }
+            _ => {}
+        }
+        Some(json!({ "error": e }))
     }
 }
 
@@ -268,6 +344,8 @@ where
             return e.exit_code();
         }
     };
+    // `check --json` gives its errors as JSON on stdout too (the message also on stderr).
+    let json_errors = matches!(&cli.command, Command::Check(a) if a.json);
     let result = match cli.command {
         Command::Report(a) => report_cmd(&a, out, err),
         Command::Curve(a) => curve_cmd(&a, out, err),
@@ -282,6 +360,12 @@ where
     match result {
         Ok(code) => code,
         Err(f) => {
+            if let (true, Some(doc)) = (json_errors, f.json()) {
+                if let Ok(text) = serde_json::to_string_pretty(&doc) {
+                    let _ = writeln!(out, "{text}");
+                    let _ = out.flush();
+                }
+            }
             if let Some(m) = f.message() {
                 let _ = writeln!(err, "dttm: {m}");
             }
@@ -515,7 +599,8 @@ fn curve_cmd(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
             None => {
                 let analysis = analyse(&model)?;
                 return Err(Failure::NotTristable(format!(
-                    "{}; the return path starts at the outer stable states",
+                    "{}; the return path starts at the outer stable states, and it has none \
+                     off center",
                     not_tristable_sentence(&design, &analysis)
                 )));
             }
@@ -538,6 +623,22 @@ fn curve_cmd(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
             p.stiffness_un_per_um()
         )
     };
+    // At the fold (a snap's before row) dF/dx along the old branch diverges: written as
+    // the infinity it is, not as the rounding the solver ends with there.
+    let fold_row = |buf: &mut dyn Write, p: &crate::force_model::ModelPoint| {
+        let k = if p.stiffness_un_per_um() > 0.0 {
+            "inf"
+        } else {
+            "-inf"
+        };
+        write!(
+            buf,
+            "{:.6},{:.9},{:.9},{k}",
+            p.x_um(),
+            p.force_un(),
+            p.energy_pj()
+        )
+    };
     if snaps.is_empty() {
         writeln!(buf, "x_um,force_uN,energy_pJ,stiffness_uN_per_um")?;
         for p in &path.points {
@@ -549,20 +650,20 @@ fn curve_cmd(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
         let mut k = 0;
         for p in &path.points {
             while k < snaps.len() && snaps[k].x_um < p.x_um() {
-                for (side, q) in [("before", &snaps[k].before), ("after", &snaps[k].after)] {
-                    row(&mut buf, q)?;
-                    writeln!(buf, ",{} snaps ({side})", part_word(snaps[k].part))?;
-                }
+                fold_row(&mut buf, &snaps[k].before)?;
+                writeln!(buf, ",{} snaps (before)", part_word(snaps[k].part))?;
+                row(&mut buf, &snaps[k].after)?;
+                writeln!(buf, ",{} snaps (after)", part_word(snaps[k].part))?;
                 k += 1;
             }
             row(&mut buf, p)?;
             writeln!(buf, ",")?;
         }
         for s in &snaps[k..] {
-            for (side, q) in [("before", &s.before), ("after", &s.after)] {
-                row(&mut buf, q)?;
-                writeln!(buf, ",{} snaps ({side})", part_word(s.part))?;
-            }
+            fold_row(&mut buf, &s.before)?;
+            writeln!(buf, ",{} snaps (before)", part_word(s.part))?;
+            row(&mut buf, &s.after)?;
+            writeln!(buf, ",{} snaps (after)", part_word(s.part))?;
         }
     }
     buf.flush()?;
@@ -577,11 +678,12 @@ fn part_word(p: crate::model::PartName) -> &'static str {
     }
 }
 
-/// The outer stable states (down, up) the return path starts from, `None` when the
-/// design is not tristable.
+/// The outer stable states (below, above center; 0 on a side with none) the return path
+/// starts from, `None` when the design has no stable state off center
+/// ([`Analysis::return_from_um`]).
 fn outer_states(_design: &Design, model: &Model) -> Result<Option<(f64, f64)>, Failure> {
     let analysis = analyse(model)?;
-    Ok(analysis.tristable.map(|t| (t.down_um, t.up_um)))
+    Ok(analysis.return_from_um)
 }
 
 /// The JSON document of `check --json` (docs/design-files.md, with extra fields).
@@ -619,18 +721,21 @@ pub fn check_json(
             })
         })
         .collect();
-    let return_equilibria: Vec<Value> = analysis
-        .return_equilibria
-        .iter()
-        .map(|e| {
-            json!({
-                "x_um": e.x_um,
-                "kind": e.kind.as_str(),
-                "stiffness_uN_per_um": e.stiffness_un_per_um,
-                "energy_pJ": e.energy_pj,
+    // No return path (no stable state off center): null, never the loading path's.
+    let return_equilibria = analysis.return_from_um.map(|_| {
+        analysis
+            .return_equilibria
+            .iter()
+            .map(|e| {
+                json!({
+                    "x_um": e.x_um,
+                    "kind": e.kind.as_str(),
+                    "stiffness_uN_per_um": e.stiffness_un_per_um,
+                    "energy_pJ": e.energy_pj,
+                })
             })
-        })
-        .collect();
+            .collect::<Vec<Value>>()
+    });
     let snaps: Vec<Value> = analysis
         .snaps
         .iter()
@@ -661,6 +766,7 @@ pub fn check_json(
         "not_tristable_because": analysis.not_tristable_because,
         "equilibria": equilibria,
         "return_equilibria": return_equilibria,
+        "return_from_um": analysis.return_from_um.map(|(d, u)| [d, u]),
         "snaps": snaps,
         "points_of_no_return": no_return,
         "transitions": transitions,

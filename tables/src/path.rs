@@ -475,7 +475,12 @@ impl<M: BranchModel + PartialEq, P: CurvePoint> Halves<'_, M, P> {
                 })
                 .collect();
             idx.sort_by(|&i, &j| xs[i].abs().total_cmp(&xs[j].abs()).reverse());
-            let ux: Vec<f64> = idx.iter().map(|&i| xs[i]).collect();
+            let mut ux: Vec<f64> = idx.iter().map(|&i| xs[i]).collect();
+            // On to center (its state unused), so that a snap between the innermost point
+            // asked and center is seen.
+            if ux.last().is_some_and(|&x| x != 0.0) {
+                ux.push(0.0);
+            }
             let lxs: Vec<f64> = ux.iter().map(|x| -x).collect();
             let (us, usn) =
                 walk(self.upper, &pp.upper[si], &ux).map_err(|e| part_error(PartName::Upper, e))?;

@@ -387,3 +387,251 @@ fn the_binary_runs_and_exits_with_the_status() {
     assert!(String::from_utf8(o.stderr).unwrap().contains("monostable"));
     let _ = std::fs::remove_file(design);
 }
+
+/// The paper's design with a stiff upper frame (a = 3 um: its parts snap) and a soft lower
+/// one (a = 20 um): bistable, stable at about -21.15 um and at center, the upper part
+/// snapping at -11.06 um going out and at about -7 um coming back.
+fn bistable_snapping_design(tag: &str) -> PathBuf {
+    let upper = PAPER_2009_TOML.replace("a_um = 5.0", "a_um = 3.0");
+    let part = &upper[upper.find("\n[upper]\n").unwrap()..upper.find("\n[dynamics]").unwrap()];
+    let lower = part
+        .replace("[upper]", "[lower]")
+        .replace("a_um = 3.0", "a_um = 20.0");
+    let path = temp_path(tag, "toml");
+    std::fs::write(&path, format!("{upper}\n{lower}")).unwrap();
+    path
+}
+
+#[test]
+fn a_bistable_design_gets_its_own_return_path_and_a_monostable_one_none() {
+    let design = bistable_snapping_design("bistable");
+    let d = design.to_str().unwrap();
+    let r = dttm(&["check", "--design", d, "--json"]);
+    assert_eq!(r.code, 3, "{}", r.err);
+    let doc = json(&r.out);
+    assert!(doc["not_tristable_because"]
+        .as_str()
+        .unwrap()
+        .contains("bistable"));
+    let unstable = |key: &str| -> Vec<f64> {
+        doc[key]
+            .as_array()
+            .unwrap_or_else(|| panic!("{key} is not an array: {doc}"))
+            .iter()
+            .filter(|e| e["kind"] == "unstable")
+            .map(|e| e["x_um"].as_f64().unwrap())
+            .collect()
+    };
+    let (load, ret) = (unstable("equilibria"), unstable("return_equilibria"));
+    assert_eq!((load.len(), ret.len()), (1, 1), "{doc}");
+    // In from the down state the upper part is on its other branch: the point of no
+    // return lies nearer center than the loading path's.
+    assert!(ret[0] > load[0] + 1.0, "return {ret:?}, loading {load:?}");
+    let from = doc["return_from_um"].as_array().unwrap();
+    let down = from[0].as_f64().unwrap();
+    assert!((down + 21.15).abs() < 0.1, "{doc}");
+    assert_eq!(from[1].as_f64(), Some(0.0), "no state above center: {doc}");
+    // It is a zero of the return path in from that state.
+    let dev =
+        dttm_tables::model::Device::new(&dttm_tables::design::Design::from_file(&design).unwrap());
+    let p = dev.return_path(&[ret[0]], (down, 0.0)).unwrap();
+    assert!(p.points[0].force_un.abs() < 1e-6, "{:?}", p.points[0]);
+    assert!(doc["snaps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|s| s["path"] == "return"));
+    // The text names it too, and `curve --path return` follows it.
+    let r = dttm(&["check", "--design", d]);
+    assert_eq!(r.code, 3);
+    assert!(r.out.contains("return-path equilibria"), "{}", r.out);
+    let r = dttm(&["curve", "--design", d, "--path", "return", "--points", "5"]);
+    assert_eq!(r.code, 0, "{}", r.err);
+    assert!(r.out.contains("snaps"), "{}", r.out);
+    // A monostable design has no stable state to return from: no return path.
+    let soft = soft_frame_design();
+    let r = dttm(&["check", "--design", soft.to_str().unwrap(), "--json"]);
+    let doc = json(&r.out);
+    assert!(doc["return_equilibria"].is_null(), "{doc}");
+    assert!(doc["return_from_um"].is_null(), "{doc}");
+    let _ = std::fs::remove_file(design);
+    let _ = std::fs::remove_file(soft);
+}
+
+fn stiff_frame() -> &'static str {
+    concat!(env!("CARGO_MANIFEST_DIR"), "/../designs/stiff-frame.toml")
+}
+
+#[test]
+fn check_json_gives_its_errors_as_json_with_the_same_exit_status() {
+    let error = |r: &common::Ran, status: i64, kind: &str| -> Value {
+        let doc = json(&r.out);
+        let e = doc["error"].clone();
+        assert_eq!(e["exit_status"], status, "{doc}");
+        assert_eq!(e["kind"], kind, "{doc}");
+        assert!(!r.err.is_empty(), "the message is on stderr too");
+        assert!(
+            r.err.contains(e["message"].as_str().unwrap()),
+            "{} / {}",
+            r.err,
+            e["message"]
+        );
+        e
+    };
+    // A file that is not there.
+    let r = dttm(&["check", "--json", "--design", "/nonexistent/dttm/x.toml"]);
+    assert_eq!(r.code, 2);
+    let e = error(&r, 2, "design");
+    assert_eq!(e["file"], "/nonexistent/dttm/x.toml");
+    // A syntax error: file, key, line and column.
+    let design = design_file("json-syntax", "wc_um = 1.2", "wc_um = 1,2");
+    let r = dttm(&["check", "--json", "--design", design.to_str().unwrap()]);
+    assert_eq!(r.code, 2);
+    let e = error(&r, 2, "design");
+    assert_eq!(e["key"], "upper.wc_um");
+    let line = PAPER_2009_TOML[..PAPER_2009_TOML.find("wc_um = 1.2").unwrap()]
+        .matches('\n')
+        .count()
+        + 1;
+    assert_eq!(
+        (e["line"].as_u64(), e["column"].as_u64()),
+        (Some(line as u64), Some(10))
+    );
+    // The plain-text mode is unchanged: the message on stderr, nothing on stdout.
+    let r = dttm(&["check", "--design", design.to_str().unwrap()]);
+    assert_eq!(r.code, 2);
+    assert!(
+        r.out.is_empty() && r.err.contains("upper.wc_um"),
+        "{}",
+        r.err
+    );
+    // A solver failure: where and which part.
+    let failing = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/newton-fails.toml");
+    let r = dttm(&["check", "--json", "--design", failing]);
+    assert_eq!(r.code, 4, "{}", r.err);
+    let e = error(&r, 4, "solver");
+    assert!(e["x_um"].is_number() && e["part"].is_string(), "{e}");
+    // Not tristable: the whole document, `tristable` false.
+    let soft = soft_frame_design();
+    let r = dttm(&["check", "--json", "--design", soft.to_str().unwrap()]);
+    assert_eq!(r.code, 3);
+    assert_eq!(json(&r.out)["tristable"], false);
+    let _ = std::fs::remove_file(design);
+    let _ = std::fs::remove_file(soft);
+}
+
+#[test]
+fn negative_numbers_with_exponents_are_numbers() {
+    let r = dttm(&[
+        "curve",
+        "--from-um",
+        "-5e0",
+        "--to-um",
+        "5e0",
+        "--points",
+        "3",
+    ]);
+    assert_eq!(r.code, 0, "{}", r.err);
+    assert!(
+        r.out.lines().nth(1).unwrap().starts_with("-5.000000,"),
+        "{}",
+        r.out
+    );
+    let r = dttm(&[
+        "curve",
+        "--from-um",
+        "-2.5E+1",
+        "--to-um",
+        "-1e-1",
+        "--points",
+        "2",
+    ]);
+    assert_eq!(r.code, 0, "{}", r.err);
+    // A negative value where a positive one is asked for is refused by the option's own
+    // check, which names it (not "unexpected argument").
+    let cases: [(&[&str], &str); 5] = [
+        (&["curve", "--points", "-1"], "--points"),
+        (
+            &[
+                "map",
+                "--x",
+                "a_um:4:6:2",
+                "--y",
+                "b_um:250:260:2",
+                "--grid-step-um",
+                "-2.5e-1",
+            ],
+            "--grid-step-um",
+        ),
+        (
+            &["calibrate", "--up-um", "19.6", "--position-sd-um", "-1e-1"],
+            "standard deviation",
+        ),
+        (
+            &["calibrate", "--up-um", "-1.96e1"],
+            "up position must be positive",
+        ),
+        (
+            &["variation", "--tol", "over_etch_um=-2e-2"],
+            "must not be negative",
+        ),
+    ];
+    for (args, needle) in cases {
+        let r = dttm(args);
+        assert_eq!(r.code, 2, "{args:?}: {}", r.err);
+        assert!(r.err.contains(needle), "{args:?}: {}", r.err);
+        assert!(
+            !r.err.contains("unexpected argument"),
+            "{args:?}: {}",
+            r.err
+        );
+    }
+}
+
+#[test]
+fn curve_writes_the_stiffness_at_a_fold_as_infinite() {
+    let r = dttm(&["curve", "--design", stiff_frame(), "--points", "61"]);
+    assert_eq!(r.code, 0, "{}", r.err);
+    let rows: Vec<Vec<&str>> = r
+        .out
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    let before: Vec<_> = rows.iter().filter(|c| c[4].ends_with("(before)")).collect();
+    assert_eq!(before.len(), 2, "{}", r.out);
+    for c in before {
+        assert_eq!(c[3], "-inf", "{c:?}");
+    }
+    for c in rows.iter().filter(|c| !c[4].ends_with("(before)")) {
+        let k: f64 = c[3].parse().unwrap();
+        assert!(k.abs() < 1e3, "{c:?}");
+    }
+    let r = dttm(&["curve", "--help"]);
+    assert_eq!(r.code, 0);
+    for needle in ["U<i>L<j>", "U0L0", "-inf", "stable"] {
+        assert!(r.out.contains(needle), "no {needle:?} in\n{}", r.out);
+    }
+}
+
+#[test]
+fn the_return_path_sees_a_snap_between_its_innermost_point_and_center() {
+    // -15 and 0 on the way in from down: the upper part snaps at -6.96 um between them.
+    let r = dttm(&[
+        "curve",
+        "--design",
+        stiff_frame(),
+        "--path",
+        "return",
+        "--points",
+        "5",
+    ]);
+    assert_eq!(r.code, 0, "{}", r.err);
+    let snaps: Vec<&str> = r.out.lines().filter(|l| l.contains("snaps (")).collect();
+    assert_eq!(snaps.len(), 4, "{}", r.out);
+    assert!(
+        snaps[0].starts_with("-6.9") && snaps[0].contains("upper"),
+        "{}",
+        r.out
+    );
+}

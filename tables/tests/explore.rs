@@ -517,3 +517,45 @@ fn calibrate_refuses_bad_input() {
         assert!(r.err.contains(needle), "{args:?}: {}", r.err);
     }
 }
+
+#[test]
+fn calibrate_refuses_a_fit_the_uncertainty_cannot_explain_naming_the_unit() {
+    let out = temp_path("cal-metres", "toml");
+    let r = dttm(&[
+        "calibrate",
+        "--up-um",
+        "19.6e-6",
+        "--down-um=-19.7e-6",
+        "--out",
+        s(&out),
+    ]);
+    assert_eq!(r.code, 3, "{}\n{}", r.out, r.err);
+    assert!(r.err.contains("calibration refused"), "{}", r.err);
+    assert!(
+        r.err.contains("155 standard deviations of 0.1 um"),
+        "{}",
+        r.err
+    );
+    assert!(r.err.contains("looks like metres"), "{}", r.err);
+    assert!(!out.exists(), "a refused fit writes no design file");
+    // Nanometres, and forces in nN.
+    let r = dttm(&["calibrate", "--up-um", "19600", "--down-um", "-19700"]);
+    assert_eq!(r.code, 3, "{}", r.err);
+    assert!(r.err.contains("looks like nanometres"), "{}", r.err);
+    let r = dttm(&["calibrate", "--up-um", "21", "--threshold-up-un", "35e3"]);
+    assert_eq!(r.code, 3, "{}", r.err);
+    assert!(r.err.contains("looks like nanonewtons"), "{}", r.err);
+    // Numbers that cannot be stable positions are refused before any fit.
+    for args in [
+        ["--up-um", "0"],
+        ["--down-um", "1e-1"],
+        ["--up-um", "NaN"],
+        ["--down-um", "-inf"],
+    ] {
+        let mut argv = vec!["calibrate"];
+        argv.extend_from_slice(&args);
+        let r = dttm(&argv);
+        assert_eq!(r.code, 2, "{args:?}: {}", r.err);
+        assert!(r.out.is_empty(), "{args:?}: {}", r.out);
+    }
+}

@@ -124,11 +124,16 @@ pub(super) struct MapArgs {
     png: Option<PathBuf>,
     /// PNG pixels per SVG pixel: the PNG is the SVG heat map rendered (by resvg, text in
     /// the bundled DejaVu Sans) at this scale, 0.25 to 4.
-    #[arg(long, value_name = "S", default_value_t = 2.0)]
+    #[arg(
+        long,
+        value_name = "S",
+        default_value_t = 2.0,
+        allow_hyphen_values = true
+    )]
     png_scale: f32,
     /// Grid step of the search for equilibria, um (roots and extremes are refined on any
     /// grid; 0.05 is `dttm check`'s).
-    #[arg(long, value_name = "UM", default_value_t = COARSE_GRID_STEP_UM)]
+    #[arg(long, value_name = "UM", default_value_t = COARSE_GRID_STEP_UM, allow_hyphen_values = true)]
     grid_step_um: f64,
 }
 
@@ -249,10 +254,20 @@ pub(super) struct VariationArgs {
     #[arg(long, value_name = "normal|uniform")]
     distribution: Option<String>,
     /// Number of sampled devices.
-    #[arg(long, value_name = "N", default_value_t = 1000)]
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 1000,
+        allow_hyphen_values = true
+    )]
     samples: usize,
     /// Seed of the random streams (the same seed and N give the same output).
-    #[arg(long, value_name = "S", default_value_t = 1)]
+    #[arg(
+        long,
+        value_name = "S",
+        default_value_t = 1,
+        allow_hyphen_values = true
+    )]
     seed: u64,
     /// Write one CSV row per sampled device to this file.
     #[arg(long, value_name = "FILE")]
@@ -261,7 +276,7 @@ pub(super) struct VariationArgs {
     #[arg(long, value_name = "PATH")]
     plot: Option<PathBuf>,
     /// Grid step of the search for equilibria, um.
-    #[arg(long, value_name = "UM", default_value_t = COARSE_GRID_STEP_UM)]
+    #[arg(long, value_name = "UM", default_value_t = COARSE_GRID_STEP_UM, allow_hyphen_values = true)]
     grid_step_um: f64,
 }
 
@@ -363,23 +378,23 @@ pub(super) struct CalibrateArgs {
     #[command(flatten)]
     design: DesignArg,
     /// Measured up stable position, um (positive).
-    #[arg(long, value_name = "UM", allow_negative_numbers = true)]
+    #[arg(long, value_name = "UM", allow_hyphen_values = true)]
     up_um: Option<f64>,
     /// Measured down stable position, um (negative).
-    #[arg(long, value_name = "UM", allow_negative_numbers = true)]
+    #[arg(long, value_name = "UM", allow_hyphen_values = true)]
     down_um: Option<f64>,
     /// Measured force that switches center -> up, uN (whole device).
     #[arg(
         long = "threshold-up-un",
         value_name = "UN",
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     threshold_up_un: Option<f64>,
     /// Measured force that switches center -> down, uN (either sign: its magnitude).
     #[arg(
         long = "threshold-down-un",
         value_name = "UN",
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     threshold_down_un: Option<f64>,
     /// Parameters to fit, comma separated, by priority (1 to 3) [default: a_um, and
@@ -387,16 +402,26 @@ pub(super) struct CalibrateArgs {
     #[arg(long, value_name = "NAMES")]
     fit: Option<String>,
     /// Standard deviation of a position measurement, um.
-    #[arg(long, value_name = "UM", default_value_t = 0.1)]
+    #[arg(
+        long,
+        value_name = "UM",
+        default_value_t = 0.1,
+        allow_hyphen_values = true
+    )]
     position_sd_um: f64,
     /// Standard deviation of a force measurement, uN.
-    #[arg(long, value_name = "UN", default_value_t = 1.0)]
+    #[arg(
+        long,
+        value_name = "UN",
+        default_value_t = 1.0,
+        allow_hyphen_values = true
+    )]
     force_sd_un: f64,
     /// Write the fitted design file here.
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
     /// Grid step of the search for equilibria, um.
-    #[arg(long, value_name = "UM", default_value_t = COARSE_GRID_STEP_UM)]
+    #[arg(long, value_name = "UM", default_value_t = COARSE_GRID_STEP_UM, allow_hyphen_values = true)]
     grid_step_um: f64,
 }
 
@@ -427,11 +452,27 @@ pub(super) fn calibrate_cmd(a: &CalibrateArgs, out: &mut dyn Write) -> Outcome {
         grid_step_um: a.grid_step_um,
         ..FitOptions::default()
     };
-    let fit = calibrate(&design, &m, &opts).map_err(|e| match e {
-        CalibrateError::Input(m) => Failure::Usage(m),
-        CalibrateError::NotIdentifiable(_) => Failure::Usage(e.to_string()),
-        CalibrateError::Start(m) => Failure::NotTristable(m),
-    })?;
+    let fit = match calibrate(&design, &m, &opts) {
+        Ok(fit) => fit,
+        Err(CalibrateError::Unexplained { why, fit }) => {
+            // The refused fit is shown; no design file is written.
+            out.write_all(fit.summary().as_bytes())?;
+            return Err(Failure::Unexplained(format!(
+                "calibration refused: {why}{}",
+                a.out
+                    .as_ref()
+                    .map(|p| format!("; {} was not written", p.display()))
+                    .unwrap_or_default()
+            )));
+        }
+        Err(e) => {
+            return Err(match e {
+                CalibrateError::Input(m) => Failure::Usage(m),
+                CalibrateError::Start(m) => Failure::NotTristable(m),
+                e => Failure::Usage(e.to_string()),
+            })
+        }
+    };
     if let Some(path) = &a.out {
         write_file(path, fit.design_file().as_bytes(), "the fitted design")?;
     }

@@ -224,12 +224,22 @@ pub enum CalibrateError {
     Start(String),
     /// Nothing can be fitted (every parameter was fixed).
     NotIdentifiable(Vec<FixedParam>),
+    /// The best fit leaves a residual the measurement uncertainty cannot explain
+    /// ([`MAX_RESIDUAL_SD`]): why (with the likely cause when the numbers look like
+    /// another unit), and the fit.
+    Unexplained {
+        /// Why, in words.
+        why: String,
+        /// The fit that was refused.
+        fit: Box<Fit>,
+    },
 }
 
 impl fmt::Display for CalibrateError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             CalibrateError::Input(m) | CalibrateError::Start(m) => f.write_str(m),
+            CalibrateError::Unexplained { why, .. } => f.write_str(why),
             CalibrateError::NotIdentifiable(fixed) => {
                 write!(f, "no parameter can be fitted from these measurements: ")?;
                 let parts: Vec<String> = fixed
@@ -701,7 +711,7 @@ pub fn calibrate(
             sigma,
         })
         .collect();
-    Ok(Fit {
+    let fit = Fit {
         design: fitted_design,
         fitted,
         fixed,
@@ -710,7 +720,113 @@ pub fn calibrate(
         iterations,
         converged,
         analysis,
-    })
+    };
+    match fit.unexplained() {
+        Some(why) => Err(CalibrateError::Unexplained {
+            why,
+            fit: Box::new(fit),
+        }),
+        None => Ok(fit),
+    }
+}
+
+/// Largest residual, in measurement standard deviations, that a calibration accepts: a
+/// fit that leaves more does not explain the measurements (with normal errors a residual
+/// beyond 5 sd has odds of about 1 in 1.7 million).
+pub const MAX_RESIDUAL_SD: f64 = 5.0;
+
+/// The unit a value was likely given in, when it is about `10^p` times the design's value
+/// in the unit asked for (um or uN), `p` at least 2 away from 0; and `p`.
+fn likely_unit(observable: Observable, measured: f64, model: f64) -> Option<(&'static str, i32)> {
+    let ratio = (measured / model).abs();
+    if !(ratio.is_finite() && ratio > 0.0) {
+        return None;
+    }
+    let p = ratio.log10().round() as i32;
+    let unit = match (observable.is_force(), p) {
+        (false, -7..=-5) => "metres",
+        (false, -4..=-2) => "millimetres",
+        (false, 2..=3) => "nanometres",
+        (false, 4..=5) => "angstroms",
+        (false, 6..=7) => "picometres",
+        (true, -7..=-5) => "newtons",
+        (true, -4..=-2) => "millinewtons",
+        (true, 2..=4) => "nanonewtons",
+        (true, 5..=7) => "piconewtons",
+        _ => return None,
+    };
+    Some((unit, p))
+}
+
+/// A number as a person reads it in a message: `1.96e-5`, not `0.0000196`.
+fn readable(v: f64) -> String {
+    if v != 0.0 && !(1e-3..1e5).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+impl Fit {
+    /// Why the fit does not explain the measurements (a residual beyond
+    /// [`MAX_RESIDUAL_SD`] standard deviations), naming the unit the numbers look like
+    /// they were given in when they are powers of ten off the design's; `None` when it
+    /// explains them.
+    pub fn unexplained(&self) -> Option<String> {
+        let worst: Vec<&Residual> = self
+            .residuals
+            .iter()
+            .filter(|r| !((r.residual() / r.sigma).abs() <= MAX_RESIDUAL_SD))
+            .collect();
+        if worst.is_empty() {
+            return None;
+        }
+        let unit = |r: &Residual| if r.observable.is_force() { "uN" } else { "um" };
+        let each: Vec<String> = worst
+            .iter()
+            .map(|r| {
+                format!(
+                    "{} measured {}, fitted {:+.4}: {:.0} standard deviations of {} {} off",
+                    r.observable.name(),
+                    readable(r.measured),
+                    r.model,
+                    (r.residual() / r.sigma).abs(),
+                    r.sigma,
+                    unit(r)
+                )
+            })
+            .collect();
+        let mut s = format!(
+            "the best fit leaves residuals the stated measurement uncertainty cannot explain \
+             (at most {MAX_RESIDUAL_SD} standard deviations are accepted): {}",
+            each.join("; ")
+        );
+        let hints: Vec<String> = worst
+            .iter()
+            .filter_map(|r| {
+                likely_unit(r.observable, r.measured, r.nominal).map(|(u, p)| {
+                    format!(
+                        "{} {} is about 1e{p} times the design's {:+.4}: it looks like {u} \
+                         given for {}",
+                        r.observable.name(),
+                        readable(r.measured),
+                        r.nominal,
+                        unit(r)
+                    )
+                })
+            })
+            .collect();
+        if hints.is_empty() {
+            s.push_str(
+                ". The parameters fitted cannot reach these values: check the measurements \
+                 and their units, fit other parameters (--fit), or give the real \
+                 uncertainty (--position-sd-um, --force-sd-un)",
+            );
+        } else {
+            s.push_str(&format!(". Likely cause: {}", hints.join("; ")));
+        }
+        Some(s)
+    }
 }
 
 impl Fit {
