@@ -428,6 +428,7 @@ fn default_path(prefix: &str, design: &Design, ext: &str) -> PathBuf {
 const REPORT_CURVE_POINTS: usize = 801;
 
 fn report_cmd(a: &ReportArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome {
+    check_outputs(&[("--plot", a.plot.as_ref())])?;
     let design = load(&a.design)?;
     let device = model_of(&design, err);
     let analysis = analyse(&device)?;
@@ -465,6 +466,7 @@ fn report_cmd(a: &ReportArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outco
 }
 
 fn compare_cmd(a: &CompareArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome {
+    check_outputs(&[("--plot", a.plot.as_ref())])?;
     let design = load(&DesignArg {
         design: a.design.clone(),
         model: None,
@@ -520,6 +522,37 @@ fn compare_cmd(a: &CompareArgs, out: &mut dyn Write, err: &mut dyn Write) -> Out
     } else {
         EXIT_NOT_TRISTABLE
     })
+}
+
+/// Refuses (exit 2, before anything is solved or written) an output path that cannot be
+/// a file: an existing directory, or one whose directory does not exist. A write that
+/// fails later all the same (permissions, a full disk) is exit 1.
+fn check_outputs(paths: &[(&str, Option<&PathBuf>)]) -> Result<(), Failure> {
+    for (flag, path) in paths {
+        let Some(path) = path else { continue };
+        if path.as_os_str().is_empty() {
+            return Err(Failure::Usage(format!(
+                "{flag} must name a file, found an empty path"
+            )));
+        }
+        if path.is_dir() {
+            return Err(Failure::Usage(format!(
+                "{flag} {}: is a directory, give the path of a file to write",
+                path.display()
+            )));
+        }
+        match path.parent() {
+            Some(dir) if !dir.as_os_str().is_empty() && !dir.is_dir() => {
+                return Err(Failure::Usage(format!(
+                    "{flag} {}: the directory {} does not exist; nothing was written",
+                    path.display(),
+                    dir.display()
+                )))
+            }
+            _ => {}
+        }
+    }
+    Ok(())
 }
 
 fn write_file(path: &Path, bytes: &[u8], what: &str) -> Result<(), Failure> {
@@ -974,6 +1007,7 @@ fn is_identifier(s: &str) -> bool {
 }
 
 fn table_cmd(a: &TableArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome {
+    check_outputs(&[("--out", a.out.as_ref())])?;
     if let Some(id) = &a.ident {
         if !is_identifier(id) {
             return Err(Failure::Usage(format!(

@@ -513,12 +513,19 @@ impl Design {
 
     /// Reads and validates a design file.
     pub fn from_file(path: &Path) -> Result<Design, DesignError> {
-        let text = std::fs::read_to_string(path).map_err(|e| DesignError {
+        let refused = |reason: String| DesignError {
             file: path.to_path_buf(),
             key: String::new(),
-            reason: format!("cannot read the file: {e}"),
+            reason,
             at: None,
-        })?;
+        };
+        if path.is_dir() {
+            return Err(refused(
+                "is a directory, not a design file (give the path of a TOML file)".into(),
+            ));
+        }
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| refused(format!("cannot read the file: {e}")))?;
         Design::from_toml_str(&text, path)
     }
 

@@ -635,3 +635,79 @@ fn the_return_path_sees_a_snap_between_its_innermost_point_and_center() {
         r.out
     );
 }
+
+#[test]
+fn inputs_a_user_gets_wrong_are_answered_with_status_2_naming_them() {
+    let empty = temp_path("empty", "toml");
+    std::fs::write(&empty, "").unwrap();
+    let dir = std::env::temp_dir();
+    let partial = temp_path("partial-lower", "toml");
+    let lower = "\n[lower]\nlc_um = 247.0\nwc_um = 1.2\nhc_um = 4.65\n";
+    std::fs::write(&partial, format!("{PAPER_2009_TOML}{lower}")).unwrap();
+    let cases: [(&std::path::Path, &str); 3] = [
+        (&empty, "the file is empty"),
+        (&dir, "is a directory"),
+        (&partial, "lower.theta1o_deg"),
+    ];
+    for (design, needle) in cases {
+        let r = dttm(&["check", "--design", design.to_str().unwrap()]);
+        assert_eq!(r.code, 2, "{design:?}: {}", r.err);
+        assert!(r.err.contains(needle), "{design:?}: {}", r.err);
+        assert!(r.err.contains(design.to_str().unwrap()), "{}", r.err);
+        assert!(r.out.is_empty(), "{}", r.out);
+    }
+    // An output that cannot be written is refused before anything is solved or written.
+    let missing_dir = dir.join(format!("dttm-no-such-dir-{}", std::process::id()));
+    let nowhere = missing_dir.join("x.out");
+    let nowhere = nowhere.to_str().unwrap();
+    let written = temp_path("not-written", "svg");
+    let w = written.to_str().unwrap();
+    let cases: [&[&str]; 6] = [
+        &["table", "--out", nowhere],
+        &["report", "--plot", nowhere],
+        &["compare", "--plot", nowhere],
+        &["calibrate", "--up-um", "19.6", "--out", nowhere],
+        &[
+            "variation",
+            "--tol",
+            "over_etch_um=0.01",
+            "--samples",
+            "2",
+            "--plot",
+            w,
+            "--csv",
+            nowhere,
+        ],
+        &[
+            "map",
+            "--x",
+            "a_um:4:6:2",
+            "--y",
+            "b_um:250:260:2",
+            "--plot",
+            w,
+            "--png",
+            nowhere,
+        ],
+    ];
+    for args in cases {
+        let r = dttm(args);
+        assert_eq!(r.code, 2, "{args:?}: {}", r.err);
+        assert!(
+            r.err.contains(nowhere) && r.err.contains("does not exist"),
+            "{args:?}: {}",
+            r.err
+        );
+        assert!(r.out.is_empty(), "{args:?}: {}", r.out);
+        assert!(!written.exists(), "{args:?} wrote {w}");
+    }
+    let r = dttm(&["table", "--out", dir.to_str().unwrap()]);
+    assert_eq!(r.code, 2, "{}", r.err);
+    assert!(
+        r.err.contains("--out") && r.err.contains("is a directory"),
+        "{}",
+        r.err
+    );
+    let _ = std::fs::remove_file(empty);
+    let _ = std::fs::remove_file(partial);
+}

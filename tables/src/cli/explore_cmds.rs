@@ -4,7 +4,7 @@
 //! A progress bar is drawn on the terminal (with indicatif) only when stderr is one; the
 //! outputs and the exit statuses are those of the parent module.
 
-use super::{default_path, load, write_file, DesignArg, Failure, Outcome, EXIT_OK};
+use super::{check_outputs, default_path, load, write_file, DesignArg, Failure, Outcome, EXIT_OK};
 use crate::analysis::{COARSE_GRID_STEP_UM, GRID_STEP_UM};
 use crate::design::ModelKind;
 use crate::explore::map::{map_design, Axis, DesignMap};
@@ -141,6 +141,11 @@ pub(super) fn map_cmd(a: &MapArgs, out: &mut dyn Write, err: &mut dyn Write) -> 
     let x = Axis::parse(&a.x).map_err(|m| Failure::Usage(format!("--x: {m}")))?;
     let y = Axis::parse(&a.y).map_err(|m| Failure::Usage(format!("--y: {m}")))?;
     check_grid_step(a.grid_step_um)?;
+    check_outputs(&[
+        ("--csv", a.csv.as_ref()),
+        ("--plot", a.plot.as_ref()),
+        ("--png", a.png.as_ref()),
+    ])?;
     if !(MIN_PNG_SCALE..=MAX_PNG_SCALE).contains(&a.png_scale) {
         return Err(Failure::Usage(format!(
             "--png-scale must lie between {MIN_PNG_SCALE} and {MAX_PNG_SCALE}, found {}",
@@ -325,6 +330,7 @@ pub(super) fn variation_cmd(
 ) -> Outcome {
     use crate::explore::variation::{run, VariationOptions};
     check_grid_step(a.grid_step_um)?;
+    check_outputs(&[("--csv", a.csv.as_ref()), ("--plot", a.plot.as_ref())])?;
     let design = load(&a.design)?;
     check_samples(a.samples, design.model_kind)?;
     let tol = load_tolerances(&a.design, &a.tol, a.distribution.as_deref())?;
@@ -429,6 +435,7 @@ pub(super) fn calibrate_cmd(a: &CalibrateArgs, out: &mut dyn Write) -> Outcome {
     use crate::explore::calibrate::{calibrate, CalibrateError, FitOptions, Measurements};
     use crate::explore::params::Param;
     check_grid_step(a.grid_step_um)?;
+    check_outputs(&[("--out", a.out.as_ref())])?;
     let params = match &a.fit {
         None => Vec::new(),
         Some(list) => list

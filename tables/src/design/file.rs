@@ -85,6 +85,15 @@ pub(super) fn read(text: &str, file: &Path) -> Result<Design, DesignError> {
     };
     // Syntax first, and the top-level keys before any table's contents.
     let root: toml::Table = text.parse().map_err(|e| err(toml_refusal(text, e)))?;
+    if root.is_empty() {
+        return Err(err((
+            String::new(),
+            "the file is empty (no key): a design file gives name, [material], [model], \
+             [process] and [upper] (docs/design-files.md)"
+                .into(),
+            None,
+        )));
+    }
     for key in root.keys() {
         if !SECTIONS.contains(&key.as_str()) {
             return Err(err((key.clone(), "unknown key".into(), None)));
@@ -249,6 +258,9 @@ pub(crate) fn toml_refusal(text: &str, mut e: toml::de::Error) -> Refusal {
         let key = join(field);
         let reason = if REQUIRED_TABLES.contains(&key.as_str()) {
             "missing table"
+        } else if key.starts_with("lower.") {
+            "missing key ([lower], when given, gives every key of a part; without it the \
+             lower part is the mirror of [upper])"
         } else {
             "missing key"
         };
