@@ -776,7 +776,10 @@ impl Fit {
         let worst: Vec<&Residual> = self
             .residuals
             .iter()
-            .filter(|r| !((r.residual() / r.sigma).abs() <= MAX_RESIDUAL_SD))
+            .filter(|r| {
+                let sds = (r.residual() / r.sigma).abs();
+                sds.is_nan() || sds > MAX_RESIDUAL_SD
+            })
             .collect();
         if worst.is_empty() {
             return None;
