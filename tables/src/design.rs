@@ -4,9 +4,11 @@
 //! range ([`KEY_RANGES`]), and the geometry is one the models can solve: the over-etch
 //! leaves every width at least [`MIN_ETCHED_WIDTH_UM`], the long segment's frame end lies
 //! at least [`MIN_FRAME_SPAN_UM`] beyond the short one's, and the as-fabricated tips stand
-//! at most [`MAX_TIP_HEIGHT_UM`] above their anchors. Reading a file either yields such a
-//! design or a [`DesignError`] that names the file, the key at fault and, for a number,
-//! its range. Nothing is ever written by this module.
+//! at most [`MAX_TIP_HEIGHT_UM`] above their anchors. Reading a file (through serde, the
+//! tables' structs refusing unknown keys) either yields such a design or a [`DesignError`]
+//! that names the file, the key at fault, for a number its range, and, where the TOML
+//! parser or a value's type placed the fault (a syntax error, a duplicate key, a string
+//! for a number), the line and column. Nothing is ever written by this module.
 //!
 //! **Why ranges.** They are what real devices of this kind have (generously: the paper's
 //! device and designs many times larger or smaller pass), and they are what keeps every
