@@ -33,12 +33,14 @@
 //!
 //! Promises: no call panics, allocates or loops over more than the three states.
 //!
+//! This module builds on the tables only: the controller depends on it, not the other
+//! way round. What joins the two, feeding the log's events in
+//! ([`Calibration::record_event`]) and switching with the result
+//! ([`Controller::calibrate`]), is defined on the controller's side.
+//!
 //! [`Event::Verified`]: crate::controller::Event::Verified
 //! [`Controller::calibrate`]: crate::controller::Controller::calibrate
 
-use core::fmt;
-
-use crate::controller::Event;
 use crate::math;
 use crate::table::{DeviceTable, Equilibria, State};
 
@@ -47,16 +49,18 @@ use crate::table::{DeviceTable, Equilibria, State};
 pub const MAX_SHIFT_FRACTION: f32 = 0.25;
 
 /// Why a measurement or a calibration was refused.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[non_exhaustive]
 pub enum CalibrationError {
     /// The measured position is NaN or infinite.
+    #[error("the {state} settle position is not a finite number")]
     NotFinite {
         /// The state it was reported for.
         state: State,
     },
     /// The measured position lies too far from its state's table position.
+    #[error("the {state} settle position {x_um} um lies more than {bound_um} um from the table's")]
     OutOfBounds {
         /// The state the position was reported for.
         state: State,
@@ -66,38 +70,13 @@ pub enum CalibrationError {
         bound_um: f32,
     },
     /// No state has been measured yet.
+    #[error("no settle position was measured")]
     NoMeasurements,
     /// The calibrated equilibria do not suit the controller (out of order, or a basin
     /// too narrow for its `verify_tolerance_um`).
+    #[error("the calibrated equilibria do not suit the controller")]
     Unusable,
-    /// A switch is running: the controller takes a calibration only when idle.
-    Busy,
 }
-
-impl fmt::Display for CalibrationError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            CalibrationError::NotFinite { state } => {
-                write!(f, "the {state} settle position is not a finite number")
-            }
-            CalibrationError::OutOfBounds {
-                state,
-                x_um,
-                bound_um,
-            } => write!(
-                f,
-                "the {state} settle position {x_um} um lies more than {bound_um} um from the table's"
-            ),
-            CalibrationError::NoMeasurements => f.write_str("no settle position was measured"),
-            CalibrationError::Unusable => {
-                f.write_str("the calibrated equilibria do not suit the controller")
-            }
-            CalibrationError::Busy => f.write_str("a switch is running"),
-        }
-    }
-}
-
-impl core::error::Error for CalibrationError {}
 
 /// Calibrated equilibria and what the rule did.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -185,15 +164,6 @@ impl Calibration {
         Ok(())
     }
 
-    /// Feeds an event of the controller's log: a [`Event::Verified`] is recorded (its
-    /// result returned), any other event is ignored (`Ok(false)`).
-    pub fn record_event(&mut self, event: &Event) -> Result<bool, CalibrationError> {
-        match *event {
-            Event::Verified { state, x_um, .. } => self.record(state, x_um).map(|()| true),
-            _ => Ok(false),
-        }
-    }
-
     /// Measurements recorded for `s`.
     pub fn count(&self, s: State) -> u32 {
         self.count.get(index(s)).copied().unwrap_or(0)
@@ -226,13 +196,7 @@ impl Calibration {
             unstable_high_um: hi,
             up_um: e.up_um + ou,
         };
-        let ordered = c.down_um < c.unstable_low_um
-            && c.unstable_low_um < c.center_um
-            && c.center_um < c.unstable_high_um
-            && c.unstable_high_um < c.up_um
-            && c.down_um.is_finite()
-            && c.up_um.is_finite();
-        if !ordered {
+        if !c.is_ordered(0.0) {
             return Err(CalibrationError::Unusable);
         }
         Ok(CalibratedEquilibria {

@@ -146,23 +146,27 @@ pub type WriteConsumer<'a> = heapless::spsc::Consumer<'a, WriteRequest>;
 pub type WriteProducer<'a> = heapless::spsc::Producer<'a, WriteRequest>;
 
 /// Why a memory operation failed.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[non_exhaustive]
 pub enum MemoryError {
     /// The cell index is beyond N or the bank has no such cell.
+    #[error("no cell {cell}")]
     NoSuchCell {
         /// The index asked for (`u16::MAX` for a cell of a word beyond index 65 535).
         cell: u16,
     },
     /// The journal failed.
+    #[error("journal failed")]
     Journal,
     /// A cell's sensor failed or gave a reading that is not a number.
+    #[error("sensor of cell {cell} failed")]
     Sensor {
         /// The index of the cell whose sensor failed.
         cell: u16,
     },
     /// The switch of a cell failed; its journal entry stays open.
+    #[error("writing {target} to cell {cell} failed: {fault}")]
     Switch {
         /// The index of the cell being written.
         cell: u16,
@@ -172,6 +176,7 @@ pub enum MemoryError {
         fault: Fault,
     },
     /// The switch ended but the cell reads another trit; its journal entry stays open.
+    #[error("cell {cell} reads {found} after writing {target}")]
     Verify {
         /// The index of the cell being written.
         cell: u16,
@@ -181,28 +186,6 @@ pub enum MemoryError {
         found: State,
     },
 }
-
-impl fmt::Display for MemoryError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            MemoryError::NoSuchCell { cell } => write!(f, "no cell {cell}"),
-            MemoryError::Journal => f.write_str("journal failed"),
-            MemoryError::Sensor { cell } => write!(f, "sensor of cell {cell} failed"),
-            MemoryError::Switch {
-                cell,
-                target,
-                fault,
-            } => write!(f, "writing {target} to cell {cell} failed: {fault}"),
-            MemoryError::Verify {
-                cell,
-                target,
-                found,
-            } => write!(f, "cell {cell} reads {found} after writing {target}"),
-        }
-    }
-}
-
-impl core::error::Error for MemoryError {}
 
 /// N cells of ternary memory with a write journal.
 #[derive(Debug)]

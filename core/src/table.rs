@@ -17,29 +17,20 @@
 use core::fmt;
 
 /// Why a table could not answer.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[non_exhaustive]
 pub enum TableError {
     /// The position was NaN.
+    #[error("position is not a number")]
     NotFinite,
     /// The position lies below the table's range (or is -infinity).
+    #[error("position lies below the table's range")]
     BelowRange,
     /// The position lies above the table's range (or is +infinity).
+    #[error("position lies above the table's range")]
     AboveRange,
 }
-
-impl fmt::Display for TableError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            TableError::NotFinite => "position is not a number",
-            TableError::BelowRange => "position lies below the table's range",
-            TableError::AboveRange => "position lies above the table's range",
-        })
-    }
-}
-
-impl core::error::Error for TableError {}
 
 /// Result of a table lookup.
 pub type Result<T> = core::result::Result<T, TableError>;
@@ -183,6 +174,29 @@ impl Equilibria {
             State::Center => self.center_um,
             State::Up => self.up_um,
         }
+    }
+
+    /// Whether all five are finite and in the order D < u- < C < u+ < U, each more than
+    /// `min_gap_um` above the one below it (0: strictly increasing). The one ordering
+    /// rule of the crate: the controller's configuration check (the table's equilibria
+    /// and its return path's points of no return), a calibration's equilibria and the
+    /// controller's acceptance of them (with its `verify_tolerance_um` as the gap) all
+    /// apply it. `min_gap_um` is meant to be >= 0; with a NaN gap nothing is ordered.
+    pub fn is_ordered(&self, min_gap_um: f32) -> bool {
+        let xs = [
+            self.down_um,
+            self.unstable_low_um,
+            self.center_um,
+            self.unstable_high_um,
+            self.up_um,
+        ];
+        let mut ok = xs.iter().all(|x| x.is_finite());
+        for pair in xs.windows(2) {
+            if let [a, b] = pair {
+                ok &= *b - *a > min_gap_um;
+            }
+        }
+        ok
     }
 
     /// The state whose basin holds `x_um`: below u- is down, above u+ is up, between them

@@ -5,7 +5,9 @@ mod common;
 
 use common::limits;
 use dttm_core::calibration::{Calibration, CalibrationError, MAX_SHIFT_FRACTION};
-use dttm_core::controller::{Controller, ControllerConfig, Event, Mode};
+use dttm_core::controller::{
+    CalibrateError, CommandError, Controller, ControllerConfig, Event, Mode,
+};
 use dttm_core::devices::PAPER_2009;
 use dttm_core::table::State;
 
@@ -209,11 +211,20 @@ fn the_controller_classifies_with_the_calibrated_edges() {
     // Refused: out of order, not finite, or a basin too narrow to verify in.
     let mut bad = cal;
     bad.equilibria.unstable_high_um = f32::NAN;
-    assert_eq!(ctrl.calibrate(&bad), Err(CalibrationError::Unusable));
+    assert_eq!(
+        ctrl.calibrate(&bad),
+        Err(CalibrateError::Calibration(CalibrationError::Unusable))
+    );
     let mut bad = cal;
     bad.equilibria.unstable_high_um = bad.equilibria.center_um + 0.5 * cfg.verify_tolerance_um;
-    assert_eq!(ctrl.calibrate(&bad), Err(CalibrationError::Unusable));
+    assert_eq!(
+        ctrl.calibrate(&bad),
+        Err(CalibrateError::Calibration(CalibrationError::Unusable))
+    );
     // Refused while a switch runs.
     ctrl.command(State::Up, 0).unwrap();
-    assert_eq!(ctrl.calibrate(&cal), Err(CalibrationError::Busy));
+    assert_eq!(
+        ctrl.calibrate(&cal),
+        Err(CalibrateError::Command(CommandError::Busy))
+    );
 }

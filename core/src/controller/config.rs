@@ -10,7 +10,7 @@
 use core::fmt;
 
 use crate::math;
-use crate::table::{DeviceTable, State, SwitchWindow};
+use crate::table::{DeviceTable, Equilibria, State, SwitchWindow};
 
 /// What the actuator can do, whole-device uN.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -219,18 +219,21 @@ pub(super) fn shortest_basin_half_width(table: &DeviceTable) -> f32 {
     m
 }
 
-/// Why a configuration was refused.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Why a configuration was refused (displayed as [`ConfigError`] displays it, without
+/// the transition).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[non_exhaustive]
 pub enum ConfigReason {
     /// A number is NaN, infinite, negative or zero where it must not be.
+    #[error("{field} is not a finite number in its allowed range")]
     BadNumber {
         /// The offending field of [`ControllerConfig`], e.g. `"limits.max_up_un"` or
         /// `"settle_us"`.
         field: &'static str,
     },
     /// The switch needs more force than the actuator has.
+    #[error("needs {needed_un} uN but the actuator reaches only {available_un} uN")]
     BeyondReach {
         /// Force the switch needs with margin and resolution, uN (signed).
         needed_un: f32,
@@ -238,6 +241,9 @@ pub enum ConfigReason {
         available_un: f32,
     },
     /// The window is narrower than the actuator's resolution plus twice the margin.
+    #[error(
+        "force window is {width_un} uN wide, narrower than resolution + 2 * margin = {needed_un} uN"
+    )]
     WindowTooNarrow {
         /// The window's width, uN.
         width_un: f32,
@@ -246,10 +252,14 @@ pub enum ConfigReason {
     },
     /// The device table is inconsistent (equilibria out of order, a window that admits
     /// zero force, a missing transition).
+    #[error("the device table is inconsistent")]
     BadTable,
     /// Open loop with robust windows: the transition's robust window is empty, so no
     /// single constant force switches every device of the population the table was made
     /// for (its bounds cross: `force_min_un >= force_max_un`).
+    #[error(
+        "the robust window is empty ({force_min_un} .. {force_max_un} uN): no single constant force switches every device of the table's population open-loop"
+    )]
     RobustWindowEmpty {
         /// The largest lower bound over the population, uN.
         force_min_un: f32,
@@ -259,6 +269,9 @@ pub enum ConfigReason {
     /// Closed loop: the control period is longer than the device's dynamics allow (a
     /// released shuttle crosses the center well in
     /// [`crate::table::Dynamics::center_crossing_us`]; the loop must see it on the way).
+    #[error(
+        "a control period of {period_us} us is too long for this device: its dynamics need a period of at most {max_period_us} us"
+    )]
     PeriodTooLong {
         /// The configured period, us.
         period_us: u32,
@@ -278,45 +291,15 @@ pub struct ConfigError {
     pub reason: ConfigReason,
 }
 
+/// Written by hand, not derived with thiserror: the `"{from} -> {to}: "` prefix appears
+/// only when the error names a transition, and a derive's one format string has no
+/// conditional text. The reason's own message is [`ConfigReason`]'s (derived).
 impl fmt::Display for ConfigError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         if let Some((from, to)) = self.transition {
             write!(f, "{from} -> {to}: ")?;
         }
-        match self.reason {
-            ConfigReason::BadNumber { field } => {
-                write!(f, "{field} is not a finite number in its allowed range")
-            }
-            ConfigReason::BeyondReach {
-                needed_un,
-                available_un,
-            } => write!(
-                f,
-                "needs {needed_un} uN but the actuator reaches only {available_un} uN"
-            ),
-            ConfigReason::WindowTooNarrow {
-                width_un,
-                needed_un,
-            } => write!(
-                f,
-                "force window is {width_un} uN wide, narrower than resolution + 2 * margin = {needed_un} uN"
-            ),
-            ConfigReason::BadTable => f.write_str("the device table is inconsistent"),
-            ConfigReason::RobustWindowEmpty {
-                force_min_un,
-                force_max_un,
-            } => write!(
-                f,
-                "the robust window is empty ({force_min_un} .. {force_max_un} uN): no single constant force switches every device of the table's population open-loop"
-            ),
-            ConfigReason::PeriodTooLong {
-                period_us,
-                max_period_us,
-            } => write!(
-                f,
-                "a control period of {period_us} us is too long for this device: its dynamics need a period of at most {max_period_us} us"
-            ),
-        }
+        write!(f, "{}", self.reason)
     }
 }
 
@@ -416,14 +399,7 @@ pub(super) fn check(table: &DeviceTable, cfg: &ControllerConfig) -> Result<(), C
         return Err(bad("max_tries"));
     }
     let e = &table.equilibria;
-    let order = [
-        e.down_um,
-        e.unstable_low_um,
-        e.center_um,
-        e.unstable_high_um,
-        e.up_um,
-    ];
-    if !ordered(&order) {
+    if !e.is_ordered(0.0) {
         return Err(bad_table());
     }
     let f = &table.force;
@@ -433,14 +409,12 @@ pub(super) fn check(table: &DeviceTable, cfg: &ControllerConfig) -> Result<(), C
     if let Some(r) = &table.return_path {
         // The return path's points of no return lie in the basins' gaps like the
         // loading path's.
-        let ret = [
-            e.down_um,
-            r.unstable_low_um,
-            e.center_um,
-            r.unstable_high_um,
-            e.up_um,
-        ];
-        if !ordered(&ret) {
+        let ret = Equilibria {
+            unstable_low_um: r.unstable_low_um,
+            unstable_high_um: r.unstable_high_um,
+            ..*e
+        };
+        if !ret.is_ordered(0.0) {
             return Err(bad_table());
         }
     }
@@ -468,17 +442,6 @@ pub(super) fn check(table: &DeviceTable, cfg: &ControllerConfig) -> Result<(), C
         }
     }
     Ok(())
-}
-
-/// Finite and strictly increasing.
-pub(super) fn ordered(xs: &[f32]) -> bool {
-    let mut ok = xs.iter().all(|x| x.is_finite());
-    for pair in xs.windows(2) {
-        if let [a, b] = pair {
-            ok &= a < b;
-        }
-    }
-    ok
 }
 
 /// The usable force range of a window, or why there is none; `robust`: the window is a

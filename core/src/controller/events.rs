@@ -1,11 +1,12 @@
-//! What a switch can end in ([`Fault`], [`CommandError`]) and what the controller tells
-//! its log ([`Event`], kept in a fixed-capacity [`EventLog`] that drops its oldest entry
-//! when full and counts what it dropped).
-
-use core::fmt;
+//! What a switch can end in ([`Fault`]), why the controller refuses a command or a
+//! calibration ([`CommandError`], [`CalibrateError`]) and what it tells its log
+//! ([`Event`], kept in a fixed-capacity [`EventLog`] that drops its oldest entry when full
+//! and counts what it dropped), and how a [`Calibration`] takes the log's verified rests
+//! ([`Calibration::record_event`]).
 
 use heapless::Deque;
 
+use crate::calibration::{Calibration, CalibrationError};
 use crate::table::State;
 
 /// Entries the event log keeps before it drops the oldest (28: with what the closed loop
@@ -14,49 +15,67 @@ use crate::table::State;
 pub const EVENT_CAPACITY: usize = 28;
 
 /// Why a command was refused.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[non_exhaustive]
 pub enum CommandError {
-    /// A switch is running.
+    /// A switch is running (also why [`super::Controller::calibrate`] refuses then, as
+    /// [`CalibrateError::Command`]).
+    #[error("a switch is running")]
     Busy,
     /// Open loop after a fault: the state is unknown; call [`super::Controller::reset`].
+    #[error("the state is unknown after a fault")]
     UnknownState,
 }
 
-impl fmt::Display for CommandError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            CommandError::Busy => "a switch is running",
-            CommandError::UnknownState => "the state is unknown after a fault",
-        })
-    }
+/// Why [`super::Controller::calibrate`] refused calibrated equilibria. Each variant
+/// wraps the error of its kind and displays as it does.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
+pub enum CalibrateError {
+    /// A switch is running ([`CommandError::Busy`]): the controller takes a calibration
+    /// only when idle.
+    #[error(transparent)]
+    Command(#[from] CommandError),
+    /// The equilibria do not suit the controller ([`CalibrationError::Unusable`]): not
+    /// finite, or two neighbours of D < u- < C < u+ < U no more than
+    /// `verify_tolerance_um` apart.
+    #[error(transparent)]
+    Calibration(#[from] CalibrationError),
 }
 
-impl core::error::Error for CommandError {}
-
 /// Why a switch failed.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[non_exhaustive]
 pub enum Fault {
     /// A reading was NaN.
+    #[error("position reading is not a number")]
     SensorNotFinite,
     /// A reading lay outside the plausible range.
+    #[error("position reading is implausible")]
     SensorOutOfRange,
     /// The latest reading is older than `stale_after_us` (or none came).
+    #[error("position reading is stale")]
     SensorStale,
     /// A reading was time-stamped after `now_us`.
+    #[error("position reading is from the future")]
     SensorFromFuture,
     /// The sensor returned an error (reported by the drivers, not by `step`).
+    #[error("position sensor failed")]
     SensorFailed,
     /// The actuator returned an error (reported by the drivers, not by `step`).
+    #[error("actuator failed")]
     ActuatorFailed,
     /// The caller's clock stopped advancing (reported by [`crate::hardware::switch_to`]).
+    #[error("clock stopped advancing")]
     ClockStalled,
     /// The command was refused.
+    #[error("command refused: {0}")]
     Command(CommandError),
     /// A try drove for `timeout_us` without reaching its release point.
+    #[error("{from} -> {to}: no release point within the timeout")]
     NoProgress {
         /// The state the leg started from.
         from: State,
@@ -64,6 +83,7 @@ pub enum Fault {
         to: State,
     },
     /// A try came to rest in the wrong state.
+    #[error("came to rest {found}, expected {expected}")]
     WrongState {
         /// The leg's target.
         expected: State,
@@ -73,6 +93,7 @@ pub enum Fault {
     /// The shuttle came to rest where no stable point of the device can be (farther from
     /// every state's table position than the device can differ from its table): stuck,
     /// or held.
+    #[error("came to rest at {x_um} um, too far from the {state} stable point")]
     NotAtStablePoint {
         /// The state whose position is nearest.
         state: State,
@@ -80,6 +101,7 @@ pub enum Fault {
         x_um: f32,
     },
     /// `max_tries` tries of a leg failed.
+    #[error("{tries} tries to reach {target} failed; at {found}")]
     TriesExhausted {
         /// The leg's target.
         target: State,
@@ -89,48 +111,12 @@ pub enum Fault {
         tries: u8,
     },
     /// The shuttle did not come to rest within `settle_us`.
+    #[error("the shuttle did not come to rest (last at {x_um} um)")]
     NotAtRest {
         /// The last accepted reading, um.
         x_um: f32,
     },
 }
-
-impl fmt::Display for Fault {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Fault::SensorNotFinite => f.write_str("position reading is not a number"),
-            Fault::SensorOutOfRange => f.write_str("position reading is implausible"),
-            Fault::SensorStale => f.write_str("position reading is stale"),
-            Fault::SensorFromFuture => f.write_str("position reading is from the future"),
-            Fault::SensorFailed => f.write_str("position sensor failed"),
-            Fault::ActuatorFailed => f.write_str("actuator failed"),
-            Fault::ClockStalled => f.write_str("clock stopped advancing"),
-            Fault::Command(e) => write!(f, "command refused: {e}"),
-            Fault::NoProgress { from, to } => {
-                write!(f, "{from} -> {to}: no release point within the timeout")
-            }
-            Fault::WrongState { expected, found } => {
-                write!(f, "came to rest {found}, expected {expected}")
-            }
-            Fault::NotAtStablePoint { state, x_um } => {
-                write!(
-                    f,
-                    "came to rest at {x_um} um, too far from the {state} stable point"
-                )
-            }
-            Fault::TriesExhausted {
-                target,
-                found,
-                tries,
-            } => write!(f, "{tries} tries to reach {target} failed; at {found}"),
-            Fault::NotAtRest { x_um } => {
-                write!(f, "the shuttle did not come to rest (last at {x_um} um)")
-            }
-        }
-    }
-}
-
-impl core::error::Error for Fault {}
 
 /// What the event log records.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -247,5 +233,18 @@ impl EventLog {
         }
         // Cannot fail: there is room now.
         let _ = self.events.push_back(e);
+    }
+}
+
+/// Fed from the controller's log. Defined here, with [`Event`], so that the calibration
+/// module needs nothing of the controller.
+impl Calibration {
+    /// Feeds an event of the controller's log: a [`Event::Verified`] is recorded (its
+    /// result returned), any other event is ignored (`Ok(false)`).
+    pub fn record_event(&mut self, event: &Event) -> Result<bool, CalibrationError> {
+        match *event {
+            Event::Verified { state, x_um, .. } => self.record(state, x_um).map(|()| true),
+            _ => Ok(false),
+        }
     }
 }

@@ -74,7 +74,7 @@ use crate::table::{DeviceTable, Equilibria, State};
 pub use config::{
     ActuatorLimits, ConfigError, ConfigReason, ControllerConfig, Mode, Route, DEFAULT_PERIOD_US,
 };
-pub use events::{CommandError, Event, Fault, EVENT_CAPACITY};
+pub use events::{CalibrateError, CommandError, Event, Fault, EVENT_CAPACITY};
 pub use learning::{
     Learned, PASS_FRACTION, RELEASE_LIMIT_FRACTION, RELEASE_STEP_FRACTION, REST_BAND_FRACTION,
 };
@@ -498,30 +498,18 @@ impl Controller {
     /// Classify, release and verify with calibrated equilibria from now on (see
     /// [`crate::calibration`]): the learned stable points become the calibration's, the
     /// release points follow its unstable points, and what was learned before is
-    /// forgotten. Refused while a switch runs, and when the equilibria are not finite, or
-    /// two neighbours of D < u- < C < u+ < U lie no more than `verify_tolerance_um` apart
-    /// (out of order, or a basin too narrow to verify in). The force windows stay the
-    /// table's.
-    pub fn calibrate(&mut self, c: &CalibratedEquilibria) -> Result<(), CalibrationError> {
+    /// forgotten. Refused while a switch runs ([`CommandError::Busy`]), and when the
+    /// equilibria are not finite, or two neighbours of D < u- < C < u+ < U lie no more
+    /// than `verify_tolerance_um` apart (out of order, or a basin too narrow to verify in;
+    /// [`CalibrationError::Unusable`]): [`Equilibria::is_ordered`] with that tolerance.
+    /// The force windows stay the table's.
+    pub fn calibrate(&mut self, c: &CalibratedEquilibria) -> Result<(), CalibrateError> {
         if self.running() {
-            return Err(CalibrationError::Busy);
+            return Err(CommandError::Busy.into());
         }
         let e = c.equilibria;
-        let order = [
-            e.down_um,
-            e.unstable_low_um,
-            e.center_um,
-            e.unstable_high_um,
-            e.up_um,
-        ];
-        let mut ok = order.iter().all(|x| x.is_finite());
-        for pair in order.windows(2) {
-            if let [a, b] = pair {
-                ok &= *b - *a > self.cfg.verify_tolerance_um;
-            }
-        }
-        if !ok {
-            return Err(CalibrationError::Unusable);
+        if !e.is_ordered(self.cfg.verify_tolerance_um) {
+            return Err(CalibrationError::Unusable.into());
         }
         self.learned = Learned::from(self.table, e);
         Ok(())
