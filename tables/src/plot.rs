@@ -50,6 +50,12 @@ const MARGIN_RIGHT: f64 = 32.0;
 const MARGIN_BOTTOM: f64 = 58.0;
 const PANEL_GAP: f64 = 34.0;
 const LEGEND_ROW: f64 = 26.0;
+/// Each further row of a legend above a panel, px.
+const LEGEND_LINE: f64 = 20.0;
+/// A legend entry's swatch, and the gaps after it and between entries, px.
+const SWATCH: f64 = 26.0;
+const SWATCH_GAP: f64 = 6.0;
+const ENTRY_GAP: f64 = 18.0;
 
 /// A whole picture: a title, a subtitle, and panels stacked top to bottom.
 #[derive(Debug, Clone, PartialEq)]
@@ -99,6 +105,10 @@ pub struct Axis {
     pub range: Option<(f64, f64)>,
     /// Draw a darker line where this coordinate is zero (when in range).
     pub zero_line: bool,
+    /// Tick labels without their sign (mirrored histograms, counted both ways from zero).
+    pub magnitude_labels: bool,
+    /// Ticks at whole numbers only, a step of 1, 2, 5, 10, ... (counts).
+    pub whole_ticks: bool,
 }
 
 /// How a series is drawn.
@@ -138,6 +148,10 @@ pub struct Series {
     pub dash: String,
     /// Line, steps or bars.
     pub kind: SeriesKind,
+    /// The edge of each cell of a [`SeriesKind::Cells`] series, a CSS colour (drawn
+    /// 0.8 px wide, and so in its legend swatch); empty: a hairline of the fill's own
+    /// colour, which hides the seams between neighbouring cells.
+    pub outline: String,
 }
 
 /// Marker shapes.
@@ -326,14 +340,16 @@ impl Figure {
         let mut defs = String::new();
         let n = self.panels.len();
         for (i, p) in self.panels.iter().enumerate() {
+            let width = (w - MARGIN_LEFT - MARGIN_RIGHT).max(50.0);
             if p.legend == LegendPlace::Above && p.has_legend() {
-                y += LEGEND_ROW;
+                let rows = p.legend_rows(width).len();
+                y += LEGEND_ROW + LEGEND_LINE * rows.saturating_sub(1) as f64;
             }
             let last = i + 1 == n;
             let frame = Frame {
                 left: MARGIN_LEFT,
                 top: y,
-                width: (w - MARGIN_LEFT - MARGIN_RIGHT).max(50.0),
+                width,
                 height: self.panel_height_px.max(50.0),
             };
             let show_x = !self.share_x || last;
@@ -386,6 +402,8 @@ impl Axis {
             label: label.into(),
             range: None,
             zero_line: true,
+            magnitude_labels: false,
+            whole_ticks: false,
         }
     }
 }
@@ -415,6 +433,17 @@ impl Panel {
     /// Fixes the y range.
     pub fn y_range(mut self, lo: f64, hi: f64) -> Panel {
         self.y_axis.range = Some((lo, hi));
+        self
+    }
+    /// Labels the y ticks without their sign (a mirrored histogram: one set of bars up
+    /// from zero, the other down, both counted from zero).
+    pub fn y_magnitude_labels(mut self) -> Panel {
+        self.y_axis.magnitude_labels = true;
+        self
+    }
+    /// Puts the y ticks at whole numbers only (counts).
+    pub fn y_whole_ticks(mut self) -> Panel {
+        self.y_axis.whole_ticks = true;
         self
     }
     /// Also marks x = 0 with a line (displacement plots, where zero is a place).
@@ -450,6 +479,27 @@ impl Panel {
 
     fn has_legend(&self) -> bool {
         !self.legend_entries().is_empty()
+    }
+
+    /// The legend's entries (indices into [`Panel::legend_entries`]) by row, for a legend
+    /// above a panel `width` px wide: as many to a row as fit, the rest on further rows.
+    fn legend_rows(&self, width: f64) -> Vec<Vec<usize>> {
+        let mut rows: Vec<Vec<usize>> = Vec::new();
+        let mut used = 0.0;
+        for (i, e) in self.legend_entries().iter().enumerate() {
+            let w = e.width();
+            match rows.last_mut() {
+                Some(row) if used + ENTRY_GAP + w <= width => {
+                    row.push(i);
+                    used += ENTRY_GAP + w;
+                }
+                _ => {
+                    rows.push(vec![i]);
+                    used = w;
+                }
+            }
+        }
+        rows
     }
 
     fn data_x_range(&self) -> (f64, f64) {
@@ -577,7 +627,12 @@ impl Panel {
         let yr = self.data_y_range(xr, f.height);
         let map = Map { f, x: xr, y: yr };
         let xt = ticks(xr.0, xr.1, (f.width / 90.0).clamp(3.0, 12.0));
-        let yt = ticks(yr.0, yr.1, (f.height / 55.0).clamp(3.0, 10.0));
+        let y_target = (f.height / 55.0).clamp(3.0, 10.0);
+        let yt = if self.y_axis.whole_ticks {
+            whole_ticks(yr.0, yr.1, y_target)
+        } else {
+            ticks(yr.0, yr.1, y_target)
+        };
         let clip = format!("dttm-clip-{index}");
         let _ = writeln!(
             defs,
@@ -699,7 +754,11 @@ impl Panel {
                 f.left - 9.0,
                 map.py(t) + 4.0,
                 palette::GREY,
-                yt.label(t)
+                if self.y_axis.magnitude_labels {
+                    yt.label(t.abs())
+                } else {
+                    yt.label(t)
+                }
             );
         }
         let (lx, ly) = (f.left - 60.0, f.top + f.height / 2.0);
@@ -709,25 +768,34 @@ impl Panel {
             palette::INK,
             esc(&self.y_axis.label)
         );
-        self.render_legend(out, f);
+        self.render_legend(out, index, f);
         let _ = writeln!(out, "</g>");
     }
 
-    fn render_legend(&self, out: &mut String, f: Frame) {
+    fn render_legend(&self, out: &mut String, index: usize, f: Frame) {
         let entries = self.legend_entries();
         if entries.is_empty() {
             return;
         }
-        let swatch = 26.0;
-        let gap = 18.0;
-        let widths: Vec<f64> = entries
-            .iter()
-            .map(|e| swatch + 6.0 + text_width(e.text(), 12.0))
-            .collect();
-        let inside = self.legend != LegendPlace::Above;
-        // Inside the panel the entries stack; above it they run in one row.
-        let (mut x, mut y, total_w, total_h) = if inside {
-            let w = widths.iter().cloned().fold(0.0, f64::max) + 20.0;
+        // Where each entry's swatch starts, and its text's baseline less 4 px.
+        let mut places = vec![(0.0, 0.0); entries.len()];
+        if self.legend == LegendPlace::Above {
+            // Rows above the panel, each right-aligned, the last just above it.
+            let rows = self.legend_rows(f.width);
+            let n = rows.len();
+            for (r, row) in rows.iter().enumerate() {
+                let total = row.iter().map(|&i| entries[i].width()).sum::<f64>()
+                    + ENTRY_GAP * (row.len() as f64 - 1.0);
+                let y = f.top - 13.0 - LEGEND_LINE * (n - 1 - r) as f64;
+                let mut x = f.right() - total;
+                for &i in row {
+                    places[i] = (x, y);
+                    x += entries[i].width() + ENTRY_GAP;
+                }
+            }
+        } else {
+            // Inside the panel the entries stack in a box.
+            let w = entries.iter().map(|e| e.width()).fold(0.0, f64::max) + 20.0;
             let h = entries.len() as f64 * 19.0 + 10.0;
             let (x0, y0) = match self.legend {
                 LegendPlace::TopLeft => (f.left + 10.0, f.top + 10.0),
@@ -739,23 +807,37 @@ impl Panel {
                 out,
                 r##"<rect x="{x0:.2}" y="{y0:.2}" width="{w:.2}" height="{h:.2}" rx="4" fill="#ffffff" fill-opacity="0.92" stroke="#d5d9df"/>"##
             );
-            (x0 + 10.0, y0 + 5.0 + 9.5, w, h)
-        } else {
-            let w = widths.iter().sum::<f64>() + gap * (entries.len() as f64 - 1.0);
-            (f.right() - w, f.top - 13.0, w, 0.0)
-        };
-        let _ = (total_w, total_h);
-        for (e, w) in entries.iter().zip(&widths) {
+            for (i, p) in places.iter_mut().enumerate() {
+                *p = (x0 + 10.0, y0 + 14.5 + 19.0 * i as f64);
+            }
+        }
+        for (k, (e, &(x, y))) in entries.iter().zip(&places).enumerate() {
+            // Each entry, swatch and text, is one group: `explore::png::layout_faults`
+            // finds the legend by these ids.
+            let _ = writeln!(out, r#"<g id="legend-{index}-{k}">"#);
             match e {
                 LegendEntry::Series(s) => match s.kind {
-                    SeriesKind::Bars { .. } | SeriesKind::Cells { .. } => {
+                    SeriesKind::Bars { .. } => {
                         let _ = writeln!(
                             out,
                             r#"<rect x="{:.2}" y="{:.2}" width="{:.2}" height="10" fill="{}" fill-opacity="0.75"/>"#,
                             x + 6.0,
                             y - 5.0,
-                            swatch - 12.0,
+                            SWATCH - 12.0,
                             esc(&s.color)
+                        );
+                    }
+                    SeriesKind::Cells { .. } => {
+                        // A cell as the map draws one (see `render_cells`).
+                        let (stroke, sw) = s.cell_stroke();
+                        let _ = writeln!(
+                            out,
+                            r#"<rect x="{:.2}" y="{:.2}" width="{:.2}" height="10" fill="{}" stroke="{}" stroke-width="{sw:.2}"/>"#,
+                            x + 6.0,
+                            y - 5.0,
+                            SWATCH - 12.0,
+                            esc(&s.color),
+                            esc(stroke)
                         );
                     }
                     _ => {
@@ -767,29 +849,25 @@ impl Panel {
                         let _ = writeln!(
                             out,
                             r#"<line x1="{x:.2}" y1="{y:.2}" x2="{:.2}" y2="{y:.2}" stroke="{}" stroke-width="{:.2}" stroke-linecap="round"{dash}/>"#,
-                            x + swatch,
+                            x + SWATCH,
                             esc(&s.color),
                             s.width_px.clamp(1.0, 4.0)
                         );
                     }
                 },
                 LegendEntry::Marker(m) => {
-                    m.render_symbol(out, x + swatch / 2.0, y, m.size_px.min(6.0));
+                    m.render_symbol(out, x + SWATCH / 2.0, y, m.size_px.min(6.0));
                 }
             }
             let _ = writeln!(
                 out,
                 r#"<text x="{:.2}" y="{:.2}" font-size="12" fill="{}">{}</text>"#,
-                x + swatch + 6.0,
+                x + SWATCH + SWATCH_GAP,
                 y + 4.0,
                 palette::INK,
                 esc(e.text())
             );
-            if inside {
-                y += 19.0;
-            } else {
-                x += w + gap;
-            }
+            let _ = writeln!(out, "</g>");
         }
     }
 }
@@ -806,6 +884,10 @@ impl LegendEntry<'_> {
             LegendEntry::Marker(m) => &m.legend,
         }
     }
+    /// Swatch and text, px.
+    fn width(&self) -> f64 {
+        SWATCH + SWATCH_GAP + text_width(self.text(), 12.0)
+    }
 }
 
 impl Series {
@@ -818,6 +900,7 @@ impl Series {
             width_px: 2.0,
             dash: String::new(),
             kind: SeriesKind::Line,
+            outline: String::new(),
         }
     }
     /// A step line (each value held until the next point).
@@ -865,6 +948,21 @@ impl Series {
         self.dash = "6 4".into();
         self
     }
+    /// Edges each cell in `color` (cells that must show on any background, white ones
+    /// included).
+    pub fn outlined(mut self, color: &str) -> Series {
+        self.outline = color.into();
+        self
+    }
+
+    /// A cell's edge: colour and width, px.
+    fn cell_stroke(&self) -> (&str, f64) {
+        if self.outline.is_empty() {
+            (&self.color, 0.4)
+        } else {
+            (&self.outline, 0.8)
+        }
+    }
 
     fn render(&self, out: &mut String, map: &Map) {
         let color = esc(&self.color);
@@ -889,7 +987,9 @@ impl Series {
                 }
             }
             SeriesKind::Cells { width, height } => {
-                render_cells(out, map, &color, width, height, &self.points)
+                let (stroke, sw) = self.cell_stroke();
+                let stroke = (esc(stroke), sw);
+                render_cells(out, map, (&color, stroke), width, height, &self.points)
             }
             SeriesKind::Line | SeriesKind::Steps => {
                 let dash = if self.dash.is_empty() {
@@ -922,11 +1022,12 @@ impl Series {
 }
 
 /// Heat-map cells as one path; horizontal neighbours of a row are merged into one
-/// rectangle, so a map of many cells stays small.
+/// rectangle, so a map of many cells stays small (unless the cells are outlined in
+/// another colour than their fill: each keeps its edges).
 fn render_cells(
     out: &mut String,
     map: &Map,
-    color: &str,
+    (color, (stroke, stroke_px)): (&str, (String, f64)),
     width: f64,
     height: f64,
     points: &[(f64, f64)],
@@ -940,12 +1041,14 @@ fn render_cells(
         return;
     }
     cells.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.total_cmp(&b.0)));
+    let merge = stroke == color;
     let mut d = String::new();
     let mut i = 0;
     while i < cells.len() {
         let (x0, y) = cells[i];
         let mut j = i;
-        while j + 1 < cells.len()
+        while merge
+            && j + 1 < cells.len()
             && cells[j + 1].1 == y
             && (cells[j + 1].0 - cells[j].0 - width).abs() <= 1e-6 * width.abs()
         {
@@ -966,10 +1069,11 @@ fn render_cells(
         );
         i = j + 1;
     }
-    // A hairline of the same colour hides the seams between neighbouring cells.
+    // A hairline of the same colour hides the seams between neighbouring cells (or the
+    // series' outline edges them).
     let _ = writeln!(
         out,
-        r#"<path d="{d}" fill="{color}" stroke="{color}" stroke-width="0.4"/>"#
+        r#"<path d="{d}" fill="{color}" stroke="{stroke}" stroke-width="{stroke_px:.2}"/>"#
     );
 }
 
@@ -1402,15 +1506,47 @@ pub fn ticks(lo: f64, hi: f64, target: f64) -> Ticks {
     }
 }
 
-/// Approximate rendered width of a text in a sans-serif font, px.
+/// About `target` ticks on [lo, hi] at a whole step of 1, 2 or 5 times a power of ten
+/// (counts: never 2.5, never less than 1).
+fn whole_ticks(lo: f64, hi: f64, target: f64) -> Ticks {
+    let (lo, hi) = fix_range((lo, hi));
+    let raw = ((hi - lo) / target.max(1.0) * 0.75).max(1.0);
+    let mut step = 1.0;
+    for k in 0..300 {
+        step = [1.0, 2.0, 5.0][k % 3] * 10f64.powi((k / 3) as i32);
+        if step >= raw {
+            break;
+        }
+    }
+    let first = (lo / step - 1e-9).ceil() as i64;
+    let last = (hi / step + 1e-9).floor() as i64;
+    Ticks {
+        values: (first..=last.max(first)).map(|i| i as f64 * step).collect(),
+        step,
+        decimals: 0,
+    }
+}
+
+/// Approximate rendered width of a text, px: the advance widths of DejaVu Sans (the
+/// font of the PNG copies, and wider than the Helvetica-like faces a browser picks
+/// first), so that what fits at this width fits in every rendering.
 fn text_width(s: &str, font_px: f64) -> f64 {
     s.chars()
         .map(|c| match c {
-            'i' | 'l' | 'j' | '.' | ',' | ':' | ';' | '\'' | '|' | '!' | ' ' => 0.30,
-            'f' | 't' | 'r' | '(' | ')' | '[' | ']' | '-' => 0.38,
-            'm' | 'w' | 'M' | 'W' | '\u{2192}' => 0.85,
-            c if c.is_uppercase() => 0.68,
-            _ => 0.56,
+            ' ' | '.' | ',' | ':' | ';' | '\'' | '|' | '!' => 0.32,
+            'i' | 'j' | 'l' | 'I' => 0.28,
+            'f' | 't' | '(' | ')' | '[' | ']' | '-' => 0.39,
+            'r' => 0.41,
+            's' | 'z' | 'c' => 0.55,
+            'm' => 0.98,
+            'w' => 0.82,
+            'W' => 0.99,
+            'M' => 0.87,
+            '\u{2013}' => 0.50,
+            '\u{2192}' | '\u{2264}' | '\u{2265}' | '\u{2212}' | '\u{b1}' | '\u{d7}' => 0.84,
+            c if c.is_ascii_digit() => 0.64,
+            c if c.is_uppercase() => 0.76,
+            _ => 0.62,
         })
         .sum::<f64>()
         * font_px
@@ -1448,6 +1584,54 @@ mod tests {
         assert_eq!(t.label(0.5), "0.50");
         let t = ticks(5.0, 5.0, 5.0);
         assert!(!t.values.is_empty());
+    }
+
+    #[test]
+    fn cell_swatches_are_drawn_as_the_cells() {
+        let svg = Figure::new("cells")
+            .panel(
+                Panel::new("x", "y")
+                    .series(Series::cells("band", vec![(0.0, 0.0)], 1.0, 1.0, "#440154"))
+                    .series(
+                        Series::cells("dot", vec![(1.0, 0.0)], 0.3, 0.3, "#ffffff")
+                            .outlined(palette::INK),
+                    ),
+            )
+            .to_svg();
+        // Cell and swatch: the fill opaque, edged by the fill's hairline or the outline.
+        assert_eq!(
+            svg.matches(r##"fill="#440154" stroke="#440154" stroke-width="0.40""##)
+                .count(),
+            2,
+            "{svg}"
+        );
+        assert_eq!(
+            svg.matches(r##"fill="#ffffff" stroke="#222831" stroke-width="0.80""##)
+                .count(),
+            2,
+            "{svg}"
+        );
+        assert!(!svg.contains("fill-opacity=\"0.75\""), "{svg}");
+    }
+
+    #[test]
+    fn whole_ticks_are_whole() {
+        for (lo, hi) in [
+            (-4.0, 4.0),
+            (0.0, 3.0),
+            (-5.0, 5.0),
+            (-30.0, 120.0),
+            (0.0, 1.0),
+        ] {
+            let t = whole_ticks(lo, hi, 3.6);
+            assert!(t.step >= 1.0 && t.step.fract() == 0.0, "{lo}..{hi}: {t:?}");
+            assert!(t
+                .values
+                .iter()
+                .all(|v| v.fract() == 0.0 && *v >= lo && *v <= hi));
+            assert!(t.values.len() >= 2, "{lo}..{hi}: {t:?}");
+        }
+        assert_eq!(whole_ticks(-4.0, 4.0, 3.6).step, 2.0);
     }
 
     #[test]
