@@ -408,7 +408,8 @@ const BANDS: [&str; 6] = [
 ];
 /// A tristable device whose return windows are not both open.
 const EMPTY_WINDOW: &str = "#f0b27a";
-/// The dot on a cell whose parts snap.
+/// The dot on a cell whose parts snap: white, edged in ink, so that it shows on every
+/// cell colour and, in the legend, on the white canvas.
 const SNAP_DOT: &str = "#ffffff";
 
 /// Colour of a non-tristable status.
@@ -547,7 +548,7 @@ impl DesignMap {
             };
             panel = panel.series(Series::cells(label, pts, w, h, status_colour(s)));
         }
-        // Cells whose parts snap: their window colour, and a dot on top.
+        // Cells whose parts snap: their window colour, and an edged dot on top.
         let snapping: Vec<(f64, f64)> = self
             .cells
             .iter()
@@ -555,13 +556,16 @@ impl DesignMap {
             .map(|c| (c.x, c.y))
             .collect();
         if !snapping.is_empty() {
-            panel = panel.series(Series::cells(
-                "tristable, part snaps (dot)",
-                snapping,
-                w * 0.3,
-                h * 0.3,
-                SNAP_DOT,
-            ));
+            panel = panel.series(
+                Series::cells(
+                    "tristable, part snaps (dot)",
+                    snapping,
+                    w * 0.3,
+                    h * 0.3,
+                    SNAP_DOT,
+                )
+                .outlined(palette::INK),
+            );
         }
         let (nx, ny) = (
             self.x.param.get(&self.design),
