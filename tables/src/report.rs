@@ -737,6 +737,37 @@ pub fn figure_paths<P: CurvePoint>(
         }
         ep = ep.marker(m);
     }
+    // The return path's points of no return, where it differs from the loading path:
+    // open circles in the return path's colours, on the zero force and on its energy.
+    if ret.is_some_and(|r| !r.snaps.is_empty()) {
+        let loading_pnr: Vec<f64> = analysis
+            .equilibria
+            .iter()
+            .filter(|e| e.kind == Stability::Unstable)
+            .map(|e| e.x_um)
+            .collect();
+        for e in analysis
+            .return_equilibria
+            .iter()
+            .filter(|e| e.kind == Stability::Unstable)
+            .filter(|e| loading_pnr.iter().all(|x| (x - e.x_um).abs() > 1e-3))
+        {
+            let legend = "return path's point of no return";
+            fp = fp.marker(
+                Marker::new(e.x_um, 0.0, palette::BLUE)
+                    .open()
+                    .size(5.5)
+                    .legend(legend),
+            );
+            ep = ep.marker(
+                Marker::new(e.x_um, e.energy_pj, palette::ORANGE)
+                    .open()
+                    .size(5.5)
+                    .legend(legend)
+                    .label(format!("return {} µm", pretty(e.x_um, 2)), Side::Below),
+            );
+        }
+    }
     let verdict = match (&analysis.tristable, &analysis.not_tristable_because) {
         (Some(t), _) => format!(
             "tristable: stable at {}, {}, {} µm",
