@@ -666,24 +666,44 @@ impl Variation {
             } else {
                 lo.abs().max(1.0) * 1e-3
             };
-            for (((q, label, sign), set), colour) in qs.iter().zip(&sets).zip(palette::CYCLE) {
+            // A mirrored histogram: the first quantity's bars up from zero, the second's
+            // down, each in its own colour: two sets that coincide still read as two.
+            let mut tallest = [0usize; 2];
+            for (k, (((q, label, sign), set), colour)) in
+                qs.iter().zip(&sets).zip(palette::CYCLE).enumerate()
+            {
                 let mut counts = vec![0usize; bins];
                 for v in set {
                     let i = (((v - lo) / width).floor() as usize).min(bins - 1);
                     counts[i] += 1;
                 }
+                let down = k % 2 == 1;
+                let t = &mut tallest[usize::from(down)];
+                *t = (*t).max(counts.iter().copied().max().unwrap_or(0));
                 let pts: Vec<(f64, f64)> = counts
                     .iter()
                     .enumerate()
                     .filter(|(_, c)| **c > 0)
-                    .map(|(i, c)| (lo + (i as f64 + 0.5) * width, *c as f64))
+                    .map(|(i, c)| {
+                        let n = *c as f64;
+                        (lo + (i as f64 + 0.5) * width, if down { -n } else { n })
+                    })
                     .collect();
-                p = p.series(Series::bars(*label, pts, width * 0.92, colour));
+                let label = if qs.len() > 1 {
+                    format!("{label} ({})", if down { "below" } else { "above" })
+                } else {
+                    label.to_string()
+                };
+                p = p.series(Series::bars(label, pts, width * 0.92, colour));
                 if let Some(v) = nominal(*q) {
                     p = p.rule(Rule::vertical(v * sign, colour));
                 }
             }
-            p
+            let room = |n: usize| (n as f64 * 1.15).ceil().max(1.0);
+            let lo_y = if qs.len() > 1 { -room(tallest[1]) } else { 0.0 };
+            p.y_magnitude_labels()
+                .y_whole_ticks()
+                .y_range(lo_y, room(tallest[0]))
         };
         let window_panel = |from: State, to: State, qmin: Quantity, qmax: Quantity| {
             let mut p = hist_panel(
@@ -708,7 +728,7 @@ impl Variation {
             self.samples.len()
         ))
         .subtitle(format!(
-            "{}; seed {}.\nTristable: {} of {}. Dashed lines: the nominal device.",
+            "{}; seed {}.\nTristable: {} of {}. Each panel: one histogram above the axis, the other below; dashed lines: the nominal device.",
             self.tolerances.distribution.meaning(),
             self.options.seed,
             counts
@@ -733,7 +753,7 @@ impl Variation {
                 (Quantity::ThresholdCenterUp, "center \u{2192} up", 1.0),
                 (
                     Quantity::ThresholdCenterDown,
-                    "center \u{2192} down (negated)",
+                    "center \u{2192} down, negated",
                     -1.0,
                 ),
             ],
