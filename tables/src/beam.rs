@@ -29,7 +29,7 @@
 //!
 //! Promises, the same as [`crate::model`]'s: [`BeamChain::relax`] returns a state only
 //! when Newton converged and the tangent stiffness of the free degrees of freedom is
-//! positive definite (a minimum of the energy); [`BeamDevice::solve`] walks outward from
+//! positive definite (a minimum of the energy); [`BeamDevice`]'s `solve` walks outward from
 //! `x = 0` in steps of at most [`MAX_STEP_UM`], halving a step where Newton fails or the
 //! solution leaves the predicted path, and otherwise reports where it stopped.
 //!
@@ -38,10 +38,10 @@
 // The 3x3 and 6x6 matrix code reads best with indices.
 #![allow(clippy::needless_range_loop)]
 
-use crate::design::{Design, PartGeometry};
-use crate::fold::{Equilibria, Eval, Lu};
-use crate::model::{check_finite, part_error, PartName, SolveError};
-use crate::path::{follow, BranchCurve, BranchModel, Halves, SolvedPath, Stop};
+use crate::design::{Design, ModelKind, PartGeometry};
+use crate::device::{DevicePart, HalfPart, TwoPart, TwoPartPoint};
+use crate::fold::{arc_step_budget, Equilibria, Eval, Lu};
+use crate::path::{BranchModel, Stop};
 
 /// The largest step between two solved points of a continuation, um.
 pub const MAX_STEP_UM: f64 = 0.25;
@@ -705,7 +705,7 @@ impl Equilibria for BeamChain {
         1e-10 * (1.0 + a.max_axial) + 64.0 * f64::EPSILON * self.ka_max * reach
     }
     fn arc_step_budget(&self, dx_um: f64) -> usize {
-        crate::fold::arc_step_budget(crate::fold::DENSE_MAX_ARC_STEPS, dx_um)
+        arc_step_budget(MAX_ARC_STEPS, dx_um)
     }
 }
 
@@ -764,7 +764,25 @@ impl BranchModel for BeamChain {
             tip_free: self.tip.free(),
         })
     }
+    fn force_un(s: &ChainState) -> f64 {
+        s.force_un
+    }
+    fn stiffness_un_per_um(s: &ChainState) -> f64 {
+        s.stiffness_un_per_um
+    }
+    fn energy_pj(s: &ChainState) -> f64 {
+        s.energy_pj
+    }
 }
+
+/// The base of a continuation's step budget for the beam model (about 75 unknowns, a
+/// step 0.1 ms; [`crate::fold`]'s own base, for systems of few unknowns, is 20 000). A
+/// continuation that solves takes far fewer: at most 74 steps over 600 beam designs
+/// across the whole box of ranges and within 50 % of the paper's
+/// (`tables/tests/bounds.rs`), 9 on the paper's designs, `stiff-frame.toml` and a = 1 um.
+/// One that crawls at a step of 1e-6 um where its corrector cannot converge further (an
+/// extreme design of the box) reaches nothing in 20 000 steps either.
+const MAX_ARC_STEPS: usize = 1_000;
 
 /// The smallest step of the beam model's fast path, um, before the arclength
 /// continuation takes over.
@@ -995,6 +1013,8 @@ pub struct BeamPart {
     pub layout: PartLayout,
     /// The finite-element chain, anchor first, shuttle last.
     pub chain: BeamChain,
+    /// How its members are divided into elements.
+    pub mesh: BeamMesh,
 }
 
 impl BeamPart {
@@ -1016,6 +1036,7 @@ impl BeamPart {
         BeamPart {
             layout: l,
             chain: BeamChain::new(&pts, &secs, TipSupport::Guided),
+            mesh: *mesh,
         }
     }
 }
@@ -1044,35 +1065,14 @@ pub fn member_length_warnings(design: &Design) -> Vec<String> {
         .collect()
 }
 
-/// The whole device as two halves of beam chains (upper part, lower part mirrored).
-#[derive(Debug, Clone, PartialEq)]
-pub struct BeamDevice {
-    /// The design it came from.
-    pub design: Design,
-    /// The mesh.
-    pub mesh: BeamMesh,
-    /// Part A.
-    pub upper: BeamPart,
-    /// Part B in its mirrored frame.
-    pub lower: BeamPart,
-}
+/// The whole device as two halves of beam chains (upper part, lower part mirrored); its
+/// methods are [`TwoPart`]'s (`solve`, `loading_path`, `return_path`, `branches`,
+/// `solve_from`, `at`, `curve`) and those below.
+pub type BeamDevice = TwoPart<BeamPart>;
 
-/// The whole device at one displacement, from the beam model.
-#[derive(Debug, Clone, PartialEq)]
-pub struct BeamPoint {
-    /// Shuttle displacement, um (positive upwards).
-    pub x_um: f64,
-    /// Whole-device force, uN (twice the half model's).
-    pub force_un: f64,
-    /// Whole-device stiffness dF/dx, uN/um.
-    pub stiffness_un_per_um: f64,
-    /// Whole-device energy, pJ.
-    pub energy_pj: f64,
-    /// Upper part state (one half), at x.
-    pub upper: ChainState,
-    /// Lower part state in its mirrored frame (one half), at -x.
-    pub lower: ChainState,
-}
+/// The whole device at one displacement, from the beam model: force, stiffness and
+/// energy, and each part's [`ChainState`] (the lower one in its mirrored frame, at -x).
+pub type BeamPoint = TwoPartPoint<ChainState>;
 
 impl BeamDevice {
     /// The beam model of a validated design with the default mesh.
@@ -1084,84 +1084,31 @@ impl BeamDevice {
     pub fn with_mesh(design: &Design, mesh: BeamMesh) -> BeamDevice {
         BeamDevice {
             design: design.clone(),
-            mesh,
             upper: BeamPart::new(&design.upper, design, &mesh),
             lower: BeamPart::new(&design.lower, design, &mesh),
         }
+    }
+
+    /// The mesh.
+    pub fn mesh(&self) -> BeamMesh {
+        self.upper.mesh
     }
 
     /// The design's warnings under this model (see [`member_length_warnings`]).
     pub fn warnings(&self) -> Vec<String> {
         member_length_warnings(&self.design)
     }
-
-    fn halves(&self) -> Halves<'_, BeamChain, BeamPoint> {
-        Halves {
-            upper: &self.upper.chain,
-            lower: &self.lower.chain,
-            combine: &|x, u, l| combine(x, u.clone(), l.clone()),
-        }
-    }
-
-    /// The whole device at each of `xs` (any order), on the loading path: out from the
-    /// as-fabricated state at x = 0, each part snapping where its branch of minima ends.
-    pub fn solve(&self, xs: &[f64]) -> Result<Vec<BeamPoint>, SolveError> {
-        Ok(self.loading_path(xs)?.points)
-    }
-
-    /// The loading path at `xs` (any order) and every snap on it.
-    pub fn loading_path(&self, xs: &[f64]) -> Result<SolvedPath<BeamPoint>, SolveError> {
-        self.halves().loading(xs)
-    }
-
-    /// The return path at `xs` (any order), in from the outer stable states `from_um`.
-    pub fn return_path(
-        &self,
-        xs: &[f64],
-        from_um: (f64, f64),
-    ) -> Result<SolvedPath<BeamPoint>, SolveError> {
-        self.halves().returning(xs, from_um)
-    }
-
-    /// Every branch of equilibria at `xs` (increasing), stable or not.
-    pub fn branches(
-        &self,
-        xs: &[f64],
-        starts: Option<(f64, f64)>,
-    ) -> Result<Vec<BranchCurve<BeamPoint>>, SolveError> {
-        self.halves().branches(xs, starts)
-    }
-
-    /// The whole device at `x`, continued from a converged point `from` on the same
-    /// branches; an error when a part's branch ends on the way.
-    pub fn solve_from(&self, from: &BeamPoint, x: f64) -> Result<BeamPoint, SolveError> {
-        check_finite(x)?;
-        let u = follow(&self.upper.chain, &from.upper, x, None)
-            .map_err(|e| part_error(PartName::Upper, e))?;
-        let l = follow(&self.lower.chain, &from.lower, -x, None)
-            .map_err(|e| part_error(PartName::Lower, e))?;
-        Ok(combine(x, u, l))
-    }
-
-    /// The whole device at one displacement.
-    pub fn at(&self, x: f64) -> Result<BeamPoint, SolveError> {
-        Ok(self.solve(&[x])?.remove(0))
-    }
-
-    /// `n` evenly spaced points from `from` to `to` inclusive.
-    pub fn curve(&self, from: f64, to: f64, n: usize) -> Result<Vec<BeamPoint>, SolveError> {
-        self.solve(&crate::model::linspace(from, to, n))
-    }
 }
 
-fn combine(x: f64, u: ChainState, l: ChainState) -> BeamPoint {
-    BeamPoint {
-        x_um: x,
-        force_un: 2.0 * (u.force_un - l.force_un),
-        stiffness_un_per_um: 2.0 * (u.stiffness_un_per_um + l.stiffness_un_per_um),
-        energy_pj: 2.0 * (u.energy_pj + l.energy_pj),
-        upper: u,
-        lower: l,
+impl DevicePart for BeamPart {
+    type State = ChainState;
+}
+
+impl HalfPart for BeamPart {
+    type Branch = BeamChain;
+    const KIND: ModelKind = ModelKind::Beam;
+    fn branch(&self) -> &BeamChain {
+        &self.chain
     }
 }
 

@@ -1,17 +1,17 @@
-//! Continuation of one part's equilibrium path through its folds, for either model.
+//! Continuation of an equilibrium path through its folds, for any system that gives its
+//! energy and exact derivatives ([`Equilibria`]).
 //!
-//! At a fixed shuttle position x a part rests at a minimum of its energy over its free
-//! unknowns u (the PRBM's two angles, the beam model's nodal displacements). The set of
-//! stationary points g(u, x) = dE/du = 0 is a curve in (u, x); where its tangent turns
-//! back in x (a fold, det d2E/du2 = 0) a branch of minima ends and the part snaps to
-//! another one. The models' own fast path (Newton at fixed x from a predictor) walks a
-//! branch where nothing folds; this module takes over where it stops:
+//! At a fixed control x a system rests at a minimum of its energy over its free
+//! unknowns u. The set of stationary points g(u, x) = dE/du = 0 is a curve in (u, x);
+//! where its tangent turns back in x (a fold, det d2E/du2 = 0) a branch of minima ends
+//! and the system snaps to another one. A caller walks a branch its own way where
+//! nothing folds; this module takes over where that stops:
 //!
 //! - [`follow_branch`]: pseudo-arclength continuation (Keller's bordered system, in
 //!   coordinates scaled to lengths by [`Equilibria::weights`]) from a minimum, until a
 //!   target x is reached or the minimum ends, the end located by bisection on the arclength
 //!   to where the Hessian stops being positive definite;
-//! - [`descend`]: from the end of a branch, the minimum the part falls into at that x
+//! - [`descend`]: from the end of a branch, the minimum the system falls into at that x
 //!   (damped Newton with a Levenberg shift and a line search on the energy);
 //! - [`trace_branch`]: a whole equilibrium curve over an x range, unstable stretches
 //!   included, with every change of stability located.
@@ -21,38 +21,40 @@
 //! Cholesky); no function loops without bound (every walk has a step limit) or panics on
 //! non-finite values (they are failures with a reason).
 //!
-//! Linear algebra is dense (LU with partial pivoting, Cholesky): the PRBM has two
-//! unknowns and the beam model about 75, and this code runs only near folds.
+//! Linear algebra is dense (nalgebra's LU with partial pivoting and Cholesky): this code
+//! runs only near folds, on systems of a few to a few hundred unknowns.
 
 // Dense matrix code reads best with indices.
 #![allow(clippy::needless_range_loop)]
 
-/// The energy of one part over its free unknowns u at shuttle position x, with what the
+use nalgebra::{DMatrix, DVector, Dyn};
+
+/// The energy of a system over its free unknowns u at control x, with what the
 /// continuation needs of it.
 pub(crate) trait Equilibria {
     /// Number of free unknowns.
     fn dim(&self) -> usize;
     /// Energy, gradient and Hessian at (u, x).
     fn eval(&self, u: &[f64], x: f64) -> Eval;
-    /// Energy alone, pJ.
+    /// Energy alone.
     fn energy_at(&self, u: &[f64], x: f64) -> f64;
-    /// Length per unit of each unknown, um (an angle's lever arm; 1 for a displacement):
-    /// the arclength metric.
+    /// Length per unit of each unknown (an angle's lever arm; 1 for a displacement): the
+    /// arclength metric.
     fn weights(&self) -> Vec<f64>;
     /// The gradient's infinity norm at which (u, x) counts as stationary.
     fn gradient_tol(&self, u: &[f64], x: f64, eval: &Eval) -> f64;
-    /// Arclength steps one continuation over `dx_um` of shuttle travel may take before
-    /// it is given up ([`arc_step_budget`] of [`MAX_ARC_STEPS`]: a step of two unknowns
-    /// costs nothing).
-    fn arc_step_budget(&self, dx_um: f64) -> usize {
-        arc_step_budget(MAX_ARC_STEPS, dx_um)
+    /// Arclength steps one continuation over `dx` of control travel may take before it is
+    /// given up: [`arc_step_budget`] of [`MAX_ARC_STEPS`] unless the system's steps are
+    /// dear (many unknowns) and it sets a smaller base.
+    fn arc_step_budget(&self, dx: f64) -> usize {
+        arc_step_budget(MAX_ARC_STEPS, dx)
     }
 }
 
-/// Energy and derivatives of a part at (u, x).
+/// Energy and derivatives of a system at (u, x).
 #[derive(Debug, Clone)]
 pub(crate) struct Eval {
-    /// Energy, pJ.
+    /// Energy.
     pub e: f64,
     /// dE/du.
     pub g: Vec<f64>,
@@ -76,7 +78,7 @@ impl Eval {
 pub(crate) struct Pt {
     /// The free unknowns.
     pub u: Vec<f64>,
-    /// Shuttle position in the part's frame, um.
+    /// The control.
     pub x: f64,
 }
 
@@ -86,21 +88,15 @@ pub(crate) const MAX_ARC_STEP_UM: f64 = 0.25;
 const FIRST_ARC_STEP_UM: f64 = 0.01;
 /// The smallest arclength step before the continuation gives up, um.
 const MIN_ARC_STEP_UM: f64 = 1e-9;
-/// The base of a continuation's step budget for a model with few unknowns (the PRBM).
+/// The base of a continuation's step budget for a system whose steps cost little (few
+/// unknowns).
 pub(crate) const MAX_ARC_STEPS: usize = 20_000;
-/// The base of a continuation's step budget for a model with dense unknowns (the beam
-/// model: about 75, a step 0.1 ms). A continuation that solves takes far fewer: at most
-/// 74 steps over 600 beam designs across the whole box of ranges and within 50 % of the
-/// paper's (`tables/tests/bounds.rs`), 9 on the paper's designs, `stiff-frame.toml` and
-/// a = 1 um. One that crawls at a step of 1e-6 um where its corrector cannot converge
-/// further (an extreme design of the box) reaches nothing in 20 000 steps either.
-pub(crate) const DENSE_MAX_ARC_STEPS: usize = 1_000;
 
-/// The step budget of a continuation over `dx_um` of shuttle travel: `base` steps, plus
+/// The step budget of a continuation over `dx` of control travel: `base` steps, plus
 /// four times the steps a straight walk at [`MAX_ARC_STEP_UM`] would take (a long walk
 /// is allowed its length).
-pub(crate) fn arc_step_budget(base: usize, dx_um: f64) -> usize {
-    let walk = (4.0 * dx_um.abs() / MAX_ARC_STEP_UM).ceil();
+pub(crate) fn arc_step_budget(base: usize, dx: f64) -> usize {
+    let walk = (4.0 * dx.abs() / MAX_ARC_STEP_UM).ceil();
     // A non-finite or absurd range adds nothing: the walk then has its base.
     base + if walk.is_finite() && walk < 1e9 {
         walk as usize
@@ -116,114 +112,58 @@ const MIN_TANGENT_COS: f64 = 0.95;
 const LOCATE_TOL_UM: f64 = 1e-9;
 
 /// LU factors of a dense square matrix with partial pivoting.
-pub(crate) struct Lu {
-    n: usize,
-    a: Vec<f64>,
-    piv: Vec<usize>,
-}
+pub(crate) struct Lu(nalgebra::LU<f64, Dyn, Dyn>);
 
 impl Lu {
-    /// Factors `a` (row-major, n x n); `None` when a pivot vanishes or is not finite.
-    pub fn new(mut a: Vec<f64>, n: usize) -> Option<Lu> {
-        let mut piv: Vec<usize> = (0..n).collect();
+    /// Factors `a` (row-major, n x n); `None` when a pivot vanishes (at or below 1e-15 ulp
+    /// of the largest entry) or an entry is not finite.
+    pub fn new(a: Vec<f64>, n: usize) -> Option<Lu> {
         let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         if !(scale.is_finite() && scale > 0.0) {
             return None;
         }
-        for c in 0..n {
-            let (mut best, mut r) = (0.0, c);
-            for i in c..n {
-                let v = a[i * n + c].abs();
-                if v > best {
-                    best = v;
-                    r = i;
-                }
-            }
-            if best <= 1e-300 || best <= 1e-15 * scale * f64::EPSILON {
-                return None;
-            }
-            if r != c {
-                for j in 0..n {
-                    a.swap(c * n + j, r * n + j);
-                }
-                piv.swap(c, r);
-            }
-            let p = a[c * n + c];
-            for i in c + 1..n {
-                let f = a[i * n + c] / p;
-                a[i * n + c] = f;
-                if f != 0.0 {
-                    for j in c + 1..n {
-                        a[i * n + j] -= f * a[c * n + j];
-                    }
-                }
-            }
-        }
-        Some(Lu { n, a, piv })
+        let lu = DMatrix::from_row_slice(n, n, &a).lu();
+        let tiny = (1e-15 * scale * f64::EPSILON).max(1e-300);
+        let u = lu.u();
+        (0..n).all(|i| u[(i, i)].abs() > tiny).then_some(Lu(lu))
     }
 
     /// Solves A x = b.
     pub fn solve(&self, b: &[f64]) -> Vec<f64> {
-        let n = self.n;
-        let mut x: Vec<f64> = self.piv.iter().map(|&p| b[p]).collect();
-        for i in 0..n {
-            let mut s = x[i];
-            for j in 0..i {
-                s -= self.a[i * n + j] * x[j];
-            }
-            x[i] = s;
+        let n = b.len();
+        match self.0.solve(&DVector::from_column_slice(b)) {
+            Some(x) => x.as_slice().to_vec(),
+            // Not reached (the pivots were checked): a non-finite answer fails the caller.
+            None => vec![f64::NAN; n],
         }
-        for i in (0..n).rev() {
-            let mut s = x[i];
-            for j in i + 1..n {
-                s -= self.a[i * n + j] * x[j];
-            }
-            x[i] = s / self.a[i * n + i];
-        }
-        x
     }
 }
 
-/// Cholesky factor (lower, row-major) of a symmetric matrix, `None` when it is not
-/// positive definite (a pivot at or below rounding of its diagonal entry).
-pub(crate) fn cholesky(a: &[f64], n: usize) -> Option<Vec<f64>> {
-    let mut l = vec![0.0; n * n];
-    for i in 0..n {
-        for j in 0..=i {
-            let mut s = a[i * n + j];
-            for k in 0..j {
-                s -= l[i * n + k] * l[j * n + k];
-            }
-            if i == j {
-                if !s.is_finite() || s <= 1e-13 * a[i * n + i].abs() {
-                    return None;
-                }
-                l[i * n + i] = s.sqrt();
-            } else {
-                l[i * n + j] = s / l[j * n + j];
-            }
-        }
+/// Cholesky factors of a symmetric positive definite matrix.
+pub(crate) struct Cholesky(nalgebra::Cholesky<f64, Dyn>);
+
+impl Cholesky {
+    /// Solves A x = b.
+    fn solve(&self, b: &[f64]) -> Vec<f64> {
+        self.0
+            .solve(&DVector::from_column_slice(b))
+            .as_slice()
+            .to_vec()
     }
-    Some(l)
 }
 
-fn cholesky_solve(l: &[f64], n: usize, b: &[f64]) -> Vec<f64> {
-    let mut y = b.to_vec();
-    for i in 0..n {
-        let mut s = y[i];
-        for k in 0..i {
-            s -= l[i * n + k] * y[k];
-        }
-        y[i] = s / l[i * n + i];
-    }
-    for i in (0..n).rev() {
-        let mut s = y[i];
-        for k in i + 1..n {
-            s -= l[k * n + i] * y[k];
-        }
-        y[i] = s / l[i * n + i];
-    }
-    y
+/// Cholesky factors of a symmetric matrix (row-major, n x n, its lower triangle read),
+/// `None` when it is not positive definite (a pivot at or below rounding of its diagonal
+/// entry, 1e-13 of it).
+pub(crate) fn cholesky(a: &[f64], n: usize) -> Option<Cholesky> {
+    let c = DMatrix::from_row_slice(n, n, a).cholesky()?;
+    let l = c.l_dirty();
+    (0..n)
+        .all(|i| {
+            let pivot = l[(i, i)] * l[(i, i)];
+            pivot.is_finite() && pivot > 1e-13 * a[i * n + i].abs()
+        })
+        .then_some(Cholesky(c))
 }
 
 /// Whether the Hessian of an evaluation is positive definite: a minimum over u.
@@ -276,8 +216,7 @@ fn tangent(ev: &Eval, w: &[f64], reference: &[f64]) -> Option<Vec<f64>> {
 /// when `dir > 0`.
 fn tangent_along_x(ev: &Eval, w: &[f64], dir: f64) -> Option<Vec<f64>> {
     let n = w.len();
-    let l = cholesky(&ev.k, n)?;
-    let dudx = cholesky_solve(&l, n, &ev.kx);
+    let dudx = cholesky(&ev.k, n)?.solve(&ev.kx);
     let mut t: Vec<f64> = dudx.iter().zip(w).map(|(d, w)| -d * w * dir).collect();
     t.push(dir);
     normalize(t)
@@ -394,9 +333,26 @@ pub(crate) enum BranchEnd {
         /// The end of the branch.
         at: Pt,
         /// The path's unit tangent there (scaled unknowns, then x): at a fold its
-        /// x-component is near zero and the rest is the direction the part snaps along.
+        /// x-component is near zero and the rest is the direction the system snaps along.
         tangent: Vec<f64>,
     },
+}
+
+/// One pseudo-arclength step of length `ds` (scaled) from `z` along its unit tangent
+/// `t`: the predictor along the tangent, the corrector back onto the curve, and the new
+/// point's unit tangent, oriented along `t`. `None` when the corrector fails or the
+/// tangent turns by more than [`MIN_TANGENT_COS`] allows (a corner: the step may have
+/// crossed to another curve); the caller then halves the step.
+fn arc_step<S: Equilibria + ?Sized>(
+    sys: &S,
+    w: &[f64],
+    z: &Pt,
+    t: &[f64],
+    ds: f64,
+) -> Option<(Pt, Eval, Vec<f64>)> {
+    let (zn, evn) = correct(sys, &scaled_step(z, w, t, ds), t, 0.5 * ds + 1e-6)?;
+    let tn = tangent(&evn, w, t)?;
+    (dot(t, &tn) >= MIN_TANGENT_COS).then_some((zn, evn, tn))
 }
 
 /// From a minimum `start`, walks the branch by pseudo-arclength towards `x_target`
@@ -421,12 +377,7 @@ pub(crate) fn follow_branch<S: Equilibria + ?Sized>(
     let mut ds = FIRST_ARC_STEP_UM;
     let budget = sys.arc_step_budget(x_target - start.x);
     for _ in 0..budget {
-        let pred = scaled_step(&z, &w, &t, ds);
-        let next = correct(sys, &pred, &t, 0.5 * ds + 1e-6).and_then(|(zn, evn)| {
-            let tn = tangent(&evn, &w, &t)?;
-            (dot(&t, &tn) >= MIN_TANGENT_COS).then_some((zn, evn, tn))
-        });
-        let Some((zn, evn, tn)) = next else {
+        let Some((zn, evn, tn)) = arc_step(sys, &w, &z, &t, ds) else {
             ds *= 0.5;
             if ds < MIN_ARC_STEP_UM {
                 return Err(format!(
@@ -481,33 +432,15 @@ fn locate_loss<S: Equilibria + ?Sized>(
     t: &[f64],
     ds: f64,
 ) -> Result<(Pt, Vec<f64>), String> {
-    let w = sys.weights();
-    let n = w.len();
-    let (mut lo, mut hi) = (0.0, ds);
-    let mut best = z.clone();
-    let mut best_ev = sys.eval(&z.u, z.x);
-    while hi - lo > LOCATE_TOL_UM {
-        let mid = 0.5 * (lo + hi);
-        match correct(sys, &scaled_step(z, &w, t, mid), t, 0.5 * ds + 1e-6) {
-            Some((p, ev)) if is_minimum(&ev, n) => {
-                lo = mid;
-                best = p;
-                best_ev = ev;
-            }
-            Some(_) => hi = mid,
-            // A corrector that fails close to a fold: treat as past it.
-            None => hi = mid,
-        }
-    }
-    let _ = n;
-    let tn = tangent(&best_ev, &w, t).unwrap_or_else(|| t.to_vec());
+    let (best, best_ev) = locate(sys, z, t, ds, true);
+    let tn = tangent(&best_ev, &sys.weights(), t).unwrap_or_else(|| t.to_vec());
     Ok((best, tn))
 }
 
-/// The minimum a part falls into at `x` when released from `u0` (the end of a branch):
+/// The minimum a system falls into at `x` when released from `u0` (the end of a branch):
 /// a modified Newton descent. Where the Hessian is positive definite, Newton steps;
 /// where it is not, a step along its most negative curvature (found by shifted inverse
-/// iteration), which is how the part leaves the flat ground of a vanished minimum; a
+/// iteration), which is how the system leaves the flat ground of a vanished minimum; a
 /// line search on the energy either way.
 pub(crate) fn descend<S: Equilibria + ?Sized>(
     sys: &S,
@@ -537,7 +470,7 @@ pub(crate) fn descend<S: Equilibria + ?Sized>(
                 .fold(0.0f64, |m, (s, w)| m.max((s * w).abs()))
         };
         let mut step: Vec<f64> = match &chol {
-            Some(l) => cholesky_solve(l, n, &ev.g).iter().map(|v| -v).collect(),
+            Some(l) => l.solve(&ev.g).iter().map(|v| -v).collect(),
             None => {
                 // The smallest shift that makes K + mu I positive definite.
                 let diag = (0..n).fold(0.0f64, |m, i| m.max(ev.k[i * n + i].abs()));
@@ -560,7 +493,7 @@ pub(crate) fn descend<S: Equilibria + ?Sized>(
                 // negative curvature.
                 let mut y: Vec<f64> = (0..n).map(|i| 1.0 + 0.1 * (i as f64).sin()).collect();
                 for _ in 0..12 {
-                    y = normalize(cholesky_solve(&l, n, &y)).unwrap_or(y);
+                    y = normalize(l.solve(&y)).unwrap_or(y);
                 }
                 let ky: Vec<f64> = (0..n)
                     .map(|i| (0..n).map(|j| ev.k[i * n + j] * y[j]).sum())
@@ -570,7 +503,7 @@ pub(crate) fn descend<S: Equilibria + ?Sized>(
                     let len = max_move_um / scaled(&y).max(1e-300);
                     y.iter().map(|v| sign * v * len).collect()
                 } else {
-                    cholesky_solve(&l, n, &ev.g).iter().map(|v| -v).collect()
+                    l.solve(&ev.g).iter().map(|v| -v).collect()
                 }
             }
         };
@@ -651,12 +584,7 @@ pub(crate) fn trace_branch<S: Equilibria + ?Sized>(
             if z.x < lo || z.x > hi {
                 break;
             }
-            let pred = scaled_step(&z, &w, &t, ds);
-            let next = correct(sys, &pred, &t, 0.5 * ds + 1e-6).and_then(|(zn, evn)| {
-                let tn = tangent(&evn, &w, &t)?;
-                (dot(&t, &tn) >= MIN_TANGENT_COS).then_some((zn, evn, tn))
-            });
-            let Some((zn, evn, tn)) = next else {
+            let Some((zn, evn, tn)) = arc_step(sys, &w, &z, &t, ds) else {
                 ds *= 0.5;
                 if ds < MIN_ARC_STEP_UM {
                     break;
@@ -719,21 +647,31 @@ fn locate_change<S: Equilibria + ?Sized>(
     ds: f64,
     stable: bool,
 ) -> Result<Pt, String> {
+    Ok(locate(sys, z, t, ds, stable).0)
+}
+
+/// Bisection on the arclength from `z` (tangent `t`, stability `stable`), at most `ds`
+/// on, to [`LOCATE_TOL_UM`]: the last point that still has that stability, and its
+/// evaluation. A corrector that fails counts as past the change (it fails close to a
+/// fold).
+fn locate<S: Equilibria + ?Sized>(sys: &S, z: &Pt, t: &[f64], ds: f64, stable: bool) -> (Pt, Eval) {
     let w = sys.weights();
     let n = w.len();
     let (mut lo, mut hi) = (0.0, ds);
     let mut best = z.clone();
+    let mut best_ev = sys.eval(&z.u, z.x);
     while hi - lo > LOCATE_TOL_UM {
         let mid = 0.5 * (lo + hi);
         match correct(sys, &scaled_step(z, &w, t, mid), t, 0.5 * ds + 1e-6) {
             Some((p, ev)) if is_minimum(&ev, n) == stable => {
                 lo = mid;
                 best = p;
+                best_ev = ev;
             }
             _ => hi = mid,
         }
     }
-    Ok(best)
+    (best, best_ev)
 }
 
 #[cfg(test)]

@@ -11,20 +11,12 @@
 use crate::beam::{BeamDevice, BeamPoint};
 use crate::design::Design;
 pub use crate::design::ModelKind;
-use crate::model::{linspace, Device, DevicePoint, PartName, SolveError};
+use crate::device::{DevicePart, HalfPart, TwoPart, TwoPartPoint};
+use crate::model::{Device, DevicePoint};
 use crate::path::{BranchCurve, Snap, SolvedPath};
-
-/// The whole device at one displacement, whichever model solved it.
-pub trait CurvePoint: Clone {
-    /// Shuttle displacement, um (positive upwards).
-    fn x_um(&self) -> f64;
-    /// Whole-device force needed to hold the shuttle there, uN.
-    fn force_un(&self) -> f64;
-    /// Whole-device stiffness dF/dx, uN/um.
-    fn stiffness_un_per_um(&self) -> f64;
-    /// Whole-device energy, pJ.
-    fn energy_pj(&self) -> f64;
-}
+/// The whole device at one displacement, whichever model solved it ([`crate::solver`]).
+pub use crate::solver::CurvePoint;
+use crate::solver::{linspace, PartName, SolveError};
 
 /// A model of the whole device: force, stiffness and energy along the displacement.
 pub trait ForceModel {
@@ -78,93 +70,35 @@ pub trait ForceModel {
     }
 }
 
-impl CurvePoint for DevicePoint {
-    fn x_um(&self) -> f64 {
-        self.x_um
-    }
-    fn force_un(&self) -> f64 {
-        self.force_un
-    }
-    fn stiffness_un_per_um(&self) -> f64 {
-        self.stiffness_un_per_um
-    }
-    fn energy_pj(&self) -> f64 {
-        self.energy_pj
-    }
-}
-
-impl CurvePoint for BeamPoint {
-    fn x_um(&self) -> f64 {
-        self.x_um
-    }
-    fn force_un(&self) -> f64 {
-        self.force_un
-    }
-    fn stiffness_un_per_um(&self) -> f64 {
-        self.stiffness_un_per_um
-    }
-    fn energy_pj(&self) -> f64 {
-        self.energy_pj
-    }
-}
-
-impl ForceModel for Device {
-    type Point = DevicePoint;
+// Both devices, once: the PRBM's and the beam model's are each a `TwoPart` of their parts.
+#[allow(private_bounds)]
+impl<M: HalfPart> ForceModel for TwoPart<M> {
+    type Point = TwoPartPoint<<M as DevicePart>::State>;
     fn design(&self) -> &Design {
         &self.design
     }
     fn kind(&self) -> ModelKind {
-        ModelKind::Prbm
+        M::KIND
     }
-    fn loading_path(&self, xs: &[f64]) -> Result<SolvedPath<DevicePoint>, SolveError> {
-        Device::loading_path(self, xs)
+    fn loading_path(&self, xs: &[f64]) -> Result<SolvedPath<Self::Point>, SolveError> {
+        TwoPart::loading_path(self, xs)
     }
     fn return_path(
         &self,
         xs: &[f64],
         from_um: (f64, f64),
-    ) -> Result<SolvedPath<DevicePoint>, SolveError> {
-        Device::return_path(self, xs, from_um)
+    ) -> Result<SolvedPath<Self::Point>, SolveError> {
+        TwoPart::return_path(self, xs, from_um)
     }
     fn branches(
         &self,
         xs: &[f64],
         starts: Option<(f64, f64)>,
-    ) -> Result<Vec<BranchCurve<DevicePoint>>, SolveError> {
-        Device::branches(self, xs, starts)
+    ) -> Result<Vec<BranchCurve<Self::Point>>, SolveError> {
+        TwoPart::branches(self, xs, starts)
     }
-    fn solve_from(&self, from: &DevicePoint, x: f64) -> Result<DevicePoint, SolveError> {
-        Device::solve_from(self, from, x)
-    }
-}
-
-impl ForceModel for BeamDevice {
-    type Point = BeamPoint;
-    fn design(&self) -> &Design {
-        &self.design
-    }
-    fn kind(&self) -> ModelKind {
-        ModelKind::Beam
-    }
-    fn loading_path(&self, xs: &[f64]) -> Result<SolvedPath<BeamPoint>, SolveError> {
-        BeamDevice::loading_path(self, xs)
-    }
-    fn return_path(
-        &self,
-        xs: &[f64],
-        from_um: (f64, f64),
-    ) -> Result<SolvedPath<BeamPoint>, SolveError> {
-        BeamDevice::return_path(self, xs, from_um)
-    }
-    fn branches(
-        &self,
-        xs: &[f64],
-        starts: Option<(f64, f64)>,
-    ) -> Result<Vec<BranchCurve<BeamPoint>>, SolveError> {
-        BeamDevice::branches(self, xs, starts)
-    }
-    fn solve_from(&self, from: &BeamPoint, x: f64) -> Result<BeamPoint, SolveError> {
-        BeamDevice::solve_from(self, from, x)
+    fn solve_from(&self, from: &Self::Point, x: f64) -> Result<Self::Point, SolveError> {
+        TwoPart::solve_from(self, from, x)
     }
 }
 

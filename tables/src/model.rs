@@ -7,17 +7,19 @@
 //! hand below and checked against finite differences in the tests).
 //!
 //! Promises: [`Part::relax`] returns a point only when Newton converged to a minimum whose
-//! 2x2 Hessian is positive definite; otherwise an error saying why. [`Device::solve`]
+//! 2x2 Hessian is positive definite; otherwise an error saying why. [`Device`]'s `solve`
 //! walks outward from `x = 0` (where the as-fabricated angles are the exact minimum),
 //! warm-starting every point from the previous one, in steps no larger than
 //! [`MAX_STEP_UM`], so it never jumps to another branch silently.
 //!
 //! Units: um, uN, pJ, radians. E is carried in uN/um^2 (1 GPa = 1000 uN/um^2).
 
-use crate::design::{Design, PartGeometry};
+use crate::design::{Design, ModelKind, PartGeometry};
+use crate::device::{DevicePart, HalfPart, TwoPart, TwoPartPoint};
 use crate::fold::{Equilibria, Eval};
-use crate::path::{follow, BranchCurve, BranchModel, Halves, SolvedPath, Stop};
-use std::fmt;
+use crate::path::{BranchModel, Stop};
+/// The solver's vocabulary, first named here ([`crate::solver`]).
+pub use crate::solver::{linspace, PartName, SolveError};
 
 /// How far a continuation step's angle change may lie from what the tangents at its two
 /// ends predict before the step is halved (and, below 1e-6 um, the branch declared
@@ -26,47 +28,6 @@ pub const BRANCH_TOL_RAD: f64 = 1e-3;
 
 /// The largest step between two solved points of a continuation, um.
 pub const MAX_STEP_UM: f64 = 0.25;
-
-/// Which part of the half model.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PartName {
-    /// Part A, above the shuttle.
-    Upper,
-    /// Part B, below the shuttle.
-    Lower,
-}
-
-impl fmt::Display for PartName {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            PartName::Upper => "upper part",
-            PartName::Lower => "lower part",
-        })
-    }
-}
-
-/// Why the model could not give a converged minimum at a displacement.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SolveError {
-    /// The whole-device displacement at which it failed, um.
-    pub x_um: f64,
-    /// The part that failed.
-    pub part: PartName,
-    /// What went wrong.
-    pub reason: String,
-}
-
-impl fmt::Display for SolveError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "the {} has no converged energy minimum at x = {:.6} um: {}",
-            self.part, self.x_um, self.reason
-        )
-    }
-}
-
-impl std::error::Error for SolveError {}
 
 /// The PRBM constants of one part, derived from its geometry (eqs. (1)-(11)).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -375,36 +336,17 @@ fn eig2(a: f64, b: f64, c: f64) -> (f64, f64) {
     (m - r, m + r)
 }
 
-/// The whole device: two halves, each of an upper and a lower part.
+/// The whole device: two halves, each of an upper and a lower part (its methods are
+/// [`TwoPart`]'s: `solve`, `loading_path`, `return_path`, `branches`, `solve_from`, `at`,
+/// `curve`).
 ///
 /// The lower part is evaluated in its mirrored frame: `E_B(x) = E_A'(-x)` and
 /// `F_B(x) = -F_A'(-x)`, where A' is a part with the lower geometry.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Device {
-    /// The design it came from.
-    pub design: Design,
-    /// Part A.
-    pub upper: Part,
-    /// Part B in its mirrored frame.
-    pub lower: Part,
-}
+pub type Device = TwoPart<Part>;
 
-/// The whole device at one displacement.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DevicePoint {
-    /// Shuttle displacement, um (positive upwards).
-    pub x_um: f64,
-    /// Whole-device force needed to hold the shuttle there, uN (twice the half model's).
-    pub force_un: f64,
-    /// Whole-device stiffness dF/dx, uN/um.
-    pub stiffness_un_per_um: f64,
-    /// Whole-device energy, pJ.
-    pub energy_pj: f64,
-    /// Upper part state (one half).
-    pub upper: PartState,
-    /// Lower part state in its mirrored frame (one half).
-    pub lower: PartState,
-}
+/// The whole device at one displacement: force, stiffness and energy, and each part's
+/// [`PartState`] (the lower one in its mirrored frame).
+pub type DevicePoint = TwoPartPoint<PartState>;
 
 impl DevicePoint {
     /// Smallest Hessian eigenvalue over both parts.
@@ -422,113 +364,17 @@ impl Device {
             lower: Part::new(&design.lower, design),
         }
     }
-
-    fn halves(&self) -> Halves<'_, Part, DevicePoint> {
-        Halves {
-            upper: &self.upper,
-            lower: &self.lower,
-            combine: &|x, u, l| combine(x, u, l),
-        }
-    }
-
-    /// The whole device at each of the displacements `xs` (in any order), on the loading
-    /// path: out from the as-fabricated state at x = 0, each part snapping where its
-    /// branch of minima ends ([`crate::path`]).
-    pub fn solve(&self, xs: &[f64]) -> Result<Vec<DevicePoint>, SolveError> {
-        Ok(self.loading_path(xs)?.points)
-    }
-
-    /// The loading path at `xs` (any order) and every snap on it.
-    pub fn loading_path(&self, xs: &[f64]) -> Result<SolvedPath<DevicePoint>, SolveError> {
-        self.halves().loading(xs)
-    }
-
-    /// The return path at `xs` (any order): in from `from_um.0` (below center) and
-    /// `from_um.1` (above), the outer stable states, each part starting on its loading
-    /// branch there; beyond them the loading path.
-    pub fn return_path(
-        &self,
-        xs: &[f64],
-        from_um: (f64, f64),
-    ) -> Result<SolvedPath<DevicePoint>, SolveError> {
-        self.halves().returning(xs, from_um)
-    }
-
-    /// Every branch of equilibria at `xs` (increasing), stable or not
-    /// ([`crate::path::BranchCurve`]).
-    pub fn branches(
-        &self,
-        xs: &[f64],
-        starts: Option<(f64, f64)>,
-    ) -> Result<Vec<BranchCurve<DevicePoint>>, SolveError> {
-        self.halves().branches(xs, starts)
-    }
-
-    /// The whole device at `x`, continued from a converged point `from` on the same
-    /// branches (the fast path, then the arclength continuation where it stops): cheap
-    /// when `x` is near `from`. An error when a part's branch ends on the way.
-    pub fn solve_from(&self, from: &DevicePoint, x: f64) -> Result<DevicePoint, SolveError> {
-        check_finite(x)?;
-        let u = follow(&self.upper, &from.upper, x, None)
-            .map_err(|e| part_error(PartName::Upper, e))?;
-        let l = follow(&self.lower, &from.lower, -x, None)
-            .map_err(|e| part_error(PartName::Lower, e))?;
-        Ok(combine(x, &u, &l))
-    }
-
-    /// The whole device at one displacement.
-    pub fn at(&self, x: f64) -> Result<DevicePoint, SolveError> {
-        Ok(self.solve(&[x])?[0])
-    }
-
-    /// `n` evenly spaced points from `from` to `to` inclusive.
-    pub fn curve(&self, from: f64, to: f64, n: usize) -> Result<Vec<DevicePoint>, SolveError> {
-        self.solve(&linspace(from, to, n))
-    }
 }
 
-/// `n` evenly spaced values from `a` to `b` inclusive (`[a]` when n is 1).
-pub fn linspace(a: f64, b: f64, n: usize) -> Vec<f64> {
-    match n {
-        0 => Vec::new(),
-        1 => vec![a],
-        _ => (0..n)
-            .map(|i| a + (b - a) * i as f64 / (n - 1) as f64)
-            .collect(),
-    }
+impl DevicePart for Part {
+    type State = PartState;
 }
 
-/// A displacement that is not a finite number is refused with a solver error.
-pub(crate) fn check_finite(x: f64) -> Result<(), SolveError> {
-    if x.is_finite() {
-        Ok(())
-    } else {
-        Err(SolveError {
-            x_um: x,
-            part: PartName::Upper,
-            reason: "the displacement is not a finite number".into(),
-        })
-    }
-}
-
-/// A part's failure at `x` in its own frame, as a whole-device solver error.
-pub(crate) fn part_error(part: PartName, (x, reason): (f64, String)) -> SolveError {
-    let x_um = match part {
-        PartName::Upper => x,
-        PartName::Lower => -x,
-    };
-    SolveError { x_um, part, reason }
-}
-
-/// Both parts of one half at `x` (the lower one solved at -x), as the whole device.
-fn combine(x: f64, u: &PartState, l: &PartState) -> DevicePoint {
-    DevicePoint {
-        x_um: x,
-        force_un: 2.0 * (u.force_un - l.force_un),
-        stiffness_un_per_um: 2.0 * (u.stiffness_un_per_um + l.stiffness_un_per_um),
-        energy_pj: 2.0 * (u.energy_pj + l.energy_pj),
-        upper: *u,
-        lower: *l,
+impl HalfPart for Part {
+    type Branch = Part;
+    const KIND: ModelKind = ModelKind::Prbm;
+    fn branch(&self) -> &Part {
+        self
     }
 }
 
@@ -670,6 +516,15 @@ impl BranchModel for Part {
             ));
         }
         Ok(self.state(th, x, &d, 0))
+    }
+    fn force_un(s: &PartState) -> f64 {
+        s.force_un
+    }
+    fn stiffness_un_per_um(s: &PartState) -> f64 {
+        s.stiffness_un_per_um
+    }
+    fn energy_pj(s: &PartState) -> f64 {
+        s.energy_pj
     }
 }
 

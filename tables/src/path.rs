@@ -20,8 +20,7 @@
 //! from a force; a part that has no minimum to fall into is an error naming it and x.
 
 use crate::fold::{self, BranchEnd, Equilibria, Pt};
-use crate::force_model::CurvePoint;
-use crate::model::{check_finite, part_error, PartName, SolveError};
+use crate::solver::{check_finite, part_error, CurvePoint, PartName, SolveError};
 use std::fmt;
 
 /// Which of the two paths.
@@ -111,6 +110,12 @@ pub(crate) trait BranchModel: Equilibria {
     fn march_fast(&self, from: &Self::State, x: f64) -> Result<Self::State, Stop<Self::State>>;
     /// The state at a converged stationary point (u, x), stable or not.
     fn state_at(&self, u: &[f64], x: f64) -> Result<Self::State, String>;
+    /// The force a state needs, dE/dx in the part's frame, uN.
+    fn force_un(s: &Self::State) -> f64;
+    /// Its stiffness along the branch, uN/um.
+    fn stiffness_un_per_um(s: &Self::State) -> f64;
+    /// Its energy, pJ.
+    fn energy_pj(s: &Self::State) -> f64;
 }
 
 /// Where and why a fast path stopped.
@@ -133,7 +138,7 @@ pub(crate) struct PartSnap<S> {
 pub(crate) type Walked<S> = Result<(Vec<S>, Vec<PartSnap<S>>), (f64, String)>;
 
 /// How a device point is made of an upper state (at x) and a lower one (at -x).
-pub(crate) type Combine<'a, S, P> = &'a dyn Fn(f64, &S, &S) -> P;
+pub(crate) type Combine<S, P> = fn(f64, &S, &S) -> P;
 
 /// How far a snapped state must lie from the fold (scaled, um) to be another branch.
 const MIN_SNAP_DISTANCE_UM: f64 = 1e-4;
@@ -311,7 +316,7 @@ pub(crate) struct Halves<'a, M: BranchModel, P> {
     pub upper: &'a M,
     pub lower: &'a M,
     /// The whole device at x from the upper state (at x) and the lower one (at -x).
-    pub combine: Combine<'a, M::State, P>,
+    pub combine: Combine<M::State, P>,
 }
 
 impl<M: BranchModel + PartialEq, P: CurvePoint> Halves<'_, M, P> {
