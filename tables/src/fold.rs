@@ -21,13 +21,15 @@
 //! Cholesky); no function loops without bound (every walk has a step limit) or panics on
 //! non-finite values (they are failures with a reason).
 //!
-//! Linear algebra is dense (nalgebra's LU with partial pivoting and Cholesky): this code
-//! runs only near folds, on systems of a few to a few hundred unknowns.
+//! Linear algebra is dense and written here: LU with partial pivoting, which skips the
+//! zero multipliers of a banded matrix (a chain of beam elements' tangent is block
+//! tridiagonal, so it factors in far fewer than n^3 operations), and Cholesky. This code
+//! runs only near folds, on systems of a few to a few hundred unknowns. (nalgebra's
+//! dense LU and Cholesky in their place made the beam model's 601-point curve 35-45 %
+//! slower, `cargo bench -p dttm-tables --bench beam`.)
 
 // Dense matrix code reads best with indices.
 #![allow(clippy::needless_range_loop)]
-
-use nalgebra::{DMatrix, DVector, Dyn};
 
 /// The energy of a system over its free unknowns u at control x, with what the
 /// continuation needs of it.
@@ -112,43 +114,101 @@ const MIN_TANGENT_COS: f64 = 0.95;
 const LOCATE_TOL_UM: f64 = 1e-9;
 
 /// LU factors of a dense square matrix with partial pivoting.
-pub(crate) struct Lu(nalgebra::LU<f64, Dyn, Dyn>);
+pub(crate) struct Lu {
+    n: usize,
+    a: Vec<f64>,
+    piv: Vec<usize>,
+}
 
 impl Lu {
     /// Factors `a` (row-major, n x n); `None` when a pivot vanishes (at or below 1e-15 ulp
     /// of the largest entry) or an entry is not finite.
-    pub fn new(a: Vec<f64>, n: usize) -> Option<Lu> {
+    pub fn new(mut a: Vec<f64>, n: usize) -> Option<Lu> {
+        let mut piv: Vec<usize> = (0..n).collect();
         let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         if !(scale.is_finite() && scale > 0.0) {
             return None;
         }
-        let lu = DMatrix::from_row_slice(n, n, &a).lu();
-        let tiny = (1e-15 * scale * f64::EPSILON).max(1e-300);
-        let u = lu.u();
-        (0..n).all(|i| u[(i, i)].abs() > tiny).then_some(Lu(lu))
+        for c in 0..n {
+            let (mut best, mut r) = (0.0, c);
+            for i in c..n {
+                let v = a[i * n + c].abs();
+                if v > best {
+                    best = v;
+                    r = i;
+                }
+            }
+            if best <= 1e-300 || best <= 1e-15 * scale * f64::EPSILON {
+                return None;
+            }
+            if r != c {
+                for j in 0..n {
+                    a.swap(c * n + j, r * n + j);
+                }
+                piv.swap(c, r);
+            }
+            let p = a[c * n + c];
+            for i in c + 1..n {
+                let f = a[i * n + c] / p;
+                a[i * n + c] = f;
+                if f != 0.0 {
+                    for j in c + 1..n {
+                        a[i * n + j] -= f * a[c * n + j];
+                    }
+                }
+            }
+        }
+        Some(Lu { n, a, piv })
     }
 
     /// Solves A x = b.
     pub fn solve(&self, b: &[f64]) -> Vec<f64> {
-        let n = b.len();
-        match self.0.solve(&DVector::from_column_slice(b)) {
-            Some(x) => x.as_slice().to_vec(),
-            // Not reached (the pivots were checked): a non-finite answer fails the caller.
-            None => vec![f64::NAN; n],
+        let n = self.n;
+        let mut x: Vec<f64> = self.piv.iter().map(|&p| b[p]).collect();
+        for i in 0..n {
+            let mut s = x[i];
+            for j in 0..i {
+                s -= self.a[i * n + j] * x[j];
+            }
+            x[i] = s;
         }
+        for i in (0..n).rev() {
+            let mut s = x[i];
+            for j in i + 1..n {
+                s -= self.a[i * n + j] * x[j];
+            }
+            x[i] = s / self.a[i * n + i];
+        }
+        x
     }
 }
 
-/// Cholesky factors of a symmetric positive definite matrix.
-pub(crate) struct Cholesky(nalgebra::Cholesky<f64, Dyn>);
+/// Cholesky factors of a symmetric positive definite matrix: L, lower, row-major.
+pub(crate) struct Cholesky {
+    n: usize,
+    l: Vec<f64>,
+}
 
 impl Cholesky {
     /// Solves A x = b.
     fn solve(&self, b: &[f64]) -> Vec<f64> {
-        self.0
-            .solve(&DVector::from_column_slice(b))
-            .as_slice()
-            .to_vec()
+        let (n, l) = (self.n, &self.l);
+        let mut y = b.to_vec();
+        for i in 0..n {
+            let mut s = y[i];
+            for k in 0..i {
+                s -= l[i * n + k] * y[k];
+            }
+            y[i] = s / l[i * n + i];
+        }
+        for i in (0..n).rev() {
+            let mut s = y[i];
+            for k in i + 1..n {
+                s -= l[k * n + i] * y[k];
+            }
+            y[i] = s / l[i * n + i];
+        }
+        y
     }
 }
 
@@ -156,14 +216,24 @@ impl Cholesky {
 /// `None` when it is not positive definite (a pivot at or below rounding of its diagonal
 /// entry, 1e-13 of it).
 pub(crate) fn cholesky(a: &[f64], n: usize) -> Option<Cholesky> {
-    let c = DMatrix::from_row_slice(n, n, a).cholesky()?;
-    let l = c.l_dirty();
-    (0..n)
-        .all(|i| {
-            let pivot = l[(i, i)] * l[(i, i)];
-            pivot.is_finite() && pivot > 1e-13 * a[i * n + i].abs()
-        })
-        .then_some(Cholesky(c))
+    let mut l = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..=i {
+            let mut s = a[i * n + j];
+            for k in 0..j {
+                s -= l[i * n + k] * l[j * n + k];
+            }
+            if i == j {
+                if !s.is_finite() || s <= 1e-13 * a[i * n + i].abs() {
+                    return None;
+                }
+                l[i * n + i] = s.sqrt();
+            } else {
+                l[i * n + j] = s / l[j * n + j];
+            }
+        }
+    }
+    Some(Cholesky { n, l })
 }
 
 /// Whether the Hessian of an evaluation is positive definite: a minimum over u.
