@@ -41,6 +41,7 @@ pub mod codegen;
 pub mod compare;
 #[allow(missing_docs)] // documented after the concurrent changes land
 pub mod design;
+pub mod device;
 pub mod dynamics;
 pub mod explore;
 pub(crate) mod fold;
@@ -57,3 +58,4 @@ pub mod plot;
 pub mod random;
 #[allow(missing_docs)] // documented after the concurrent changes land
 pub mod report;
+pub mod solver;
