@@ -29,33 +29,23 @@
 //! ```
 #![deny(missing_docs)]
 
-#[allow(missing_docs)] // documented after the concurrent changes land
 pub mod analysis;
-#[allow(missing_docs)] // documented after the concurrent changes land
 pub mod beam;
 #[cfg(feature = "cli")]
-#[allow(missing_docs)] // documented after the concurrent changes land
 pub mod cli;
 pub mod codegen;
-#[allow(missing_docs)] // documented after the concurrent changes land
 pub mod compare;
-#[allow(missing_docs)] // documented after the concurrent changes land
 pub mod design;
 pub mod device;
 pub mod dynamics;
 pub mod explore;
 pub(crate) mod fold;
-#[allow(missing_docs)] // documented after the concurrent changes land
 pub mod force_model;
-#[allow(missing_docs)] // documented after the concurrent changes land
 pub mod model;
 // path.rs's module docs link to the crate-private `fold` module.
-#[allow(missing_docs)] // documented after the concurrent changes land
 #[allow(rustdoc::private_intra_doc_links)]
 pub mod path;
-#[allow(missing_docs)] // documented after the concurrent changes land
 pub mod plot;
 pub mod random;
-#[allow(missing_docs)] // documented after the concurrent changes land
 pub mod report;
 pub mod solver;

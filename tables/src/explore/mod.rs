@@ -23,15 +23,11 @@
 //! rayon; without it, sequentially. The results are the same either way: every device
 //! is analysed on its own, and the Monte Carlo draws each sample from its own stream.
 
-#[allow(missing_docs)] // documented after the concurrent changes land
 pub mod calibrate;
-#[allow(missing_docs)] // documented after the concurrent changes land
 pub mod map;
 pub mod params;
 #[cfg(feature = "png")]
-#[allow(missing_docs)] // documented after the concurrent changes land
 pub mod png;
-#[allow(missing_docs)] // documented after the concurrent changes land
 pub mod variation;
 
 /// `f` applied to every item, in order, on every core when the `parallel` feature is on;
