@@ -42,8 +42,6 @@ pub mod explore;
 pub(crate) mod fold;
 pub mod force_model;
 pub mod model;
-// path.rs's module docs link to the crate-private `fold` module.
-#[allow(rustdoc::private_intra_doc_links)]
 pub mod path;
 pub mod plot;
 pub mod random;

@@ -12,7 +12,7 @@
 //!
 //! For a design without folds the two are the same curve. Both models walk a part's
 //! branch with their own fast path (Newton at fixed x from a predictor) and hand over to
-//! [`crate::fold`]'s arclength continuation where it stops; a fold it locates is a
+//! the crate's arclength continuation (`fold`, private) where it stops; a fold it locates is a
 //! [`Snap`]: the part's state just before and just after, at the fold's x.
 //!
 //! Promises: every point of a path is a minimum over the parts' unknowns (a positive

@@ -2,7 +2,7 @@
 //! ([`CurvePoint`]), which part failed ([`PartName`]) and why ([`SolveError`]), and the
 //! grid of displacements a curve is solved on ([`linspace`]).
 //!
-//! This module imports nothing of the models: [`crate::fold`] (the continuation),
+//! This module imports nothing of the models: the continuation (`fold`, private to the crate),
 //! [`crate::path`] (the loading and return paths), [`crate::model`] (the PRBM) and
 //! [`crate::beam`] (the beam model) all build on it. The models re-export its items
 //! where they were first named (`model::SolveError`, `force_model::CurvePoint`, ...).
