@@ -150,9 +150,12 @@ fn sim_figure(figure: &str, mode: Mode) {
     cfg.record_trace = true;
     let mut sim = Simulation::new(cfg).unwrap();
     let outcomes = sim.run_sequence(&[State::Up, State::Center, State::Down, State::Center]);
+    // The title and subtitle dttm-sim itself writes: what the shuttle did.
+    let (title, mut lines) = trace::headline(State::Center, &outcomes, mode == Mode::OpenLoop);
+    lines.push("a short sequence on the paper's device; seed 1".to_string());
     let svg = trace::to_svg(
-        "dttm-sim: center → up → center → down → center",
-        "a short sequence on the paper's device; seed 1",
+        &title,
+        &lines.join("\n"),
         sim.trace(),
         sim.truth(),
         &outcomes,
