@@ -47,6 +47,7 @@
 
 use crate::hysteresis::SnapInterval;
 use dttm_tables::analysis::{self, Analysis};
+use dttm_tables::curve::{cubic_interval_integral, hermite_cubic, HermiteCurve};
 use dttm_tables::design::{Design, ModelKind};
 use dttm_tables::force_model::{CurvePoint as _, ForceModel, Model, ModelPoint};
 use dttm_tables::model::{PartName, SolveError};
@@ -111,12 +112,11 @@ impl SnapLoop {
 /// One path tabulated on the table's nodes.
 #[derive(Debug, Clone)]
 struct PathTable {
-    /// Per interval, Horner coefficients of F(t), t = (x - x_i) / step in [0, 1].
-    coeffs: Vec<[f64; 4]>,
-    /// Energy at each node, pJ.
-    energy_pj: Vec<f64>,
+    /// The force's cubic Hermite table (Horner coefficients of F(t) per interval,
+    /// t = (x - x_i) / step in [0, 1]), its antiderivative the energy at each node, pJ.
+    curve: HermiteCurve,
     /// The intervals that hold a snap, each split at the model's snap x
-    /// ([`SnapInterval`]; their `coeffs` are the straight line between the nodes, unused
+    /// ([`SnapInterval`]; their cubics are the straight line between the nodes, unused
     /// by the lookups). Empty for a path without snaps.
     snapped: Vec<SnapInterval>,
 }
@@ -125,6 +125,7 @@ impl PathTable {
     /// The table of `path` solved at the nodes `x_i = (i - i0) h`.
     fn of<P: dttm_tables::force_model::CurvePoint>(
         path: &SolvedPath<P>,
+        grid_x0: f64,
         i0: usize,
         h: f64,
     ) -> Self {
@@ -144,12 +145,7 @@ impl PathTable {
                 if snapped(i) {
                     [f0, f1 - f0, 0.0, 0.0]
                 } else {
-                    [
-                        f0,
-                        k0,
-                        3.0 * (f1 - f0) - 2.0 * k0 - k1,
-                        2.0 * (f0 - f1) + k0 + k1,
-                    ]
+                    hermite_cubic(f0, k0, f1, k1)
                 }
             })
             .collect();
@@ -158,7 +154,7 @@ impl PathTable {
         // and at the middle node for the others (the stiffness of a branch diverges at
         // its fold, so the cubics next to a fold are the least accurate: an anchor away
         // from both ends keeps their error from spreading along the stretch).
-        let integral = |c: &[f64; 4]| h * (c[0] + c[1] / 2.0 + c[2] / 3.0 + c[3] / 4.0);
+        let integral = |c: &[f64; 4]| h * cubic_interval_integral(c);
         let mut energy_pj = vec![0.0; pts.len()];
         let mut first = 0;
         for last in 0..pts.len() {
@@ -200,8 +196,7 @@ impl PathTable {
             snapped.push(si);
         }
         PathTable {
-            coeffs,
-            energy_pj,
+            curve: HermiteCurve::from_parts(grid_x0, h, coeffs, energy_pj),
             snapped,
         }
     }
@@ -248,7 +243,6 @@ struct ReturnPath {
 pub struct DenseForceTable {
     x_min_um: f64,
     step_um: f64,
-    inv_step: f64,
     loading: PathTable,
     ret: Option<ReturnPath>,
     /// Every snap of either path, in the table's range.
@@ -340,7 +334,7 @@ impl DenseForceTable {
         let (n_lo, n_hi) = node_span((lo, hi), step_um);
         let xs: Vec<f64> = (-n_lo..=n_hi).map(|i| i as f64 * step_um).collect();
         let path = model.loading_path(&xs)?;
-        let loading = PathTable::of(&path, n_lo as usize, step_um);
+        let loading = PathTable::of(&path, xs[0], n_lo as usize, step_um);
         let snaps = path
             .snaps
             .iter()
@@ -352,7 +346,6 @@ impl DenseForceTable {
         Ok(DenseForceTable {
             x_min_um: xs[0],
             step_um,
-            inv_step: 1.0 / step_um,
             loading,
             ret: None,
             snaps,
@@ -378,13 +371,13 @@ impl DenseForceTable {
             // Not tristable: no outer states to return from; the simulation refuses it.
             return Ok(self);
         };
-        let n = self.loading.coeffs.len();
+        let n = self.loading.curve.intervals();
         let xs: Vec<f64> = (0..=n)
             .map(|i| self.x_min_um + i as f64 * self.step_um)
             .collect();
-        let i0 = (-self.x_min_um * self.inv_step).round() as usize;
+        let i0 = (-self.x_min_um / self.step_um).round() as usize;
         let path = self.model.return_path(&xs, (tri.down_um, tri.up_um))?;
-        let table = PathTable::of(&path, i0, self.step_um);
+        let table = PathTable::of(&path, self.x_min_um, i0, self.step_um);
         self.snaps.extend(
             path.snaps
                 .iter()
@@ -462,13 +455,14 @@ impl DenseForceTable {
 
     /// The loading path's force at every node (to compare the return path with).
     fn loading_node_forces(&self) -> Result<Vec<f64>, SolveError> {
-        let n = self.loading.coeffs.len();
+        let curve = &self.loading.curve;
+        let n = curve.intervals();
         Ok((0..=n)
             .map(|i| {
                 if i < n {
-                    self.loading.coeffs[i][0]
+                    curve.coefficients(i)[0]
                 } else {
-                    let c = &self.loading.coeffs[n - 1];
+                    let c = curve.coefficients(n - 1);
                     c[0] + c[1] + c[2] + c[3]
                 }
             })
@@ -543,10 +537,7 @@ impl DenseForceTable {
 
     /// The table's range, um.
     pub fn range_um(&self) -> (f64, f64) {
-        (
-            self.x_min_um,
-            self.x_min_um + self.step_um * self.loading.coeffs.len() as f64,
-        )
+        self.loading.curve.range()
     }
 
     /// The range it was asked for, um (wider than [`DenseForceTable::range_um`] when the
@@ -562,7 +553,7 @@ impl DenseForceTable {
 
     /// Number of nodes.
     pub fn nodes(&self) -> usize {
-        self.loading.coeffs.len() + 1
+        self.loading.curve.intervals() + 1
     }
 
     /// Wall time its solve took (all tries of [`DenseForceTable::build_within`], and the
@@ -612,23 +603,6 @@ impl DenseForceTable {
     }
 
     #[inline]
-    fn locate(&self, x_um: f64) -> Option<(usize, f64)> {
-        let u = (x_um - self.x_min_um) * self.inv_step;
-        if u.is_nan() || u < 0.0 {
-            return None; // below the range, or NaN
-        }
-        let n = self.loading.coeffs.len();
-        let i = u as usize;
-        if i < n {
-            Some((i, u - i as f64))
-        } else if i == n && u == n as f64 {
-            Some((n - 1, 1.0))
-        } else {
-            None
-        }
-    }
-
-    #[inline]
     fn path(&self, path: PathKind) -> &PathTable {
         match (path, &self.ret) {
             (PathKind::Return, Some(r)) => &r.table,
@@ -646,18 +620,17 @@ impl DenseForceTable {
     /// paths are one); `None` outside the range.
     #[inline]
     pub fn lookup_on(&self, path: PathKind, x_um: f64) -> Option<CurvePoint> {
-        let (i, t) = self.locate(x_um)?;
         let p = self.path(path);
+        let (i, t) = p.curve.locate(x_um)?;
         if let Some(si) = p.snap_interval(i) {
             return Some(CurvePoint {
                 force_un: si.force_un(x_um),
                 stiffness_un_per_um: si.stiffness_un_per_um(x_um),
             });
         }
-        let c = &p.coeffs[i];
         Some(CurvePoint {
-            force_un: c[0] + t * (c[1] + t * (c[2] + t * c[3])),
-            stiffness_un_per_um: (c[1] + t * (2.0 * c[2] + t * 3.0 * c[3])) * self.inv_step,
+            force_un: p.curve.value_at(i, t),
+            stiffness_un_per_um: p.curve.slope_at(i, t),
         })
     }
 
@@ -670,13 +643,12 @@ impl DenseForceTable {
     /// Force on `path`, uN; `None` outside the range (the integrator's hot path).
     #[inline]
     pub fn force_un_on(&self, path: PathKind, x_um: f64) -> Option<f64> {
-        let (i, t) = self.locate(x_um)?;
         let p = self.path(path);
+        let (i, t) = p.curve.locate(x_um)?;
         if let Some(si) = p.snap_interval(i) {
             return Some(si.force_un(x_um));
         }
-        let c = &p.coeffs[i];
-        Some(c[0] + t * (c[1] + t * (c[2] + t * c[3])))
+        Some(p.curve.value_at(i, t))
     }
 
     /// Energy at `x_um` on the loading path, pJ: the integral of the table's force from
@@ -687,14 +659,12 @@ impl DenseForceTable {
 
     /// Energy at `x_um` on `path`, pJ.
     pub fn energy_pj_on(&self, path: PathKind, x_um: f64) -> Option<f64> {
-        let (i, t) = self.locate(x_um)?;
         let p = self.path(path);
+        let (i, t) = p.curve.locate(x_um)?;
         if let Some(si) = p.snap_interval(i) {
             return Some(si.energy_pj(x_um));
         }
-        let c = &p.coeffs[i];
-        let integral = t * (c[0] + t * (c[1] / 2.0 + t * (c[2] / 3.0 + t * c[3] / 4.0)));
-        Some(p.energy_pj[i] + self.step_um * integral)
+        Some(p.curve.antiderivative_at(i, t))
     }
 }
 

@@ -56,6 +56,7 @@
 //! 160 per simulated microsecond.
 
 use crate::force_table::DeviceCurve;
+use dttm_tables::ode::{rk4_step, Motion};
 
 /// Default integration step, us (see the module docs for why).
 pub const DEFAULT_DT_US: f64 = 0.025;
@@ -120,14 +121,9 @@ impl Default for PlantParams {
     }
 }
 
-/// Position and velocity of the shuttle.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Shuttle {
-    /// Displacement, um (positive upwards).
-    pub x_um: f64,
-    /// Velocity, um/us (= m/s).
-    pub v_um_per_us: f64,
-}
+/// Position and velocity of the shuttle (displacement positive upwards): the one
+/// [`dttm_tables::ode::Motion`] of the analysis and the plant.
+pub type Shuttle = Motion;
 
 /// The shuttle on its device, integrated in fixed steps.
 #[derive(Debug, Clone)]
@@ -168,46 +164,26 @@ impl Plant {
         }
     }
 
-    #[inline]
-    fn accel(&mut self, x: f64, v: f64, f_ext: f64) -> f64 {
-        (f_ext - self.curve.force_un(x) - self.params.damping_un_us_per_um * v)
-            / self.params.mass_ng
-    }
-
     /// One RK4 step of `h` us from `s` under the external force sampled at the start, the
-    /// middle and the end of the step.
+    /// middle and the end of the step ([`dttm_tables::ode::rk4_step`]).
     #[inline]
     fn rk4(&mut self, s: Shuttle, h: f64, f_ext_un: [f64; 3]) -> Shuttle {
-        let (x, v) = (s.x_um, s.v_um_per_us);
-        let a1 = self.accel(x, v, f_ext_un[0]);
-        let (x2, v2) = (x + 0.5 * h * v, v + 0.5 * h * a1);
-        let a2 = self.accel(x2, v2, f_ext_un[1]);
-        let (x3, v3) = (x + 0.5 * h * v2, v + 0.5 * h * a2);
-        let a3 = self.accel(x3, v3, f_ext_un[1]);
-        let (x4, v4) = (x + h * v3, v + h * a3);
-        let a4 = self.accel(x4, v4, f_ext_un[2]);
-        Shuttle {
-            x_um: x + h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4),
-            v_um_per_us: v + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
-        }
+        let (m, c) = (self.params.mass_ng, self.params.damping_un_us_per_um);
+        let curve = &mut self.curve;
+        // The device's curve answers everywhere (beyond its table, the model): never None.
+        rk4_step(s, h, m, c, f_ext_un, |x| Some(curve.force_un(x))).unwrap_or(s)
     }
 
     /// As [`Plant::rk4`], with the device's force taken at the stage's position clamped
     /// to `[lo, hi]`: on one branch of a snap only (a stage of the step up to the snap
     /// may land a hair beyond it, where the force has jumped to the new branch's).
     fn rk4_within(&mut self, s: Shuttle, h: f64, f_ext_un: [f64; 3], lo: f64, hi: f64) -> Shuttle {
-        let (x, v) = (s.x_um, s.v_um_per_us);
-        let a1 = self.accel(x.clamp(lo, hi), v, f_ext_un[0]);
-        let (x2, v2) = (x + 0.5 * h * v, v + 0.5 * h * a1);
-        let a2 = self.accel(x2.clamp(lo, hi), v2, f_ext_un[1]);
-        let (x3, v3) = (x + 0.5 * h * v2, v + 0.5 * h * a2);
-        let a3 = self.accel(x3.clamp(lo, hi), v3, f_ext_un[1]);
-        let (x4, v4) = (x + h * v3, v + h * a3);
-        let a4 = self.accel(x4.clamp(lo, hi), v4, f_ext_un[2]);
-        Shuttle {
-            x_um: x + h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4),
-            v_um_per_us: v + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
-        }
+        let (m, c) = (self.params.mass_ng, self.params.damping_un_us_per_um);
+        let curve = &mut self.curve;
+        rk4_step(s, h, m, c, f_ext_un, |x| {
+            Some(curve.force_un(x.clamp(lo, hi)))
+        })
+        .unwrap_or(s)
     }
 
     /// One RK4 step of `dt_us` under the external force `f_ext_un` sampled at the start,

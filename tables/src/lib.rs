@@ -15,6 +15,8 @@
 //! - [`dynamics`]: the shuttle's motion from the design file's `[dynamics]` (mass and
 //!   damping): natural frequencies, ring-down, the center-well crossing time, the
 //!   longest control period, and whether open-loop switching to center can work.
+//! - [`curve`] and [`ode`]: the cubic Hermite table of a curve and the RK4 step of a
+//!   shuttle's motion, shared by [`dynamics`] and the simulator's plant.
 //! - [`codegen`]: the Rust source of a device's tables for `dttm-core` (build scripts).
 //! - [`random`]: the one convention for seeded random streams (Monte Carlo, simulator).
 //! - [`explore`]: design exploration: maps over two parameters, Monte Carlo over process
@@ -39,6 +41,7 @@ pub mod cli;
 pub mod codegen;
 #[allow(missing_docs)] // documented after the concurrent changes land
 pub mod compare;
+pub mod curve;
 #[allow(missing_docs)] // documented after the concurrent changes land
 pub mod design;
 pub mod dynamics;
@@ -48,6 +51,7 @@ pub(crate) mod fold;
 pub mod force_model;
 #[allow(missing_docs)] // documented after the concurrent changes land
 pub mod model;
+pub mod ode;
 // path.rs's module docs link to the crate-private `fold` module.
 #[allow(missing_docs)] // documented after the concurrent changes land
 #[allow(rustdoc::private_intra_doc_links)]
