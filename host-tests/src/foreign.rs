@@ -1,3 +1,6 @@
+//! Independent on purpose: this plant keeps its own integrator and curve, not
+//! dttm-tables' `ode` and `curve` (a check must not share the code it checks).
+//!
 //! Plants the controller was not built for: a shuttle whose force curve comes from another
 //! model or another design than the firmware's tables, or is the table's own curve warped
 //! so that its stable points and points of no return lie elsewhere.

@@ -1,3 +1,6 @@
+//! Independent on purpose: this plant keeps its own integrator and curve, not
+//! dttm-tables' `ode` and `curve` (a check must not share the code it checks).
+//!
 //! An independent plant for the closed-loop controller: a shuttle written apart from the
 //! simulator (dttm-firmware-sim) and from [`crate::foreign`], so that a test of the
 //! controller on it is a test against something the controller was not tuned on.
