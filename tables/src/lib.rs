@@ -15,6 +15,8 @@
 //! - [`dynamics`]: the shuttle's motion from the design file's `[dynamics]` (mass and
 //!   damping): natural frequencies, ring-down, the center-well crossing time, the
 //!   longest control period, and whether open-loop switching to center can work.
+//! - [`curve`] and [`ode`]: the cubic Hermite table of a curve and the RK4 step of a
+//!   shuttle's motion, shared by [`dynamics`] and the simulator's plant.
 //! - [`codegen`]: the Rust source of a device's tables for `dttm-core` (build scripts).
 //! - [`random`]: the one convention for seeded random streams (Monte Carlo, simulator).
 //! - [`explore`]: design exploration: maps over two parameters, Monte Carlo over process
@@ -35,6 +37,7 @@ pub mod beam;
 pub mod cli;
 pub mod codegen;
 pub mod compare;
+pub mod curve;
 pub mod design;
 pub mod device;
 pub mod dynamics;
@@ -42,6 +45,7 @@ pub mod explore;
 pub(crate) mod fold;
 pub mod force_model;
 pub mod model;
+pub mod ode;
 pub mod path;
 pub mod plot;
 pub mod random;
