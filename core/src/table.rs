@@ -251,6 +251,63 @@ pub enum ModelKind {
     Beam,
 }
 
+/// Whether open loop (a constant force held, then released, no sensor) can make one
+/// transition, as the table generator worked it out from the design's dynamics
+/// ([`Dynamics::open_loop`]); [`OpenLoopVerdict::can_work`] says whether open loop
+/// tries it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
+pub enum OpenLoopVerdict {
+    /// Not worked out: open loop is unverified there (and tried). A table without
+    /// dynamics has no verdict at all ([`DeviceTable::open_loop_verdict`] is this for
+    /// every transition); with dynamics, the direct up <-> down push, which the analysis
+    /// does not simulate.
+    Unknown,
+    /// It can work. To center: some of the forces the analysis held across the window
+    /// (less the controller's margin at each edge) and released ends at rest in center.
+    /// Away from center: any force beyond the threshold carries the shuttle over its
+    /// barrier into the outer state, which holds it (not simulated).
+    Works,
+    /// It cannot: the held forces the analysis tried carry the underdamped shuttle
+    /// through the target into the state beyond it (to center: through center into the
+    /// opposite outer state).
+    CarriedThrough,
+    /// It cannot: the window is empty, or narrower than twice the margin the controller
+    /// keeps from its edges; no constant force makes the switch.
+    EmptyWindow,
+    /// It cannot: none of the held forces the analysis tried ends at rest in the target
+    /// (they leave the shuttle where it started, still moving, or out of the model's
+    /// range).
+    NoRest,
+}
+
+impl OpenLoopVerdict {
+    /// Whether open loop tries the transition: it works, or nobody knows.
+    pub const fn can_work(self) -> bool {
+        matches!(self, OpenLoopVerdict::Works | OpenLoopVerdict::Unknown)
+    }
+
+    /// The verdict in a few words, for messages.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            OpenLoopVerdict::Unknown => "not worked out (open loop is unverified)",
+            OpenLoopVerdict::Works => "open loop can make it",
+            OpenLoopVerdict::CarriedThrough => {
+                "a held force carries the underdamped shuttle through the target into the state beyond"
+            }
+            OpenLoopVerdict::EmptyWindow => "no constant force fits its window",
+            OpenLoopVerdict::NoRest => "no held force leaves the shuttle at rest in the target",
+        }
+    }
+}
+
+impl fmt::Display for OpenLoopVerdict {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// The moving structure's dynamics (the design file's `[dynamics]`) and what follows from
 /// them for a controller, worked out by the table generator (`dttm-tables`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -267,6 +324,13 @@ pub struct Dynamics {
     /// The longest control period at which the closed loop can switch this device, us;
     /// `Controller::new` refuses a longer one.
     pub max_period_us: f32,
+    /// Whether open loop can make each transition, in the order of
+    /// [`DeviceTable::windows`] (C->U, C->D, U->C, D->C, U->D, D->U): the switches to
+    /// center from the generator's open-loop analysis (`dttm report`'s "open loop to
+    /// center"), the switches away from center [`OpenLoopVerdict::Works`], the direct
+    /// up <-> down push [`OpenLoopVerdict::Unknown`]. In open loop `Controller::command`
+    /// refuses a command whose route has a leg that cannot work.
+    pub open_loop: [OpenLoopVerdict; 6],
 }
 
 /// For a design whose parts snap (docs/model.md): the return path, the curve a
@@ -312,7 +376,8 @@ pub struct DeviceTable {
     /// force switches the whole population: open loop refuses that transition.
     pub robust_windows: Option<[SwitchWindow; 6]>,
     /// The shuttle's dynamics, when the design file gives them (`None`: unknown; the
-    /// controller then refuses no period for its length).
+    /// controller then refuses no period for its length, and open loop is unverified:
+    /// it tries every switch, [`OpenLoopVerdict::Unknown`]).
     pub dynamics: Option<Dynamics>,
     /// The return path, for a design whose parts snap; `None` when it is the loading
     /// path (`force`).
@@ -361,6 +426,23 @@ impl DeviceTable {
             }
             (State::Down, State::Up) => Some(e.unstable_high_um),
             _ => None,
+        }
+    }
+
+    /// Whether open loop can make the transition `from -> to` ([`Dynamics::open_loop`]);
+    /// [`OpenLoopVerdict::Unknown`] for a table without dynamics, and for `from == to`.
+    pub fn open_loop_verdict(&self, from: State, to: State) -> OpenLoopVerdict {
+        let i = self
+            .windows
+            .iter()
+            .position(|w| w.from == from && w.to == to);
+        match (&self.dynamics, i) {
+            (Some(d), Some(i)) => d
+                .open_loop
+                .get(i)
+                .copied()
+                .unwrap_or(OpenLoopVerdict::Unknown),
+            _ => OpenLoopVerdict::Unknown,
         }
     }
 

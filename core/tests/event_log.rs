@@ -4,7 +4,14 @@ use dttm_core::controller::{
     ActuatorLimits, Controller, ControllerConfig, Event, Inputs, Mode, EVENT_CAPACITY,
 };
 use dttm_core::devices::PAPER_2009;
-use dttm_core::table::State;
+use dttm_core::table::{DeviceTable, State};
+
+/// The paper's tables without their dynamics: no open-loop verdicts, so open loop makes
+/// (unverified) the up -> center switches this log test cycles through.
+static NO_DYNAMICS: DeviceTable = DeviceTable {
+    dynamics: None,
+    ..PAPER_2009
+};
 
 #[test]
 fn a_full_log_drops_the_oldest_and_counts() {
@@ -13,8 +20,8 @@ fn a_full_log_drops_the_oldest_and_counts() {
         max_down_un: 45.0,
         resolution_un: 0.2,
     };
-    let cfg = ControllerConfig::default_for(&PAPER_2009, limits, Mode::OpenLoop);
-    let mut ctrl = Controller::new(&PAPER_2009, cfg, State::Center).unwrap();
+    let cfg = ControllerConfig::default_for(&NO_DYNAMICS, limits, Mode::OpenLoop);
+    let mut ctrl = Controller::new(&NO_DYNAMICS, cfg, State::Center).unwrap();
     let mut now = 0;
     let mut switches = 0u64;
     // Each open-loop leg logs 3 events (started, released, unverified).

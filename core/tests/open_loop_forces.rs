@@ -8,12 +8,20 @@ use dttm_core::controller::{
     Controller, ControllerConfig, ControllerState, Event, Inputs, Mode, Phase,
 };
 use dttm_core::devices::PAPER_2009;
-use dttm_core::table::State;
+use dttm_core::table::{DeviceTable, State};
+
+/// The paper's tables without their dynamics: no open-loop verdicts, so open loop makes
+/// (unverified) every switch, the ones back to center too, whose forces these tests
+/// check (with the dynamics it refuses those: tests/open_loop_verdicts.rs).
+static NO_DYNAMICS: DeviceTable = DeviceTable {
+    dynamics: None,
+    ..PAPER_2009
+};
 
 fn controller(initial: State) -> Controller {
-    let mut cfg = ControllerConfig::default_for(&PAPER_2009, limits(), Mode::OpenLoop);
+    let mut cfg = ControllerConfig::default_for(&NO_DYNAMICS, limits(), Mode::OpenLoop);
     cfg.limits.resolution_un = 0.4;
-    Controller::new(&PAPER_2009, cfg, initial).unwrap()
+    Controller::new(&NO_DYNAMICS, cfg, initial).unwrap()
 }
 
 #[test]

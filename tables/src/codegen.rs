@@ -644,13 +644,18 @@ fn source(
             let _ = writeln!(s, "    dynamics: None,");
         }
         Some(d) => {
+            let verdicts: Vec<String> = open_loop_verdicts(d, tri)
+                .iter()
+                .map(|v| format!("{m}::OpenLoopVerdict::{}", v.variant()))
+                .collect();
             let _ = writeln!(
                 s,
-                "    dynamics: Some({m}::Dynamics {{ mass_ng: {}, damping_un_us_per_um: {}, center_crossing_us: {}, max_period_us: {} }}),",
+                "    dynamics: Some({m}::Dynamics {{ mass_ng: {}, damping_un_us_per_um: {}, center_crossing_us: {}, max_period_us: {}, open_loop: [{}] }}),",
                 lit(d.mass_ng),
                 lit(d.damping_un_us_per_um),
                 lit(d.center_crossing_us),
-                lit(d.max_period_us)
+                lit(d.max_period_us),
+                verdicts.join(", ")
             );
         }
     }
@@ -702,6 +707,83 @@ fn force_table_body(
         let _ = writeln!(s, "{ind}        {},", row.join(", "));
     }
     let _ = writeln!(s, "{ind}    ],");
+}
+
+/// Whether open loop can make a transition: what a generated table's
+/// `Dynamics::open_loop` carries (dttm-core's `table::OpenLoopVerdict`, variant for
+/// variant).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum OpenLoopVerdict {
+    /// Not worked out (the direct up <-> down push); open loop is unverified there.
+    Unknown,
+    /// It can work: to center, some held force of the analysis ends at rest in center;
+    /// away from center, any force beyond the threshold (not simulated).
+    Works,
+    /// It cannot: a held force carries the underdamped shuttle through the target into
+    /// the state beyond it.
+    CarriedThrough,
+    /// It cannot: the window is empty or narrower than twice the controller's margin.
+    EmptyWindow,
+    /// It cannot: no held force ends at rest in the target, none carries it through.
+    NoRest,
+}
+
+impl OpenLoopVerdict {
+    /// The name of dttm-core's variant.
+    pub fn variant(self) -> &'static str {
+        match self {
+            OpenLoopVerdict::Unknown => "Unknown",
+            OpenLoopVerdict::Works => "Works",
+            OpenLoopVerdict::CarriedThrough => "CarriedThrough",
+            OpenLoopVerdict::EmptyWindow => "EmptyWindow",
+            OpenLoopVerdict::NoRest => "NoRest",
+        }
+    }
+}
+
+/// The open-loop verdicts of a tristable device (`tri`) with dynamics `d`, in the order
+/// of `tri.transitions()` (a table's `windows`): up -> center and down -> center from
+/// the analysis's open-loop sweep to center ([`dynamics::OpenLoopToCenter`]): works when
+/// some held force ends at rest in center; else carried through when some force ends in
+/// (or is flung out of the model's range towards) the opposite outer state; else an
+/// empty window when no force fitted it; else no rest. The switches away from center
+/// work with any force beyond the threshold; the direct up <-> down push is not
+/// simulated (unknown).
+pub fn open_loop_verdicts(d: &DeviceDynamics, tri: &Tristable) -> Vec<OpenLoopVerdict> {
+    let to_center = |from: State| {
+        let Some(ol) = d.open_loop_to_center.iter().find(|o| o.from == from) else {
+            return OpenLoopVerdict::Unknown;
+        };
+        if ol.works {
+            return OpenLoopVerdict::Works;
+        }
+        if ol.forces.is_empty() {
+            return OpenLoopVerdict::EmptyWindow;
+        }
+        let far = if from == State::Up {
+            State::Down
+        } else {
+            State::Up
+        };
+        let through = ol.forces.iter().any(|f| match f.ending {
+            dynamics::Ending::Rests(s) => s == far,
+            dynamics::Ending::LeftRange { x_um, .. } => tri.classify(x_um) == far,
+            dynamics::Ending::StillMoving => false,
+        });
+        if through {
+            OpenLoopVerdict::CarriedThrough
+        } else {
+            OpenLoopVerdict::NoRest
+        }
+    };
+    tri.transitions()
+        .iter()
+        .map(|t| match (t.from, t.to) {
+            (State::Center, _) => OpenLoopVerdict::Works,
+            (from, State::Center) => to_center(from),
+            _ => OpenLoopVerdict::Unknown,
+        })
+        .collect()
 }
 
 /// The generated file's comment lines on the dynamics.
@@ -798,10 +880,14 @@ mod tests {
             .expect("the paper's design has [dynamics]");
         assert_eq!(dy.mass_ng, 20.0);
         assert_eq!(dy.damping_un_us_per_um, 0.45);
+        let v = |name: &str| format!("::dttm_core::table::OpenLoopVerdict::{name}");
         let line = format!(
-            "    dynamics: Some(::dttm_core::table::Dynamics {{ mass_ng: 20.0, damping_un_us_per_um: 0.45, center_crossing_us: {}, max_period_us: {} }}),\n",
+            "    dynamics: Some(::dttm_core::table::Dynamics {{ mass_ng: 20.0, damping_un_us_per_um: 0.45, center_crossing_us: {}, max_period_us: {}, open_loop: [{}] }}),\n",
             lit(dy.center_crossing_us),
-            lit(dy.max_period_us)
+            lit(dy.max_period_us),
+            ["Works", "Works", "CarriedThrough", "CarriedThrough", "Unknown", "Unknown"]
+                .map(v)
+                .join(", ")
         );
         assert!(t.source.contains(&line), "no {line:?} in the source");
         assert!(t.source.contains("// Dynamics ([dynamics]): mass 20 ng"));
@@ -821,6 +907,51 @@ mod tests {
             body(&u.source).replace("    dynamics: None,\n", ""),
             body(&t.source)
         );
+    }
+
+    #[test]
+    fn the_paper_table_says_open_loop_cannot_switch_to_center() {
+        let d = Design::paper_2009();
+        let t = generate(&d, &TableOptions::default()).unwrap();
+        let tri = t.analysis.tristable.unwrap();
+        let v = open_loop_verdicts(t.dynamics.as_ref().unwrap(), &tri);
+        let pairs: Vec<(State, State, OpenLoopVerdict)> = tri
+            .transitions()
+            .iter()
+            .zip(&v)
+            .map(|(t, v)| (t.from, t.to, *v))
+            .collect();
+        use OpenLoopVerdict::*;
+        assert_eq!(
+            pairs,
+            [
+                (State::Center, State::Up, Works),
+                (State::Center, State::Down, Works),
+                (State::Up, State::Center, CarriedThrough),
+                (State::Down, State::Center, CarriedThrough),
+                (State::Up, State::Down, Unknown),
+                (State::Down, State::Up, Unknown),
+            ]
+        );
+        // What dttm-core builds in (its `PAPER_2009`) is made the same way, in its crate.
+        let mut opts = TableOptions {
+            ident: "PAPER_2009".into(),
+            crate_path: "crate".into(),
+            ..Default::default()
+        };
+        let core = generate(&d, &opts).unwrap();
+        assert!(core.source.contains(
+            "open_loop: [crate::table::OpenLoopVerdict::Works, crate::table::OpenLoopVerdict::Works, crate::table::OpenLoopVerdict::CarriedThrough, crate::table::OpenLoopVerdict::CarriedThrough, crate::table::OpenLoopVerdict::Unknown, crate::table::OpenLoopVerdict::Unknown] }),"
+        ));
+        // A design whose shuttle is heavily damped comes to rest in center: it works.
+        let mut damped = d.clone();
+        if let Some(dy) = damped.dynamics.as_mut() {
+            dy.damping = Damping::QualityFactor(0.3);
+        }
+        opts.crate_path = "::dttm_core".into();
+        let g = generate(&damped, &opts).unwrap();
+        let v = open_loop_verdicts(g.dynamics.as_ref().unwrap(), &tri);
+        assert_eq!(&v[2..4], &[Works, Works], "{:?}", g.dynamics);
     }
 
     #[test]

@@ -6,7 +6,7 @@ use core::fmt;
 
 use heapless::Deque;
 
-use crate::table::State;
+use crate::table::{OpenLoopVerdict, State};
 
 /// Entries the event log keeps before it drops the oldest (28: with what the closed loop
 /// learns and precomputes for its worst step, the controller keeps within its 1 KiB on
@@ -22,14 +22,28 @@ pub enum CommandError {
     Busy,
     /// Open loop after a fault: the state is unknown; call [`super::Controller::reset`].
     UnknownState,
+    /// Open loop: the command's route has a leg `from -> to` that the table says open
+    /// loop cannot make ([`crate::table::DeviceTable::open_loop_verdict`]), so nothing
+    /// was started and the controller stays where it was.
+    OpenLoopCannot {
+        /// The leg's start.
+        from: State,
+        /// The leg's target.
+        to: State,
+        /// Why not.
+        why: OpenLoopVerdict,
+    },
 }
 
 impl fmt::Display for CommandError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            CommandError::Busy => "a switch is running",
-            CommandError::UnknownState => "the state is unknown after a fault",
-        })
+        match self {
+            CommandError::Busy => f.write_str("a switch is running"),
+            CommandError::UnknownState => f.write_str("the state is unknown after a fault"),
+            CommandError::OpenLoopCannot { from, to, why } => {
+                write!(f, "open loop cannot make {from} -> {to}: {why}")
+            }
+        }
     }
 }
 

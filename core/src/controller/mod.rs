@@ -32,7 +32,11 @@
 //!   ([`ConfigReason::RobustWindowEmpty`]). The state reached is *assumed*: the log
 //!   records [`Event::Unverified`]. In an underdamped device (Q ~ 10) a held step of
 //!   force can overshoot a narrow window (up -> center) into the far state; only a sensor
-//!   tells.
+//!   tells. When the table's dynamics say so ([`DeviceTable::open_loop_verdict`], the
+//!   generator's analysis), [`Controller::command`] refuses a command whose route needs
+//!   such a leg ([`CommandError::OpenLoopCannot`]) instead of starting it and assuming it
+//!   done; a table without dynamics has no verdict, and open loop then tries every
+//!   switch, unverified.
 //! - [`Mode::ClosedLoop`] (position sensor): see [`closed_loop`]. In short: locate the
 //!   shuttle from its readings; drive each leg with the weakest usable force of its
 //!   window, ramped, until the shuttle reaches the leg's release point; release; brake
@@ -617,7 +621,10 @@ impl Controller {
     }
 
     /// Start a switch to `target`. Closed loop: also after a fault (the readings tell
-    /// where the shuttle is). Open loop: refused after a fault until [`reset`].
+    /// where the shuttle is). Open loop: refused after a fault until [`reset`], and
+    /// refused before anything starts ([`CommandError::OpenLoopCannot`], naming the leg
+    /// and why) when a leg of the route is one the table's dynamics say open loop cannot
+    /// make ([`DeviceTable::open_loop_verdict`]).
     ///
     /// [`reset`]: Controller::reset
     pub fn command(&mut self, target: State, now_us: u64) -> Result<(), CommandError> {
@@ -648,6 +655,7 @@ impl Controller {
                 let Some(from) = known else {
                     return Err(CommandError::UnknownState);
                 };
+                self.open_route_possible(from, target)?;
                 self.start_open(job, from, now_us);
             }
         }

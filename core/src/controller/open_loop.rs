@@ -1,9 +1,44 @@
 //! Open loop (no sensor): each leg holds one force inside its window for `hold_us`, then
-//! waits `settle_us` and *assumes* it arrived ([`super::Event::Unverified`]).
+//! waits `settle_us` and *assumes* it arrived ([`super::Event::Unverified`]). A command
+//! whose route has a leg the table's dynamics say open loop cannot make is refused
+//! before it starts ([`CommandError::OpenLoopCannot`]).
 
-use super::{driving, waiting, Activity, Controller, Event, Job, OpenPhase, Outputs, State};
+use super::{
+    driving, waiting, Activity, CommandError, Controller, Event, Job, OpenPhase, Outputs, State,
+};
 
 impl Controller {
+    /// Refuses a command from `from` to `target` whose route has a leg the table says
+    /// open loop cannot make (the legs [`Controller::plan_leg`] would plan: one, or two
+    /// through center for up <-> down unless the route is direct).
+    pub(super) fn open_route_possible(
+        &self,
+        from: State,
+        target: State,
+    ) -> Result<(), CommandError> {
+        let via_center =
+            from != target && from != State::Center && target != State::Center && !self.direct;
+        let legs = if via_center {
+            [(from, State::Center), (State::Center, target)]
+        } else {
+            [(from, target), (target, target)]
+        };
+        for (a, b) in legs {
+            if a == b {
+                continue;
+            }
+            let why = self.table.open_loop_verdict(a, b);
+            if !why.can_work() {
+                return Err(CommandError::OpenLoopCannot {
+                    from: a,
+                    to: b,
+                    why,
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// Starts an open-loop job from `from` (where the shuttle is assumed to rest).
     pub(super) fn start_open(&mut self, mut job: Job, from: State, now_us: u64) {
         let phase = match self.plan_leg(&mut job, from) {
