@@ -28,11 +28,11 @@ use crate::rng::Rng;
 use crate::sensor::{CapacitiveSensor, SensorParams};
 use crate::variation::{DeviceInstance, Variation};
 use dttm_core::controller::{
-    ActuatorLimits, Controller, ControllerConfig, ControllerState, Event, Fault, Inputs, Mode,
-    Outputs, Phase, Reading,
+    ActuatorLimits, CommandError, Controller, ControllerConfig, ControllerState, Event, Fault,
+    Inputs, Mode, Outputs, Phase, Reading,
 };
 use dttm_core::hardware::{ForceActuator, PositionSensor};
-use dttm_core::table::{DeviceTable, State};
+use dttm_core::table::{DeviceTable, OpenLoopVerdict, State};
 use dttm_tables::analysis::{self, Tristable};
 use dttm_tables::design::{Damping, Design, ModelKind};
 use dttm_tables::force_model::{CurvePoint as _, ForceModel, Model};
@@ -270,6 +270,11 @@ pub enum Verdict {
     Wrong,
     /// The switch did not end within the simulation's watchdog time.
     Timeout,
+    /// Open loop: the controller refused the command before starting anything, its
+    /// table saying open loop cannot make a leg of the route
+    /// ([`CommandError::OpenLoopCannot`]); the shuttle stays where it was. Neither a
+    /// success nor a false claim.
+    Refused,
 }
 
 impl Verdict {
@@ -292,6 +297,7 @@ impl Verdict {
             Verdict::Missed => "missed",
             Verdict::Wrong => "WRONG CLAIM",
             Verdict::Timeout => "timeout",
+            Verdict::Refused => "refused",
         }
     }
 }
@@ -664,7 +670,8 @@ impl Simulation {
     }
 
     /// One line on what the firmware carries: its tables' design, model, fingerprint and
-    /// stable and unstable points, and the controller's mode and period.
+    /// stable and unstable points, and the controller's mode and period (open loop: also
+    /// the transitions its tables say it cannot make, or that it is unverified).
     pub fn firmware_summary(&self) -> String {
         let f = self.cfg.firmware;
         let e = &f.equilibria;
@@ -687,8 +694,29 @@ impl Simulation {
             ),
             None => "no dynamics (no period refused for its length)".into(),
         };
+        let open = if self.ctrl_cfg.mode == Mode::OpenLoop {
+            let cannot: Vec<String> = f
+                .windows
+                .iter()
+                .map(|w| (w.from, w.to, f.open_loop_verdict(w.from, w.to)))
+                .filter(|(_, _, v)| !v.can_work())
+                .map(|(from, to, v)| match v {
+                    OpenLoopVerdict::CarriedThrough => {
+                        format!("{from} -> {to} (carried through {to})")
+                    }
+                    v => format!("{from} -> {to} ({v})"),
+                })
+                .collect();
+            match (&f.dynamics, cannot.is_empty()) {
+                (None, _) => "; open loop unverified (no dynamics, no verdicts)".to_string(),
+                (Some(_), true) => String::new(),
+                (Some(_), false) => format!("; open loop refuses {}", cannot.join(", ")),
+            }
+        } else {
+            String::new()
+        };
         format!(
-            "firmware: tables of \"{}\" ({model} model, fingerprint {:016x}); stable {:.3} / {:.3} / {:.3} um, unstable {:.3} / {:.3} um{ret}; {dynamics}; {} loop, control period {} us",
+            "firmware: tables of \"{}\" ({model} model, fingerprint {:016x}); stable {:.3} / {:.3} / {:.3} um, unstable {:.3} / {:.3} um{ret}; {dynamics}; {} loop, control period {} us{open}",
             f.name,
             f.fingerprint,
             e.down_um,
@@ -1031,6 +1059,7 @@ impl Simulation {
         let actual = self.true_state();
         let verdict = match reported {
             None => Verdict::Timeout,
+            Some(Err(Fault::Command(CommandError::OpenLoopCannot { .. }))) => Verdict::Refused,
             Some(Err(_)) => Verdict::FaultReported,
             Some(Ok(s)) if s != actual => Verdict::Wrong,
             Some(Ok(s)) if s != target => Verdict::Missed,
@@ -1082,7 +1111,9 @@ impl Simulation {
         while self.ctrl.pop_event().is_some() {}
     }
 
-    /// Switches to each target in turn, idling `gap_us` between switches.
+    /// Switches to each target in turn, idling `gap_us` between switches. After a
+    /// refused switch the run goes on from where the shuttle really is (a later target
+    /// may then be where it already rests: a switch that moves nothing).
     pub fn run_sequence(&mut self, targets: &[State]) -> Vec<SwitchOutcome> {
         let mut out = Vec::with_capacity(targets.len());
         for (i, &t) in targets.iter().enumerate() {
@@ -1126,6 +1157,17 @@ pub struct Summary {
     pub wrong: usize,
     /// Watchdog timeouts.
     pub timeouts: usize,
+    /// Commands refused before they started (open loop: a leg the table says it cannot
+    /// make).
+    pub refused: usize,
+    /// The legs those refusals named, each once, in the order first refused: (from, to,
+    /// why).
+    pub refused_legs: Vec<(State, State, OpenLoopVerdict)>,
+    /// Switches whose target was where the shuttle already was at their start (after a
+    /// switch that did not go where asked, e.g. a refused one): a success among them
+    /// moved nothing.
+    pub already_there: usize,
+
     /// Simulated time, us.
     pub total_us: u64,
     /// Actuator work, pJ.
@@ -1152,7 +1194,19 @@ impl Summary {
                 Verdict::Missed => s.missed += 1,
                 Verdict::Wrong => s.wrong += 1,
                 Verdict::Timeout => s.timeouts += 1,
+                Verdict::Refused => s.refused += 1,
             }
+            if let Some(Err(Fault::Command(CommandError::OpenLoopCannot { from, to, why }))) =
+                o.reported
+            {
+                if !s.refused_legs.contains(&(from, to, why)) {
+                    s.refused_legs.push((from, to, why));
+                }
+            }
+            if o.from == o.to {
+                s.already_there += 1;
+            }
+
             if o.verdict.is_success() {
                 s.successes += 1;
                 dur += o.duration_us;
@@ -1282,6 +1336,7 @@ pub fn firmware_table_with(
             damping_un_us_per_um: d.damping_un_us_per_um as f32,
             center_crossing_us: d.center_crossing_us as f32,
             max_period_us: d.max_period_us as f32,
+            open_loop: open_loop_verdicts(d, &tri),
         }),
         return_path: g
             .return_path
@@ -1301,6 +1356,24 @@ pub fn firmware_table_with(
     let t: &'static DeviceTable = Box::leak(Box::new(table));
     made.lock().expect("table list").push((key, prov, t));
     Ok(t)
+}
+
+/// The open-loop verdicts the table generator emits for dynamics `d` of `tri`
+/// (`dttm_tables::codegen::open_loop_verdicts`), as dttm-core's type, in table order.
+fn open_loop_verdicts(
+    d: &dttm_tables::dynamics::DeviceDynamics,
+    tri: &Tristable,
+) -> [dttm_core::table::OpenLoopVerdict; 6] {
+    use dttm_core::table::OpenLoopVerdict as Core;
+    use dttm_tables::codegen::OpenLoopVerdict as Gen;
+    let v = dttm_tables::codegen::open_loop_verdicts(d, tri);
+    core::array::from_fn(|i| match v.get(i) {
+        Some(Gen::Works) => Core::Works,
+        Some(Gen::CarriedThrough) => Core::CarriedThrough,
+        Some(Gen::EmptyWindow) => Core::EmptyWindow,
+        Some(Gen::NoRest) => Core::NoRest,
+        Some(Gen::Unknown) | None => Core::Unknown,
+    })
 }
 
 /// The robust windows of the simulator's own population ([`Variation::population`]: the

@@ -211,7 +211,8 @@ pub fn markers(outcomes: &[SwitchOutcome]) -> Vec<Mark> {
             Verdict::FaultReported => Some(MarkKind::FaultReported),
             Verdict::Missed => Some(MarkKind::Missed),
             Verdict::Timeout => Some(MarkKind::Timeout),
-            Verdict::Verified | Verdict::Reached => None,
+            // Nothing started: nothing to mark.
+            Verdict::Verified | Verdict::Reached | Verdict::Refused => None,
         };
         if let Some(k) = kind {
             out.push(mark(k, end));
@@ -317,6 +318,7 @@ pub fn headline(
         (Verdict::FaultReported, "fault reported", "faults reported"),
         (Verdict::Missed, "missed", "missed"),
         (Verdict::Timeout, "timeout", "timeouts"),
+        (Verdict::Refused, "refused", "refused"),
     ] {
         let k = outcomes.iter().filter(|o| o.verdict == v).count();
         if k > 0 {

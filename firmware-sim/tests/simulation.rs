@@ -1,10 +1,10 @@
 //! Whole runs: nominal switching, faults, device variation, the firmware table of a
 //! design file. Fixed seeds; each test runs in well under a few seconds in debug mode.
-use dttm_core::controller::Mode;
-use dttm_core::table::State;
+use dttm_core::controller::{CommandError, Fault, Mode};
+use dttm_core::table::{OpenLoopVerdict, State};
 use dttm_firmware_sim::fault::{FaultKind, FaultSpec, FaultTime};
 use dttm_firmware_sim::sim::{
-    firmware_table_for, random_targets, SimConfig, Simulation, SwitchOutcome, Verdict,
+    firmware_table_for, random_targets, SimConfig, Simulation, Summary, SwitchOutcome, Verdict,
 };
 use dttm_firmware_sim::variation::{Tolerances, Variation};
 use dttm_tables::design::Design;
@@ -20,6 +20,11 @@ fn consistent(o: &SwitchOutcome) {
             assert_eq!(*s, o.to);
         }
         (Some(Ok(s)), Verdict::Missed) => assert_eq!(*s, o.actual),
+        (Some(Err(Fault::Command(CommandError::OpenLoopCannot { .. }))), Verdict::Refused) => {
+            // Nothing started: the shuttle is where it was.
+            assert_eq!(o.actual, o.from);
+            assert!(o.events.is_empty() && o.duration_us == 0, "{o:?}");
+        }
         other => panic!("inconsistent outcome {other:?}"),
     }
 }
@@ -54,6 +59,32 @@ fn open_loop_outcomes_are_judged_against_the_truth() {
     assert_eq!(out[0].verdict, Verdict::Reached);
     // Whatever the controller assumed, the outcome says where the shuttle truly is.
     assert_eq!(out[1].actual, sim.true_state());
+}
+
+#[test]
+fn open_loop_refuses_what_its_table_says_it_cannot_make_and_claims_nothing_false() {
+    let mut sim = Simulation::new(SimConfig::paper(Mode::OpenLoop)).unwrap();
+    let out = sim.run_sequence(&random_targets(12, 3, State::Center));
+    for o in &out {
+        consistent(o);
+    }
+    let s = Summary::of(&out);
+    assert_eq!(s.wrong, 0, "{out:#?}");
+    assert!(s.refused > 0, "{s:?}");
+    assert_eq!(
+        s.successes + s.refused + s.faults + s.missed + s.timeouts,
+        s.switches,
+        "{s:?}"
+    );
+    // Only legs back to center are refused, as the paper's table says.
+    assert!(!s.refused_legs.is_empty());
+    for &(from, to, why) in &s.refused_legs {
+        assert_eq!(to, State::Center, "{s:?}");
+        assert_ne!(from, State::Center);
+        assert_eq!(why, OpenLoopVerdict::CarriedThrough);
+    }
+    // The first switch (center -> up or down) is made and claimed truthfully.
+    assert_eq!(out[0].verdict, Verdict::Reached, "{:?}", out[0]);
 }
 
 fn with_fault(kind: FaultKind, index: usize, offset_us: f64) -> (Vec<SwitchOutcome>, Simulation) {

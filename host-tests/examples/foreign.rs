@@ -16,6 +16,8 @@ static PAPER_DYN: dttm_core::table::DeviceTable = dttm_core::table::DeviceTable 
         damping_un_us_per_um: 0.45,
         center_crossing_us: 4.0,
         max_period_us: 6.0,
+        // Made by hand: no open-loop verdicts (these runs are closed loop).
+        open_loop: [dttm_core::table::OpenLoopVerdict::Unknown; 6],
     }),
     ..dttm_core::devices::PAPER_2009
 };

@@ -7,8 +7,11 @@
 //!
 //! Exit status: 0 when every switch reached its target and the controller said so (closed
 //! loop: verified by its sensor; open loop: the controller assumed it, the simulator
-//! checked it); 1 when any switch failed, reported a fault or made a false claim (in a
-//! `--period-sweep`: at any period, or a period the controller refused); 2 when the
+//! checked it); 1 when any switch failed, reported a fault or made a false claim, or was
+//! refused (open loop: the firmware's table says it cannot make a leg of the route, so
+//! nothing started and the shuttle stayed where it was; not a false claim, but the
+//! switch did not happen) (in a `--period-sweep`: at any period, or a period the
+//! controller refused); 2 when the
 //! simulation could not be set up (a bad file, a device that is not tristable, a control
 //! period the controller refuses or that is not a whole number of microseconds and of
 //! integration steps, a fault scheduled in a switch the run does not make, an output
@@ -21,8 +24,8 @@
 #![allow(rustdoc::broken_intra_doc_links)]
 
 use clap::{Parser, ValueEnum};
-use dttm_core::controller::{Controller, ControllerConfig, Mode};
-use dttm_core::table::{DeviceTable, State};
+use dttm_core::controller::{CommandError, Controller, ControllerConfig, Fault, Mode};
+use dttm_core::table::{DeviceTable, OpenLoopVerdict, State};
 use dttm_firmware_sim::fault::{FaultSpec, FaultTime};
 use dttm_firmware_sim::releases::ReleaseTotals;
 use dttm_firmware_sim::sim::{
@@ -82,7 +85,17 @@ enum VaryArg {
 
 /// Simulate switching a double tensural tristable mechanism with dttm-core's controller.
 #[derive(Debug, Parser)]
-#[command(name = "dttm-sim", version, allow_negative_numbers = true)]
+#[command(
+    name = "dttm-sim",
+    version,
+    allow_negative_numbers = true,
+    after_help = "Exit status: 0 when every switch reached its target and the controller said so; \
+1 when any switch failed, reported a fault, made a false claim or was refused (open loop: \
+the firmware's table says open loop cannot make a leg of the route, so nothing started; \
+a refusal is no false claim, but the switch did not happen), or the controller asked \
+beyond the actuator's limits; 2 when the simulation could not be set up \
+(docs/simulator.md)."
+)]
 struct Args {
     /// States to visit, comma-separated; the shuttle starts at center (a leading
     /// `center` is the starting point, not a switch).
@@ -785,6 +798,9 @@ fn robust_spec(a: &Args) -> Result<&'static RobustSpec, String> {
 fn outcome_line(o: &SwitchOutcome) -> String {
     let reported = match &o.reported {
         Some(Ok(s)) => format!("controller: {s}"),
+        Some(Err(Fault::Command(e @ CommandError::OpenLoopCannot { .. }))) => {
+            format!("controller: refused, nothing started: {e}")
+        }
         Some(Err(f)) => format!("controller: fault ({f})"),
         None => "controller: still running".into(),
     };
@@ -849,9 +865,54 @@ fn releases_line(outcomes: &[SwitchOutcome]) -> String {
     line
 }
 
+/// The refused legs of a run and why, grouped by reason: "up -> center, down -> center:
+/// open loop carries the shuttle through center".
+fn refused_words(s: &Summary) -> String {
+    let mut groups: Vec<(OpenLoopVerdict, State, Vec<String>)> = Vec::new();
+    for &(from, to, why) in &s.refused_legs {
+        let leg = format!("{from} -> {to}");
+        match groups.iter_mut().find(|g| g.0 == why && g.1 == to) {
+            Some(g) => g.2.push(leg),
+            None => groups.push((why, to, vec![leg])),
+        }
+    }
+    let parts: Vec<String> = groups
+        .iter()
+        .map(|(why, to, legs)| {
+            let words = match why {
+                OpenLoopVerdict::CarriedThrough => {
+                    format!("open loop carries the shuttle through {to}")
+                }
+                w => format!("open loop cannot: {w}"),
+            };
+            format!("{}: {words}", legs.join(", "))
+        })
+        .collect();
+    parts.join("; ")
+}
+
+/// ", 1333 refused (up -> center, down -> center: open loop carries the shuttle through
+/// center)", or nothing when none was.
+fn refused_part(s: &Summary) -> String {
+    if s.refused == 0 {
+        String::new()
+    } else {
+        format!(", {} refused ({})", s.refused, refused_words(s))
+    }
+}
+
+/// "; 600 of the switches were to where the shuttle already was", or nothing.
+fn already_part(s: &Summary) -> String {
+    match s.already_there {
+        0 => String::new(),
+        1 => "; 1 switch was to where the shuttle already was".into(),
+        k => format!("; {k} switches were to where the shuttle already was"),
+    }
+}
+
 fn print_summary(s: &Summary) {
     println!(
-        "summary: {} switches, {} reached ({} verified by the sensor), {} faults reported, {} missed, {} false claims, {} timeouts; success rate {:.2} %; {} us simulated, mean successful switch {:.0} us, actuator energy {:.1} pJ, peak force {:.2} uN",
+        "summary: {} switches, {} reached ({} verified by the sensor), {} faults reported, {} missed, {} false claims, {} timeouts{}{}; success rate {:.2} %; {} us simulated, mean successful switch {:.0} us, actuator energy {:.1} pJ, peak force {:.2} uN",
         s.switches,
         s.successes,
         s.verified,
@@ -859,6 +920,8 @@ fn print_summary(s: &Summary) {
         s.missed,
         s.wrong,
         s.timeouts,
+        refused_part(s),
+        already_part(s),
         100.0 * s.success_rate(),
         s.total_us,
         s.mean_success_us,
@@ -1057,12 +1120,21 @@ fn print_by_transition(outcomes: &[SwitchOutcome]) {
                 continue;
             }
             let ok = these.iter().filter(|o| o.verdict.is_success()).count();
+            let refused = these
+                .iter()
+                .filter(|o| o.verdict == dttm_firmware_sim::sim::Verdict::Refused)
+                .count();
             println!(
-                "  {:>6} -> {:<6} {:>6} switches {:>7.2} % reached",
+                "  {:>6} -> {:<6} {:>6} switches {:>7.2} % reached{}",
                 from.as_str(),
                 to.as_str(),
                 these.len(),
-                100.0 * ok as f64 / these.len() as f64
+                100.0 * ok as f64 / these.len() as f64,
+                if refused > 0 {
+                    format!(", {refused} refused")
+                } else {
+                    String::new()
+                }
             );
         }
     }
@@ -1143,7 +1215,7 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
     }
     let mut all_ok = true;
     println!(
-        "{:<7} {:<8} {:>6} {:>8} {:>10} {:>9} {:>7} {:>12} {:>8} {:>10} {:>8}",
+        "{:<7} {:<8} {:>6} {:>8} {:>10} {:>9} {:>7} {:>12} {:>8} {:>8} {:>10} {:>8}",
         "mode",
         "device",
         "period",
@@ -1153,6 +1225,7 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
         "faults",
         "false claims",
         "timeouts",
+        "refused",
         "mean us",
         "wall s"
     );
@@ -1187,7 +1260,7 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
             let t0 = Instant::now();
             let (s, violations, outcomes) = random_run(a, m, v, p, n)?;
             println!(
-                "{:<7} {:<8} {:>6} {:>8} {:>10.2} {:>9} {:>7} {:>12} {:>8} {:>10.0} {:>8.2}",
+                "{:<7} {:<8} {:>6} {:>8} {:>10.2} {:>9} {:>7} {:>12} {:>8} {:>8} {:>10.0} {:>8.2}",
                 mode_s,
                 dev,
                 period,
@@ -1197,9 +1270,18 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
                 s.faults,
                 s.wrong,
                 s.timeouts,
+                s.refused,
                 s.mean_success_us,
                 t0.elapsed().as_secs_f64()
             );
+            if s.refused > 0 {
+                println!(
+                    "  refused {} ({}), nothing started{}",
+                    s.refused,
+                    refused_words(&s),
+                    already_part(&s)
+                );
+            }
             if violations > 0 {
                 println!("  the controller asked beyond the actuator's limits {violations} times");
             }
