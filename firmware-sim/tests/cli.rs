@@ -526,9 +526,17 @@ fn reached_path(text: &str) -> String {
 
 #[test]
 fn the_plot_marks_each_switch_and_its_title_says_what_happened() {
-    // Open loop: the shuttle does not go where it is told on the way back to center.
+    // Open loop: the shuttle does not go where it is told on the way back to center
+    // (tables without dynamics carry no open-loop verdicts, so open loop tries those
+    // switches instead of refusing them).
     let (_, _, out) = trace_rows(
-        &["--sequence", "center,up,down,center,up", "--mode", "open"],
+        &[
+            "--sequence",
+            "center,up,down,center,up",
+            "--mode",
+            "open",
+            "--firmware-without-dynamics",
+        ],
         "plot-open",
     );
     let title = out
