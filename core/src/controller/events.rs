@@ -7,7 +7,7 @@
 use heapless::Deque;
 
 use crate::calibration::{Calibration, CalibrationError};
-use crate::table::State;
+use crate::table::{OpenLoopVerdict, State};
 
 /// Entries the event log keeps before it drops the oldest (28: with what the closed loop
 /// learns and precomputes for its worst step, the controller keeps within its 1 KiB on
@@ -26,6 +26,18 @@ pub enum CommandError {
     /// Open loop after a fault: the state is unknown; call [`super::Controller::reset`].
     #[error("the state is unknown after a fault")]
     UnknownState,
+    /// Open loop: the command's route has a leg `from -> to` that the table says open
+    /// loop cannot make ([`crate::table::DeviceTable::open_loop_verdict`]), so nothing
+    /// was started and the controller stays where it was.
+    #[error("open loop cannot make {from} -> {to}: {why}")]
+    OpenLoopCannot {
+        /// The leg's start.
+        from: State,
+        /// The leg's target.
+        to: State,
+        /// Why not.
+        why: OpenLoopVerdict,
+    },
 }
 
 /// Why [`super::Controller::calibrate`] refused calibrated equilibria. Each variant
