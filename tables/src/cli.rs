@@ -742,23 +742,8 @@ pub fn check_json(
             })
         })
         .collect();
-    let equilibria: Vec<Value> = analysis
-        .equilibria
-        .iter()
-        .map(|e| {
-            json!({
-                "x_um": e.x_um,
-                "kind": e.kind.as_str(),
-                "stiffness_uN_per_um": e.stiffness_un_per_um,
-                "energy_pJ": e.energy_pj,
-            })
-        })
-        .collect();
-    // No return path (no stable state off center): null, never the loading path's.
-    let return_equilibria = analysis.return_from_um.map(|_| {
-        analysis
-            .return_equilibria
-            .iter()
+    let equilibria_json = |list: &[crate::analysis::Equilibrium]| -> Vec<Value> {
+        list.iter()
             .map(|e| {
                 json!({
                     "x_um": e.x_um,
@@ -767,8 +752,13 @@ pub fn check_json(
                     "energy_pJ": e.energy_pj,
                 })
             })
-            .collect::<Vec<Value>>()
-    });
+            .collect()
+    };
+    let equilibria = equilibria_json(&analysis.equilibria);
+    // No return path (no stable state off center): null, never the loading path's.
+    let return_equilibria = analysis
+        .return_from_um
+        .map(|_| equilibria_json(&analysis.return_equilibria));
     let snaps: Vec<Value> = analysis
         .snaps
         .iter()
