@@ -1,0 +1,107 @@
+#!/usr/bin/env bash
+# Builds the STM32F405RG firmware twice (the chip's image, and the image with the
+# in-image plant for QEMU), runs the second on QEMU's netduinoplus2 (an STM32F405RG) and
+# prints its metric, target and check lines and the images' sizes. Exit status 0 only
+# when both built and every check passed. docs/firmware-stm32.md says what QEMU emulates.
+#
+# With the rustup target thumbv7em-none-eabihf installed, plain cargo builds it. Without
+# it, Debian's rustc-web builds `core` for the target from rust-web-src, linked by
+# ld.lld-16 (as firmware/run.sh does); this script installs what it needs.
+#
+#   firmware-stm32/run.sh            # build both, run the QEMU image
+#   BUILD_ONLY=1 firmware-stm32/run.sh   # build both, run nothing
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+cd "$here"
+target=thumbv7em-none-eabihf
+
+need_pkgs=()
+[ "${BUILD_ONLY:-0}" = 1 ] || command -v qemu-system-arm >/dev/null || need_pkgs+=(qemu-system-arm)
+if rustup target list --installed 2>/dev/null | grep -qx "$target"; then
+    mode=rustup
+else
+    mode=build-std
+    [ -x /usr/bin/rustc ] && [ -d /usr/lib/rustlib/src/rust/library/core ] || need_pkgs+=(rustc-web rust-web-src)
+    command -v ld.lld-16 >/dev/null || need_pkgs+=(lld-16)
+fi
+if [ ${#need_pkgs[@]} -gt 0 ]; then
+    echo "firmware-stm32: installing ${need_pkgs[*]}" >&2
+    export DEBIAN_FRONTEND=noninteractive
+    apt-get update -qq
+    apt-get install -y -qq "${need_pkgs[@]}" >/dev/null
+fi
+
+build() {
+    local args=(build --release --target "$target" "$@")
+    if [ "$mode" = rustup ]; then
+        cargo "${args[@]}"
+    else
+        RUSTC=/usr/bin/rustc RUSTC_BOOTSTRAP=1 \
+        CARGO_TARGET_THUMBV7EM_NONE_EABIHF_LINKER=ld.lld-16 \
+            cargo "${args[@]}" -Z build-std=core
+    fi
+}
+
+sizes() {
+    # text = flash (code and read-only data, the vector table included); data + bss = RAM.
+    python3 - "$1" "$2" <<'PY'
+import struct, sys
+path, name = sys.argv[1], sys.argv[2]
+b = open(path, 'rb').read()
+shoff, = struct.unpack_from('<I', b, 0x20)
+shentsize, shnum, shstrndx = struct.unpack_from('<HHH', b, 0x2E)
+secs = [struct.unpack_from('<IIIIIIIIII', b, shoff + i * shentsize) for i in range(shnum)]
+strtab = secs[shstrndx]
+def nm(off):
+    s = strtab[4] + off
+    return b[s:b.index(b'\0', s)].decode()
+flash = ram = 0
+for s in secs:
+    n, typ, flags, size = nm(s[0]), s[1], s[2], s[5]
+    if not flags & 2:            # SHF_ALLOC
+        continue
+    if n in ('.vector_table', '.text', '.rodata', '.data'):
+        flash += size
+    if n in ('.data', '.bss', '.uninit'):
+        ram += size
+print(f"metric {name}_flash {flash} bytes")
+print(f"metric {name}_static_ram {ram} bytes")
+PY
+}
+
+out="$(mktemp)"
+bin="target/$target/release/dttm-firmware-stm32"
+# The chip's image (no plant, no semihosting): what CI builds for the chip.
+build
+cp "$bin" "target/dttm-firmware-stm32-chip.elf"
+echo "check chip_image_builds ok" | tee -a "$out"
+sizes "target/dttm-firmware-stm32-chip.elf" chip_image | tee -a "$out"
+# The QEMU image: the same application over the in-image plant.
+build --features qemu-plant
+cp "$bin" "target/dttm-firmware-stm32-qemu.elf"
+sizes "target/dttm-firmware-stm32-qemu.elf" qemu_image | tee -a "$out"
+
+if [ "${BUILD_ONLY:-0}" = 1 ]; then
+    echo "firmware-stm32: built (BUILD_ONLY=1: not run)"
+    exit 0
+fi
+
+set +e
+# Semihosting output arrives on the emulator's standard error. With -icount shift=0
+# one instruction takes one nanosecond of emulated time.
+timeout 300 qemu-system-arm -machine netduinoplus2 -nographic \
+    -semihosting-config enable=on,target=native -icount shift=0 \
+    -kernel "target/dttm-firmware-stm32-qemu.elf" 2>&1 | tee -a "$out"
+status=${PIPESTATUS[0]}
+set -e
+if [ "$status" -ne 0 ] || grep -q ' FAIL$' "$out" || ! grep -q '^check all ok$' "$out"; then
+    echo "firmware-stm32: FAILED (emulator exit status $status)" >&2
+    exit 1
+fi
+missed=$(grep -c ' MISSED$' "$out" || true)
+if [ "$missed" -gt 0 ]; then
+    echo "firmware-stm32: all checks passed; $missed budget(s) missed:"
+    grep ' MISSED$' "$out"
+else
+    echo "firmware-stm32: all checks passed; every budget met"
+fi
