@@ -88,9 +88,10 @@ fi
 
 set +e
 # Semihosting output arrives on the emulator's standard error. With -icount shift=0
-# one instruction takes one nanosecond of emulated time.
+# one instruction takes one nanosecond of emulated time; sleep=off lets emulated time
+# jump over the idle loop's WFI instead of waiting for it in real time.
 timeout 300 qemu-system-arm -machine netduinoplus2 -nographic \
-    -semihosting-config enable=on,target=native -icount shift=0 \
+    -semihosting-config enable=on,target=native -icount shift=0,sleep=off \
     -kernel "target/dttm-firmware-stm32-qemu.elf" 2>&1 | tee -a "$out"
 status=${PIPESTATUS[0]}
 set -e

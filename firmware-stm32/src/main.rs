@@ -161,7 +161,6 @@ pub struct Ctl {
 }
 
 /// The interrupt's own costs in SysTick ticks (cycles on the chip).
-#[derive(Default)]
 pub struct Stats {
     pub interrupts: u32,
     /// From the handler's first instruction to the duty written (flag, ADC, step, PWM).
@@ -176,7 +175,31 @@ pub struct Stats {
     pub last_entry: Option<u32>,
     pub drive_errors: u32,
     pub peak_force_un: f32,
+    /// The bodies' distribution: bin i counts bodies of 4 i ..= 4 i + 3 ticks (the last
+    /// bin, all longer ones).
+    pub body_bins: [u32; BINS],
 }
+
+impl Default for Stats {
+    fn default() -> Stats {
+        Stats {
+            interrupts: 0,
+            body_sum: 0,
+            body_worst: 0,
+            step_sum: 0,
+            step_worst: 0,
+            gap_sum: 0,
+            gaps: 0,
+            last_entry: None,
+            drive_errors: 0,
+            peak_force_un: 0.0,
+            body_bins: [0; BINS],
+        }
+    }
+}
+
+/// Bins of the interrupt bodies' distribution.
+pub const BINS: usize = 64;
 
 /// The events of one switch, in the order a verified closed-loop switch logs them.
 #[derive(Default)]
@@ -493,6 +516,10 @@ mod app {
             let step = cycles::elapsed(t0, t1);
             s.body_sum += u64::from(body);
             s.body_worst = s.body_worst.max(body);
+            let bin = ((body / 4) as usize).min(BINS - 1);
+            if let Some(b) = s.body_bins.get_mut(bin) {
+                *b += 1;
+            }
             s.step_sum += u64::from(step);
             s.step_worst = s.step_worst.max(step);
             if let Some(last) = s.last_entry {
@@ -662,6 +689,19 @@ fn report_and_exit(
     // The period's cycles at 168 MHz: an instruction a cycle is the best a Cortex-M4F
     // does out of flash with the ART accelerator (docs/firmware-stm32.md).
     let budget = 168.0 * 2.0;
+    // How many interrupts would have overrun a 2 us period, at an instruction a cycle.
+    let over = |instr: f32| -> u32 {
+        let mut n = 0;
+        for (i, b) in stats.body_bins.iter().enumerate() {
+            // A bin counts when its shortest body is over the limit.
+            if (4 * i) as f32 * ipt > instr {
+                n += *b;
+            }
+        }
+        n
+    };
+    metric_u("interrupts_over_336_instr", over(336.0), "interrupts");
+    metric_u("interrupts_over_168_instr", over(168.0), "interrupts");
     target("instructions_per_interrupt_worst_at_168MHz_2us", body_worst, budget, "instr");
     target("instructions_per_interrupt_worst_at_84MHz_2us", body_worst, 84.0 * 2.0, "instr");
     metric_u(
