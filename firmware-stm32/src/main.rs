@@ -294,11 +294,37 @@ fn write_trit(ctl: &mut impl rtic::Mutex<T = Ctl>, req: WriteRequest) -> WriteOu
         return WriteOutcome::ReadBackWrong;
     }
     NvJournal::put(None);
-    WriteOutcome::Verified
+    // The write the memory reported as cut short at its start is done now.
+    ctl.lock(|c| {
+        if c.mem.interrupted().map(|w| w.cell) == Some(req.cell) {
+            let _ = c.mem.forget_interrupted();
+        }
+    });
+    if seen.verified == Some(req.target) {
+        WriteOutcome::Verified
+    } else {
+        WriteOutcome::Settled
+    }
+}
+
+/// Learns where the shuttle rests from the interrupt's latest reading, once the drives
+/// have been idle `settle_us`, and tells the controller (at power-up, its state is not
+/// known). Whether a rest was found.
+fn learn_rest(ctl: &mut impl rtic::Mutex<T = Ctl>, settle_us: u64) -> bool {
+    wait_us(ctl, settle_us);
+    ctl.lock(|c| {
+        let table = c.mem.controller().table();
+        match c.sample.and_then(|r| table.classify(r.x_um).ok()) {
+            Some(rest) => {
+                c.mem.controller().reset(rest);
+                true
+            }
+            None => false,
+        }
+    })
 }
 
 /// Waits (sleeping between interrupts) until the controller's clock has advanced `us`.
-#[cfg(feature = "qemu-plant")]
 fn wait_us(ctl: &mut impl rtic::Mutex<T = Ctl>, us: u64) {
     let end = ctl.lock(|c| c.now_us) + us;
     while ctl.lock(|c| c.now_us) < end {
@@ -410,7 +436,8 @@ mod app {
             Ok(c) => c,
             Err(_) => halt("firmware-stm32: the controller refused its configuration"),
         };
-        let (mem, _interrupted) = match TritMemory::start(ctrl, NvJournal) {
+        // An interrupted write is in `mem.interrupted()`; the main loop rewrites it.
+        let (mem, _) = match TritMemory::start(ctrl, NvJournal) {
             Ok(m) => m,
             Err(_) => halt("firmware-stm32: the journal cannot be read"),
         };
@@ -461,7 +488,8 @@ mod app {
             unsafe {
                 let tim2 = &*pac::TIM2::ptr();
                 let arr = tim2.arr().read().bits();
-                tim2.ccr2().write(|w| w.bits(arr.saturating_add(1).saturating_sub(lead)));
+                tim2.ccr2()
+                    .write(|w| w.bits(arr.saturating_add(1).saturating_sub(lead)));
                 tim2.ccmr1_output().modify(|_, w| w.oc2m().bits(0b111));
                 tim2.ccer().modify(|_, w| w.cc2e().set_bit());
             }
@@ -530,7 +558,11 @@ mod app {
             if !driven {
                 s.drive_errors += 1;
             }
-            let f = if out.force_un < 0.0 { -out.force_un } else { out.force_un };
+            let f = if out.force_un < 0.0 {
+                -out.force_un
+            } else {
+                out.force_un
+            };
             if f > s.peak_force_un {
                 s.peak_force_un = f;
             }
@@ -543,6 +575,15 @@ mod app {
     fn idle(cx: idle::Context) -> ! {
         let mut ctl = cx.shared.ctl;
         let (mut producer, mut consumer) = cx.local.queue.split();
+        // Power-up: where does the shuttle rest (a few periods of readings), and was a
+        // write cut short? That one is rewritten first.
+        let _ = learn_rest(&mut ctl, 20);
+        if let Some(w) = ctl.lock(|c| c.mem.interrupted()) {
+            let _ = producer.enqueue(WriteRequest {
+                cell: w.cell,
+                target: w.target,
+            });
+        }
         for target in DEMO {
             let _ = producer.enqueue(WriteRequest { cell: 0, target });
         }
@@ -625,21 +666,14 @@ fn power_loss(ctl: &mut impl rtic::Mutex<T = Ctl>) -> PowerLoss {
         }
         Err(_) => false,
     };
-    // The new controller drives nothing; once the shuttle rests, it learns where.
-    wait_us(ctl, 3_000);
-    let rest = ctl.lock(|c| {
-        let table = c.mem.controller().table();
-        c.sample.and_then(|r| table.classify(r.x_um).ok())
-    });
-    let Some(rest) = rest else {
-        return PowerLoss {
-            reported,
-            rewritten: false,
-        };
-    };
-    ctl.lock(|c| c.mem.controller().reset(rest));
-    let rewritten = matches!(write_trit(ctl, req), WriteOutcome::Verified | WriteOutcome::Settled)
-        && ctl.lock(|c| c.mem.forget_interrupted().is_ok() && c.mem.interrupted().is_none());
+    // The new controller drives nothing; once the shuttle rests, it learns where, and
+    // the interrupted write is rewritten (which closes the memory's report of it).
+    let rewritten = learn_rest(ctl, 3_000)
+        && matches!(
+            write_trit(ctl, req),
+            WriteOutcome::Verified | WriteOutcome::Settled
+        )
+        && ctl.lock(|c| c.mem.interrupted().is_none());
     PowerLoss {
         reported,
         rewritten,
@@ -684,7 +718,11 @@ fn report_and_exit(
     metric("instructions_per_interrupt", body_mean, "instr");
     metric("instructions_per_interrupt_worst", body_worst, "instr");
     metric("instructions_per_controller_step", step_mean, "instr");
-    metric("instructions_per_controller_step_worst", step_worst, "instr");
+    metric(
+        "instructions_per_controller_step_worst",
+        step_worst,
+        "instr",
+    );
     metric("instructions_resolution", ipt, "instr");
     // The period's cycles at 168 MHz: an instruction a cycle is the best a Cortex-M4F
     // does out of flash with the ART accelerator (docs/firmware-stm32.md).
@@ -702,8 +740,18 @@ fn report_and_exit(
     };
     metric_u("interrupts_over_336_instr", over(336.0), "interrupts");
     metric_u("interrupts_over_168_instr", over(168.0), "interrupts");
-    target("instructions_per_interrupt_worst_at_168MHz_2us", body_worst, budget, "instr");
-    target("instructions_per_interrupt_worst_at_84MHz_2us", body_worst, 84.0 * 2.0, "instr");
+    target(
+        "instructions_per_interrupt_worst_at_168MHz_2us",
+        body_worst,
+        budget,
+        "instr",
+    );
+    target(
+        "instructions_per_interrupt_worst_at_84MHz_2us",
+        body_worst,
+        84.0 * 2.0,
+        "instr",
+    );
     metric_u(
         "controller_state_ram",
         core::mem::size_of::<Controller>() as u32,
@@ -726,7 +774,10 @@ fn report_and_exit(
     let mut on_verified = 0;
     for (o, name) in outcomes.iter().zip(names) {
         on_verified += u32::from(*o == WriteOutcome::Verified);
-        if !check(name, matches!(o, WriteOutcome::Verified | WriteOutcome::Settled)) {
+        if !check(
+            name,
+            matches!(o, WriteOutcome::Verified | WriteOutcome::Settled),
+        ) {
             ok = false;
             report::note(match o {
                 WriteOutcome::Verified | WriteOutcome::Settled => "",
@@ -741,7 +792,10 @@ fn report_and_exit(
     ok &= check("interrupted_write_reported", lost.reported);
     ok &= check("interrupted_write_rewritten", lost.rewritten);
     ok &= check("drives_never_refused", stats.drive_errors == 0);
-    ok &= check("forces_within_reach", stats.peak_force_un <= 45.0 * (1.0 + 1e-6));
+    ok &= check(
+        "forces_within_reach",
+        stats.peak_force_un <= 45.0 * (1.0 + 1e-6),
+    );
     ok &= check("all", ok);
     report::exit(ok)
 }

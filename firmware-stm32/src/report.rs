@@ -38,7 +38,10 @@ pub struct Line {
 
 impl Line {
     pub const fn new() -> Line {
-        Line { buf: [0; 160], len: 0 }
+        Line {
+            buf: [0; 160],
+            len: 0,
+        }
     }
 
     fn byte(&mut self, b: u8) -> &mut Self {
@@ -92,7 +95,9 @@ impl Line {
             return self.s("inf");
         }
         let tenths = (a * 10.0 + 0.5) as u32;
-        self.u(tenths / 10).byte(b'.').byte(b'0' + (tenths % 10) as u8)
+        self.u(tenths / 10)
+            .byte(b'.')
+            .byte(b'0' + (tenths % 10) as u8)
     }
 
     /// Writes the line with a newline to the host and clears it.
@@ -113,11 +118,25 @@ impl Line {
 }
 
 pub fn metric(name: &str, value: f32, unit: &str) {
-    Line::new().s("metric ").s(name).s(" ").f(value).s(" ").s(unit).emit();
+    Line::new()
+        .s("metric ")
+        .s(name)
+        .s(" ")
+        .f(value)
+        .s(" ")
+        .s(unit)
+        .emit();
 }
 
 pub fn metric_u(name: &str, value: u32, unit: &str) {
-    Line::new().s("metric ").s(name).s(" ").u(value).s(" ").s(unit).emit();
+    Line::new()
+        .s("metric ")
+        .s(name)
+        .s(" ")
+        .u(value)
+        .s(" ")
+        .s(unit)
+        .emit();
 }
 
 /// `target NAME VALUE <= LIMIT UNIT met|MISSED` (a missed budget is reported, not failed).
@@ -138,7 +157,11 @@ pub fn target(name: &str, value: f32, limit: f32, unit: &str) -> bool {
 }
 
 pub fn check(name: &str, ok: bool) -> bool {
-    Line::new().s("check ").s(name).s(if ok { " ok" } else { " FAIL" }).emit();
+    Line::new()
+        .s("check ")
+        .s(name)
+        .s(if ok { " ok" } else { " FAIL" })
+        .emit();
     ok
 }
 
