@@ -36,15 +36,23 @@ use dttm_core::table::State;
 
 /// The controller's work of one control period: the only call of dttm-core's controller
 /// in the interrupt. When dttm-core splits `step` into an interrupt step and a main-loop
-/// `service`, this line becomes the interrupt step, and [`serve_controller`] (idle) gains
-/// the `service` call.
+/// call (`isr_step` and `service`), this line becomes `ctrl.isr_step(..)`, and the marked
+/// line of [`serve_controller`] calls `service`.
 #[inline(always)]
 fn control_step(ctrl: &mut Controller, now_us: u64, position: Option<Reading>) -> Outputs {
     ctrl.step(now_us, Inputs { position })
 }
 
-/// The controller's work of the main loop: its events, drained into `seen`.
-fn serve_controller(ctrl: &mut Controller, seen: &mut SwitchEvents) {
+/// The controller's work of the main loop, called each time the main loop wakes during
+/// a switch: the outcome of the switch if this call ended it, and the events, drained
+/// into `seen`. Today `step` (in the interrupt) does all of it but the events.
+fn serve_controller(
+    ctrl: &mut Controller,
+    now_us: u64,
+    seen: &mut SwitchEvents,
+) -> Option<Result<State, Fault>> {
+    // With the split API this line becomes `let done = ctrl.service(now_us);`.
+    let (done, _) = (None, now_us);
     while let Some(e) = ctrl.pop_event() {
         #[cfg(feature = "qemu-plant")]
         {
@@ -55,6 +63,7 @@ fn serve_controller(ctrl: &mut Controller, seen: &mut SwitchEvents) {
         }
         seen.note(&e);
     }
+    done
 }
 
 /// One memory cell.
@@ -268,8 +277,11 @@ fn write_trit(ctl: &mut impl rtic::Mutex<T = Ctl>, req: WriteRequest) -> WriteOu
     let mut seen = SwitchEvents::default();
     let done = loop {
         let (done, now) = ctl.lock(|c| {
-            serve_controller(c.mem.controller(), &mut seen);
-            (c.done.take(), c.now_us)
+            let now = c.now_us;
+            if let Some(d) = serve_controller(c.mem.controller(), now, &mut seen) {
+                c.done = Some(d);
+            }
+            (c.done.take(), now)
         });
         if let Some(d) = done {
             break d;
@@ -279,7 +291,7 @@ fn write_trit(ctl: &mut impl rtic::Mutex<T = Ctl>, req: WriteRequest) -> WriteOu
         }
         cortex_m::asm::wfi();
     };
-    ctl.lock(|c| serve_controller(c.mem.controller(), &mut seen));
+    ctl.lock(|c| serve_controller(c.mem.controller(), c.now_us, &mut seen));
     // A switch is done when the controller says it reached the target and the cell reads
     // it back. Its last leg's rest usually logs `Verified`; a leg to center that
     // overshoots into the final target ends the switch on a `Settled` rest instead.
@@ -609,7 +621,7 @@ mod app {
                     let _ = write_trit(&mut ctl, req);
                 }
                 let mut seen = SwitchEvents::default();
-                ctl.lock(|c| serve_controller(c.mem.controller(), &mut seen));
+                ctl.lock(|c| serve_controller(c.mem.controller(), c.now_us, &mut seen));
                 cortex_m::asm::wfi();
             }
         }
