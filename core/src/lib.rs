@@ -137,11 +137,14 @@
 )]
 
 pub mod calibration;
+pub mod commissioning;
 pub mod controller;
 pub mod hardware;
 pub mod math;
 pub mod memory;
 pub mod table;
+
+pub use commissioning::{CommissionConfig, CommissionError, Commissioner, Record};
 
 /// Build-time tables of known devices.
 pub mod devices {

@@ -22,3 +22,4 @@ pub fn paper_with_frame_arm(a_um: f64) -> Design {
 
 pub mod foreign;
 pub mod independent;
+pub mod warped;
