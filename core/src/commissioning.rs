@@ -1405,3 +1405,160 @@ impl<'t> Commissioner<'t> {
         });
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::controller::{Controller, ControllerConfig, Mode};
+    use crate::devices::PAPER_2009;
+
+    const LIMITS: ActuatorLimits = ActuatorLimits {
+        max_up_un: 57.0,
+        max_down_un: 57.0,
+        resolution_un: 0.11,
+    };
+
+    /// A record with the table's own figures.
+    fn table_record() -> Record {
+        let e = &PAPER_2009.equilibria;
+        let w = |from, to| *PAPER_2009.window(from, to).unwrap();
+        use State::{Center as C, Down as D, Up as U};
+        Record {
+            version: RECORD_VERSION,
+            table_fingerprint: PAPER_2009.fingerprint,
+            stable_um: PerState::from_array([e.down_um, e.center_um, e.up_um]),
+            stiffness_un_per_um: PerState::from_array([0.74, 2.69, 0.74]),
+            threshold_un: PerLeg::from_array([
+                w(C, U).force_min_un.unwrap(),
+                w(C, D).force_max_un.unwrap(),
+                w(U, C).force_max_un.unwrap(),
+                w(D, C).force_min_un.unwrap(),
+            ]),
+            point_of_no_return_um: PerLeg::from_array([
+                e.unstable_high_um,
+                e.unstable_low_um,
+                e.unstable_high_um,
+                e.unstable_low_um,
+            ]),
+            duration_us: 60_000,
+            pulses: 70,
+        }
+    }
+
+    #[test]
+    fn record_bytes_round_trip_and_refusals() {
+        let r = table_record();
+        assert!(r.is_valid());
+        let b = r.to_bytes();
+        assert_eq!(&b[..4], b"DTCM");
+        assert_eq!(Record::from_bytes(&b), Ok(r));
+        let mut bad = b;
+        bad[30] ^= 0x01;
+        assert_eq!(Record::from_bytes(&bad), Err(RecordError::BadCheck));
+        assert_eq!(Record::from_bytes(&b[..10]), Err(RecordError::TooShort));
+        assert_eq!(Record::from_bytes(&[0; 84]), Err(RecordError::NoRecord));
+        let mut nan = r;
+        nan.stable_um.up = f32::NAN;
+        assert!(!nan.is_valid());
+        assert_eq!(
+            Record::from_bytes(&nan.to_bytes()),
+            Err(RecordError::Invalid)
+        );
+        let mut v2 = r;
+        v2.version = 2;
+        assert_eq!(
+            Record::from_bytes(&v2.to_bytes()),
+            Err(RecordError::Version(2))
+        );
+    }
+
+    #[test]
+    fn the_table_own_record_makes_the_table_windows_and_a_usable_controller() {
+        let r = table_record();
+        let t = r.commissioned_table(&PAPER_2009).unwrap();
+        assert_eq!(t.equilibria, PAPER_2009.equilibria);
+        assert_eq!(t.windows, PAPER_2009.windows);
+        let t: &'static DeviceTable = Box::leak(Box::new(t));
+        let cfg = ControllerConfig::default_for(t, LIMITS, Mode::ClosedLoop);
+        assert!(Controller::new(t, cfg, State::Center).is_ok());
+        let mut other = PAPER_2009;
+        other.fingerprint ^= 1;
+        assert_eq!(
+            r.commissioned_table(&other),
+            Err(CommissionError::OtherTables)
+        );
+    }
+
+    #[test]
+    fn a_bad_configuration_ends_at_the_first_step_once() {
+        let mut cfg = CommissionConfig::default_for(&PAPER_2009, LIMITS);
+        cfg.stiffness_step_un = 100.0; // beyond the actuator
+        let mut c = Commissioner::new(&PAPER_2009, cfg);
+        let out = c.step(0, None);
+        assert_eq!(out.done, Some(Err(CommissionError::BadConfig)));
+        assert_eq!(out.force_un, 0.0);
+        let out = c.step(2, None);
+        assert_eq!(out.done, None);
+        assert_eq!(out.next_step_at_us, u64::MAX);
+        assert!(c.is_done());
+    }
+
+    #[test]
+    fn every_reading_has_an_answer_within_the_limits() {
+        let cfg = CommissionConfig::default_for(&PAPER_2009, LIMITS);
+        let odd = [
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            1e30,
+            -1e30,
+            0.0,
+            49.0,
+        ];
+        for (i, &x) in odd.iter().enumerate() {
+            let mut c = Commissioner::new(&PAPER_2009, cfg);
+            let mut ended = 0;
+            for k in 0..5_000_u64 {
+                let now = 2 * k;
+                let x = if k < 3 { 0.0 } else { x };
+                let out = c.step(
+                    now,
+                    Some(Reading {
+                        x_um: x,
+                        at_us: now,
+                    }),
+                );
+                assert!(out.force_un.is_finite(), "{i}");
+                assert!(out.force_un.abs() <= 57.0, "{i}");
+                ended += usize::from(out.done.is_some());
+            }
+            // A NaN, an infinity, a reading beyond full scale end it; a shuttle that
+            // never moves is stuck.
+            assert_eq!(ended, 1, "reading {x}");
+            assert!(c.result().is_some_and(|r| r.is_err()), "reading {x}");
+        }
+    }
+
+    #[test]
+    fn no_reading_is_a_stale_sensor() {
+        let cfg = CommissionConfig::default_for(&PAPER_2009, LIMITS);
+        let mut c = Commissioner::new(&PAPER_2009, cfg);
+        let mut done = None;
+        for k in 0..100_u64 {
+            if let Some(d) = c.step(2 * k, None).done {
+                done = Some(d);
+                break;
+            }
+        }
+        assert_eq!(done, Some(Err(CommissionError::SensorStale)));
+        let mut c = Commissioner::new(&PAPER_2009, cfg);
+        let out = c.step(
+            0,
+            Some(Reading {
+                x_um: 0.0,
+                at_us: 10,
+            }),
+        );
+        assert_eq!(out.done, Some(Err(CommissionError::SensorStale)));
+    }
+}
