@@ -84,7 +84,7 @@ const SPEED_SPAN: usize = 4;
 /// The longest pulse, as a multiple of `pulse_us`, before a leg is beyond reach.
 const MAX_PULSE_DOUBLINGS: u32 = 5;
 /// Until a pulse goes on, each is this many times the last that fell back.
-const GROWTH: f32 = 1.5;
+const GROWTH: f32 = 1.3;
 /// A move (a pulse known to switch) is this much stronger than the weakest pulse that
 /// switched, and this much more after each move that did not.
 const MOVE_BOOST: f32 = 0.03;
@@ -149,7 +149,8 @@ impl CommissionConfig {
     /// 0.01 uN/us, a stiffness step of 5 % of the weakest table threshold, force changes
     /// over 50 us, still within 0.1 um for 100 us, rests averaged over 200 us, 20 ms to
     /// come to rest, departure at 0.05 um/us, pulses of two periods bisected to 0.01 uN
-    /// (or the actuator's resolution), 48 pulses per leg, the sensor's full scale at the
+    /// (an actuator coarser than that ends between two of its adjacent levels), 48
+    /// pulses per leg, the sensor's full scale at the
     /// table's range widened by a quarter, stale after 20 us, 2 s in all.
     pub fn default_for(table: &DeviceTable, limits: ActuatorLimits) -> CommissionConfig {
         let period_us = match &table.dynamics {
@@ -197,7 +198,7 @@ impl CommissionConfig {
             settle_timeout_us: 20_000,
             depart_speed_um_per_us: 0.05,
             pulse_us: 2 * period_us,
-            pulse_tolerance_un: math::max(0.01, res),
+            pulse_tolerance_un: 0.01,
             max_trials: 48,
             sensor_full_scale_um: full_scale,
             stale_after_us: 20,
@@ -1188,7 +1189,15 @@ impl<'t> Commissioner<'t> {
                 let Some(l) = self.legs.get_mut(leg) else {
                     return;
                 };
-                if s == from {
+                // Beyond the table's stable point of the target is beyond the point of
+                // no return, whatever brought the shuttle back (a travel stop, say).
+                let target = self.table.equilibria.position_um(to);
+                let beyond = if upwards {
+                    reach > target
+                } else {
+                    reach < target
+                };
+                if s == from && !beyond {
                     l.lo_un = math::max(l.lo_un, a);
                     let farther = if upwards {
                         l.reach_um.is_nan() || reach > l.reach_um
@@ -1197,17 +1206,6 @@ impl<'t> Commissioner<'t> {
                     };
                     if farther {
                         l.reach_um = reach;
-                    }
-                    // Beyond the table's stable point of the target and back: no such
-                    // state.
-                    let target = self.table.equilibria.position_um(to);
-                    let beyond = if upwards {
-                        reach > target
-                    } else {
-                        reach < target
-                    };
-                    if beyond {
-                        return self.fail(CommissionError::NotTristable { from, to });
                     }
                 } else {
                     l.hi_un = math::min(l.hi_un, a);

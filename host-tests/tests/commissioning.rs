@@ -21,8 +21,11 @@ use dttm_core::commissioning::{CommissionConfig, CommissionError, Record, Record
 use dttm_core::controller::{ActuatorLimits, Controller, ControllerConfig, Mode};
 use dttm_core::devices::PAPER_2009;
 use dttm_core::table::{DeviceTable, State};
+use dttm_firmware_sim::actuator::{ActuatorParams, CombDriveModel};
 use dttm_firmware_sim::force_table::{DenseForceTable, DeviceCurve};
 use dttm_firmware_sim::plant::{Plant as SimPlant, PlantParams, DEFAULT_DT_US};
+use dttm_firmware_sim::rng::Rng;
+use dttm_firmware_sim::sensor::{CapacitiveSensor, SensorParams};
 use dttm_firmware_sim::variation::{Tolerances, Variation};
 use dttm_host_tests::foreign::{random_switches, Curve, Plant};
 use dttm_host_tests::warped::{
@@ -82,8 +85,10 @@ fn leaked(t: DeviceTable) -> &'static DeviceTable {
 }
 
 /// Compares a record with the truth: stable points within 0.1 um, thresholds within 2 %,
-/// points of no return within 0.3 um.
-fn check_against(r: &Record, t: &Truth, what: &str) -> Vec<String> {
+/// the record's points of no return (each side's unstable point,
+/// `Record::equilibria`) within 0.3 um, and each leg's own figure (a one-sided bound:
+/// the leg from center reaches the saddle from center's side) within `leg_um`.
+fn check_against(r: &Record, t: &Truth, what: &str, leg_um: f64) -> Vec<String> {
     let mut bad = Vec::new();
     let e = t.equilibria;
     let s = [
@@ -111,10 +116,20 @@ fn check_against(r: &Record, t: &Truth, what: &str) -> Vec<String> {
             ));
         }
         let p = f64::from(r.point_of_no_return_um.get(from, to).unwrap());
-        if (p - pnr).abs() > 0.3 {
+        if (p - pnr).abs() > leg_um {
             bad.push(format!(
                 "{what}: {from}->{to} point of no return {p:.3} against {pnr:.3}"
             ));
+        }
+    }
+    let q = r.equilibria();
+    for (m, x, side) in [
+        (q.unstable_low_um, e[1], "u-"),
+        (q.unstable_high_um, e[3], "u+"),
+    ] {
+        let m = f64::from(m);
+        if (m - x).abs() > 0.3 {
+            bad.push(format!("{what}: {side} {m:.3} against {x:.3}"));
         }
     }
     bad
@@ -129,7 +144,7 @@ fn warped_device_is_measured_within_the_tolerances() {
     let (r, us) = commission_plant(&mut plant);
     let r = r.expect("commissioned");
     eprintln!("record {r:?} in {us} us; truth {truth:?}");
-    let bad = check_against(&r, &truth, "warped");
+    let bad = check_against(&r, &truth, "warped", 0.3);
     assert!(bad.is_empty(), "{bad:#?}");
     assert_eq!(plant.state(), State::Center, "ends in center");
 }
@@ -180,7 +195,7 @@ fn check_sim(v: Variation) -> Vec<String> {
                 "{what}: {us} us, {} pulses; record {r:?}; truth {truth:?}",
                 r.pulses
             );
-            check_against(&r, &truth, &what)
+            check_against(&r, &truth, &what, 0.3)
         }
         Err(e) => vec![format!("{what}: {e}")],
     }
@@ -190,6 +205,61 @@ fn check_sim(v: Variation) -> Vec<String> {
 fn simulator_nominal_device_is_measured_within_the_tolerances() {
     let bad = check_sim(Variation::Nominal);
     assert!(bad.is_empty(), "{bad:#?}");
+}
+
+/// The nominal device through the simulator's comb drives (10-bit PWM, a 250 kHz
+/// amplifier) and capacitive sensor (0.02 um noise, a 12-bit ADC, an offset): the
+/// tolerances hold with the offset included (the record is in the sensor's frame), each
+/// leg's own point of no return within 0.5 um (the drive's duty steps, 0.07 uN near
+/// 20 uN, bound the bisection).
+#[test]
+fn simulator_nominal_device_through_its_actuator_and_sensor() {
+    let (mut plant, truth) = sim_device(Variation::Nominal);
+    let act_params = ActuatorParams::default();
+    let [up, down] = act_params.max_force_un();
+    let limits = ActuatorLimits {
+        max_up_un: up as f32,
+        max_down_un: down as f32,
+        resolution_un: act_params.resolution_un() as f32,
+    };
+    let cfg = CommissionConfig::default_for(&PAPER_2009, limits);
+    let s = std::cell::RefCell::new((
+        plant.clone(),
+        CombDriveModel::new(act_params),
+        CapacitiveSensor::new(SensorParams::default(), Rng::fork(3, 0x5e750)),
+    ));
+    let (r, us) = commission(
+        &PAPER_2009,
+        cfg,
+        || {
+            let mut s = s.borrow_mut();
+            let (p, _, sensor) = &mut *s;
+            sensor.truth_um = p.state.x_um;
+            sensor.read_um().map_or(f64::NAN, f64::from)
+        },
+        |f, dt| {
+            let mut s = s.borrow_mut();
+            let (p, a, _) = &mut *s;
+            a.set_force_un(f as f32)
+                .expect("within the actuator's limits");
+            for _ in 0..(dt / DEFAULT_DT_US).round() as usize {
+                let fs = a.advance(DEFAULT_DT_US);
+                p.step(DEFAULT_DT_US, fs);
+            }
+        },
+    )
+    .expect("ends");
+    let r = r.expect("commissioned");
+    plant = s.into_inner().0;
+    eprintln!("with the simulator's drives and sensor: {us} us; {r:?}");
+    let bad = check_against(
+        &r,
+        &truth,
+        "nominal, the simulator's drives and sensor",
+        0.5,
+    );
+    assert!(bad.is_empty(), "{bad:#?}");
+    assert!(plant.state.x_um.abs() < 1.0, "ends in center");
 }
 
 #[test]
