@@ -802,8 +802,7 @@ impl<'t> Commissioner<'t> {
         self.result.is_some()
     }
 
-    /// The record, or why there is none; [`CommissionError::Timeout`]-free `None` while
-    /// running.
+    /// The record, or why there is none; `None` while it runs.
     pub fn result(&self) -> Option<Result<Record, CommissionError>> {
         self.result
     }
