@@ -12,7 +12,7 @@
 //! - What is not a measurement: a stuck shuttle, a saturated or NaN sensor, a device
 //!   with no outer states.
 //!
-//! The long runs are `#[ignore]`d: `cargo test --release -p dttm-host-tests --test
+//! The long runs are `#[ignore]`d: `cargo test -p dttm-host-tests --test
 //! commissioning -- --ignored`.
 
 use std::sync::Arc;
@@ -263,7 +263,7 @@ fn simulator_nominal_device_through_its_actuator_and_sensor() {
 }
 
 #[test]
-#[ignore = "long: 22 simulated devices; run in release with --ignored"]
+#[ignore = "long: 22 simulated devices (about 2 min in a debug build); run with --ignored"]
 fn simulator_corners_and_random_devices_are_measured_within_the_tolerances() {
     let t = Tolerances::default();
     let mut devices = vec![Variation::SoftCorner(t), Variation::StiffCorner(t)];
@@ -318,7 +318,7 @@ fn warped_device_commissioned_switches() {
 }
 
 #[test]
-#[ignore = "long: 10 000 switches; run in release with --ignored"]
+#[ignore = "long: 10 000 switches (about 6 min in a debug build); run with --ignored"]
 fn warped_device_commissioned_switches_ten_thousand() {
     let t = warped_switches(10_000);
     eprintln!(
