@@ -1,17 +1,20 @@
 //! The thin layer between the pure controller and the hardware: one trait for the force,
 //! one for the position, a comb-drive adapter over embedded-hal 1.0 PWM channels, and a
-//! blocking driver that steps a [`Controller`] until its switch ends.
+//! blocking driver that steps a [`Controller`] until its switch ends (the drive loop of
+//! [`crate::drive`] over this hardware).
 //!
 //! Promises: nothing here panics; an actuator never receives a force beyond the limits
 //! the controller was configured with, and [`CombDrivePair`] refuses (rather than
 //! saturates) a force beyond its own reach.
 
+use core::convert::Infallible;
 use core::fmt;
 
 use embedded_hal::delay::DelayNs;
 use embedded_hal::pwm::SetDutyCycle;
 
 use crate::controller::{ActuatorLimits, Controller, Fault, Inputs, Reading};
+use crate::drive::{self, Ended, Plant};
 use crate::math;
 use crate::table::State;
 
@@ -204,12 +207,64 @@ impl<U: SetDutyCycle, D: SetDutyCycle> ForceActuator for CombDrivePair<U, D> {
 }
 
 /// Steps without a new clock value before [`switch_to`] gives up with
-/// [`Fault::ClockStalled`].
-pub const CLOCK_STALL_STEPS: u32 = 10_000;
+/// [`Fault::ClockStalled`] (the drive loop's, [`crate::drive::CLOCK_STALL_STEPS`]).
+pub const CLOCK_STALL_STEPS: u32 = drive::CLOCK_STALL_STEPS;
+
+/// The hardware as the drive loop's [`Plant`]: an actuator, an optional sensor (a
+/// failed reading is [`Fault::SensorFailed`]), the caller's clock and delay.
+struct Hardware<'a, A: ?Sized, S: ?Sized, D: ?Sized, C> {
+    act: &'a mut A,
+    sensor: Option<&'a mut S>,
+    delay: &'a mut D,
+    clock: C,
+}
+
+impl<A, S, D, C> Plant for Hardware<'_, A, S, D, C>
+where
+    A: ForceActuator + ?Sized,
+    S: PositionSensor + ?Sized,
+    D: DelayNs + ?Sized,
+    C: FnMut() -> u64,
+{
+    type Error = Infallible;
+
+    fn now_us(&mut self) -> u64 {
+        (self.clock)()
+    }
+
+    fn inputs(&mut self, now_us: u64) -> Result<Inputs, Fault> {
+        let position = match self.sensor.as_deref_mut() {
+            Some(s) => match s.read_um() {
+                Ok(x_um) => Some(Reading {
+                    x_um,
+                    at_us: now_us,
+                }),
+                Err(_) => return Err(Fault::SensorFailed),
+            },
+            None => None,
+        };
+        Ok(Inputs { position })
+    }
+
+    fn apply(&mut self, force_un: f32) -> Result<(), Fault> {
+        self.act
+            .set_force_un(force_un)
+            .map_err(|_| Fault::ActuatorFailed)
+    }
+
+    fn advance(&mut self, next_step_at_us: u64) -> Result<(), Infallible> {
+        let wait = next_step_at_us.saturating_sub((self.clock)());
+        if wait > 0 {
+            self.delay.delay_us(u32::try_from(wait).unwrap_or(u32::MAX));
+        }
+        Ok(())
+    }
+}
 
 /// Blocking: command `target` and step `ctrl` over `act` (and `sensor`, read once per
 /// step and time-stamped with `clock()`) until the switch ends, sleeping on `delay`
-/// until each next step is due. Returns the state reached or the fault.
+/// until each next step is due. Returns the state reached or the fault. This is the
+/// drive loop ([`drive::switch`]) over the hardware, without a time limit.
 ///
 /// `clock` is the caller's monotonic microsecond clock; it must advance (after
 /// [`CLOCK_STALL_STEPS`] steps without a change the switch is aborted). A sensor or
@@ -218,9 +273,9 @@ pub const CLOCK_STALL_STEPS: u32 = 10_000;
 pub fn switch_to<A, S, D, C>(
     ctrl: &mut Controller,
     act: &mut A,
-    mut sensor: Option<&mut S>,
+    sensor: Option<&mut S>,
     delay: &mut D,
-    mut clock: C,
+    clock: C,
     target: State,
 ) -> Result<State, Fault>
 where
@@ -229,46 +284,16 @@ where
     D: DelayNs + ?Sized,
     C: FnMut() -> u64,
 {
-    let start = clock();
-    ctrl.command(target, start).map_err(Fault::Command)?;
-    let mut last_now = start;
-    let mut stalls: u32 = 0;
-    loop {
-        let now = clock();
-        if now == last_now {
-            stalls = stalls.saturating_add(1);
-            if stalls > CLOCK_STALL_STEPS {
-                ctrl.abort(Fault::ClockStalled, now);
-                let _ = act.set_force_un(0.0);
-                return Err(Fault::ClockStalled);
-            }
-        } else {
-            stalls = 0;
-            last_now = now;
-        }
-        let position = match sensor.as_deref_mut() {
-            Some(s) => match s.read_um() {
-                Ok(x_um) => Some(Reading { x_um, at_us: now }),
-                Err(_) => {
-                    ctrl.abort(Fault::SensorFailed, now);
-                    let _ = act.set_force_un(0.0);
-                    return Err(Fault::SensorFailed);
-                }
-            },
-            None => None,
-        };
-        let out = ctrl.step(now, Inputs { position });
-        if act.set_force_un(out.force_un).is_err() {
-            ctrl.abort(Fault::ActuatorFailed, now);
-            let _ = act.set_force_un(0.0);
-            return Err(Fault::ActuatorFailed);
-        }
-        if let Some(done) = out.done {
-            return done;
-        }
-        let wait = out.next_step_at_us.saturating_sub(clock());
-        if wait > 0 {
-            delay.delay_us(u32::try_from(wait).unwrap_or(u32::MAX));
-        }
+    let mut hw = Hardware {
+        act,
+        sensor,
+        delay,
+        clock,
+    };
+    match drive::switch(ctrl, &mut hw, target, u64::MAX) {
+        Ended::Reported(r) => r,
+        // No time limit: only a stalled clock ends a switch that does not report.
+        Ended::Timeout => Err(Fault::ClockStalled),
+        Ended::PlantFailed(never) => match never {},
     }
 }

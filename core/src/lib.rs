@@ -138,6 +138,7 @@
 
 pub mod calibration;
 pub mod controller;
+pub mod drive;
 pub mod hardware;
 pub mod math;
 pub mod memory;

@@ -35,6 +35,7 @@
 
 use dttm_core::table::DeviceTable;
 use dttm_tables::analysis::{State as TruthState, Tristable};
+use dttm_tables::curve;
 use dttm_tables::force_model::CurvePoint;
 use dttm_tables::path::{PathKind, Snap};
 
@@ -104,7 +105,9 @@ impl Piece {
         }
     }
 
-    /// The Hermite cubic from `(a, f_a, k_a)` to `(b, f_b, k_b)`.
+    /// The Hermite cubic from `(a, f_a, k_a)` to `(b, f_b, k_b)`: one interval of the
+    /// production interpolant ([`dttm_tables::curve`]), on a stretch of its own length
+    /// (from a table node to the snap), not on the table's even grid.
     fn cubic(a: f64, f_a: f64, k_a: f64, b: f64, f_b: f64, k_b: f64) -> Piece {
         let h = b - a;
         if h.abs() < 1e-12 {
@@ -114,16 +117,10 @@ impl Piece {
                 c: [0.5 * (f_a + f_b), 0.0, 0.0, 0.0],
             };
         }
-        let (k0, k1) = (k_a * h, k_b * h);
         Piece::Cubic {
             a,
             h,
-            c: [
-                f_a,
-                k0,
-                3.0 * (f_b - f_a) - 2.0 * k0 - k1,
-                2.0 * (f_a - f_b) + k0 + k1,
-            ],
+            c: curve::hermite_cubic(f_a, k_a * h, f_b, k_b * h),
         }
     }
 
@@ -133,10 +130,7 @@ impl Piece {
                 let u = (s - x).abs();
                 f_s + p * u.sqrt() + q * u
             }
-            Piece::Cubic { a, h, c } => {
-                let t = (x - a) / h;
-                c[0] + t * (c[1] + t * (c[2] + t * c[3]))
-            }
+            Piece::Cubic { a, h, c } => curve::cubic_value(&c, (x - a) / h),
         }
     }
 
@@ -152,10 +146,7 @@ impl Piece {
                     dfdu
                 }
             }
-            Piece::Cubic { a, h, c } => {
-                let t = (x - a) / h;
-                (c[1] + t * (2.0 * c[2] + t * 3.0 * c[3])) / h
-            }
+            Piece::Cubic { a, h, c } => curve::cubic_slope(&c, (x - a) / h) / h,
         }
     }
 
@@ -170,6 +161,8 @@ impl Piece {
                 sign * (prim(u1) - prim(u0))
             }
             Piece::Cubic { a, h, c } => {
+                // `curve::cubic_integral` times h, with the product in this order (h t
+                // first) so that a snapping device's energies stay bit for bit.
                 let prim = |x: f64| {
                     let t = (x - a) / h;
                     h * t * (c[0] + t * (c[1] / 2.0 + t * (c[2] / 3.0 + t * c[3] / 4.0)))

@@ -26,7 +26,9 @@
 //! - [`fault`]: stuck shuttle, dead actuator, sensor dropout, power loss at any instant
 //!   (then a rebuilt controller), mechanical shock.
 //! - [`sim`]: [`sim::Simulation`]: commands, steps, integrates, and judges each switch
-//!   against the truth ([`sim::Verdict`]); [`trace`]: CSV and SVG of a run.
+//!   against the truth ([`sim::Verdict`], dttm-core's one drive loop and outcome,
+//!   `dttm_core::drive`); [`tally`]: the one tally of a run's outcomes (the host tests'
+//!   plants count with it too); [`trace`]: CSV and SVG of a run.
 //!
 //! ```
 //! use dttm_core::{controller::Mode, table::State};
@@ -48,5 +50,6 @@ pub mod releases;
 pub mod rng;
 pub mod sensor;
 pub mod sim;
+pub mod tally;
 pub mod trace;
 pub mod variation;

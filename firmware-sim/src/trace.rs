@@ -207,12 +207,13 @@ pub fn markers(outcomes: &[SwitchOutcome]) -> Vec<Mark> {
         }
         let end = o.start_us + o.duration_us;
         let kind = match o.verdict {
-            Verdict::Wrong => Some(MarkKind::WrongClaim),
-            Verdict::FaultReported => Some(MarkKind::FaultReported),
-            Verdict::Missed => Some(MarkKind::Missed),
+            Verdict::FalseClaim { .. } => Some(MarkKind::WrongClaim),
+            Verdict::Fault(_) => Some(MarkKind::FaultReported),
+            Verdict::Missed(_) => Some(MarkKind::Missed),
             Verdict::Timeout => Some(MarkKind::Timeout),
             // Nothing started: nothing to mark.
-            Verdict::Verified | Verdict::Reached | Verdict::Refused => None,
+            Verdict::Verified | Verdict::Reached | Verdict::Refused(_) => None,
+            Verdict::PlantFailed(never) => match never {},
         };
         if let Some(k) = kind {
             out.push(mark(k, end));
@@ -292,18 +293,10 @@ pub fn headline(
     outcomes: &[SwitchOutcome],
     open_loop: bool,
 ) -> (String, Vec<String>) {
-    let n = outcomes.len();
-    let reached_n = outcomes.iter().filter(|o| o.verdict.is_success()).count();
-    let verified = outcomes
-        .iter()
-        .filter(|o| o.verdict == Verdict::Verified)
-        .count();
+    let t = crate::sim::Summary::of(outcomes).tally;
+    let (n, reached_n, verified, wrong) = (t.switches, t.successes, t.verified, t.false_claims);
     let count =
         |k: usize, one: &str, many: &str| format!("{k} {}", if k == 1 { one } else { many });
-    let wrong = outcomes
-        .iter()
-        .filter(|o| o.verdict.is_false_claim())
-        .count();
     let mut tally = vec![if open_loop {
         format!("{reached_n} of {n} reached (open loop: unverified)")
     } else {
@@ -314,13 +307,12 @@ pub fn headline(
     } else {
         count(wrong, "false claim", "false claims")
     });
-    for (v, one, many) in [
-        (Verdict::FaultReported, "fault reported", "faults reported"),
-        (Verdict::Missed, "missed", "missed"),
-        (Verdict::Timeout, "timeout", "timeouts"),
-        (Verdict::Refused, "refused", "refused"),
+    for (k, one, many) in [
+        (t.fault_count(), "fault reported", "faults reported"),
+        (t.missed, "missed", "missed"),
+        (t.timeouts, "timeout", "timeouts"),
+        (t.refused, "refused", "refused"),
     ] {
-        let k = outcomes.iter().filter(|o| o.verdict == v).count();
         if k > 0 {
             tally.push(count(k, one, many));
         }

@@ -257,7 +257,7 @@ fn on_a_device_unlike_its_tables_the_closed_loop_never_claims_a_false_state() {
         let mut sim = Simulation::new(cfg).unwrap();
         let out = sim.run_sequence(&random_targets(6, 11, State::Center));
         for o in &out {
-            assert_ne!(o.verdict, Verdict::Wrong, "{o:?}");
+            assert!(!o.verdict.is_false_claim(), "{o:?}");
             assert_ne!(o.verdict, Verdict::Timeout, "{o:?}");
             assert_eq!(
                 o.actual,
@@ -299,14 +299,14 @@ fn a_device_whose_parts_snap_is_simulated_on_both_its_paths() {
     let between = 0.5 * (high.inner_um + high.outer_um);
     assert_eq!(sim.plant().curve.path_at(between), PathKind::Loading);
     let up = sim.switch_to(State::Up);
-    assert_ne!(up.verdict, Verdict::Wrong, "{up:?}");
+    assert!(!up.verdict.is_false_claim(), "{up:?}");
     assert_eq!(up.actual, State::Up, "{up:?}");
     // Past the fold and resting at up: the way back in is the return path.
     assert_eq!(sim.plant().curve.path_at(between), PathKind::Return);
     assert_eq!(sim.plant().curve.path_at(-between), PathKind::Loading);
     sim.idle(20);
     let back = sim.switch_to(State::Center);
-    assert_ne!(back.verdict, Verdict::Wrong, "{back:?}");
+    assert!(!back.verdict.is_false_claim(), "{back:?}");
     assert_eq!(back.actual, State::Center, "{back:?}");
     assert_eq!(sim.plant().curve.path_at(between), PathKind::Loading);
     // The truth's points of no return are the loading path's; the device rests at its

@@ -13,14 +13,14 @@ fn consistent(o: &SwitchOutcome) {
     // The verdict follows from what was reported and where the shuttle is.
     match (&o.reported, o.verdict) {
         (None, Verdict::Timeout) => {}
-        (Some(Err(_)), Verdict::FaultReported) => {}
-        (Some(Ok(s)), Verdict::Wrong) => assert_ne!(*s, o.actual),
+        (Some(Err(_)), Verdict::Fault(_)) => {}
+        (Some(Ok(s)), Verdict::FalseClaim { .. }) => assert_ne!(*s, o.actual),
         (Some(Ok(s)), Verdict::Verified | Verdict::Reached) => {
             assert_eq!(*s, o.actual);
             assert_eq!(*s, o.to);
         }
-        (Some(Ok(s)), Verdict::Missed) => assert_eq!(*s, o.actual),
-        (Some(Err(Fault::Command(CommandError::OpenLoopCannot { .. }))), Verdict::Refused) => {
+        (Some(Ok(s)), Verdict::Missed(_)) => assert_eq!(*s, o.actual),
+        (Some(Err(Fault::Command(CommandError::OpenLoopCannot { .. }))), Verdict::Refused(_)) => {
             // Nothing started: the shuttle is where it was.
             assert_eq!(o.actual, o.from);
             assert!(o.events.is_empty() && o.duration_us == 0, "{o:?}");
@@ -68,11 +68,11 @@ fn open_loop_refuses_what_its_table_says_it_cannot_make_and_claims_nothing_false
     for o in &out {
         consistent(o);
     }
-    let s = Summary::of(&out);
-    assert_eq!(s.wrong, 0, "{out:#?}");
+    let s = Summary::of(&out).tally;
+    assert_eq!(s.false_claims, 0, "{out:#?}");
     assert!(s.refused > 0, "{s:?}");
     assert_eq!(
-        s.successes + s.refused + s.faults + s.missed + s.timeouts,
+        s.successes + s.refused + s.fault_count() + s.missed + s.timeouts,
         s.switches,
         "{s:?}"
     );
@@ -104,7 +104,7 @@ fn under_every_fault_the_closed_loop_never_claims_a_false_state() {
         let (out, sim) = with_fault(kind, 1, 6.0);
         for o in &out {
             consistent(o);
-            assert_ne!(o.verdict, Verdict::Wrong, "{kind}: {o:?}");
+            assert!(!o.verdict.is_false_claim(), "{kind}: {o:?}");
             assert_ne!(o.verdict, Verdict::Timeout, "{kind}: {o:?}");
         }
         assert!(
@@ -124,9 +124,8 @@ fn under_every_fault_the_closed_loop_never_claims_a_false_state() {
 fn a_stuck_shuttle_or_a_dead_actuator_is_reported_as_a_fault() {
     for kind in [FaultKind::Stuck, FaultKind::DeadActuator] {
         let (out, _) = with_fault(kind, 0, 0.0);
-        assert_eq!(
-            out[0].verdict,
-            Verdict::FaultReported,
+        assert!(
+            matches!(out[0].verdict, Verdict::Fault(_)),
             "{kind}: {:?}",
             out[0]
         );
@@ -144,7 +143,7 @@ fn after_a_power_loss_mid_switch_the_rebuilt_controller_finishes_it() {
     assert_eq!(out[0].restarts, 1);
     assert_eq!(out[0].verdict, Verdict::Verified, "{:?}", out[0]);
     assert!(out[0].duration_us >= 200, "power was off 200 us");
-    assert!(out.iter().all(|o| o.verdict != Verdict::Wrong));
+    assert!(out.iter().all(|o| !o.verdict.is_false_claim()));
 }
 
 #[test]
@@ -160,7 +159,7 @@ fn devices_at_the_tolerance_corners_switch_in_closed_loop() {
         for o in &out {
             consistent(o);
             assert!(
-                matches!(o.verdict, Verdict::Verified | Verdict::FaultReported),
+                matches!(o.verdict, Verdict::Verified | Verdict::Fault(_)),
                 "{}: {o:?}",
                 v.describe()
             );

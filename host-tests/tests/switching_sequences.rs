@@ -131,7 +131,7 @@ proptest! {
         let out = sim.run_sequence(&targets);
         for o in &out {
             prop_assert!(
-                matches!(o.verdict, Verdict::Verified | Verdict::FaultReported),
+                matches!(o.verdict, Verdict::Verified | Verdict::Fault(_)),
                 "{kind}: {o:?}"
             );
             if o.verdict == Verdict::Verified {

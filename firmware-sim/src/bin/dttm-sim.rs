@@ -869,7 +869,7 @@ fn releases_line(outcomes: &[SwitchOutcome]) -> String {
 /// open loop carries the shuttle through center".
 fn refused_words(s: &Summary) -> String {
     let mut groups: Vec<(OpenLoopVerdict, State, Vec<String>)> = Vec::new();
-    for &(from, to, why) in &s.refused_legs {
+    for &(from, to, why) in &s.tally.refused_legs {
         let leg = format!("{from} -> {to}");
         match groups.iter_mut().find(|g| g.0 == why && g.1 == to) {
             Some(g) => g.2.push(leg),
@@ -894,16 +894,16 @@ fn refused_words(s: &Summary) -> String {
 /// ", 1333 refused (up -> center, down -> center: open loop carries the shuttle through
 /// center)", or nothing when none was.
 fn refused_part(s: &Summary) -> String {
-    if s.refused == 0 {
+    if s.tally.refused == 0 {
         String::new()
     } else {
-        format!(", {} refused ({})", s.refused, refused_words(s))
+        format!(", {} refused ({})", s.tally.refused, refused_words(s))
     }
 }
 
 /// "; 600 of the switches were to where the shuttle already was", or nothing.
 fn already_part(s: &Summary) -> String {
-    match s.already_there {
+    match s.tally.already_there {
         0 => String::new(),
         1 => "; 1 switch was to where the shuttle already was".into(),
         k => format!("; {k} switches were to where the shuttle already was"),
@@ -911,20 +911,21 @@ fn already_part(s: &Summary) -> String {
 }
 
 fn print_summary(s: &Summary) {
+    let t = &s.tally;
     println!(
         "summary: {} switches, {} reached ({} verified by the sensor), {} faults reported, {} missed, {} false claims, {} timeouts{}{}; success rate {:.2} %; {} us simulated, mean successful switch {:.0} us, actuator energy {:.1} pJ, peak force {:.2} uN",
-        s.switches,
-        s.successes,
-        s.verified,
-        s.faults,
-        s.missed,
-        s.wrong,
-        s.timeouts,
+        t.switches,
+        t.successes,
+        t.verified,
+        t.fault_count(),
+        t.missed,
+        t.false_claims,
+        t.timeouts,
         refused_part(s),
         already_part(s),
-        100.0 * s.success_rate(),
-        s.total_us,
-        s.mean_success_us,
+        100.0 * t.success_rate(),
+        t.total_us,
+        t.mean_success_us(),
         s.work_pj,
         s.peak_force_un
     );
@@ -985,7 +986,7 @@ fn run_sequence(a: &Args) -> Result<bool, String> {
         println!("plot: {}", svg.display());
     }
     never_injected(&sim, "the run")?;
-    Ok(s.successes == s.switches && sim.actuator().violations == 0)
+    Ok(s.tally.successes == s.tally.switches && sim.actuator().violations == 0)
 }
 
 /// Refuses a run whose faults did not all happen: one at an absolute time after the run
@@ -1122,7 +1123,7 @@ fn print_by_transition(outcomes: &[SwitchOutcome]) {
             let ok = these.iter().filter(|o| o.verdict.is_success()).count();
             let refused = these
                 .iter()
-                .filter(|o| o.verdict == dttm_firmware_sim::sim::Verdict::Refused)
+                .filter(|o| matches!(o.verdict, dttm_firmware_sim::sim::Verdict::Refused(_)))
                 .count();
             println!(
                 "  {:>6} -> {:<6} {:>6} switches {:>7.2} % reached{}",
@@ -1140,7 +1141,8 @@ fn print_by_transition(outcomes: &[SwitchOutcome]) {
     }
 }
 
-fn run_random(a: &Args, n: usize) -> Result<bool, String> {
+/// With `--robust`: the robust windows the firmware is given, first.
+fn print_robust(a: &Args) -> Result<(), String> {
     if a.robust {
         let spec = robust_spec(a)?;
         println!(
@@ -1153,6 +1155,11 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
             println!("  {w}");
         }
     }
+    Ok(())
+}
+
+/// The (mode, device) rows of a random run.
+fn random_combos(a: &Args) -> Vec<(ModeArg, VaryArg)> {
     let modes = run_modes(a);
     let devices = if a.matrix {
         vec![
@@ -1164,56 +1171,57 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
     } else {
         vec![a.vary]
     };
-    let combos: Vec<(ModeArg, VaryArg)> = modes
+    modes
         .iter()
         .flat_map(|&m| devices.iter().map(move |&d| (m, d)))
-        .collect();
-    let periods: Vec<Option<u64>> = if a.sweep_whole_us.is_empty() {
-        vec![a.period_whole_us]
-    } else {
-        a.sweep_whole_us.iter().map(|&p| Some(p)).collect()
-    };
-    // What is simulated against what: the first combination's device, undrawn.
-    {
-        let cfg = run_config(a, combos[0].0, VaryArg::None, None, 0)?;
-        let sim = Simulation::new(cfg).map_err(|e| e.to_string())?;
-        println!("{}", sim.plant_summary());
-        println!("{}", sim.firmware_summary());
-        if combos.iter().any(|c| c.1 != VaryArg::None) {
+        .collect()
+}
+
+/// What is simulated against what: the first combination's device, undrawn.
+fn print_setup(a: &Args, combos: &[(ModeArg, VaryArg)]) -> Result<(), String> {
+    let cfg = run_config(a, combos[0].0, VaryArg::None, None, 0)?;
+    let sim = Simulation::new(cfg).map_err(|e| e.to_string())?;
+    println!("{}", sim.plant_summary());
+    println!("{}", sim.firmware_summary());
+    if combos.iter().any(|c| c.1 != VaryArg::None) {
+        println!(
+            "devices drawn around the plant's design: {}",
+            variation(VaryArg::Random, tolerances(a), a.seed).describe()
+        );
+    }
+    Ok(())
+}
+
+/// The forces open loop plans with this firmware table (robust or nominal).
+fn print_planned_forces(a: &Args) -> Result<(), String> {
+    let mut cfg = base_config(a)?;
+    cfg.mode = Mode::OpenLoop;
+    let planned = dttm_core::controller::Controller::new(
+        cfg.firmware,
+        cfg.controller_config(),
+        State::Center,
+    );
+    match planned {
+        Ok(c) => {
+            let f = |from, to| {
+                c.planned_force_un(from, to)
+                    .map_or("-".to_string(), |f| format!("{f:+.3}"))
+            };
             println!(
-                "devices drawn around the plant's design: {}",
-                variation(VaryArg::Random, tolerances(a), a.seed).describe()
+                "open-loop forces ({} windows): center->up {} uN, center->down {} uN, up->center {} uN, down->center {} uN",
+                if cfg.firmware.robust_windows.is_some() { "robust" } else { "nominal" },
+                f(State::Center, State::Up),
+                f(State::Center, State::Down),
+                f(State::Up, State::Center),
+                f(State::Down, State::Center)
             );
         }
+        Err(e) => println!("open loop refuses this table: {e}"),
     }
-    if a.by_transition {
-        // The forces open loop plans with this firmware table (robust or nominal).
-        let mut cfg = base_config(a)?;
-        cfg.mode = Mode::OpenLoop;
-        let planned = dttm_core::controller::Controller::new(
-            cfg.firmware,
-            cfg.controller_config(),
-            State::Center,
-        );
-        match planned {
-            Ok(c) => {
-                let f = |from, to| {
-                    c.planned_force_un(from, to)
-                        .map_or("-".to_string(), |f| format!("{f:+.3}"))
-                };
-                println!(
-                    "open-loop forces ({} windows): center->up {} uN, center->down {} uN, up->center {} uN, down->center {} uN",
-                    if cfg.firmware.robust_windows.is_some() { "robust" } else { "nominal" },
-                    f(State::Center, State::Up),
-                    f(State::Center, State::Down),
-                    f(State::Up, State::Center),
-                    f(State::Down, State::Center)
-                );
-            }
-            Err(e) => println!("open loop refuses this table: {e}"),
-        }
-    }
-    let mut all_ok = true;
+    Ok(())
+}
+
+fn print_header() {
     println!(
         "{:<7} {:<8} {:>6} {:>8} {:>10} {:>9} {:>7} {:>12} {:>8} {:>8} {:>10} {:>8}",
         "mode",
@@ -1229,101 +1237,153 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
         "mean us",
         "wall s"
     );
-    let mut kept: Vec<((ModeArg, VaryArg), u64, bool)> = Vec::new();
-    let mut refusals = 0;
-    for &p in &periods {
-        for &(m, v) in &combos {
-            let dev = match v {
-                VaryArg::None => "nominal",
-                VaryArg::Soft => "soft",
-                VaryArg::Stiff => "stiff",
-                VaryArg::Random => "random",
-            };
-            let mode_s = if m == ModeArg::Open { "open" } else { "closed" };
-            // The period column: the one asked for, else the controller's default.
-            let cfg = run_config(a, m, v, p, 0)?;
-            let period = cfg.controller_config().period_us;
-            if !a.period_sweep.is_empty() {
-                // A period the controller refuses is a result of the sweep, not an error.
-                match Simulation::new(cfg) {
-                    Err(SimError::Config(e)) => {
-                        println!("{mode_s:<7} {dev:<8} {period:>6} refused by the controller: {e}");
-                        refusals += 1;
-                        all_ok = false;
-                        kept.push(((m, v), u64::from(period), false));
-                        continue;
-                    }
-                    Err(e) => return Err(e.to_string()),
-                    Ok(_) => {}
-                }
+}
+
+/// The row's device word.
+fn device_word(v: VaryArg) -> &'static str {
+    match v {
+        VaryArg::None => "nominal",
+        VaryArg::Soft => "soft",
+        VaryArg::Stiff => "stiff",
+        VaryArg::Random => "random",
+    }
+}
+
+fn mode_word(m: ModeArg) -> &'static str {
+    if m == ModeArg::Open {
+        "open"
+    } else {
+        "closed"
+    }
+}
+
+/// How one row of a random run ended.
+struct Row {
+    /// The control period, us.
+    period: u64,
+    /// The controller refused the period (a sweep's row).
+    refused: bool,
+    /// Every switch succeeded within the actuator's limits.
+    all_ok: bool,
+    /// At least 99.9 % and no false claim.
+    keeps: bool,
+}
+
+/// One row: the random switches of mode `m` on devices `v` at period `p`, printed.
+fn random_row(a: &Args, m: ModeArg, v: VaryArg, p: Option<u64>, n: usize) -> Result<Row, String> {
+    let (dev, mode_s) = (device_word(v), mode_word(m));
+    // The period column: the one asked for, else the controller's default.
+    let cfg = run_config(a, m, v, p, 0)?;
+    let period = cfg.controller_config().period_us;
+    if !a.period_sweep.is_empty() {
+        // A period the controller refuses is a result of the sweep, not an error.
+        match Simulation::new(cfg) {
+            Err(SimError::Config(e)) => {
+                println!("{mode_s:<7} {dev:<8} {period:>6} refused by the controller: {e}");
+                return Ok(Row {
+                    period: u64::from(period),
+                    refused: true,
+                    all_ok: false,
+                    keeps: false,
+                });
             }
-            let t0 = Instant::now();
-            let (s, violations, outcomes) = random_run(a, m, v, p, n)?;
-            println!(
-                "{:<7} {:<8} {:>6} {:>8} {:>10.2} {:>9} {:>7} {:>12} {:>8} {:>8} {:>10.0} {:>8.2}",
-                mode_s,
-                dev,
-                period,
-                s.switches,
-                100.0 * s.success_rate(),
-                s.verified,
-                s.faults,
-                s.wrong,
-                s.timeouts,
-                s.refused,
-                s.mean_success_us,
-                t0.elapsed().as_secs_f64()
-            );
-            if s.refused > 0 {
-                println!(
-                    "  refused {} ({}), nothing started{}",
-                    s.refused,
-                    refused_words(&s),
-                    already_part(&s)
-                );
-            }
-            if violations > 0 {
-                println!("  the controller asked beyond the actuator's limits {violations} times");
-            }
-            if m == ModeArg::Closed {
-                println!("  {}", releases_line(&outcomes));
-            }
-            if a.by_transition {
-                print_by_transition(&outcomes);
-            }
-            all_ok &= s.successes == s.switches && violations == 0;
-            kept.push((
-                (m, v),
-                u64::from(period),
-                s.success_rate() >= 0.999 && s.wrong == 0,
-            ));
+            Err(e) => return Err(e.to_string()),
+            Ok(_) => {}
         }
     }
+    let t0 = Instant::now();
+    let (s, violations, outcomes) = random_run(a, m, v, p, n)?;
+    let t = &s.tally;
+    println!(
+        "{:<7} {:<8} {:>6} {:>8} {:>10.2} {:>9} {:>7} {:>12} {:>8} {:>8} {:>10.0} {:>8.2}",
+        mode_s,
+        dev,
+        period,
+        t.switches,
+        100.0 * t.success_rate(),
+        t.verified,
+        t.fault_count(),
+        t.false_claims,
+        t.timeouts,
+        t.refused,
+        t.mean_success_us(),
+        t0.elapsed().as_secs_f64()
+    );
+    if t.refused > 0 {
+        println!(
+            "  refused {} ({}), nothing started{}",
+            t.refused,
+            refused_words(&s),
+            already_part(&s)
+        );
+    }
+    if violations > 0 {
+        println!("  the controller asked beyond the actuator's limits {violations} times");
+    }
+    if m == ModeArg::Closed {
+        println!("  {}", releases_line(&outcomes));
+    }
+    if a.by_transition {
+        print_by_transition(&outcomes);
+    }
+    Ok(Row {
+        period: u64::from(period),
+        refused: false,
+        all_ok: t.successes == t.switches && violations == 0,
+        keeps: t.success_rate() >= 0.999 && t.false_claims == 0,
+    })
+}
+
+/// A sweep's verdict per combination: the longest period up to which every swept period
+/// keeps 99.9 % with no false claim.
+fn print_sweep_verdicts(combos: &[(ModeArg, VaryArg)], kept: &[((ModeArg, VaryArg), Row)]) {
+    for &(m, v) in combos {
+        let mut these: Vec<(u64, bool)> = kept
+            .iter()
+            .filter(|k| k.0 == (m, v))
+            .map(|k| (k.1.period, k.1.keeps))
+            .collect();
+        these.sort_unstable();
+        let longest = these.iter().take_while(|k| k.1).last().map(|k| k.0);
+        println!(
+            "{} loop, {} device(s): longest swept period keeping >= 99.9 % with no false claim: {}",
+            mode_word(m),
+            match v {
+                VaryArg::None => "nominal",
+                VaryArg::Soft => "soft-corner",
+                VaryArg::Stiff => "stiff-corner",
+                VaryArg::Random => "random",
+            },
+            longest.map_or("none".to_string(), |p| format!("{p} us"))
+        );
+    }
+}
+
+fn run_random(a: &Args, n: usize) -> Result<bool, String> {
+    print_robust(a)?;
+    let combos = random_combos(a);
+    let periods: Vec<Option<u64>> = if a.sweep_whole_us.is_empty() {
+        vec![a.period_whole_us]
+    } else {
+        a.sweep_whole_us.iter().map(|&p| Some(p)).collect()
+    };
+    print_setup(a, &combos)?;
+    if a.by_transition {
+        print_planned_forces(a)?;
+    }
+    print_header();
+    let mut kept: Vec<((ModeArg, VaryArg), Row)> = Vec::new();
+    for &p in &periods {
+        for &(m, v) in &combos {
+            kept.push(((m, v), random_row(a, m, v, p, n)?));
+        }
+    }
+    let all_ok = kept.iter().all(|k| k.1.all_ok);
     if !a.period_sweep.is_empty() {
-        if refusals == kept.len() {
+        if kept.iter().all(|k| k.1.refused) {
             return Err("the controller refused every period of the sweep".into());
         }
-        for &(m, v) in &combos {
-            let mut these: Vec<(u64, bool)> = kept
-                .iter()
-                .filter(|k| k.0 == (m, v))
-                .map(|k| (k.1, k.2))
-                .collect();
-            these.sort_unstable();
-            // The longest period up to which every swept period keeps 99.9 %.
-            let longest = these.iter().take_while(|k| k.1).last().map(|k| k.0);
-            println!(
-                "{} loop, {} device(s): longest swept period keeping >= 99.9 % with no false claim: {}",
-                if m == ModeArg::Open { "open" } else { "closed" },
-                match v {
-                    VaryArg::None => "nominal",
-                    VaryArg::Soft => "soft-corner",
-                    VaryArg::Stiff => "stiff-corner",
-                    VaryArg::Random => "random",
-                },
-                longest.map_or("none".to_string(), |p| format!("{p} us"))
-            );
-        }
+        print_sweep_verdicts(&combos, &kept);
     }
     Ok(all_ok)
 }
