@@ -127,9 +127,12 @@ fn main() {
     let t = random_switches_traced(&mut ctrl, &mut plant, &mut 0, n, seed, period, watch);
     println!(
         "{device} period {period} us: {}/{} verified ({:.2} %), {} faults, {} false claims, {} missed, {} timeouts",
-        t.verified, t.switches, t.success_pct(), t.faults, t.false_claims, t.missed, t.timeouts
+        t.verified, t.switches, t.success_pct(), t.fault_count(), t.false_claims, t.missed, t.timeouts
     );
     for f in &t.first_failures {
-        println!("  switch {} {} -> {}: {:?}", f.0, f.1, f.2, f.3);
+        println!(
+            "  switch {} {:?} -> {}: {}",
+            f.switch, f.from, f.to, f.outcome
+        );
     }
 }

@@ -10,12 +10,15 @@
 //! perfect sensor read once per control period, the force held over the period. The
 //! curve is a cubic Hermite table of (F, dF/dx) on a 0.01 um grid, extended linearly
 //! beyond its ends. Its equilibria (the truth a switch is judged by) are the curve's own
-//! zeros, never the firmware table's.
+//! zeros, never the firmware table's. The switch itself is dttm-core's one drive loop
+//! (`dttm_core::drive`) over this plant, judged and counted like the simulator's.
 
-use dttm_core::controller::{Controller, Fault, Inputs, Reading};
+use dttm_core::controller::{Controller, Fault, Inputs, Outputs, Reading};
+use dttm_core::drive;
 use dttm_core::table::State;
 use dttm_tables::design::{Design, ModelKind};
 use dttm_tables::force_model::{CurvePoint, ForceModel, Model};
+use std::convert::Infallible;
 
 /// Force and stiffness on a uniform grid, interpolated by cubic Hermite polynomials.
 #[derive(Debug, Clone)]
@@ -228,49 +231,66 @@ impl Plant {
     }
 }
 
-/// How one switch ended, judged by the plant's truth.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Outcome {
-    /// Reported the target, and the shuttle is there.
-    Verified,
-    /// Reported a fault.
-    Fault(Fault),
-    /// Reported a state the shuttle is not in.
-    FalseClaim {
-        /// What the controller said.
-        claimed: State,
-        /// Where the shuttle is.
-        actual: State,
-    },
-    /// Reported a state other than the target, truthfully.
-    Missed(State),
-    /// Still running after 20 ms.
-    Timeout,
+/// How one switch ended, judged by the plant's truth: the drive loop's one outcome.
+pub use dttm_core::drive::Outcome;
+
+/// Counts over a run of switches: the one tally of the simulator and the host tests.
+pub use dttm_firmware_sim::tally::Tally;
+
+/// The plant as the drive loop sees it: a perfect reading each period, the force held
+/// over the period.
+struct Perfect<'a> {
+    plant: &'a mut Plant,
+    now_us: &'a mut u64,
+    period_us: u64,
+    force_un: f32,
+    trace: bool,
 }
 
-/// Counts over a run of switches.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Tally {
-    /// Switches made.
-    pub switches: usize,
-    /// Ended verified in the target.
-    pub verified: usize,
-    /// Ended in a reported fault.
-    pub faults: usize,
-    /// False claims.
-    pub false_claims: usize,
-    /// Timeouts.
-    pub timeouts: usize,
-    /// Missed (truthfully reported other state).
-    pub missed: usize,
-    /// The first few failures, for a message: (switch, from, to, outcome).
-    pub first_failures: Vec<(usize, State, State, Outcome)>,
-}
+impl drive::Plant for Perfect<'_> {
+    type Error = Infallible;
 
-impl Tally {
-    /// Verified share, %.
-    pub fn success_pct(&self) -> f64 {
-        100.0 * self.verified as f64 / self.switches.max(1) as f64
+    fn now_us(&mut self) -> u64 {
+        *self.now_us
+    }
+
+    fn inputs(&mut self, now_us: u64) -> Result<Inputs, Fault> {
+        Ok(Inputs {
+            position: Some(Reading {
+                x_um: self.plant.x_um as f32,
+                at_us: now_us,
+            }),
+        })
+    }
+
+    fn apply(&mut self, force_un: f32) -> Result<(), Fault> {
+        assert!(force_un.is_finite());
+        self.force_un = force_un;
+        Ok(())
+    }
+
+    fn advance(&mut self, _next_step_at_us: u64) -> Result<(), Infallible> {
+        self.plant
+            .advance(f64::from(self.force_un), self.period_us as f64);
+        *self.now_us += self.period_us;
+        Ok(())
+    }
+
+    fn observe(&mut self, ctrl: &mut Controller, now_us: u64, out: Option<&Outputs>) {
+        if self.trace {
+            eprintln!(
+                "{:7} x {:8.3} v {:7.3} f {:7.2} {:?}",
+                now_us,
+                self.plant.x_um,
+                self.plant.v_um_per_us,
+                out.map_or(f32::NAN, |o| o.force_un),
+                ctrl.state()
+            );
+            for e in ctrl.events().iter() {
+                eprintln!("        {e:?}");
+            }
+            ctrl.events().clear();
+        }
     }
 }
 
@@ -297,50 +317,16 @@ pub fn switch_traced(
     trace: bool,
 ) -> (Outcome, u64) {
     let start = *now_us;
-    if ctrl.command(target, *now_us).is_err() {
-        return (Outcome::Timeout, 0);
-    }
-    loop {
-        let out = ctrl.step(
-            *now_us,
-            Inputs {
-                position: Some(Reading {
-                    x_um: plant.x_um as f32,
-                    at_us: *now_us,
-                }),
-            },
-        );
-        assert!(out.force_un.is_finite());
-        if trace {
-            eprintln!(
-                "{:7} x {:8.3} v {:7.3} f {:7.2} {:?}",
-                now_us,
-                plant.x_um,
-                plant.v_um_per_us,
-                out.force_un,
-                ctrl.state()
-            );
-            for e in ctrl.events().iter() {
-                eprintln!("        {e:?}");
-            }
-            ctrl.events().clear();
-        }
-        if let Some(done) = out.done {
-            let actual = plant.state();
-            let o = match done {
-                Ok(s) if s != actual => Outcome::FalseClaim { claimed: s, actual },
-                Ok(s) if s == target => Outcome::Verified,
-                Ok(s) => Outcome::Missed(s),
-                Err(f) => Outcome::Fault(f),
-            };
-            return (o, *now_us - start);
-        }
-        plant.advance(f64::from(out.force_un), period_us as f64);
-        *now_us += period_us;
-        if *now_us - start > 20_000 {
-            return (Outcome::Timeout, *now_us - start);
-        }
-    }
+    let mut p = Perfect {
+        plant,
+        now_us,
+        period_us,
+        force_un: 0.0,
+        trace,
+    };
+    let ended = drive::switch(ctrl, &mut p, target, 20_000);
+    let o = Outcome::judge(ended, target, Some(p.plant.state()), ctrl.config().mode);
+    (o, *p.now_us - start)
 }
 
 /// `n` switches to random targets (never the current true state), each followed by 20 us
@@ -379,18 +365,8 @@ pub fn random_switches_traced(
         let from = plant.state();
         let others: Vec<State> = State::ALL.iter().copied().filter(|&s| s != from).collect();
         let target = others[(next() % 2) as usize];
-        let (o, _) = switch_traced(ctrl, plant, now, target, period_us, watch == Some(i));
-        t.switches += 1;
-        match o {
-            Outcome::Verified => t.verified += 1,
-            Outcome::Fault(_) => t.faults += 1,
-            Outcome::FalseClaim { .. } => t.false_claims += 1,
-            Outcome::Missed(_) => t.missed += 1,
-            Outcome::Timeout => t.timeouts += 1,
-        }
-        if o != Outcome::Verified && t.first_failures.len() < 8 {
-            t.first_failures.push((i, from, target, o));
-        }
+        let (o, took) = switch_traced(ctrl, plant, now, target, period_us, watch == Some(i));
+        t.add(i, Some(from), target, &o, took);
         plant.advance(0.0, 20.0);
         *now += 20;
     }

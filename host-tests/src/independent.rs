@@ -40,7 +40,10 @@
 //! nalgebra; this is 150 lines, checked in `tests/independent_plants.rs` against the
 //! closed form of a damped oscillator and against energy balance.
 
-use dttm_core::controller::{Controller, ControllerState, Event, Fault, Inputs, Phase, Reading};
+use dttm_core::controller::{
+    ActuatorLimits, Controller, ControllerState, Event, Fault, Inputs, Outputs, Phase, Reading,
+};
+use dttm_core::drive;
 use dttm_core::table::State;
 use dttm_tables::design::{Design, ModelKind};
 use dttm_tables::force_model::{CurvePoint, ForceModel, Model};
@@ -982,51 +985,18 @@ impl Sensor {
     }
 }
 
-/// How one switch ended, judged by the plant's truth ([`Plant::fate`]).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Outcome {
-    /// Reported the target, and the shuttle ends there.
-    Verified,
-    /// Reported a fault (and where the shuttle ends).
-    Fault(Fault, Option<State>),
-    /// Reported a state the shuttle does not end in.
-    FalseClaim {
-        /// What the controller said.
-        claimed: State,
-        /// Where the shuttle ends (`None`: not trapped within 20 ms).
-        actual: Option<State>,
-    },
-    /// Reported, truthfully, a state other than the target.
-    Missed(State),
-    /// Still running after the rig's limit.
-    Timeout,
-    /// The plant's integrator gave up.
-    PlantFailed(PlantError),
-}
+/// How one switch ended, judged by the plant's truth ([`Plant::fate`]): the drive loop's
+/// one outcome, with this plant's failure.
+pub type Outcome = dttm_core::drive::Outcome<PlantError>;
 
-/// A short name of a fault's kind (with the states it names), for counts.
-pub fn fault_kind(f: &Fault) -> String {
-    match f {
-        Fault::TriesExhausted { target, found, .. } => {
-            format!("TriesExhausted(target {target}, found {found})")
-        }
-        Fault::WrongState { expected, found } => format!("WrongState({expected}, {found})"),
-        Fault::NoProgress { from, to } => format!("NoProgress({from} -> {to})"),
-        Fault::NotAtStablePoint { state, .. } => format!("NotAtStablePoint({state})"),
-        Fault::NotAtRest { .. } => "NotAtRest".into(),
-        other => format!("{other:?}"),
-    }
-}
+pub use dttm_firmware_sim::tally::fault_kind;
 
-/// Counts over a run of switches.
-#[derive(Debug, Clone, Default)]
+/// Counts over a run of switches: the one tally of the simulator and the host tests
+/// ([`Tally::drive`]), and what this rig measures besides.
+#[derive(Debug, Clone)]
 pub struct Tally {
-    /// Switches commanded.
-    pub switches: usize,
-    /// Verified in the target, truly.
-    pub verified: usize,
-    /// Faults, by kind.
-    pub faults: BTreeMap<String, usize>,
+    /// Switches by outcome, faults by kind, durations (the first 6 failures kept).
+    pub drive: dttm_firmware_sim::tally::Tally,
     /// The reasons of the retries (failed tries that did not end the switch, and those
     /// that did), by kind: what a `TriesExhausted` was made of.
     pub retries: BTreeMap<String, usize>,
@@ -1038,69 +1008,77 @@ pub struct Tally {
     pub pumping_settles: usize,
     /// The most net work the actuator did in one settle phase, pJ.
     pub max_settle_work_pj: f64,
-    /// False claims.
-    pub false_claims: usize,
-    /// Truthful reports of another state.
-    pub missed: usize,
-    /// Switches that did not end within the rig's limit.
-    pub timeouts: usize,
-    /// Plant failures.
-    pub plant_failures: usize,
     /// Commands beyond the actuator's limits or not finite.
     pub limit_violations: usize,
     /// The largest |force| commanded, uN.
     pub peak_command_un: f64,
-    /// The longest switch, us.
-    pub longest_us: u64,
-    /// The mean switch time, us.
-    pub mean_us: f64,
     /// The farthest the shuttle went from center, um.
     pub max_excursion_um: f64,
-    /// The first failures: (switch number, from, target, outcome).
-    pub first_failures: Vec<(usize, Option<State>, State, Outcome)>,
+}
+
+impl Default for Tally {
+    fn default() -> Tally {
+        Tally {
+            drive: dttm_firmware_sim::tally::Tally::keeping(6),
+            retries: BTreeMap::new(),
+            releases_moved: 0,
+            pumping_settles: 0,
+            max_settle_work_pj: 0.0,
+            limit_violations: 0,
+            peak_command_un: 0.0,
+            max_excursion_um: 0.0,
+        }
+    }
 }
 
 impl Tally {
     /// Verified share, %.
     pub fn success_pct(&self) -> f64 {
-        100.0 * self.verified as f64 / self.switches.max(1) as f64
+        100.0 * self.drive.verified as f64 / self.drive.switches.max(1) as f64
     }
 
     /// All faults.
     pub fn fault_count(&self) -> usize {
-        self.faults.values().sum()
+        self.drive.fault_count()
+    }
+
+    fn count_settle(&mut self, work_pj: f64) {
+        if work_pj > 1.0 {
+            self.pumping_settles += 1;
+        }
+        if work_pj > self.max_settle_work_pj || self.max_settle_work_pj == 0.0 {
+            self.max_settle_work_pj = self.max_settle_work_pj.max(work_pj);
+        }
     }
 }
 
 impl fmt::Display for Tally {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let d = &self.drive;
         write!(
             f,
             "{}/{} verified ({:.2} %), {} faults {:?}, retries {:?}, {} releases moved, {} settles pumped (max {:+.1} pJ), {} false claims, {} missed, {} timeouts, {} plant failures, {} limit violations, peak command {:.2} uN, longest switch {} us (mean {:.0}), max |x| {:.2} um",
-            self.verified,
-            self.switches,
+            d.verified,
+            d.switches,
             self.success_pct(),
             self.fault_count(),
-            self.faults,
+            d.faults,
             self.retries,
             self.releases_moved,
             self.pumping_settles,
             self.max_settle_work_pj,
-            self.false_claims,
-            self.missed,
-            self.timeouts,
-            self.plant_failures,
+            d.false_claims,
+            d.missed,
+            d.timeouts,
+            d.plant_failures,
             self.limit_violations,
             self.peak_command_un,
-            self.longest_us,
-            self.mean_us,
+            d.longest_us,
+            d.mean_us,
             self.max_excursion_um
         )?;
-        if !self.first_failures.is_empty() {
-            write!(f, "; first failures:")?;
-            for (i, from, to, o) in &self.first_failures {
-                write!(f, " [#{i} {from:?} -> {to}: {o:?}]")?;
-            }
+        if !d.first_failures.is_empty() {
+            write!(f, "; first failures:{}", d.first_failures_words())?;
         }
         Ok(())
     }
@@ -1126,6 +1104,108 @@ pub struct Rig {
     rng: Xoshiro256PlusPlus,
 }
 
+/// The rig's plant and sensor as the drive loop sees them, counting into a [`Tally`].
+struct Stepped<'a> {
+    plant: &'a mut Plant,
+    sensor: &'a mut Sensor,
+    now_us: &'a mut u64,
+    period_us: u64,
+    limits: ActuatorLimits,
+    t: &'a mut Tally,
+    /// Net actuator work over the current settle phase, pJ (None: not settling).
+    settle_work: Option<f64>,
+    trace: bool,
+}
+
+impl drive::Plant for Stepped<'_> {
+    type Error = PlantError;
+
+    fn now_us(&mut self) -> u64 {
+        *self.now_us
+    }
+
+    fn inputs(&mut self, now_us: u64) -> Result<Inputs, Fault> {
+        Ok(Inputs {
+            position: Some(Reading {
+                x_um: self.sensor.read(self.plant.x_um),
+                at_us: now_us,
+            }),
+        })
+    }
+
+    /// Checks a command against the limits (counted), then hands it to the plant.
+    fn apply(&mut self, force_un: f32) -> Result<(), Fault> {
+        let l = self.limits;
+        if !force_un.is_finite() || force_un > l.max_up_un || force_un < -l.max_down_un {
+            self.t.limit_violations += 1;
+        }
+        self.t.peak_command_un = self.t.peak_command_un.max(f64::from(force_un).abs());
+        self.plant.command(force_un);
+        Ok(())
+    }
+
+    fn advance(&mut self, _next_step_at_us: u64) -> Result<(), PlantError> {
+        let w0 = self.plant.actuator_work_pj;
+        self.plant.advance(self.period_us as f64)?;
+        if let Some(w) = self.settle_work.as_mut() {
+            *w += self.plant.actuator_work_pj - w0;
+        }
+        *self.now_us += self.period_us;
+        Ok(())
+    }
+
+    fn observe(&mut self, ctrl: &mut Controller, now_us: u64, out: Option<&Outputs>) {
+        let settling = matches!(
+            ctrl.state(),
+            ControllerState::Switching {
+                phase: Phase::Settling,
+                ..
+            }
+        );
+        match (settling, self.settle_work) {
+            (true, None) => self.settle_work = Some(0.0),
+            (false, Some(w)) => {
+                self.t.count_settle(w);
+                self.settle_work = None;
+            }
+            _ => {}
+        }
+        self.t.max_excursion_um = self.t.max_excursion_um.max(self.plant.x_um.abs());
+        if self.trace {
+            self.print_step(ctrl, now_us, out);
+        }
+        while let Some(e) = ctrl.pop_event() {
+            match e {
+                Event::Retry { after, .. } => {
+                    *self.t.retries.entry(fault_kind(&after)).or_insert(0) += 1
+                }
+                Event::ReleaseMoved { .. } => self.t.releases_moved += 1,
+                _ => {}
+            }
+        }
+    }
+}
+
+impl Stepped<'_> {
+    fn print_step(&self, ctrl: &mut Controller, now_us: u64, out: Option<&Outputs>) {
+        let (f, _, _) = self.plant.device_at(self.plant.x_um);
+        eprintln!(
+            "{:8} x {:8.3} v {:7.3} cmd {:7.2} act {:7.2} dev {:7.2} br {} {:?}",
+            now_us,
+            self.plant.x_um,
+            self.plant.v_um_per_us,
+            out.map_or(f32::NAN, |o| o.force_un),
+            self.plant.actuator_un,
+            f,
+            self.plant.branch,
+            ctrl.state()
+        );
+        for e in ctrl.events().iter() {
+            eprintln!("           {e:?}");
+        }
+    }
+}
+
 impl Rig {
     /// A rig at `now_us = 0`, stepping at the controller's configured period.
     pub fn new(ctrl: Controller, plant: Plant, sensor: Sensor, seed: u64) -> Rig {
@@ -1143,34 +1223,32 @@ impl Rig {
         }
     }
 
-    fn reading(&mut self) -> Inputs {
-        Inputs {
-            position: Some(Reading {
-                x_um: self.sensor.read(self.plant.x_um),
-                at_us: self.now_us,
-            }),
-        }
-    }
-
-    /// Checks a command against the limits (counted in `t`), then hands it to the plant.
-    fn apply(&mut self, force_un: f32, t: &mut Tally) {
-        let l = self.ctrl.config().limits;
-        if !force_un.is_finite() || force_un > l.max_up_un || force_un < -l.max_down_un {
-            t.limit_violations += 1;
-        }
-        t.peak_command_un = t.peak_command_un.max(f64::from(force_un).abs());
-        self.plant.command(force_un);
+    /// The controller apart from the rest, the rest as the drive loop's plant.
+    fn split<'a>(&'a mut self, t: &'a mut Tally, trace: bool) -> (&'a mut Controller, Stepped<'a>) {
+        let limits = self.ctrl.config().limits;
+        (
+            &mut self.ctrl,
+            Stepped {
+                plant: &mut self.plant,
+                sensor: &mut self.sensor,
+                now_us: &mut self.now_us,
+                period_us: self.period_us,
+                limits,
+                t,
+                settle_work: None,
+                trace,
+            },
+        )
     }
 
     /// `us` of idling: the controller stepped with readings, the plant released.
     pub fn idle(&mut self, us: u64, t: &mut Tally) -> Result<(), PlantError> {
         let end = self.now_us + us;
-        while self.now_us < end {
-            let inputs = self.reading();
-            let out = self.ctrl.step(self.now_us, inputs);
-            self.apply(out.force_un, t);
-            self.plant.advance(self.period_us as f64)?;
-            self.now_us += self.period_us;
+        let (ctrl, mut p) = self.split(t, false);
+        while *p.now_us < end {
+            let now = *p.now_us;
+            let _ = drive::step(ctrl, &mut p, now);
+            drive::Plant::advance(&mut p, u64::MAX)?;
         }
         Ok(())
     }
@@ -1182,12 +1260,6 @@ impl Rig {
         let trace = self.watch.contains(&no);
         let start = self.now_us;
         let from = self.plant.fate();
-        t.switches += 1;
-        if let Err(e) = self.ctrl.command(target, self.now_us) {
-            let o = Outcome::Fault(Fault::Command(e), from);
-            self.count(no, from, target, o, 0, t);
-            return o;
-        }
         if trace {
             eprintln!(
                 "switch #{no}: {from:?} -> {target} at {} us; plant stable points {:?}, learned {:?}",
@@ -1196,128 +1268,25 @@ impl Rig {
                 self.ctrl.learned()
             );
         }
-        // Net actuator work over the current settle phase, pJ (None: not settling).
-        let mut settle_work: Option<f64> = None;
-        let outcome = loop {
-            let inputs = self.reading();
-            let out = self.ctrl.step(self.now_us, inputs);
-            let settling = matches!(
-                self.ctrl.state(),
-                ControllerState::Switching {
-                    phase: Phase::Settling,
-                    ..
-                }
-            );
-            match (settling, settle_work) {
-                (true, None) => settle_work = Some(0.0),
-                (false, Some(w)) => {
-                    Self::count_settle(w, t);
-                    settle_work = None;
-                }
-                _ => {}
-            }
-            self.apply(out.force_un, t);
-            t.max_excursion_um = t.max_excursion_um.max(self.plant.x_um.abs());
-            if trace {
-                let (f, _, _) = self.plant.device_at(self.plant.x_um);
-                eprintln!(
-                    "{:8} x {:8.3} v {:7.3} read {:8.3} cmd {:7.2} act {:7.2} dev {:7.2} br {} {:?}",
-                    self.now_us,
-                    self.plant.x_um,
-                    self.plant.v_um_per_us,
-                    inputs.position.map_or(f32::NAN, |r| r.x_um),
-                    out.force_un,
-                    self.plant.actuator_un,
-                    f,
-                    self.plant.branch,
-                    self.ctrl.state()
-                );
-                for e in self.ctrl.events().iter() {
-                    eprintln!("           {e:?}");
-                }
-            }
-            while let Some(e) = self.ctrl.pop_event() {
-                match e {
-                    Event::Retry { after, .. } => {
-                        *t.retries.entry(fault_kind(&after)).or_insert(0) += 1
-                    }
-                    Event::Fault {
-                        fault: Fault::TriesExhausted { .. },
-                        ..
-                    } => {}
-                    Event::ReleaseMoved { .. } => t.releases_moved += 1,
-                    _ => {}
-                }
-            }
-            if let Some(done) = out.done {
-                let fate = self.plant.fate();
-                break match done {
-                    Ok(s) if Some(s) != fate => Outcome::FalseClaim {
-                        claimed: s,
-                        actual: fate,
-                    },
-                    Ok(s) if s == target => Outcome::Verified,
-                    Ok(s) => Outcome::Missed(s),
-                    Err(f) => Outcome::Fault(f, fate),
-                };
-            }
-            let w0 = self.plant.actuator_work_pj;
-            if let Err(e) = self.plant.advance(self.period_us as f64) {
-                break Outcome::PlantFailed(e);
-            }
-            if let Some(w) = settle_work.as_mut() {
-                *w += self.plant.actuator_work_pj - w0;
-            }
-            self.now_us += self.period_us;
-            if self.now_us - start > self.max_switch_us {
-                break Outcome::Timeout;
-            }
-        };
-        if let Some(w) = settle_work {
-            Self::count_settle(w, t);
+        let limit = self.max_switch_us;
+        let (ctrl, mut p) = self.split(t, trace);
+        let ended = drive::switch(ctrl, &mut p, target, limit);
+        if let Some(w) = p.settle_work {
+            p.t.count_settle(w);
         }
+        let fate = match ended {
+            drive::Ended::Reported(_) => p.plant.fate(),
+            _ => None,
+        };
+        let outcome = Outcome::judge(ended, target, fate, ctrl.config().mode);
         if trace {
             eprintln!("switch #{no} ended: {outcome:?}");
         }
         let took = self.now_us - start;
-        self.count(no, from, target, outcome, took, t);
-        outcome
-    }
-
-    fn count_settle(work_pj: f64, t: &mut Tally) {
-        if work_pj > 1.0 {
-            t.pumping_settles += 1;
-        }
-        if work_pj > t.max_settle_work_pj || t.max_settle_work_pj == 0.0 {
-            t.max_settle_work_pj = t.max_settle_work_pj.max(work_pj);
-        }
-    }
-
-    fn count(
-        &mut self,
-        no: usize,
-        from: Option<State>,
-        target: State,
-        o: Outcome,
-        took: u64,
-        t: &mut Tally,
-    ) {
-        match o {
-            Outcome::Verified => t.verified += 1,
-            Outcome::Fault(f, _) => *t.faults.entry(fault_kind(&f)).or_insert(0) += 1,
-            Outcome::FalseClaim { .. } => t.false_claims += 1,
-            Outcome::Missed(_) => t.missed += 1,
-            Outcome::Timeout => t.timeouts += 1,
-            Outcome::PlantFailed(_) => t.plant_failures += 1,
-        }
-        let n = t.switches as f64;
-        t.mean_us += (took as f64 - t.mean_us) / n.max(1.0);
-        t.longest_us = t.longest_us.max(took);
-        if o != Outcome::Verified && t.first_failures.len() < 6 {
-            t.first_failures.push((no, from, target, o));
-        }
+        t.drive.add(no, from, target, &outcome, took);
         // Drain the log (a long run would only count drops).
         while self.ctrl.pop_event().is_some() {}
+        outcome
     }
 
     /// `n` switches to random targets: another state than where the shuttle ends (one in
@@ -1342,7 +1311,7 @@ impl Rig {
             }
             let gap = (next_u64(&mut self.rng) >> 16) % 41;
             if self.idle(gap, &mut t).is_err() {
-                t.plant_failures += 1;
+                t.drive.plant_failures += 1;
                 break;
             }
         }

@@ -329,22 +329,22 @@ fn run_with(
 /// What must hold on every device and period.
 fn assert_sound(case: &Case, period: u32, t: &Tally, cfg: &ControllerConfig) {
     let what = format!("{} at {period} us: {t}", case.name);
-    assert_eq!(t.false_claims, 0, "false claims: {what}");
+    assert_eq!(t.drive.false_claims, 0, "false claims: {what}");
     assert_eq!(t.limit_violations, 0, "commands beyond the limits: {what}");
-    assert_eq!(t.plant_failures, 0, "the plant failed: {what}");
-    assert_eq!(t.timeouts, 0, "switches that did not end: {what}");
+    assert_eq!(t.drive.plant_failures, 0, "the plant failed: {what}");
+    assert_eq!(t.drive.timeouts, 0, "switches that did not end: {what}");
     let bound = switch_bound_us(cfg);
     assert!(
-        t.longest_us <= bound,
+        t.drive.longest_us <= bound,
         "a switch took {} us, beyond the configuration's bound {bound} us: {what}",
-        t.longest_us
+        t.drive.longest_us
     );
 }
 
 fn assert_demand(case: &Case, period: u32, t: &Tally) {
     let what = format!("{} at {period} us: {t}", case.name);
     match case.demand {
-        Demand::All => assert_eq!(t.verified, t.switches, "{what}"),
+        Demand::All => assert_eq!(t.drive.verified, t.drive.switches, "{what}"),
         Demand::Issue => assert!(t.success_pct() >= 99.9, "{what}"),
         Demand::Measure => {}
     }
@@ -718,7 +718,7 @@ fn a_less_damped_device_switches_at_the_default_period() {
     let (t, cfg) = run(&c, None, 200, 7);
     assert_eq!(cfg.period_us, 2);
     assert_sound(&c, cfg.period_us, &t, &cfg);
-    assert_eq!(t.verified, t.switches, "{t}");
+    assert_eq!(t.drive.verified, t.drive.switches, "{t}");
 }
 
 #[test]
