@@ -139,6 +139,7 @@
 pub mod calibration;
 pub mod commissioning;
 pub mod controller;
+pub mod drive;
 pub mod hardware;
 pub mod math;
 pub mod memory;
