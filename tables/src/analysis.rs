@@ -381,7 +381,7 @@ pub fn analyse_on_grid<M: ForceModel + ?Sized>(
     let xs = search_grid(lo, hi, step_um);
     let coarse = step_um > GRID_STEP_UM * 1.5;
     let loading = device.loading_path(&xs)?;
-    let load = PathNodes::new(device, loading, PathKind::Loading, coarse)?;
+    let load = PathNodes::new(device, loading.clone(), PathKind::Loading, coarse)?;
     let load_f = load.features(device)?;
 
     let peak = load
@@ -399,7 +399,7 @@ pub fn analyse_on_grid<M: ForceModel + ?Sized>(
     let ret = match return_from_um {
         // It differs from the loading path only when a part snaps between those states.
         Some((d, u)) if load.snaps.iter().any(|s| s.x_um > d && s.x_um < u) => {
-            let rp = device.return_path(&xs, (d, u))?;
+            let rp = device.return_path_after(&loading, &xs, (d, u))?;
             let nodes = PathNodes::new(device, rp, PathKind::Return, coarse)?;
             let f = nodes.features(device)?;
             snaps.extend(nodes.snaps.iter().copied());

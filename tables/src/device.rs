@@ -130,6 +130,24 @@ impl<M: HalfPart> TwoPart<M> {
         self.halves().returning(xs, from_um)
     }
 
+    /// [`TwoPart::return_path`] continuing `loading`, the loading path this device solved
+    /// at the same `xs`: its points beyond the starts are the return path's there, and
+    /// each start is reached from the nearest of its points, so the loading path is not
+    /// solved again.
+    pub fn return_path_after(
+        &self,
+        loading: &SolvedPath<TwoPartPoint<M::State>>,
+        xs: &[f64],
+        from_um: (f64, f64),
+    ) -> Result<SolvedPath<TwoPartPoint<M::State>>, SolveError> {
+        let (upper, lower): (Vec<M::State>, Vec<M::State>) = loading
+            .points
+            .iter()
+            .map(|p| (p.upper.clone(), p.lower.clone()))
+            .unzip();
+        self.halves().returning_after(xs, from_um, &upper, &lower)
+    }
+
     /// Every branch of equilibria at `xs` (increasing), stable or not
     /// ([`crate::path::BranchCurve`]); `starts`: the outer stable states, whose return
     /// paths' snaps may lead to further branches.

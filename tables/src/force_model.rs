@@ -46,6 +46,16 @@ pub trait ForceModel {
         from_um: (f64, f64),
     ) -> Result<SolvedPath<Self::Point>, SolveError>;
 
+    /// [`ForceModel::return_path`] continuing `loading`, the loading path this model
+    /// solved at the same `xs` (so that it is not solved again): beyond the starts its
+    /// points, and each start reached from the nearest of them.
+    fn return_path_after(
+        &self,
+        loading: &SolvedPath<Self::Point>,
+        xs: &[f64],
+        from_um: (f64, f64),
+    ) -> Result<SolvedPath<Self::Point>, SolveError>;
+
     /// Every branch of equilibria at `xs` (increasing), stable or not
     /// ([`crate::path::BranchCurve`]); `starts`: the outer stable states, whose return
     /// paths' snaps may lead to further branches.
@@ -90,6 +100,14 @@ impl<M: HalfPart> ForceModel for TwoPart<M> {
     ) -> Result<SolvedPath<Self::Point>, SolveError> {
         TwoPart::return_path(self, xs, from_um)
     }
+    fn return_path_after(
+        &self,
+        loading: &SolvedPath<Self::Point>,
+        xs: &[f64],
+        from_um: (f64, f64),
+    ) -> Result<SolvedPath<Self::Point>, SolveError> {
+        TwoPart::return_path_after(self, loading, xs, from_um)
+    }
     fn branches(
         &self,
         xs: &[f64],
@@ -114,6 +132,9 @@ pub enum Model {
 
 /// A point solved by a [`Model`].
 #[derive(Debug, Clone, PartialEq)]
+// The PRBM's points, the many (maps, Monte Carlo), stay unboxed: one allocation each
+// would cost more than their size; the beam model's are boxed.
+#[allow(clippy::large_enum_variant)]
 pub enum ModelPoint {
     /// From the PRBM.
     Prbm(DevicePoint),
@@ -204,6 +225,38 @@ impl ForceModel for Model {
             }),
         })
     }
+    fn return_path_after(
+        &self,
+        loading: &SolvedPath<ModelPoint>,
+        xs: &[f64],
+        from_um: (f64, f64),
+    ) -> Result<SolvedPath<ModelPoint>, SolveError> {
+        let other = || SolveError {
+            x_um: 0.0,
+            part: PartName::Upper,
+            reason: "a path of the other model cannot be continued".into(),
+        };
+        Ok(match self {
+            Model::Prbm(d) => {
+                let own = unmap_path(loading, |p| match p {
+                    ModelPoint::Prbm(p) => Some(*p),
+                    ModelPoint::Beam(_) => None,
+                })
+                .ok_or_else(other)?;
+                map_path(d.return_path_after(&own, xs, from_um)?, ModelPoint::Prbm)
+            }
+            Model::Beam(d) => {
+                let own = unmap_path(loading, |p| match p {
+                    ModelPoint::Beam(p) => Some((**p).clone()),
+                    ModelPoint::Prbm(_) => None,
+                })
+                .ok_or_else(other)?;
+                map_path(d.return_path_after(&own, xs, from_um)?, |p| {
+                    ModelPoint::Beam(Box::new(p))
+                })
+            }
+        })
+    }
     fn branches(
         &self,
         xs: &[f64],
@@ -266,6 +319,18 @@ fn map_path<P>(p: SolvedPath<P>, f: impl Fn(P) -> ModelPoint) -> SolvedPath<Mode
             })
             .collect(),
     }
+}
+
+/// The points of a path of [`ModelPoint`]s as one model's (`None` when one is the other
+/// model's); its snaps are not needed to continue it and are left out.
+fn unmap_path<P>(
+    p: &SolvedPath<ModelPoint>,
+    f: impl Fn(&ModelPoint) -> Option<P>,
+) -> Option<SolvedPath<P>> {
+    Some(SolvedPath {
+        points: p.points.iter().map(f).collect::<Option<Vec<P>>>()?,
+        snaps: Vec::new(),
+    })
 }
 
 #[cfg(test)]

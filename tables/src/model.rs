@@ -20,6 +20,7 @@ use crate::fold::{Equilibria, Eval};
 use crate::path::{BranchModel, Stop};
 /// The solver's vocabulary, first named here ([`crate::solver`]).
 pub use crate::solver::{linspace, PartName, SolveError};
+use std::fmt;
 
 /// How far a continuation step's angle change may lie from what the tangents at its two
 /// ends predict before the step is halved (and, below 1e-6 um, the branch declared
@@ -74,6 +75,10 @@ pub struct PartState {
     /// The change of the minimum's angles per unit x, -H^-1 h_tx, rad/um: the predictor
     /// of the next continuation step.
     pub dtheta_dx: [f64; 2],
+    /// The change of `dtheta_dx` per unit x over the continuation step that reached this
+    /// state, rad/um^2 (zero at a state no step reached): the predictor's second-order
+    /// term, so that Newton starts close enough to converge in one step.
+    pub d2theta_dx2: [f64; 2],
     /// Newton iterations used.
     pub iterations: u32,
 }
@@ -141,41 +146,29 @@ impl Part {
     }
 
     /// Energy and its exact first and second derivatives in (theta1, theta2, x).
+    ///
+    /// With r3 e^{i th3} = (px, py) the loop vector of (14)-(15), a = d px and b = d py
+    /// over (theta1, theta2, x) (their second derivatives are diagonal in the angles and
+    /// zero in x): d th3 = (px b - py a) / rho, d r3 = (px a + py b) / r3, and, symmetric,
+    /// d2 th3 = delta (px d2py - py d2px) / rho - (dth3 (x) dr3 + dr3 (x) dth3) / r3,
+    /// d2 r3 = (a (x) a + b (x) b + delta (px d2px + py d2py) - dr3 (x) dr3) / r3.
     pub fn derivs(&self, th: [f64; 2], x: f64) -> EnergyDerivs {
         let (s1, c1) = th[0].sin_cos();
         let (s2, c2) = th[1].sin_cos();
         // The vector r3 of the loop (14)-(15): r3 e^{i th3} = r1 e^{i th1} + (lm, ln + x) - r2 e^{i th2}.
         let px = self.r1 * c1 + self.lm - self.r2 * c2;
         let py = self.r1 * s1 + self.ln + x - self.r2 * s2;
-        let dx = [-self.r1 * s1, self.r2 * s2, 0.0];
-        let dy = [self.r1 * c1, -self.r2 * c2, 1.0];
-        // Second derivatives of px, py are diagonal in the angles and zero in x.
+        let a = [-self.r1 * s1, self.r2 * s2, 0.0];
+        let b = [self.r1 * c1, -self.r2 * c2, 1.0];
+        // Second derivatives of px, py: diagonal in the angles, zero in x.
         let ddx = [-self.r1 * c1, self.r2 * c2, 0.0];
         let ddy = [-self.r1 * s1, self.r2 * s2, 0.0];
         let rho = px * px + py * py;
         let r3 = rho.sqrt();
         let th3 = py.atan2(px);
-
-        let mut t3 = [0.0; 3]; // d th3
-        let mut q3 = [0.0; 3]; // d r3
-        for i in 0..3 {
-            t3[i] = (px * dy[i] - py * dx[i]) / rho;
-            q3[i] = (px * dx[i] + py * dy[i]) / r3;
-        }
-        let mut t33 = [[0.0; 3]; 3];
-        let mut q33 = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                let (xij, yij) = if i == j { (ddx[i], ddy[i]) } else { (0.0, 0.0) };
-                let rho_j = 2.0 * (px * dx[j] + py * dy[j]);
-                let num = px * dy[i] - py * dx[i];
-                let num_j = dx[j] * dy[i] + px * yij - dy[j] * dx[i] - py * xij;
-                t33[i][j] = (num_j * rho - num * rho_j) / (rho * rho);
-                let m = px * dx[i] + py * dy[i];
-                let m_j = dx[j] * dx[i] + px * xij + dy[j] * dy[i] + py * yij;
-                q33[i][j] = m_j / r3 - m * q3[j] / rho;
-            }
-        }
+        let (inv_rho, inv_r3) = (1.0 / rho, 1.0 / r3);
+        let t3: [f64; 3] = std::array::from_fn(|i| (px * b[i] - py * a[i]) * inv_rho);
+        let q3: [f64; 3] = std::array::from_fn(|i| (px * a[i] + py * b[i]) * inv_r3);
 
         let p1 = th[0] - self.th1o;
         let p2 = th[1] - self.th2o;
@@ -185,20 +178,32 @@ impl Part {
         let e = 0.5 * k1 * (p1 * p1 + (p1 - d3) * (p1 - d3))
             + 0.5 * k3 * (p2 * p2 + (p2 - d3) * (p2 - d3))
             + 0.5 * k5 * s * s;
+        // E = k1/2 (p1^2 + (p1 - d3)^2) + k3/2 (p2^2 + (p2 - d3)^2) + k5/2 s^2, with
+        // u = e1 - d th3 and v = e2 - d th3 the gradients of p1 - d3 and p2 - d3.
         let e1 = [1.0, 0.0, 0.0];
         let e2 = [0.0, 1.0, 0.0];
-        let mut g = [0.0; 3];
+        let u: [f64; 3] = std::array::from_fn(|i| e1[i] - t3[i]);
+        let v: [f64; 3] = std::array::from_fn(|i| e2[i] - t3[i]);
+        let (w1, w2) = (k1 * (p1 - d3), k3 * (p2 - d3));
+        let g: [f64; 3] = std::array::from_fn(|i| {
+            k1 * p1 * e1[i] + w1 * u[i] + k3 * p2 * e2[i] + w2 * v[i] + k5 * s * q3[i]
+        });
+        let curv = w1 + w2; // multiplies -d2 th3
+        let ks = k5 * s * inv_r3; // multiplies r3 d2 r3
         let mut h = [[0.0; 3]; 3];
         for i in 0..3 {
-            g[i] = k1 * (p1 * e1[i] + (p1 - d3) * (e1[i] - t3[i]))
-                + k3 * (p2 * e2[i] + (p2 - d3) * (e2[i] - t3[i]))
-                + k5 * s * q3[i];
-            for j in 0..3 {
-                h[i][j] = k1
-                    * (e1[i] * e1[j] + (e1[i] - t3[i]) * (e1[j] - t3[j]) - (p1 - d3) * t33[i][j])
-                    + k3 * (e2[i] * e2[j] + (e2[i] - t3[i]) * (e2[j] - t3[j])
-                        - (p2 - d3) * t33[i][j])
-                    + k5 * (q3[i] * q3[j] + s * q33[i][j]);
+            for j in i..3 {
+                let diag = if i == j { 1.0 } else { 0.0 };
+                let t33 = diag * (px * ddy[i] - py * ddx[i]) * inv_rho
+                    - (t3[i] * q3[j] + t3[j] * q3[i]) * inv_r3;
+                let r_q33 =
+                    a[i] * a[j] + b[i] * b[j] + diag * (px * ddx[i] + py * ddy[i]) - q3[i] * q3[j];
+                let hij = k1 * (e1[i] * e1[j] + u[i] * u[j]) + k3 * (e2[i] * e2[j] + v[i] * v[j])
+                    - curv * t33
+                    + k5 * q3[i] * q3[j]
+                    + ks * r_q33;
+                h[i][j] = hij;
+                h[j][i] = hij;
             }
         }
         EnergyDerivs { e, g, h }
@@ -207,31 +212,31 @@ impl Part {
     /// Relaxes the angles at displacement `x`, starting from `guess`: damped Newton on the
     /// energy with the exact Hessian. Returns the converged minimum, or why it has none.
     pub fn relax(&self, guess: [f64; 2], x: f64) -> Result<PartState, String> {
+        self.newton(guess, x).map_err(|why| why.to_string())
+    }
+
+    /// [`Part::relax`], the reason for no minimum kept as numbers: a fast path that halves
+    /// its step where Newton fails words only the reason it stops on.
+    fn newton(&self, guess: [f64; 2], x: f64) -> Result<PartState, NoMinimum> {
         if !x.is_finite() {
-            return Err(format!("displacement {x} is not finite"));
+            return Err(NoMinimum::NotFinite(x));
         }
         let mut th = guess;
         let scale = self.k1.max(self.k3);
         // Gradient tolerance: a torque of 1e-11 of the stiffest spring is far below the
         // f64 noise of the force it produces.
         let tol = 1e-11 * scale;
-        const MAX_ITER: u32 = 60;
         for it in 0..MAX_ITER {
             let d = self.derivs(th, x);
             let (g0, g1) = (d.g[0], d.g[1]);
             if !(d.e.is_finite() && g0.is_finite() && g1.is_finite()) {
-                return Err(format!(
-                    "energy not finite at theta = ({:.6}, {:.6}) rad",
-                    th[0], th[1]
-                ));
+                return Err(NoMinimum::EnergyNotFinite(th));
             }
             let (a, b, c) = (d.h[0][0], d.h[0][1], d.h[1][1]);
             let (lmin, _) = eig2(a, b, c);
             if g0.abs().max(g1.abs()) <= tol {
                 if lmin <= 0.0 {
-                    return Err(format!(
-                        "stationary point is not a minimum (Hessian eigenvalue {lmin:.3e})"
-                    ));
+                    return Err(NoMinimum::NotAMinimum(lmin));
                 }
                 return Ok(self.state(th, x, &d, it));
             }
@@ -273,10 +278,7 @@ impl Part {
             }
         }
         let d = self.derivs(th, x);
-        Err(format!(
-            "Newton did not converge in {MAX_ITER} iterations (gradient {:.3e}, {:.3e} pJ/rad)",
-            d.g[0], d.g[1]
-        ))
+        Err(NoMinimum::NoConvergence([d.g[0], d.g[1]]))
     }
 
     /// Energy alone, pJ.
@@ -313,6 +315,7 @@ impl Part {
                 -(h[1][1] * u - h[0][1] * v) / det,
                 -(h[0][0] * v - h[0][1] * u) / det,
             ],
+            d2theta_dx2: [0.0; 2],
             iterations,
         }
     }
@@ -326,6 +329,65 @@ impl Part {
             -(h[1][1] * u - h[0][1] * v) / det,
             -(h[0][0] * v - h[0][1] * u) / det,
         ]
+    }
+}
+
+/// Newton iterations of [`Part::relax`] at most.
+const MAX_ITER: u32 = 60;
+
+/// Why [`Part::relax`] found no minimum.
+#[derive(Debug, Clone, Copy)]
+enum NoMinimum {
+    /// The displacement is not finite.
+    NotFinite(f64),
+    /// The energy is not finite at these angles, rad.
+    EnergyNotFinite([f64; 2]),
+    /// Newton converged to a stationary point whose Hessian has this eigenvalue <= 0.
+    NotAMinimum(f64),
+    /// No convergence in [`MAX_ITER`] iterations; the last gradient, pJ/rad.
+    NoConvergence([f64; 2]),
+}
+
+impl fmt::Display for NoMinimum {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            NoMinimum::NotFinite(x) => write!(f, "displacement {x} is not finite"),
+            NoMinimum::EnergyNotFinite(th) => write!(
+                f,
+                "energy not finite at theta = ({:.6}, {:.6}) rad",
+                th[0], th[1]
+            ),
+            NoMinimum::NotAMinimum(lmin) => write!(
+                f,
+                "stationary point is not a minimum (Hessian eigenvalue {lmin:.3e})"
+            ),
+            NoMinimum::NoConvergence(g) => write!(
+                f,
+                "Newton did not converge in {MAX_ITER} iterations (gradient {:.3e}, {:.3e} pJ/rad)",
+                g[0], g[1]
+            ),
+        }
+    }
+}
+
+/// Why a step of the fast path was refused.
+enum StepRefused {
+    /// Newton found no minimum there.
+    Newton(NoMinimum),
+    /// A minimum on another branch: the angles jump by this much at x.
+    Jump([f64; 2], f64),
+}
+
+impl fmt::Display for StepRefused {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            StepRefused::Newton(why) => why.fmt(f),
+            StepRefused::Jump(d, target) => write!(
+                f,
+                "the angles jump by ({:.4}, {:.4}) rad at x = {target:+.6} um",
+                d[0], d[1]
+            ),
+        }
     }
 }
 
@@ -384,6 +446,7 @@ struct Cursor {
     x: f64,
     theta: [f64; 2],
     dtheta_dx: [f64; 2],
+    d2theta_dx2: [f64; 2],
     state: Option<PartState>,
 }
 
@@ -393,6 +456,7 @@ impl Cursor {
             x,
             theta: s.theta,
             dtheta_dx: s.dtheta_dx,
+            d2theta_dx2: s.d2theta_dx2,
             state: Some(*s),
         }
     }
@@ -412,7 +476,7 @@ fn branch_mismatch(cur: &Cursor, s: &PartState, dx: f64) -> f64 {
 const FAST_MIN_STEP_UM: f64 = 1e-3;
 
 /// Advances a converged cursor to `x`, in sub-steps of at most [`MAX_STEP_UM`] with a
-/// first-order predictor, halving a step where Newton fails or the angles jump; stops
+/// second-order predictor, halving a step where Newton fails or the angles jump; stops
 /// (the cursor at the last converged point) when the step gets below [`FAST_MIN_STEP_UM`].
 fn march(part: &Part, cur: &mut Cursor, x: f64) -> Result<PartState, String> {
     if cur.x == x {
@@ -429,16 +493,17 @@ fn march(part: &Part, cur: &mut Cursor, x: f64) -> Result<PartState, String> {
             cur.x + h * remaining.signum()
         };
         let dx = target - cur.x;
-        let guess = [
-            cur.theta[0] + cur.dtheta_dx[0] * dx,
-            cur.theta[1] + cur.dtheta_dx[1] * dx,
-        ];
-        let why = match part.relax(guess, target) {
+        // Second order: the tangent, and its change over the step that reached `cur`.
+        let guess: [f64; 2] = std::array::from_fn(|i| {
+            cur.theta[i] + (cur.dtheta_dx[i] + 0.5 * cur.d2theta_dx2[i] * dx) * dx
+        });
+        let why = match part.newton(guess, target) {
             // The step must be consistent with the tangents at both of its ends (the
             // trapezoid rule): on one smooth branch the mismatch is O(step^3) and
             // vanishes as the step is halved; a minimum on another branch (a part
             // snapping) keeps it however small the step, and is refused.
-            Ok(s) if branch_mismatch(cur, &s, dx) < BRANCH_TOL_RAD => {
+            Ok(mut s) if branch_mismatch(cur, &s, dx) < BRANCH_TOL_RAD => {
+                s.d2theta_dx2 = std::array::from_fn(|i| (s.dtheta_dx[i] - cur.dtheta_dx[i]) / dx);
                 *cur = Cursor::from_state(target, &s);
                 if target == x {
                     return Ok(s);
@@ -446,17 +511,16 @@ fn march(part: &Part, cur: &mut Cursor, x: f64) -> Result<PartState, String> {
                 h = (h * 2.0).min(MAX_STEP_UM);
                 continue;
             }
-            Ok(s) => format!(
-                "the angles jump by ({:.4}, {:.4}) rad at x = {target:+.6} um",
-                s.theta[0] - cur.theta[0],
-                s.theta[1] - cur.theta[1]
+            Ok(s) => StepRefused::Jump(
+                [s.theta[0] - cur.theta[0], s.theta[1] - cur.theta[1]],
+                target,
             ),
-            Err(r) => r,
+            Err(r) => StepRefused::Newton(r),
         };
         if h > FAST_MIN_STEP_UM {
             h *= 0.5;
         } else {
-            return Err(why);
+            return Err(why.to_string());
         }
     }
 }

@@ -456,18 +456,99 @@ impl<M: BranchModel + PartialEq, P: CurvePoint> Halves<'_, M, P> {
         let n_beyond = lx.len();
         lx.push(from_low_um);
         lx.push(from_high_um);
-        let pp = self.loading_states(&lx)?;
+        let mut pp = self.loading_states(&lx)?;
+        let starts = [
+            (pp.upper[n_beyond].clone(), pp.lower[n_beyond].clone()),
+            (
+                pp.upper[n_beyond + 1].clone(),
+                pp.lower[n_beyond + 1].clone(),
+            ),
+        ];
+        pp.upper.truncate(n_beyond);
+        pp.lower.truncate(n_beyond);
+        let mut beyond = pp.upper.into_iter().zip(pp.lower);
         let mut points: Vec<Option<P>> = vec![None; xs.len()];
-        let mut k = 0;
         for (i, &x) in xs.iter().enumerate() {
             if x > from_high_um || x < from_low_um {
-                points[i] = Some((self.combine)(x, &pp.upper[k], &pp.lower[k]));
-                k += 1;
+                let (u, l) = beyond.next().expect("one loading state per point beyond");
+                points[i] = Some((self.combine)(x, &u, &l));
             }
         }
+        self.inward(xs, (from_low_um, from_high_um), points, &starts)
+    }
+
+    /// [`Halves::returning`] after the loading path: `upper[i]` and `lower[i]` are the
+    /// parts' loading states at `xs[i]` (the lower one at -xs[i]), so that the loading path
+    /// is not solved again. Beyond a start the return path is those states; each start is
+    /// reached from the loading state at the nearest point of `xs` between it and 0 (from
+    /// rest when there is none).
+    pub fn returning_after(
+        &self,
+        xs: &[f64],
+        (from_low_um, from_high_um): (f64, f64),
+        upper: &[M::State],
+        lower: &[M::State],
+    ) -> Result<SolvedPath<P>, SolveError> {
+        for &x in xs.iter().chain([&from_low_um, &from_high_um]) {
+            check_finite(x)?;
+        }
+        if upper.len() != xs.len() || lower.len() != xs.len() {
+            return Err(SolveError {
+                x_um: 0.0,
+                part: PartName::Upper,
+                reason: "the loading path given does not match the points asked".into(),
+            });
+        }
+        let mut points: Vec<Option<P>> = vec![None; xs.len()];
+        for (i, &x) in xs.iter().enumerate() {
+            if x > from_high_um || x < from_low_um {
+                points[i] = Some((self.combine)(x, &upper[i], &lower[i]));
+            }
+        }
+        let mut starts = Vec::with_capacity(2);
+        for start in [from_low_um, from_high_um] {
+            // The point of `xs` nearest the start on its side of 0, not beyond it.
+            let inner = (0..xs.len())
+                .filter(|&i| {
+                    let x = xs[i];
+                    if start >= 0.0 {
+                        x >= 0.0 && x <= start
+                    } else {
+                        x <= 0.0 && x >= start
+                    }
+                })
+                .max_by(|&i, &j| xs[i].abs().total_cmp(&xs[j].abs()));
+            let reach = |m: &M, from: Option<&M::State>, x: f64, name: PartName| {
+                let from = match from {
+                    Some(s) => s.clone(),
+                    None => m.rest_state().map_err(|r| part_error(name, (0.0, r)))?,
+                };
+                follow(m, &from, x, Some(&mut Vec::new())).map_err(|e| part_error(name, e))
+            };
+            let u = reach(self.upper, inner.map(|i| &upper[i]), start, PartName::Upper)?;
+            let l = reach(
+                self.lower,
+                inner.map(|i| &lower[i]),
+                -start,
+                PartName::Lower,
+            )?;
+            starts.push((u, l));
+        }
+        self.inward(xs, (from_low_um, from_high_um), points, &starts)
+    }
+
+    /// The return path between each start and 0: each part walked inward from its state
+    /// at the start (`starts`: below center, then above), on to center; `points` has the
+    /// points beyond the starts already.
+    fn inward(
+        &self,
+        xs: &[f64],
+        (from_low_um, from_high_um): (f64, f64),
+        mut points: Vec<Option<P>>,
+        starts: &[(M::State, M::State)],
+    ) -> Result<SolvedPath<P>, SolveError> {
         let mut snaps = Vec::new();
-        for side in [0usize, 1] {
-            let si = n_beyond + side;
+        for (side, (start_u, start_l)) in starts.iter().enumerate() {
             // Inward: from the start towards 0, the points of this side in that order.
             let mut idx: Vec<usize> = (0..xs.len())
                 .filter(|&i| {
@@ -488,9 +569,9 @@ impl<M: BranchModel + PartialEq, P: CurvePoint> Halves<'_, M, P> {
             }
             let lxs: Vec<f64> = ux.iter().map(|x| -x).collect();
             let (us, usn) =
-                walk(self.upper, &pp.upper[si], &ux).map_err(|e| part_error(PartName::Upper, e))?;
-            let (ls, lsn) = walk(self.lower, &pp.lower[si], &lxs)
-                .map_err(|e| part_error(PartName::Lower, e))?;
+                walk(self.upper, start_u, &ux).map_err(|e| part_error(PartName::Upper, e))?;
+            let (ls, lsn) =
+                walk(self.lower, start_l, &lxs).map_err(|e| part_error(PartName::Lower, e))?;
             for ((&i, u), l) in idx.iter().zip(&us).zip(&ls) {
                 points[i] = Some((self.combine)(xs[i], u, l));
             }
@@ -499,8 +580,8 @@ impl<M: BranchModel + PartialEq, P: CurvePoint> Halves<'_, M, P> {
                     let xp = M::x_of(&s.before);
                     let x = if part == PartName::Upper { xp } else { -xp };
                     let other_from = match part {
-                        PartName::Upper => &pp.lower[si],
-                        PartName::Lower => &pp.upper[si],
+                        PartName::Upper => start_l,
+                        PartName::Lower => start_u,
                     };
                     snaps.push(self.device_snap(part, x, s, PathKind::Return, Some(other_from))?);
                 }

@@ -633,6 +633,42 @@ mod tests {
         assert_eq!(Axis::parse("ln_um:-2:2:1").unwrap().n, 1);
     }
 
+    /// The map of `tests/data/map-theta1o-a-10x10.csv` (every class: tristable, snapping,
+    /// bistable, monostable), as the solver answered it on 2026-12-17 before the map was
+    /// made faster: the same classes and messages, every number within the last digit
+    /// printed (a converged minimum moves by rounding when Newton starts elsewhere).
+    #[test]
+    fn a_map_answers_as_it_did() {
+        let reference = include_str!("../../tests/data/map-theta1o-a-10x10.csv");
+        let x = Axis::parse("upper.theta1o_deg:2:6:10").unwrap();
+        let y = Axis::parse("a_um:2:20:10").unwrap();
+        let m = map_default(&Design::paper_2009(), &x, &y).unwrap();
+        let mut out = Vec::new();
+        m.write_csv(&mut out).unwrap();
+        let out = String::from_utf8(out).unwrap();
+        let (new, old): (Vec<&str>, Vec<&str>) =
+            (out.lines().collect(), reference.lines().collect());
+        assert_eq!(new.len(), old.len());
+        for (n, o) in new.iter().zip(&old) {
+            let (nf, of): (Vec<&str>, Vec<&str>) = (n.split(',').collect(), o.split(',').collect());
+            assert_eq!(nf.len(), of.len(), "{n}\n{o}");
+            for (a, b) in nf.iter().zip(&of) {
+                let nums = |s: &str| -> Option<Vec<f64>> {
+                    s.split(';').map(|v| v.parse::<f64>().ok()).collect()
+                };
+                match (nums(a), nums(b)) {
+                    (Some(p), Some(q)) if !a.is_empty() => {
+                        assert_eq!(p.len(), q.len(), "{a} against {b}");
+                        for (p, q) in p.iter().zip(&q) {
+                            assert!((p - q).abs() <= 1.5e-6, "{a} against {b} in\n{n}\n{o}");
+                        }
+                    }
+                    _ => assert_eq!(a, b, "in\n{n}\n{o}"),
+                }
+            }
+        }
+    }
+
     #[test]
     fn overlapping_axes_are_refused() {
         let d = Design::paper_2009();
