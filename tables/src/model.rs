@@ -20,7 +20,6 @@ use crate::fold::{Equilibria, Eval};
 use crate::path::{BranchModel, Stop};
 /// The solver's vocabulary, first named here ([`crate::solver`]).
 pub use crate::solver::{linspace, PartName, SolveError};
-use std::fmt;
 
 /// How far a continuation step's angle change may lie from what the tangents at its two
 /// ends predict before the step is halved (and, below 1e-6 um, the branch declared
@@ -336,59 +335,37 @@ impl Part {
 const MAX_ITER: u32 = 60;
 
 /// Why [`Part::relax`] found no minimum.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, thiserror::Error)]
 enum NoMinimum {
     /// The displacement is not finite.
+    #[error("displacement {0} is not finite")]
     NotFinite(f64),
     /// The energy is not finite at these angles, rad.
+    #[error("energy not finite at theta = ({:.6}, {:.6}) rad", .0[0], .0[1])]
     EnergyNotFinite([f64; 2]),
     /// Newton converged to a stationary point whose Hessian has this eigenvalue <= 0.
+    #[error("stationary point is not a minimum (Hessian eigenvalue {0:.3e})")]
     NotAMinimum(f64),
     /// No convergence in [`MAX_ITER`] iterations; the last gradient, pJ/rad.
+    #[error(
+        "Newton did not converge in {MAX_ITER} iterations (gradient {:.3e}, {:.3e} pJ/rad)",
+        .0[0], .0[1]
+    )]
     NoConvergence([f64; 2]),
 }
 
-impl fmt::Display for NoMinimum {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            NoMinimum::NotFinite(x) => write!(f, "displacement {x} is not finite"),
-            NoMinimum::EnergyNotFinite(th) => write!(
-                f,
-                "energy not finite at theta = ({:.6}, {:.6}) rad",
-                th[0], th[1]
-            ),
-            NoMinimum::NotAMinimum(lmin) => write!(
-                f,
-                "stationary point is not a minimum (Hessian eigenvalue {lmin:.3e})"
-            ),
-            NoMinimum::NoConvergence(g) => write!(
-                f,
-                "Newton did not converge in {MAX_ITER} iterations (gradient {:.3e}, {:.3e} pJ/rad)",
-                g[0], g[1]
-            ),
-        }
-    }
-}
-
 /// Why a step of the fast path was refused.
+#[derive(Debug, thiserror::Error)]
 enum StepRefused {
     /// Newton found no minimum there.
+    #[error(transparent)]
     Newton(NoMinimum),
     /// A minimum on another branch: the angles jump by this much at x.
+    #[error(
+        "the angles jump by ({:.4}, {:.4}) rad at x = {target:+.6} um",
+        .0[0], .0[1], target = .1
+    )]
     Jump([f64; 2], f64),
-}
-
-impl fmt::Display for StepRefused {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            StepRefused::Newton(why) => why.fmt(f),
-            StepRefused::Jump(d, target) => write!(
-                f,
-                "the angles jump by ({:.4}, {:.4}) rad at x = {target:+.6} um",
-                d[0], d[1]
-            ),
-        }
-    }
 }
 
 /// Eigenvalues (smaller, larger) of the symmetric 2x2 matrix [[a, b], [b, c]].

@@ -40,7 +40,8 @@ impl fmt::Display for PartName {
 }
 
 /// Why the model could not give a converged minimum at a displacement.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("the {part} has no converged energy minimum at x = {x_um:.6} um: {reason}")]
 pub struct SolveError {
     /// The whole-device displacement at which it failed, um.
     pub x_um: f64,
@@ -49,18 +50,6 @@ pub struct SolveError {
     /// What went wrong.
     pub reason: String,
 }
-
-impl fmt::Display for SolveError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "the {} has no converged energy minimum at x = {:.6} um: {}",
-            self.part, self.x_um, self.reason
-        )
-    }
-}
-
-impl std::error::Error for SolveError {}
 
 /// `n` evenly spaced values from `a` to `b` inclusive (`[a]` when n is 1).
 pub fn linspace(a: f64, b: f64, n: usize) -> Vec<f64> {

@@ -24,7 +24,7 @@ use super::params::{Param, Scalar};
 use crate::analysis::{analyse_on_grid, default_range_um, Analysis, COARSE_GRID_STEP_UM};
 use crate::design::Design;
 use crate::force_model::Model;
-use std::fmt::{self, Write as _};
+use std::fmt::Write as _;
 
 /// What was measured on the device. Positions in um (up positive, down negative);
 /// thresholds as magnitudes in uN (whole device).
@@ -215,18 +215,22 @@ pub struct Fit {
 }
 
 /// Why a calibration could not be made.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CalibrateError {
     /// Bad input: no measurement, a position of the wrong sign, a parameter that does
     /// not apply.
+    #[error("{0}")]
     Input(String),
     /// The starting design is not tristable or does not solve.
+    #[error("{0}")]
     Start(String),
     /// Nothing can be fitted (every parameter was fixed).
+    #[error("no parameter can be fitted from these measurements: {}", fixed_list(.0))]
     NotIdentifiable(Vec<FixedParam>),
     /// The best fit leaves a residual the measurement uncertainty cannot explain
     /// ([`MAX_RESIDUAL_SD`]): why (with the likely cause when the numbers look like
     /// another unit), and the fit.
+    #[error("{why}")]
     Unexplained {
         /// Why, in words.
         why: String,
@@ -235,24 +239,14 @@ pub enum CalibrateError {
     },
 }
 
-impl fmt::Display for CalibrateError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            CalibrateError::Input(m) | CalibrateError::Start(m) => f.write_str(m),
-            CalibrateError::Unexplained { why, .. } => f.write_str(why),
-            CalibrateError::NotIdentifiable(fixed) => {
-                write!(f, "no parameter can be fitted from these measurements: ")?;
-                let parts: Vec<String> = fixed
-                    .iter()
-                    .map(|x| format!("{} ({})", x.param, x.why))
-                    .collect();
-                f.write_str(&parts.join("; "))
-            }
-        }
-    }
+/// The fixed parameters and why: `a_um (why); ...`.
+fn fixed_list(fixed: &[FixedParam]) -> String {
+    let parts: Vec<String> = fixed
+        .iter()
+        .map(|x| format!("{} ({})", x.param, x.why))
+        .collect();
+    parts.join("; ")
 }
-
-impl std::error::Error for CalibrateError {}
 
 /// The bounds a parameter is fitted within: lengths from a tenth to ten times nominal,
 /// angles within ±44 deg, the over-etch from 0 to just under half the narrowest width,

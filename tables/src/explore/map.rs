@@ -18,7 +18,6 @@ use crate::design::Design;
 use crate::force_model::Model;
 use crate::model::SolveError;
 use crate::plot::{palette, ticks, Figure, LegendPlace, Marker, Panel, Series, Side};
-use std::fmt;
 use std::io::{self, Write};
 
 /// Most points on one axis of a map.
@@ -98,7 +97,8 @@ impl Axis {
 }
 
 /// Why a map was refused before anything was solved.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}", keyed(.key, .reason))]
 pub struct MapError {
     /// The key at fault (dotted), or empty.
     pub key: String,
@@ -106,17 +106,14 @@ pub struct MapError {
     pub reason: String,
 }
 
-impl fmt::Display for MapError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        if self.key.is_empty() {
-            f.write_str(&self.reason)
-        } else {
-            write!(f, "key `{}`: {}", self.key, self.reason)
-        }
+/// `key `KEY`: REASON`, or the reason alone without a key.
+fn keyed(key: &str, reason: &str) -> String {
+    if key.is_empty() {
+        reason.to_string()
+    } else {
+        format!("key `{key}`: {reason}")
     }
 }
-
-impl std::error::Error for MapError {}
 
 /// What a cell of the map is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
