@@ -80,7 +80,24 @@ pub fn window_words(t: &Transition) -> String {
 /// The summary text of `dttm report` (without the plot path, which the tool adds).
 pub fn summary(design: &Design, analysis: &Analysis) -> String {
     let mut s = String::new();
-    let paper = Design::paper_2009();
+    verdict(&mut s, design, analysis);
+    against_table_4(&mut s, design, analysis);
+    equilibria_words(&mut s, analysis);
+    snap_words(&mut s, analysis);
+    let peak = peak_force(analysis);
+    let _ = writeln!(
+        s,
+        "Peak force: {} uN at x = {} um (largest |F| over the range above)",
+        signed(peak.force_un, 3),
+        signed(peak.x_um, 3)
+    );
+    let _ = writeln!(s);
+    switching_words(&mut s, analysis);
+    s
+}
+
+/// The design, its model and units, and whether it is tristable.
+fn verdict(s: &mut String, design: &Design, analysis: &Analysis) {
     let _ = writeln!(
         s,
         "DTTM design \"{}\"  fingerprint {:016x}",
@@ -123,11 +140,14 @@ pub fn summary(design: &Design, analysis: &Analysis) -> String {
         }
     }
     let _ = writeln!(s);
+}
 
+/// The stable positions against the paper's table 4.
+fn against_table_4(s: &mut String, design: &Design, analysis: &Analysis) {
     let _ = writeln!(
         s,
         "Stable positions against the paper's table 4 (um){}",
-        if design.fingerprint() == paper.fingerprint() {
+        if design.fingerprint() == Design::paper_2009().fingerprint() {
             ""
         } else {
             "\n  (this is not the paper's design: the comparison is for orientation only)"
@@ -174,7 +194,10 @@ pub fn summary(design: &Design, analysis: &Analysis) -> String {
         );
     }
     let _ = writeln!(s);
+}
 
+/// Every equilibrium over the range: where, its kind, stiffness, energy and state.
+fn equilibria_words(s: &mut String, analysis: &Analysis) {
     let _ = writeln!(
         s,
         "Equilibria ({}) over {} .. {} um",
@@ -204,20 +227,14 @@ pub fn summary(design: &Design, analysis: &Analysis) -> String {
         );
     }
     let _ = writeln!(s);
-    snap_words(&mut s, analysis);
-    let peak = peak_force(analysis);
-    let _ = writeln!(
-        s,
-        "Peak force: {} uN at x = {} um (largest |F| over the range above)",
-        signed(peak.force_un, 3),
-        signed(peak.x_um, 3)
-    );
-    let _ = writeln!(s);
+}
 
+/// The switching windows by a constant force, and how to use them.
+fn switching_words(s: &mut String, analysis: &Analysis) {
     let transitions = analysis.transitions();
     if transitions.is_empty() {
         let _ = writeln!(s, "Switching: none (the device is not tristable).");
-        return s;
+        return;
     }
     let _ = writeln!(
         s,
@@ -276,7 +293,6 @@ pub fn summary(design: &Design, analysis: &Analysis) -> String {
             empty.join(", ")
         );
     }
-    s
 }
 
 /// What the report says about parts that snap (nothing when none does).
@@ -580,6 +596,49 @@ pub fn figure_paths<P: CurvePoint>(
     loading: &SolvedPath<P>,
     ret: Option<&SolvedPath<P>>,
 ) -> Figure {
+    let (fp, ep) = path_panels(analysis, loading, ret);
+    let fp = mark_snaps(fp, loading, ret);
+    let fp = mark_switching(fp, analysis);
+    let (fp, ep) = mark_equilibria(fp, ep, analysis);
+    let (fp, ep) = if ret.is_some_and(|r| !r.snaps.is_empty()) {
+        mark_return_points(fp, ep, analysis)
+    } else {
+        (fp, ep)
+    };
+    let verdict = match (&analysis.tristable, &analysis.not_tristable_because) {
+        (Some(t), _) => format!(
+            "tristable: stable at {}, {}, {} µm",
+            pretty(t.down_um, 2),
+            pretty(t.center_um, 2),
+            pretty(t.up_um, 2)
+        ),
+        (None, why) => format!(
+            "NOT tristable: {}",
+            why.as_deref().unwrap_or("not three stable positions")
+        ),
+    };
+    Figure::new(format!("DTTM “{}”: force and energy against displacement", design.name))
+        .subtitle(format!(
+            "{verdict}.\nWhole-device force (both halves), positive upwards. Design fingerprint {:016x}.",
+            design.fingerprint()
+        ))
+        .footer(format!(
+            "dttm {} · PRBM of Chen, Wilcox & Howell 2009",
+            env!("CARGO_PKG_VERSION")
+        ))
+        .share_x()
+        .size(980.0, 330.0)
+        .panel(fp.legend(LegendPlace::Above))
+        .panel(ep.legend(LegendPlace::Above))
+}
+
+/// The force and energy panels with the loading path and, where a part snaps, the return
+/// path dashed beside it.
+fn path_panels<P: CurvePoint>(
+    analysis: &Analysis,
+    loading: &SolvedPath<P>,
+    ret: Option<&SolvedPath<P>>,
+) -> (Panel, Panel) {
     let curve = &loading.points;
     let (force, energy) = polylines(loading);
     let (lo, hi) = curve
@@ -615,6 +674,15 @@ pub fn figure_paths<P: CurvePoint>(
                 .dashed(),
         );
     }
+    (fp, ep)
+}
+
+/// Every snap of both paths, marked on the force panel.
+fn mark_snaps<P: CurvePoint>(
+    mut fp: Panel,
+    loading: &SolvedPath<P>,
+    ret: Option<&SolvedPath<P>>,
+) -> Panel {
     let snaps = loading
         .snaps
         .iter()
@@ -636,6 +704,12 @@ pub fn figure_paths<P: CurvePoint>(
         );
     }
 
+    fp
+}
+
+/// The two return windows as bands and the four thresholds as markers (a tristable
+/// device only).
+fn mark_switching(mut fp: Panel, analysis: &Analysis) -> Panel {
     if let Some(t) = &analysis.tristable {
         let tr = t.transitions();
         let uc = tr
@@ -710,6 +784,11 @@ pub fn figure_paths<P: CurvePoint>(
             );
         }
     }
+    fp
+}
+
+/// The equilibria: on the zero force, and on the energy with their names.
+fn mark_equilibria(mut fp: Panel, mut ep: Panel, analysis: &Analysis) -> (Panel, Panel) {
     for e in &analysis.equilibria {
         let stable = e.kind == Stability::Stable;
         let (legend, color) = if stable {
@@ -737,62 +816,41 @@ pub fn figure_paths<P: CurvePoint>(
         }
         ep = ep.marker(m);
     }
+    (fp, ep)
+}
+
+/// The return path's points of no return, where it differs from the loading path.
+fn mark_return_points(mut fp: Panel, mut ep: Panel, analysis: &Analysis) -> (Panel, Panel) {
     // The return path's points of no return, where it differs from the loading path:
     // open circles in the return path's colours, on the zero force and on its energy.
-    if ret.is_some_and(|r| !r.snaps.is_empty()) {
-        let loading_pnr: Vec<f64> = analysis
-            .equilibria
-            .iter()
-            .filter(|e| e.kind == Stability::Unstable)
-            .map(|e| e.x_um)
-            .collect();
-        for e in analysis
-            .return_equilibria
-            .iter()
-            .filter(|e| e.kind == Stability::Unstable)
-            .filter(|e| loading_pnr.iter().all(|x| (x - e.x_um).abs() > 1e-3))
-        {
-            let legend = "return path's point of no return";
-            fp = fp.marker(
-                Marker::new(e.x_um, 0.0, palette::BLUE)
-                    .open()
-                    .size(5.5)
-                    .legend(legend),
-            );
-            ep = ep.marker(
-                Marker::new(e.x_um, e.energy_pj, palette::ORANGE)
-                    .open()
-                    .size(5.5)
-                    .legend(legend)
-                    .label(format!("return {} µm", pretty(e.x_um, 2)), Side::Below),
-            );
-        }
+    let loading_pnr: Vec<f64> = analysis
+        .equilibria
+        .iter()
+        .filter(|e| e.kind == Stability::Unstable)
+        .map(|e| e.x_um)
+        .collect();
+    for e in analysis
+        .return_equilibria
+        .iter()
+        .filter(|e| e.kind == Stability::Unstable)
+        .filter(|e| loading_pnr.iter().all(|x| (x - e.x_um).abs() > 1e-3))
+    {
+        let legend = "return path's point of no return";
+        fp = fp.marker(
+            Marker::new(e.x_um, 0.0, palette::BLUE)
+                .open()
+                .size(5.5)
+                .legend(legend),
+        );
+        ep = ep.marker(
+            Marker::new(e.x_um, e.energy_pj, palette::ORANGE)
+                .open()
+                .size(5.5)
+                .legend(legend)
+                .label(format!("return {} µm", pretty(e.x_um, 2)), Side::Below),
+        );
     }
-    let verdict = match (&analysis.tristable, &analysis.not_tristable_because) {
-        (Some(t), _) => format!(
-            "tristable: stable at {}, {}, {} µm",
-            pretty(t.down_um, 2),
-            pretty(t.center_um, 2),
-            pretty(t.up_um, 2)
-        ),
-        (None, why) => format!(
-            "NOT tristable: {}",
-            why.as_deref().unwrap_or("not three stable positions")
-        ),
-    };
-    Figure::new(format!("DTTM “{}”: force and energy against displacement", design.name))
-        .subtitle(format!(
-            "{verdict}.\nWhole-device force (both halves), positive upwards. Design fingerprint {:016x}.",
-            design.fingerprint()
-        ))
-        .footer(format!(
-            "dttm {} · PRBM of Chen, Wilcox & Howell 2009",
-            env!("CARGO_PKG_VERSION")
-        ))
-        .share_x()
-        .size(980.0, 330.0)
-        .panel(fp.legend(LegendPlace::Above))
-        .panel(ep.legend(LegendPlace::Above))
+    (fp, ep)
 }
 
 /// A number with a true minus sign (for the plot).
