@@ -413,56 +413,8 @@ pub fn calibrate(
     m: &Measurements,
     opts: &FitOptions,
 ) -> Result<Fit, CalibrateError> {
-    let given = m.observations();
-    if given.is_empty() {
-        return Err(CalibrateError::Input(
-            "no measurement given: at least one of the up or down position".into(),
-        ));
-    }
-    for (o, v) in &given {
-        if !v.is_finite() {
-            return Err(CalibrateError::Input(format!(
-                "the measured {} is not a finite number",
-                o.name()
-            )));
-        }
-    }
-    if m.up_um.is_some_and(|v| v <= 0.0) {
-        return Err(CalibrateError::Input(
-            "the up position must be positive (um above the center)".into(),
-        ));
-    }
-    if m.down_um.is_some_and(|v| v >= 0.0) {
-        return Err(CalibrateError::Input(
-            "the down position must be negative (um below the center)".into(),
-        ));
-    }
-    for s in [opts.position_sd_um, opts.force_sd_un] {
-        if !(s.is_finite() && s > 0.0) {
-            return Err(CalibrateError::Input(format!(
-                "a measurement standard deviation must be positive, found {s}"
-            )));
-        }
-    }
-    let mut params = opts.params.clone();
-    if params.is_empty() {
-        params.push(Param::parse("a_um").expect("known"));
-        if m.has_force() {
-            params.push(Param::Scalar(Scalar::YoungsModulusGpa));
-        }
-    }
-    if params.len() > 3 {
-        return Err(CalibrateError::Input(format!(
-            "at most 3 parameters can be fitted, {} were asked for",
-            params.len()
-        )));
-    }
-    for (i, p) in params.iter().enumerate() {
-        p.applies_to(design).map_err(CalibrateError::Input)?;
-        if params[..i].contains(p) {
-            return Err(CalibrateError::Input(format!("{p} is asked for twice")));
-        }
-    }
+    let given = checked_observations(m, opts)?;
+    let params = chosen_params(design, m, opts)?;
     let obs: Vec<(Observable, f64, f64)> = given
         .iter()
         .map(|&(o, v)| {
@@ -506,6 +458,153 @@ pub fn calibrate(
 
     // Identifiability: keep a parameter only when its column adds a direction.
     let cols = all.jacobian(&start).map_err(CalibrateError::Start)?;
+    let (kept, fixed) = identifiable(&cols, &params, &start, obs.len());
+    if kept.is_empty() {
+        return Err(CalibrateError::NotIdentifiable(fixed));
+    }
+    // The design with the fixed parameters at their (clamped) start values.
+    let mut base = design.clone();
+    for f in &fixed {
+        f.param.set(&mut base, f.value);
+    }
+    let prob = Problem {
+        design: &base,
+        params: kept.iter().map(|&i| params[i]).collect(),
+        bounds: kept.iter().map(|&i| bounds[i]).collect(),
+        scale: kept.iter().map(|&i| scale[i]).collect(),
+        obs: obs.clone(),
+        grid_step_um: opts.grid_step_um,
+        spent: &spent,
+        budget: opts.max_analyses,
+    };
+    let p0: Vec<f64> = kept.iter().map(|&i| start[i]).collect();
+    let Descent {
+        p,
+        cost,
+        jac,
+        iterations,
+        converged,
+    } = levenberg_marquardt(&prob, p0, opts.max_iterations)?;
+    let n = p.len();
+    let (mut fitted_design, analysis) = prob.evaluate(&p).map_err(CalibrateError::Start)?;
+    fitted_design.name = format!("{}-calibrated", design.name);
+    let sds = linearised_sds(&jac, &prob.scale);
+    let fitted = (0..n)
+        .map(|i| FittedParam {
+            param: prob.params[i],
+            nominal: prob.params[i].get(design),
+            value: p[i],
+            sd: sds[i],
+            bounds: prob.bounds[i],
+        })
+        .collect();
+    let residuals = obs
+        .iter()
+        .map(|&(o, measured, sigma)| Residual {
+            observable: o,
+            measured,
+            model: o.of(&analysis).expect("tristable"),
+            nominal: o.of(&nominal_analysis).expect("tristable"),
+            sigma,
+        })
+        .collect();
+    let fit = Fit {
+        design: fitted_design,
+        fitted,
+        fixed,
+        residuals,
+        cost,
+        iterations,
+        converged,
+        analysis,
+    };
+    match fit.unexplained() {
+        Some(why) => Err(CalibrateError::Unexplained {
+            why,
+            fit: Box::new(fit),
+        }),
+        None => Ok(fit),
+    }
+}
+
+/// The measurements given, each finite and of the right sign, with positive standard
+/// deviations.
+fn checked_observations(
+    m: &Measurements,
+    opts: &FitOptions,
+) -> Result<Vec<(Observable, f64)>, CalibrateError> {
+    let given = m.observations();
+    if given.is_empty() {
+        return Err(CalibrateError::Input(
+            "no measurement given: at least one of the up or down position".into(),
+        ));
+    }
+    for (o, v) in &given {
+        if !v.is_finite() {
+            return Err(CalibrateError::Input(format!(
+                "the measured {} is not a finite number",
+                o.name()
+            )));
+        }
+    }
+    if m.up_um.is_some_and(|v| v <= 0.0) {
+        return Err(CalibrateError::Input(
+            "the up position must be positive (um above the center)".into(),
+        ));
+    }
+    if m.down_um.is_some_and(|v| v >= 0.0) {
+        return Err(CalibrateError::Input(
+            "the down position must be negative (um below the center)".into(),
+        ));
+    }
+    for s in [opts.position_sd_um, opts.force_sd_un] {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(CalibrateError::Input(format!(
+                "a measurement standard deviation must be positive, found {s}"
+            )));
+        }
+    }
+    Ok(given)
+}
+
+/// The parameters to fit: those asked for (at most 3, each once, each applying to the
+/// design), or by default `a_um`, and `youngs_modulus_gpa` when a force is measured.
+fn chosen_params(
+    design: &Design,
+    m: &Measurements,
+    opts: &FitOptions,
+) -> Result<Vec<Param>, CalibrateError> {
+    let mut params = opts.params.clone();
+    if params.is_empty() {
+        params.push(Param::parse("a_um").expect("known"));
+        if m.has_force() {
+            params.push(Param::Scalar(Scalar::YoungsModulusGpa));
+        }
+    }
+    if params.len() > 3 {
+        return Err(CalibrateError::Input(format!(
+            "at most 3 parameters can be fitted, {} were asked for",
+            params.len()
+        )));
+    }
+    for (i, p) in params.iter().enumerate() {
+        p.applies_to(design).map_err(CalibrateError::Input)?;
+        if params[..i].contains(p) {
+            return Err(CalibrateError::Input(format!("{p} is asked for twice")));
+        }
+    }
+    Ok(params)
+}
+
+/// Which parameters the measurements identify: a parameter is kept when its Jacobian
+/// column (`cols`, in scaled variables) adds a direction to those of the ones kept before
+/// it; the others are fixed at their start values, with the reason.
+fn identifiable(
+    cols: &[Vec<f64>],
+    params: &[Param],
+    start: &[f64],
+    n_obs: usize,
+) -> (Vec<usize>, Vec<FixedParam>) {
     let biggest = cols.iter().map(|c| dot(c, c).sqrt()).fold(0.0f64, f64::max);
     let mut basis: Vec<Vec<f64>> = Vec::new();
     let mut kept: Vec<usize> = Vec::new();
@@ -523,10 +622,10 @@ pub fn calibrate(
                     ""
                 }
             ))
-        } else if kept.len() >= obs.len() {
+        } else if kept.len() >= n_obs {
             Some(format!(
                 "more parameters than measurements ({} measured)",
-                obs.len()
+                n_obs
             ))
         } else {
             let mut r = c.clone();
@@ -557,25 +656,30 @@ pub fn calibrate(
             });
         }
     }
-    if kept.is_empty() {
-        return Err(CalibrateError::NotIdentifiable(fixed));
-    }
-    // The design with the fixed parameters at their (clamped) start values.
-    let mut base = design.clone();
-    for f in &fixed {
-        f.param.set(&mut base, f.value);
-    }
-    let prob = Problem {
-        design: &base,
-        params: kept.iter().map(|&i| params[i]).collect(),
-        bounds: kept.iter().map(|&i| bounds[i]).collect(),
-        scale: kept.iter().map(|&i| scale[i]).collect(),
-        obs: obs.clone(),
-        grid_step_um: opts.grid_step_um,
-        spent: &spent,
-        budget: opts.max_analyses,
-    };
-    let mut p: Vec<f64> = kept.iter().map(|&i| start[i]).collect();
+    (kept, fixed)
+}
+
+/// Where a Levenberg-Marquardt descent ended.
+struct Descent {
+    /// The parameters.
+    p: Vec<f64>,
+    /// The weighted sum of squares there.
+    cost: f64,
+    /// The Jacobian (columns, scaled variables) at the last accepted point.
+    jac: Vec<Vec<f64>>,
+    /// Iterations made.
+    iterations: usize,
+    /// Whether it converged (rather than ran out of iterations or analyses).
+    converged: bool,
+}
+
+/// Levenberg-Marquardt on the problem's weighted residuals from `p`, within the bounds
+/// (a parameter on a bound that the descent pushes outward is held for that step).
+fn levenberg_marquardt(
+    prob: &Problem,
+    mut p: Vec<f64>,
+    max_iterations: usize,
+) -> Result<Descent, CalibrateError> {
     let mut r = prob.residuals(&p).map_err(CalibrateError::Start)?;
     let mut cost = dot(&r, &r);
     let mut lambda = 1e-3;
@@ -583,7 +687,7 @@ pub fn calibrate(
     let mut iterations = 0;
     let n = p.len();
     let mut jac = prob.jacobian(&p).map_err(CalibrateError::Start)?;
-    while iterations < opts.max_iterations && !prob.exhausted() {
+    while iterations < max_iterations && !prob.exhausted() {
         iterations += 1;
         // Normal equations in scaled variables.
         let a: Vec<Vec<f64>> = (0..n)
@@ -669,59 +773,32 @@ pub fn calibrate(
             Err(e) => return Err(CalibrateError::Start(e)),
         };
     }
-    let (mut fitted_design, analysis) = prob.evaluate(&p).map_err(CalibrateError::Start)?;
-    fitted_design.name = format!("{}-calibrated", design.name);
+    Ok(Descent {
+        p,
+        cost,
+        jac,
+        iterations,
+        converged,
+    })
+}
 
-    // Linearised standard deviations: (J^T J)^-1 in scaled variables.
+/// Linearised standard deviations of the parameters, from (J^T J)^-1 in scaled
+/// variables; `None` where it is not positive.
+fn linearised_sds(jac: &[Vec<f64>], scale: &[f64]) -> Vec<Option<f64>> {
+    let n = jac.len();
     let a: Vec<Vec<f64>> = (0..n)
         .map(|i| (0..n).map(|j| dot(&jac[i], &jac[j])).collect())
         .collect();
-    let sds: Vec<Option<f64>> = (0..n)
+    (0..n)
         .map(|i| {
             let mut e = vec![0.0; n];
             e[i] = 1.0;
             solve(a.clone(), e)
                 .map(|col| col[i])
                 .filter(|v| *v > 0.0)
-                .map(|v| v.sqrt() * prob.scale[i])
+                .map(|v| v.sqrt() * scale[i])
         })
-        .collect();
-    let fitted = (0..n)
-        .map(|i| FittedParam {
-            param: prob.params[i],
-            nominal: prob.params[i].get(design),
-            value: p[i],
-            sd: sds[i],
-            bounds: prob.bounds[i],
-        })
-        .collect();
-    let residuals = obs
-        .iter()
-        .map(|&(o, measured, sigma)| Residual {
-            observable: o,
-            measured,
-            model: o.of(&analysis).expect("tristable"),
-            nominal: o.of(&nominal_analysis).expect("tristable"),
-            sigma,
-        })
-        .collect();
-    let fit = Fit {
-        design: fitted_design,
-        fitted,
-        fixed,
-        residuals,
-        cost,
-        iterations,
-        converged,
-        analysis,
-    };
-    match fit.unexplained() {
-        Some(why) => Err(CalibrateError::Unexplained {
-            why,
-            fit: Box::new(fit),
-        }),
-        None => Ok(fit),
-    }
+        .collect()
 }
 
 /// Largest residual, in measurement standard deviations, that a calibration accepts: a
