@@ -18,7 +18,6 @@ use crate::design::Design;
 use crate::force_model::Model;
 use crate::model::SolveError;
 use crate::plot::{palette, ticks, Figure, LegendPlace, Marker, Panel, Series, Side};
-use std::fmt;
 use std::io::{self, Write};
 
 /// Most points on one axis of a map.
@@ -98,7 +97,8 @@ impl Axis {
 }
 
 /// Why a map was refused before anything was solved.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}", keyed(.key, .reason))]
 pub struct MapError {
     /// The key at fault (dotted), or empty.
     pub key: String,
@@ -106,17 +106,14 @@ pub struct MapError {
     pub reason: String,
 }
 
-impl fmt::Display for MapError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        if self.key.is_empty() {
-            f.write_str(&self.reason)
-        } else {
-            write!(f, "key `{}`: {}", self.key, self.reason)
-        }
+/// `key `KEY`: REASON`, or the reason alone without a key.
+fn keyed(key: &str, reason: &str) -> String {
+    if key.is_empty() {
+        reason.to_string()
+    } else {
+        format!("key `{key}`: {reason}")
     }
 }
-
-impl std::error::Error for MapError {}
 
 /// What a cell of the map is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -631,6 +628,42 @@ mod tests {
         assert!(Axis::parse("a_um:2:2:3").is_err());
         assert!(Axis::parse("zz_um:1:2:3").unwrap_err().contains("zz_um"));
         assert_eq!(Axis::parse("ln_um:-2:2:1").unwrap().n, 1);
+    }
+
+    /// The map of `tests/data/map-theta1o-a-10x10.csv` (every class: tristable, snapping,
+    /// bistable, monostable), as the solver answered it on 2026-12-17 before the map was
+    /// made faster: the same classes and messages, every number within the last digit
+    /// printed (a converged minimum moves by rounding when Newton starts elsewhere).
+    #[test]
+    fn a_map_answers_as_it_did() {
+        let reference = include_str!("../../tests/data/map-theta1o-a-10x10.csv");
+        let x = Axis::parse("upper.theta1o_deg:2:6:10").unwrap();
+        let y = Axis::parse("a_um:2:20:10").unwrap();
+        let m = map_default(&Design::paper_2009(), &x, &y).unwrap();
+        let mut out = Vec::new();
+        m.write_csv(&mut out).unwrap();
+        let out = String::from_utf8(out).unwrap();
+        let (new, old): (Vec<&str>, Vec<&str>) =
+            (out.lines().collect(), reference.lines().collect());
+        assert_eq!(new.len(), old.len());
+        for (n, o) in new.iter().zip(&old) {
+            let (nf, of): (Vec<&str>, Vec<&str>) = (n.split(',').collect(), o.split(',').collect());
+            assert_eq!(nf.len(), of.len(), "{n}\n{o}");
+            for (a, b) in nf.iter().zip(&of) {
+                let nums = |s: &str| -> Option<Vec<f64>> {
+                    s.split(';').map(|v| v.parse::<f64>().ok()).collect()
+                };
+                match (nums(a), nums(b)) {
+                    (Some(p), Some(q)) if !a.is_empty() => {
+                        assert_eq!(p.len(), q.len(), "{a} against {b}");
+                        for (p, q) in p.iter().zip(&q) {
+                            assert!((p - q).abs() <= 1.5e-6, "{a} against {b} in\n{n}\n{o}");
+                        }
+                    }
+                    _ => assert_eq!(a, b, "in\n{n}\n{o}"),
+                }
+            }
+        }
     }
 
     #[test]
