@@ -70,42 +70,30 @@
 //!   back drops the readings kept.
 
 use super::{
-    driving, math, max_num, min_num, waiting, Activity, After, Brake, ClosedPhase, Controller,
-    Dwell, Event, Fault, Inputs, Job, Leg, Outputs, Reading, State, NO_DWELL, TOTAL_TRIES_FACTOR,
+    math, Activity, After, ClosedPhase, Controller, Event, Fault, Job, Leg, Rest, State,
+    TOTAL_TRIES_FACTOR,
 };
+
+/// What the service returns: the outcome, when the switch ended.
+type Done = Option<Result<State, Fault>>;
 
 /// A reading this close to a known stable point starts a leg at once only if the shuttle
 /// moves less than `verify_tolerance_um` in this many us at its measured speed.
 const SLOW_US: f32 = 10.0;
 
-/// The velocity over the coming period from the last (`v`) and the one before (`prev_v`,
-/// NaN: unknown; `even`: the readings lay one period apart), um/us; NaN when `v` is.
-#[inline(always)]
-fn foresee(v: f32, prev_v: f32, even: bool) -> f32 {
-    if prev_v.is_nan() || !even {
-        v
-    } else {
-        v + (v - prev_v)
-    }
-}
-
 /// Early releases of one leg that may fall back before they count as failed tries (each
 /// halves how far ahead the next looks: after three, a sixteenth of the period).
-const MAX_EARLY_FALL_BACKS: u8 = 4;
+pub(super) const MAX_EARLY_FALL_BACKS: u8 = 4;
 
 /// Whether `x` lies beyond `mark` along the travel (upwards or downwards).
 #[inline(always)]
-fn beyond(upwards: bool, x: f32, mark: f32) -> bool {
+pub(super) fn beyond(upwards: bool, x: f32, mark: f32) -> bool {
     if upwards {
         x > mark
     } else {
         x < mark
     }
 }
-
-/// While the shuttle falls in towards its target, the brake stays below this fraction of
-/// the pull of the device's curve there.
-const BRAKE_PULL_FRACTION: f32 = 0.5;
 
 /// How a failed try changes the force of the next.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -115,87 +103,18 @@ enum Force {
     Same,
 }
 
+/// The service's share of the closed loop (the interrupt's is in `interrupt.rs`): each
+/// function takes a request the interrupt step left and returns the switch's outcome
+/// when it ended.
 impl Controller {
-    /// One closed-loop step. The phase's data is changed in place (a step that stays in
-    /// its phase copies nothing of the switch); only a step that ends a phase copies what
-    /// it needs.
-    pub(super) fn step_closed(&mut self, now_us: u64, inputs: Inputs) -> Outputs {
-        let Activity::Closed { job, .. } = &self.activity else {
-            return waiting(u64::MAX); // only called while a closed-loop switch runs
-        };
-        let started_us = job.started_us;
-        if let Some(r) = inputs.position {
-            if let Err(f) = self.check_reading(r, now_us) {
-                return self.fail(f, now_us);
-            }
-            // Accepted, the newest reading is at least as new as `r`: fresh, not stale.
-            self.accept(r);
-        } else {
-            let reading = self.last;
-            let fresh = self.have_reading
-                && (reading.at_us >= started_us || self.age_ok(reading.at_us, now_us));
-            let since = if fresh { reading.at_us } else { started_us };
-            if now_us.saturating_sub(since) > u64::from(self.cfg.stale_after_us) {
-                return self.fail(Fault::SensorStale, now_us);
-            }
-            if !fresh {
-                // No reading yet since the command: wait (released).
-                return waiting(self.next(now_us));
-            }
-        }
-        let reading = self.last;
-        match self.activity {
-            Activity::Closed {
-                job,
-                phase: ClosedPhase::Locating,
-            } => self.locate(job, reading.x_um, now_us),
-            Activity::Closed {
-                phase: ClosedPhase::Driving { leg, since_us },
-                ..
-            } => self.drive(leg, since_us, reading.x_um, now_us),
-            Activity::Closed {
-                mut job,
-                phase: ClosedPhase::Starting { retry },
-            } => match job.known {
-                Some(from) => match self.plan_leg(&mut job, from) {
-                    Some(leg) => {
-                        if let Some(after) = retry {
-                            self.log(Event::Retry {
-                                try_no: job.failures.saturating_add(1),
-                                force_un: leg.force_un,
-                                after,
-                                at_us: now_us,
-                            });
-                        }
-                        self.begin(job, leg, now_us)
-                    }
-                    None => self.finish(from),
-                },
-                None => self.settle_anew(job, now_us),
-            },
-            _ => self.settle(reading, now_us),
-        }
-    }
-
-    /// The running job's phase becomes `phase`.
-    fn enter(&mut self, phase: ClosedPhase) {
-        if let Activity::Closed { phase: p, .. } = &mut self.activity {
-            *p = phase;
-        }
-    }
-
-    fn next(&self, now_us: u64) -> u64 {
-        now_us.saturating_add(u64::from(self.cfg.period_us))
-    }
-
-    /// The command's first fresh reading, at `x`.
-    fn locate(&mut self, mut job: Job, x: f32, now_us: u64) -> Outputs {
+    /// The command's first fresh reading, at `x` (moving at `v`, when known): at rest
+    /// on a known stable point, the leg starts at the next step (or the switch ends there
+    /// already); else the controller waits for the shuttle to rest.
+    pub(super) fn locate(&mut self, mut job: Job, x: f32, v: Option<f32>, now_us: u64) -> Done {
         let (s, _) = self.learned.rest_state(&self.table.equilibria, x);
         let tol = self.cfg.verify_tolerance_um;
         let near = math::abs(x - self.learned.equilibria.position_um(s)) <= tol;
-        let slow = self
-            .velocity()
-            .is_none_or(|v| math::abs(v) * SLOW_US <= tol);
+        let slow = v.is_none_or(|v| math::abs(v) * SLOW_US <= tol);
         if near && slow {
             job.known = Some(s);
             if s == job.target {
@@ -213,257 +132,65 @@ impl Controller {
     }
 
     /// Waits for the shuttle to rest, with no leg to follow.
-    fn settle_anew(&mut self, job: Job, now_us: u64) -> Outputs {
+    fn settle_anew(&mut self, job: Job, now_us: u64) -> Done {
         self.activity = Activity::Closed {
             job,
             phase: ClosedPhase::Settling {
                 after: After::Locating,
                 since_us: now_us,
-                dwell: NO_DWELL,
+                dwell: None,
                 extended: false,
             },
         };
-        waiting(self.next(now_us))
+        None
     }
 
-    /// The next leg (from `job.known`) starts at the next step: the step that judged a
-    /// rest has done its share (the worst step is what an interrupt budget must hold).
-    fn start_next_step(&mut self, job: Job, now_us: u64) -> Outputs {
+    /// The next leg (from `job.known`) is planned now and starts at the next step: the
+    /// step that judged a rest has done its share.
+    fn start_next_step(&mut self, job: Job, now_us: u64) -> Done {
         self.retry_next_step(job, None, now_us)
     }
 
-    /// [`Controller::start_next_step`], as a retry after `retry` (logged then, with the
-    /// force it plans).
-    fn retry_next_step(&mut self, job: Job, retry: Option<Fault>, now_us: u64) -> Outputs {
+    /// [`Controller::start_next_step`], as a retry after `retry` (logged when the leg
+    /// starts, with the force planned now).
+    fn retry_next_step(&mut self, mut job: Job, retry: Option<Fault>, now_us: u64) -> Done {
+        let Some(from) = job.known else {
+            return self.settle_anew(job, now_us);
+        };
+        job.retry = retry;
+        let leg = self.plan_leg(&mut job, from);
         self.activity = Activity::Closed {
             job,
-            phase: ClosedPhase::Starting { retry },
+            phase: ClosedPhase::Starting { leg },
         };
-        waiting(self.next(now_us))
+        None
     }
 
-    /// Starts driving `leg` at `now_us`.
-    fn begin(&mut self, job: Job, leg: Leg, now_us: u64) -> Outputs {
-        self.log_leg_start(&leg, now_us);
-        self.activity = Activity::Closed {
-            job,
-            phase: ClosedPhase::Driving {
-                leg,
-                since_us: now_us,
-            },
-        };
-        driving(self.ramped(&leg, 0), self.next(now_us))
-    }
-
-    fn drive(&mut self, leg: Leg, since_us: u64, x: f32, now_us: u64) -> Outputs {
-        let next = self.next(now_us);
-        let halvings = match &self.activity {
-            Activity::Closed { job, .. } => job.early_fell_back,
-            _ => 0,
-        };
-        let v = self.velocity_ahead();
-        // Released when past the release point, or when it will be past it before the
-        // next step at its speed (a snapping shuttle moves several um per period: the
-        // drive of one more period would fling it into the far well); after early
-        // releases that fell back, when it will be past it sooner than that.
-        let horizon = self.cfg.period_us as f32 / f32::from(1u8 << halvings.min(4));
-        let ahead = x + v.unwrap_or(0.0) * horizon;
-        let past = beyond(leg.upwards, x, leg.release_um);
-        let early = beyond(leg.upwards, ahead, leg.release_um);
-        if past || early {
-            self.log(Event::PointOfNoReturn {
-                x_um: x,
-                at_us: now_us,
-            });
-            let (brake, force) = match (past, v) {
-                (true, Some(v)) => (Brake::On, self.brake_force(leg.to, v, x, true)),
-                (true, None) => (Brake::On, 0.0),
-                (false, _) => (Brake::Pending, 0.0),
-            };
-            self.enter(ClosedPhase::Settling {
-                after: After::Released {
-                    leg,
-                    early: !past,
-                    reach_um: x,
-                    brake,
-                },
-                since_us: now_us,
-                dwell: NO_DWELL,
-                extended: false,
-            });
-            return driving(force, next);
-        }
-        let driven_us = now_us.saturating_sub(since_us);
-        if driven_us >= u64::from(self.cfg.timeout_us) {
-            self.log(Event::Released {
-                x_um: Some(x),
-                at_us: now_us,
-            });
-            self.enter(ClosedPhase::Settling {
-                after: After::TimedOut { leg },
-                since_us: now_us,
-                dwell: NO_DWELL,
-                extended: false,
-            });
-            return waiting(next);
-        }
-        driving(self.ramped(&leg, driven_us), next)
-    }
-
-    fn settle(&mut self, reading: Reading, now_us: u64) -> Outputs {
-        let x = reading.x_um;
-        let tol = self.cfg.verify_tolerance_um;
-        let dwell_us = u64::from(self.dwell_us);
-        let settle_us = u64::from(self.cfg.settle_us);
-        // Updated in place: the dwell, the reach, the first swing's brake.
-        let Activity::Closed {
-            phase:
-                ClosedPhase::Settling {
-                    after,
-                    since_us,
-                    dwell,
-                    extended,
-                },
-            ..
-        } = &mut self.activity
-        else {
-            return waiting(u64::MAX); // only called while settling
-        };
-        // `x` is never NaN here, so a NaN minimum means no dwell is open.
-        let lo = min_num(dwell.min_um, x);
-        let hi = max_num(dwell.max_um, x);
-        if dwell.min_um.is_nan() || hi - lo > tol {
-            *dwell = Dwell {
-                since_us: reading.at_us,
-                min_um: x,
-                max_um: x,
-                late_min_um: f32::NAN,
-                late_max_um: f32::NAN,
-            };
-        } else {
-            dwell.min_um = lo;
-            dwell.max_um = hi;
-            if reading.at_us.saturating_sub(dwell.since_us) >= dwell_us / 2 {
-                if dwell.late_min_um.is_nan() {
-                    dwell.late_min_um = x;
-                    dwell.late_max_um = x;
-                } else {
-                    dwell.late_min_um = min_num(dwell.late_min_um, x);
-                    dwell.late_max_um = max_num(dwell.late_max_um, x);
-                }
+    /// A settle ended (`rest`) at `now_us` after `after`: judge it.
+    pub(super) fn judge_rest(
+        &mut self,
+        mut job: Job,
+        after: After,
+        rest: Rest,
+        now_us: u64,
+    ) -> Done {
+        match rest {
+            Rest::Still { rest_um, .. } => self.judge(job, after, rest_um, now_us),
+            Rest::NotStill { x_um } => {
+                self.log(Event::Settled {
+                    x_um,
+                    at_us: now_us,
+                });
+                let (found, _) = self.learned.rest_state(&self.table.equilibria, x_um);
+                job.known = None;
+                self.failed(job, Fault::NotAtRest { x_um }, found, Force::Same, now_us)
             }
         }
-        let still = reading.at_us.saturating_sub(dwell.since_us) >= dwell_us;
-        let mut timed_out = now_us.saturating_sub(*since_us) >= settle_us;
-        if timed_out && !still && !*extended {
-            // Still ringing at the limit, but in the basin it should rest in (by what
-            // the controller knows of the device; any basin when it only locates the
-            // shuttle): a device less damped than its table rings down more slowly.
-            // One more `settle_us` before it counts as not at rest (a failed try).
-            let in_aim = match after {
-                After::Released { leg, .. } | After::TimedOut { leg } => {
-                    self.learned.equilibria.classify(x) == Ok(leg.to)
-                }
-                After::Locating => true,
-            };
-            if in_aim {
-                *extended = true;
-                *since_us = now_us;
-                timed_out = false;
-            }
-        }
-        if still || timed_out {
-            return self.settled(still, x, now_us);
-        }
-        // Not `velocity_ahead()`: the activity is borrowed (the fields are disjoint).
-        let v = foresee(self.v_um_per_us, self.prev_v, self.even);
-        let v = if v.is_nan() { None } else { Some(v) };
-        // Whom the brake of the first swing aims at, if it acts.
-        let mut first_swing = None;
-        let mut ring_down = true;
-        if let After::Released {
-            leg,
-            reach_um,
-            brake,
-            ..
-        } = after
-        {
-            if beyond(leg.upwards, x, *reach_um) {
-                *reach_um = x;
-            }
-            if *brake == Brake::Pending {
-                if beyond(leg.upwards, x, leg.release_um) {
-                    *brake = Brake::On;
-                } else if v.is_some_and(|v| if leg.upwards { v < 0.0 } else { v > 0.0 }) {
-                    // Fell back before the release point: the outer well's ring-down
-                    // brake catches it (it would fly out of the soft well).
-                    *brake = Brake::Off;
-                }
-            }
-            if let (Brake::On, Some(v)) = (*brake, v) {
-                // Brake on the first swing after the release (see the module docs).
-                let back = if leg.upwards { v < 0.0 } else { v > 0.0 };
-                if back {
-                    *brake = Brake::Off;
-                } else {
-                    first_swing = Some(leg.to);
-                }
-            }
-            ring_down = *brake == Brake::Off;
-        }
-        let Some(v) = v else {
-            return waiting(self.next(now_us));
-        };
-        let force = match first_swing {
-            Some(aim) => self.brake_force(aim, v, x, true),
-            // After the first swing: in an outer well (soft, slow: the sampled brake
-            // leads its swing by far less than a quarter period) the brake rings the
-            // shuttle down, on the swings away from the stable point (that is where a
-            // shuttle that fell back would otherwise fly out of the soft well).
-            None if ring_down => match self.learned.equilibria.classify(x) {
-                Ok(here) if here != State::Center => self.brake_force(here, v, x, false),
-                _ => 0.0,
-            },
-            None => 0.0,
-        };
-        driving(force, self.next(now_us))
-    }
-
-    /// The shuttle came to rest (`still`), or `settle_us` passed without: judge it.
-    fn settled(&mut self, still: bool, x: f32, now_us: u64) -> Outputs {
-        let (mut job, after, dwell) = match &self.activity {
-            Activity::Closed {
-                job,
-                phase: ClosedPhase::Settling { after, dwell, .. },
-            } => (*job, *after, *dwell),
-            _ => return waiting(u64::MAX),
-        };
-        let rest = if dwell.late_min_um.is_nan() {
-            0.5 * (dwell.min_um + dwell.max_um)
-        } else {
-            0.5 * (dwell.late_min_um + dwell.late_max_um)
-        };
-        if !still {
-            self.log(Event::Settled {
-                x_um: x,
-                at_us: now_us,
-            });
-            let (found, _) = self.learned.rest_state(&self.table.equilibria, x);
-            job.known = None;
-            return self.failed(
-                job,
-                Fault::NotAtRest { x_um: x },
-                found,
-                Force::Same,
-                now_us,
-            );
-        }
-        self.judge(job, after, rest, now_us)
     }
 
     /// The shuttle came to rest at `rest` after `after`: verified, next leg, moved
     /// release, retry or fault.
-    fn judge(&mut self, mut job: Job, after: After, rest: f32, now_us: u64) -> Outputs {
+    fn judge(&mut self, mut job: Job, after: After, rest: f32, now_us: u64) -> Done {
         let (found, in_band) = self.learned.rest_state(&self.table.equilibria, rest);
         let verifies = in_band
             && match after {
@@ -498,7 +225,8 @@ impl Controller {
         };
         if found == leg.to {
             job.failures = 0;
-            let steps = job.level * f32::from(self.cfg.max_tries) + 0.5;
+            let level = job.aim.map_or(0.0, |a| a.level);
+            let steps = level * f32::from(self.cfg.max_tries) + 0.5;
             // `as` saturates; the level lies in 0 ..= 1.
             self.learned.verified_at(leg.from, leg.to, steps as u8);
             if found == job.target {
@@ -547,7 +275,7 @@ impl Controller {
         leg: Leg,
         found: State,
         now_us: u64,
-    ) -> Outputs {
+    ) -> Done {
         let (reach_um, early) = match after {
             After::Released {
                 reach_um, early, ..
@@ -619,7 +347,7 @@ impl Controller {
         }
     }
 
-    fn verified(&mut self, s: State, rest: f32, now_us: u64) -> Outputs {
+    fn verified(&mut self, s: State, rest: f32, now_us: u64) -> Done {
         self.log(Event::Verified {
             state: s,
             x_um: rest,
@@ -632,9 +360,9 @@ impl Controller {
         self.cfg.max_tries.saturating_mul(TOTAL_TRIES_FACTOR)
     }
 
-    fn exhausted(&mut self, job: Job, found: State, now_us: u64) -> Outputs {
+    fn exhausted(&mut self, job: Job, found: State, now_us: u64) -> Done {
         let fault = Fault::TriesExhausted {
-            target: job.aim,
+            target: job.aim_state(),
             found,
             tries: job.failures,
         };
@@ -650,24 +378,26 @@ impl Controller {
         found: State,
         force: Force,
         now_us: u64,
-    ) -> Outputs {
+    ) -> Done {
         job.failures = job.failures.saturating_add(1);
         job.total = job.total.saturating_add(1);
         if job.failures >= self.cfg.max_tries || job.total >= self.total_limit() {
             return self.exhausted(job, found, now_us);
         }
         let step = 1.0 / f32::from(math::max_u8(self.cfg.max_tries, 1));
-        job.level = match force {
-            Force::Stronger => math::min(job.level + step, 1.0),
-            Force::Weaker => {
-                if job.level <= 0.0 {
-                    // Already the weakest force: a slower ramp brings less energy.
-                    job.slower = job.slower.saturating_add(1).min(3);
+        if let Some(aim) = &mut job.aim {
+            aim.level = match force {
+                Force::Stronger => math::min(aim.level + step, 1.0),
+                Force::Weaker => {
+                    if aim.level <= 0.0 {
+                        // Already the weakest force: a slower ramp brings less energy.
+                        job.slower = job.slower.saturating_add(1).min(3);
+                    }
+                    math::max(aim.level - step, 0.0)
                 }
-                math::max(job.level - step, 0.0)
-            }
-            Force::Same => job.level,
-        };
+                Force::Same => aim.level,
+            };
+        }
         match job.known {
             // The retry starts (and is logged, with its force) at the next step.
             Some(_) => self.retry_next_step(job, Some(reason), now_us),
@@ -681,150 +411,6 @@ impl Controller {
                 });
                 self.settle_anew(job, now_us)
             }
-        }
-    }
-
-    /// The drive force `driven_us` into a leg, ramped linearly up to `force_un` over
-    /// `ramp_us` so that the shuttle follows its curve up to the threshold instead of
-    /// being flung at the point of no return by a step.
-    fn ramped(&self, leg: &Leg, driven_us: u64) -> f32 {
-        let (force_un, ramp) = (leg.force_un, leg.ramp_us);
-        if ramp == 0 || driven_us >= u64::from(ramp) {
-            return force_un;
-        }
-        // driven_us < ramp_us <= u32::MAX here.
-        let t = driven_us as u32 as f32 + self.cfg.period_us as f32;
-        force_un * math::min(1.0, t / ramp as f32)
-    }
-
-    /// The shuttle's speed from the last two readings, um/us (worked out when the newer
-    /// was accepted).
-    #[inline]
-    pub(super) fn velocity(&self) -> Option<f32> {
-        if self.v_um_per_us.is_nan() {
-            None
-        } else {
-            Some(self.v_um_per_us)
-        }
-    }
-
-    /// The curve the shuttle follows towards `aim`: the return path's on the way in from
-    /// an outer state of a design whose parts snap, else the loading path's.
-    fn curve(&self, aim: State) -> &crate::table::ForceTable {
-        match (&self.table.return_path, aim) {
-            (Some(r), State::Center) => &r.force,
-            _ => &self.table.force,
-        }
-    }
-
-    /// The shuttle's mean velocity over the coming period, um/us: the last two readings'
-    /// velocity (the mean over the last period) carried on by the change since the pair
-    /// before (when the readings are evenly spaced; else the last velocity). (Foreseeing
-    /// it with the table's curve and mass was tried: on a device unlike its table the
-    /// curve's force makes a phantom speed that the brake then pumps. The curve and mass
-    /// only ever take a brake away, when they foretell a turn: see `brake_force`.)
-    fn velocity_ahead(&self) -> Option<f32> {
-        let v = foresee(self.v_um_per_us, self.prev_v, self.even);
-        if v.is_nan() {
-            None
-        } else {
-            Some(v)
-        }
-    }
-
-    /// Braking on the first swing after `leg`'s release (see the module docs); 0 when
-    /// not needed: within the tolerance of the target's stable point, or too slow to
-    /// measure. Acts in whichever basin the shuttle is in, capped by what would pull that
-    /// basin's state away. `v` is the foreseen velocity, um/us; `falling_in`: also while
-    /// the shuttle moves towards `aim`'s stable point (else only while it moves away).
-    fn brake_force(&self, aim: State, v: f32, x: f32, falling_in: bool) -> f32 {
-        let b = &self.brake;
-        // Too slow to measure, or turning within the coming period (the last period's
-        // velocity and the foreseen one disagree): no brake, which would push the turned
-        // shuttle on. (Written so that a NaN velocity brakes nothing.)
-        let last = self.v_um_per_us;
-        if !(last * v > 0.0 && math::abs(last) > b.v_min_um_per_us) {
-            return 0.0;
-        }
-        let e = &self.learned.equilibria;
-        // The table's force at `x` on the curve the shuttle follows towards `aim` (the
-        // return path's on the way in from an outer state of a design whose parts
-        // snap); looked up once, for the turn and for the pull below.
-        let f = self.curve(aim).force_un(x);
-        if let Some(dy) = &self.table.dynamics {
-            // No brake when the device's own force turns the shuttle within the coming
-            // period: a brake held through the turn (and the actuator's lag after it)
-            // pushes the turned shuttle on. Sampled at a period of the center well's own
-            // time scale, the readings' velocity tells a turn a period late (the
-            // restoring force grows from 0 to its peak within a period). By the table's
-            // force `f` at `x` and its mass: the velocity now (the last is the mean over
-            // the period before) and at the end of the coming period.
-            let f = f.unwrap_or(0.0);
-            let per_mass = self.cfg.period_us as f32 / dy.mass_ng;
-            let v_now = last - 0.5 * f * per_mass;
-            let v_end = v_now - f * per_mass;
-            if v_end * last <= 0.0 {
-                // In the center well, unless the shuttle has the energy to cross the
-                // barrier ahead all the same: more kinetic energy than the least work the
-                // force does from here to the barrier (the triangle under a curve that
-                // bulges above it between its peak and its zero). Near the barrier the
-                // force falls as the shuttle climbs, and turns it later than the force
-                // here tells, or not at all.
-                let inside = x > e.unstable_low_um && x < e.unstable_high_um;
-                let barrier = if last < 0.0 {
-                    e.unstable_low_um
-                } else {
-                    e.unstable_high_um
-                };
-                let work = 0.5 * math::abs(f * (barrier - x));
-                let kinetic = 0.5 * dy.mass_ng * v_now * v_now;
-                if !inside || kinetic < work {
-                    return 0.0;
-                }
-            }
-        }
-        let d = x - e.position_um(aim);
-        // Oppose the velocity: the brake only ever takes energy out. `want` and the caps
-        // are finite (a finite gain, a finite speed, limits checked by `new`).
-        let mut want = self.brake_gain * math::abs(v);
-        if d * v < 0.0 {
-            if !falling_in {
-                // Ringing down: coming back in from beyond the stable point (from the
-                // side away from center, where a travel stop can send it back fast),
-                // the brake pushes away from center and cannot make it fall back; from
-                // the barrier's side it is the pull-capped case, not taken here.
-                let outside = d * (e.position_um(aim) - e.center_um) > 0.0;
-                return if outside {
-                    self.capped_brake(want, v, x)
-                } else {
-                    0.0
-                };
-            }
-            // Falling in towards `aim`: never more than a part of the pull of the
-            // device there (as the table knows it), so that the brake cannot stop the
-            // shuttle just past its point of no return and make it fall back.
-            let pull = f.map_or(0.0, math::abs);
-            want = min_num(want, BRAKE_PULL_FRACTION * pull);
-        }
-        self.capped_brake(want, v, x)
-    }
-
-    /// A brake of magnitude `want` against `v` at `x`, capped by the basin's limit.
-    fn capped_brake(&self, want: f32, v: f32, x: f32) -> f32 {
-        let b = &self.brake;
-        let e = &self.learned.equilibria;
-        // The basin the shuttle is in (`x` is finite here: checked on entry).
-        let here = if x < e.unstable_low_um {
-            0
-        } else if x > e.unstable_high_um {
-            2
-        } else {
-            1
-        };
-        if v > 0.0 {
-            -min_num(want, b.down_un.get(here).copied().unwrap_or(0.0))
-        } else {
-            min_num(want, b.up_un.get(here).copied().unwrap_or(0.0))
         }
     }
 }

@@ -305,20 +305,12 @@ impl fmt::Display for ConfigError {
 
 impl core::error::Error for ConfigError {}
 
-/// The usable forces of one transition: `weak_un` is the edge nearest zero force. A NaN
-/// `weak_un` marks a transition the configuration cannot make (no `Option`: 8 bytes a
-/// transition instead of 12).
+/// The usable forces of one transition: `weak_un` is the edge nearest zero force.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct ForceRange {
     pub(super) weak_un: f32,
     pub(super) strong_un: f32,
 }
-
-/// The range of a transition that cannot be made.
-pub(super) const NO_RANGE: ForceRange = ForceRange {
-    weak_un: f32::NAN,
-    strong_un: f32::NAN,
-};
 
 impl ForceRange {
     /// The force at `level` (0 weak ..= 1 strong).
@@ -522,33 +514,45 @@ pub(super) fn robust_matches_nominal(table: &DeviceTable) -> bool {
     }
 }
 
-/// The usable force ranges of every transition in the table's window order (C->U, C->D,
-/// U->C, D->C, U->D, D->U; [`NO_RANGE`] where impossible and not needed), or the first
-/// needed one that is impossible: the four switches to and from center always,
-/// up <-> down with [`Route::Direct`].
-pub(super) fn ranges(
+/// The windows `cfg` switches with, and whether they are robust ones: open loop switches
+/// with the robust windows when the table has them; closed loop drives by the nominal
+/// curve and measures where the shuttle went.
+fn windows_of<'t>(table: &'t DeviceTable, cfg: &ControllerConfig) -> (&'t [SwitchWindow; 6], bool) {
+    match cfg.mode {
+        Mode::OpenLoop => (table.open_loop_windows(), table.robust_windows.is_some()),
+        Mode::ClosedLoop => (&table.windows, false),
+    }
+}
+
+/// The usable force range of the transition at `index` in the table's window order
+/// (C->U, C->D, U->C, D->C, U->D, D->U), `None` where it cannot be made: what
+/// [`ranges`] checked, worked out again when a leg is planned.
+pub(super) fn range(
     table: &DeviceTable,
     cfg: &ControllerConfig,
-) -> Result<[ForceRange; 6], ConfigError> {
-    let mut ranges = [NO_RANGE; 6];
-    // Open loop switches with the robust windows when the table has them; closed loop
-    // drives by the nominal curve and measures where the shuttle went.
-    let robust = cfg.mode == Mode::OpenLoop && table.robust_windows.is_some();
-    let windows = match cfg.mode {
-        Mode::OpenLoop => table.open_loop_windows(),
-        Mode::ClosedLoop => &table.windows,
-    };
+    index: usize,
+) -> Option<ForceRange> {
+    let (windows, robust) = windows_of(table, cfg);
+    usable_range(windows.get(index)?, cfg, robust).ok()
+}
+
+/// Checks the usable force ranges of every transition in the table's window order (C->U,
+/// C->D, U->C, D->C, U->D, D->U): refuses the first needed one that is impossible (the
+/// four switches to and from center always, up <-> down with [`Route::Direct`]).
+pub(super) fn ranges(table: &DeviceTable, cfg: &ControllerConfig) -> Result<(), ConfigError> {
+    let mut possible = [false; 6];
+    let (windows, robust) = windows_of(table, cfg);
     if robust && !robust_matches_nominal(table) {
         return Err(bad_table());
     }
     let direct = cfg.route == Route::Direct;
-    for (slot, w) in ranges.iter_mut().zip(windows.iter()) {
+    for (slot, w) in possible.iter_mut().zip(windows.iter()) {
         let needed = match (w.from, w.to) {
             (State::Up, State::Down) | (State::Down, State::Up) => direct,
             _ => true,
         };
         match usable_range(w, cfg, robust) {
-            Ok(r) => *slot = r,
+            Ok(_) => *slot = true,
             Err(reason) if needed => {
                 return Err(ConfigError {
                     transition: Some((w.from, w.to)),
@@ -571,8 +575,8 @@ pub(super) fn ranges(
     for &(from, to) in required {
         let present = table.window(from, to).is_some()
             && window_index(from, to)
-                .and_then(|i| ranges.get(i))
-                .is_some_and(|r| !r.weak_un.is_nan());
+                .and_then(|i| possible.get(i))
+                .is_some_and(|p| *p);
         if !present {
             return Err(ConfigError {
                 transition: Some((from, to)),
@@ -580,5 +584,5 @@ pub(super) fn ranges(
             });
         }
     }
-    Ok(ranges)
+    Ok(())
 }

@@ -128,11 +128,9 @@ impl Learned {
         }
     }
 
-    /// The release point of the leg `from -> to`, um (NaN for `from == to`).
-    pub(super) fn release_um(&self, from: State, to: State) -> f32 {
-        window_index(from, to)
-            .and_then(|i| self.release_um.get(i).copied())
-            .unwrap_or(f32::NAN)
+    /// The release point of the leg `from -> to`, um (`None` for `from == to`).
+    pub(super) fn release_um(&self, from: State, to: State) -> Option<f32> {
+        window_index(from, to).and_then(|i| self.release_um.get(i).copied())
     }
 
     /// The state a rest at `x_um` belongs to by the learned ordering, and whether it lies

@@ -66,6 +66,7 @@
 pub mod closed_loop;
 mod config;
 mod events;
+mod interrupt;
 pub mod learning;
 pub mod open_loop;
 
@@ -164,7 +165,8 @@ pub enum ControllerState {
     Fault(Fault),
 }
 
-/// One leg of a switch, with what its steps need worked out when it is planned.
+/// One leg of a switch, with what its samples need worked out when it is planned (in
+/// [`Controller::service`]: the interrupt step only reads it).
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Leg {
     from: State,
@@ -175,8 +177,20 @@ struct Leg {
     /// The drive is released beyond this position (the learned release point).
     release_um: f32,
     /// The drive force rises over this time, us (`ramp_us`, longer after a try that
-    /// brought too much energy at the weakest force).
+    /// brought too much energy at the weakest force); 0: a step.
     ramp_us: u32,
+    /// How far ahead of the reading the release looks, us: the period, halved for each
+    /// early release of this leg that fell back.
+    horizon_us: f32,
+}
+
+/// The leg a switch is trying and where in its usable force range it drives.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Aim {
+    /// The leg's target (the level and the failures are its).
+    to: State,
+    /// 0 (weak) ..= 1 (strong).
+    level: f32,
 }
 
 /// A running switch: what holds over all its phases.
@@ -186,45 +200,71 @@ struct Job {
     /// Where the shuttle last rested, as far as this switch knows (`None` until a
     /// closed-loop switch has located it after a fault).
     known: Option<State>,
-    /// The state the current leg aims at (its `to`; the level and failures are its).
-    aim: State,
-    /// Failed tries towards `aim`.
+    /// The leg being tried (`None` until the first leg is planned).
+    aim: Option<Aim>,
+    /// Failed tries towards the aim.
     failures: u8,
     /// Tries of the whole command that did not end it (failures and moved releases).
     total: u8,
-    /// Where in the usable force range the next leg drives, 0 (weak) ..= 1 (strong);
-    /// NaN until the first leg is planned.
-    level: f32,
     /// An early release (made because the shuttle would pass the release point within
-    /// the coming period at its speed) of this leg fell back this many times: each halves
-    /// the time ahead the release looks.
+    /// the coming period at its speed) of this leg fell back this many times in this
+    /// command: up to [`closed_loop::MAX_EARLY_FALL_BACKS`] are no failed tries.
     early_fell_back: u8,
     /// The ramp is `ramp_us` times 2 to this power: each try that brought too much
     /// energy at the weakest force doubles it (at most 8 times the configured ramp).
     slower: u8,
+    /// The failed try that the next leg retries: logged when that leg starts.
+    retry: Option<Fault>,
     started_us: u64,
 }
 
-/// Readings that stayed within a spread since `since_us`: the test of "still". `late_*`
-/// are the extremes of the dwell's second half (NaN before it): the rest position is
-/// their middle, where the ringing has decayed most.
+impl Job {
+    /// The state the current leg aims at (the target before a leg is planned).
+    fn aim_state(&self) -> State {
+        self.aim.map_or(self.target, |a| a.to)
+    }
+}
+
+/// Extremes of readings, um.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Spread {
+    min_um: f32,
+    max_um: f32,
+}
+
+impl Spread {
+    const fn at(x: f32) -> Spread {
+        Spread {
+            min_um: x,
+            max_um: x,
+        }
+    }
+
+    fn middle(&self) -> f32 {
+        0.5 * (self.min_um + self.max_um)
+    }
+}
+
+/// Readings that stayed within a spread since `since_us`: the test of "still". `late`
+/// holds the extremes of the dwell's second half (`None` before it): the rest position
+/// is their middle, where the ringing has decayed most.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Dwell {
     since_us: u64,
-    min_um: f32,
-    max_um: f32,
-    late_min_um: f32,
-    late_max_um: f32,
+    all: Spread,
+    late: Option<Spread>,
 }
 
-/// No dwell open yet (the first reading opens one).
-const NO_DWELL: Dwell = Dwell {
-    since_us: 0,
-    min_um: f32::NAN,
-    max_um: f32::NAN,
-    late_min_um: f32::NAN,
-    late_max_um: f32::NAN,
-};
+impl Dwell {
+    /// Where the shuttle rests: the middle of the second half's readings (of all of
+    /// them when the second half has none).
+    fn rest_um(&self) -> f32 {
+        match self.late {
+            Some(l) => l.middle(),
+            None => self.all.middle(),
+        }
+    }
+}
 
 /// What a closed-loop settle follows.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -257,24 +297,48 @@ enum Brake {
     Off,
 }
 
-/// The phases of a closed-loop switch, each with its own data.
+/// How a settle ended, for [`Controller::service`] to judge.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Rest {
+    /// Still: the readings stayed within the tolerance for the dwell; at this position.
+    Still { rest_um: f32, dwell: Spread },
+    /// Not still within the settle time; the last reading.
+    NotStill { x_um: f32 },
+}
+
+/// The phases of a closed-loop switch, each with its own data. `Locate` and `Judge`
+/// are requests: the interrupt step holds the force released until
+/// [`Controller::service`] has taken them.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum ClosedPhase {
     /// Waiting for the command's first fresh reading.
     Locating,
-    /// At rest in `job.known` after a judged rest: the next leg starts at the next step
-    /// (`retry`: as a retry after that failure, logged then).
-    Starting { retry: Option<Fault> },
+    /// The command's first fresh reading, at `x_um` (its velocity, when known): the
+    /// service decides where the shuttle is.
+    Locate {
+        x_um: f32,
+        v_um_per_us: Option<f32>,
+        at_us: u64,
+    },
+    /// At rest in `job.known`: `leg` (planned by the service) starts at the next step;
+    /// `None`: the shuttle rests in the target already, and the next step ends the switch.
+    Starting { leg: Option<Leg> },
     /// Driving `leg` since `since_us`.
     Driving { leg: Leg, since_us: u64 },
     /// Force released since `since_us`; waiting for the shuttle to be still
     /// (`extended`: the wait was given a second `settle_us`, the shuttle still ringing
-    /// in the basin it should rest in).
+    /// in the basin it should rest in). `dwell`: `None` until the first reading.
     Settling {
         after: After,
         since_us: u64,
-        dwell: Dwell,
+        dwell: Option<Dwell>,
         extended: bool,
+    },
+    /// The settle ended (`rest`) at `at_us`: the service judges it.
+    Judge {
+        after: After,
+        rest: Rest,
+        at_us: u64,
     },
 }
 
@@ -286,6 +350,9 @@ enum OpenPhase {
     /// Released since `since_us`: waiting `settle_us` before assuming `leg.to` (no leg:
     /// the command asked for where the shuttle already is).
     Waiting { leg: Option<Leg>, since_us: u64 },
+    /// The wait ended at `at_us` (a request): the service assumes `leg.to` (or the
+    /// target) and plans the next leg.
+    Arrived { leg: Option<Leg>, at_us: u64 },
 }
 
 /// What the controller is doing, with the data that only that activity has.
@@ -300,6 +367,48 @@ enum Activity {
     /// A closed-loop switch.
     Closed { job: Job, phase: ClosedPhase },
 }
+
+/// The shuttle's velocity from the readings, um/us.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Velocity {
+    /// The mean over the last two readings.
+    last_um_per_us: f32,
+    /// The mean foreseen over the coming period: the last carried on by its change since
+    /// the pair before, when the readings lay one period apart (else the last).
+    ahead_um_per_us: f32,
+}
+
+/// The motion estimated from the accepted readings, worked out once per reading.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Motion {
+    /// The newest accepted reading.
+    last: Reading,
+    /// `None` until two readings were accepted.
+    velocity: Option<Velocity>,
+}
+
+/// What the interrupt step saw that the service logs (in this order, at these times).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Note {
+    /// A planned leg started driving (the service logs the job's pending retry, then
+    /// [`Event::SwitchStarted`]).
+    Began {
+        from: State,
+        to: State,
+        force_un: f32,
+        at_us: u64,
+    },
+    /// [`Event::PointOfNoReturn`].
+    PointOfNoReturn { x_um: f32, at_us: u64 },
+    /// [`Event::Released`].
+    Released { x_um: Option<f32>, at_us: u64 },
+    /// [`Event::Fault`]: the interrupt step ended the switch.
+    Fault { fault: Fault, at_us: u64 },
+}
+
+/// Notes the interrupt step can leave before the service must run: a leg's start, its
+/// release and a fault; after that it holds (a request waits, or the switch ended).
+const NOTE_CAPACITY: usize = 3;
 
 /// The largest braking forces, uN (magnitudes), per basin (down, center, up):
 /// [`BRAKE_FRACTION`] of the threshold that would pull the basin's state away, capped by
@@ -328,10 +437,6 @@ const IDLE_OUTPUTS: Outputs = Outputs {
 pub struct Controller {
     table: &'static DeviceTable,
     cfg: ControllerConfig,
-    /// Usable force ranges, in the table's window order (C->U, C->D, U->C, D->C, U->D,
-    /// D->U); `config::NO_RANGE` where not needed and not possible. Worked out once: the
-    /// step that starts a leg is the controller's costliest.
-    ranges: [ForceRange; 6],
     direct: bool,
     /// The plausible readings: the table's range widened by `RANGE_SLACK_FRACTION`.
     plausible_lo_um: f32,
@@ -339,20 +444,28 @@ pub struct Controller {
     brake: BrakeLimits,
     /// The braking gain in use (the configured one, bounded by the mass when known).
     brake_gain: f32,
+    /// `period_us` as f32.
+    period: f32,
+    /// `period_us / mass_ng` and `mass_ng`, when the table knows the mass: the brake's
+    /// foresight of the shuttle's turn.
+    turn: Option<Turn>,
     learned: Learned,
     activity: Activity,
-    /// The newest accepted reading (valid once `have_reading`), the velocity from it and
-    /// the one before, um/us, and the velocity of the pair before that (NaN: unknown,
-    /// fewer readings); `even`: the last two readings lay one period apart. Worked out
-    /// once per reading, not per use.
-    last: Reading,
-    v_um_per_us: f32,
-    prev_v: f32,
-    have_reading: bool,
-    even: bool,
+    /// From the accepted readings (`None` before the first, and after the caller's clock
+    /// went back).
+    motion: Option<Motion>,
     /// `settle_us / DWELL_DIVISOR` (at least 1), us.
     dwell_us: u32,
+    /// What the interrupt step saw, for the service to log.
+    notes: Deque<Note, NOTE_CAPACITY>,
     log: EventLog,
+}
+
+/// What the brake needs of the table's dynamics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Turn {
+    per_mass: f32,
+    mass_ng: f32,
 }
 
 /// |force| that pulls `s` out of its basin upwards (or downwards); infinity if none.
@@ -441,37 +554,35 @@ impl Controller {
         initial: State,
     ) -> Result<Controller, ConfigError> {
         config::check(table, &cfg)?;
-        let ranges = config::ranges(table, &cfg)?;
+        config::ranges(table, &cfg)?;
         let lo = table.force.x_min_um;
         let hi = table.force.x_max_um();
         let slack = RANGE_SLACK_FRACTION * (hi - lo);
         let mut brake_gain = cfg.brake_gain_un_us_per_um;
+        let period = cfg.period_us as f32;
         if let Some(d) = &table.dynamics {
             // Checked by `config::check`: a finite positive mass.
-            let bound = BRAKE_GAIN_PER_MASS_PERIOD * d.mass_ng / cfg.period_us as f32;
+            let bound = BRAKE_GAIN_PER_MASS_PERIOD * d.mass_ng / period;
             brake_gain = min_num(brake_gain, bound);
         }
-        let none = Reading {
-            x_um: 0.0,
-            at_us: 0,
-        };
         Ok(Controller {
             table,
             cfg,
-            ranges,
             direct: cfg.route == Route::Direct,
             plausible_lo_um: lo - slack,
             plausible_hi_um: hi + slack,
             brake: brake_limits(table, &cfg),
             brake_gain,
+            period,
+            turn: table.dynamics.as_ref().map(|d| Turn {
+                per_mass: period / d.mass_ng,
+                mass_ng: d.mass_ng,
+            }),
             learned: Learned::from(table, table.equilibria),
             activity: Activity::Idle(initial),
-            last: none,
-            v_um_per_us: f32::NAN,
-            prev_v: f32::NAN,
-            have_reading: false,
-            even: false,
+            motion: None,
             dwell_us: math::max_u32(cfg.settle_us / DWELL_DIVISOR, 1),
+            notes: Deque::new(),
             log: EventLog::new(),
         })
     }
@@ -556,43 +667,49 @@ impl Controller {
     pub fn state(&self) -> ControllerState {
         let switching =
             |from: State, to: State, phase| ControllerState::Switching { from, to, phase };
-        match self.activity {
-            Activity::Idle(s) => ControllerState::Idle(s),
-            Activity::Faulted(f) => ControllerState::Fault(f),
+        let of_leg = |leg: &Leg, phase| switching(leg.from, leg.to, phase);
+        match &self.activity {
+            Activity::Idle(s) => ControllerState::Idle(*s),
+            Activity::Faulted(f) => ControllerState::Fault(*f),
             Activity::Open { job, phase } => match phase {
-                OpenPhase::Holding { leg, .. } => switching(leg.from, leg.to, Phase::Driving),
-                OpenPhase::Waiting { leg: Some(leg), .. } => {
-                    switching(leg.from, leg.to, Phase::Settling)
-                }
-                OpenPhase::Waiting { leg: None, .. } => {
+                OpenPhase::Holding { leg, .. } => of_leg(leg, Phase::Driving),
+                OpenPhase::Waiting { leg: Some(leg), .. }
+                | OpenPhase::Arrived { leg: Some(leg), .. } => of_leg(leg, Phase::Settling),
+                OpenPhase::Waiting { leg: None, .. } | OpenPhase::Arrived { leg: None, .. } => {
                     switching(job.target, job.target, Phase::Settling)
                 }
             },
             Activity::Closed { job, phase } => {
                 let from = job.known.unwrap_or(job.target);
                 match phase {
-                    ClosedPhase::Locating | ClosedPhase::Starting { .. } => {
-                        switching(from, job.target, Phase::Locating)
-                    }
-                    ClosedPhase::Driving { leg, .. } => switching(leg.from, leg.to, Phase::Driving),
-                    ClosedPhase::Settling { after, .. } => match after {
-                        After::Released { leg, .. } | After::TimedOut { leg } => {
-                            switching(leg.from, leg.to, Phase::Settling)
+                    ClosedPhase::Locating
+                    | ClosedPhase::Locate { .. }
+                    | ClosedPhase::Starting { .. } => switching(from, job.target, Phase::Locating),
+                    ClosedPhase::Driving { leg, .. } => of_leg(leg, Phase::Driving),
+                    ClosedPhase::Settling { after, .. } | ClosedPhase::Judge { after, .. } => {
+                        match after {
+                            After::Released { leg, .. } | After::TimedOut { leg } => {
+                                of_leg(leg, Phase::Settling)
+                            }
+                            After::Locating => switching(from, job.target, Phase::Settling),
                         }
-                        After::Locating => switching(from, job.target, Phase::Settling),
-                    },
+                    }
                 }
             }
         }
     }
 
-    /// The event log, oldest first; pop from the front to consume.
+    /// The event log, oldest first; pop from the front to consume. (Logs what the
+    /// interrupt step saw first, as [`Controller::service`] would.)
     pub fn events(&mut self) -> &mut Deque<Event, EVENT_CAPACITY> {
+        self.log_notes();
         &mut self.log.events
     }
 
-    /// The oldest logged event, removed from the log.
+    /// The oldest logged event, removed from the log. (Logs what the interrupt step saw
+    /// first, as [`Controller::service`] would.)
     pub fn pop_event(&mut self) -> Option<Event> {
+        self.log_notes();
         self.log.events.pop_front()
     }
 
@@ -605,6 +722,7 @@ impl Controller {
     /// closed loop has learned of the device is kept. (Closed loop: the next command
     /// still starts from where the readings say the shuttle is.)
     pub fn reset(&mut self, state: State) {
+        self.log_notes();
         self.activity = Activity::Idle(state);
     }
 
@@ -612,7 +730,7 @@ impl Controller {
     /// where the shuttle is). Open loop: refused after a fault until [`reset`], and
     /// refused before anything starts ([`CommandError::OpenLoopCannot`], naming the leg
     /// and why) when a leg of the route is one the table's dynamics say open loop cannot
-    /// make ([`DeviceTable::open_loop_verdict`]).
+    /// make ([`DeviceTable::open_loop_verdict`]). A main-loop call (it plans).
     ///
     /// [`reset`]: Controller::reset
     pub fn command(&mut self, target: State, now_us: u64) -> Result<(), CommandError> {
@@ -621,15 +739,16 @@ impl Controller {
             Activity::Idle(s) => Some(s),
             Activity::Faulted(_) => None,
         };
+        self.log_notes();
         let job = Job {
             target,
             known,
-            aim: target,
+            aim: None,
             failures: 0,
             total: 0,
-            level: f32::NAN,
             early_fell_back: 0,
             slower: 0,
+            retry: None,
             started_us: now_us,
         };
         match self.cfg.mode {
@@ -651,36 +770,94 @@ impl Controller {
     }
 
     /// End a running switch with `fault` (a driver saw the sensor or actuator fail).
-    /// The next force to command is 0.
+    /// The next force to command is 0. A main-loop call (it logs); from an interrupt,
+    /// command 0 and call it from the main loop.
     pub fn abort(&mut self, fault: Fault, now_us: u64) {
+        self.log_notes();
         if self.running() {
             self.fail(fault, now_us);
         }
     }
 
     /// One control step at `now_us` with the newest reading (if any): the force to
-    /// command now and, once, the outcome of the switch.
+    /// command now and, once, the outcome of the switch. The same as
+    /// [`Controller::isr_step`] followed, when it left work, by [`Controller::service`]
+    /// at the same time: for a caller that runs both in one place (a blocking driver, a
+    /// simulator).
     pub fn step(&mut self, now_us: u64, inputs: Inputs) -> Outputs {
-        if self.have_reading && self.last.at_us > now_us {
-            // The caller's clock went back (restarted without a new controller): the
-            // readings kept are from its old time and say nothing now.
-            self.forget_readings();
+        let out = self.isr_step(now_us, inputs);
+        if !self.needs_service() {
+            return out;
         }
-        let out = match self.activity {
-            Activity::Idle(_) | Activity::Faulted(_) => {
-                if let Some(r) = inputs.position {
-                    if self.check_reading(r, now_us).is_ok() {
-                        self.accept(r);
-                    }
+        if let Some(done) = self.service(now_us) {
+            return Outputs {
+                force_un: 0.0,
+                done: Some(done),
+                next_step_at_us: u64::MAX,
+            };
+        }
+        match &self.activity {
+            // The service started an open-loop leg now: its force applies at once.
+            Activity::Open {
+                phase: OpenPhase::Holding { leg, since_us },
+                ..
+            } if *since_us == now_us => driving(
+                self.clamp(leg.force_un),
+                now_us.saturating_add(u64::from(self.cfg.hold_us)),
+            ),
+            _ => out,
+        }
+    }
+
+    /// Whether the interrupt step left work for [`Controller::service`]: a request (a
+    /// rest to judge, a first reading to locate, an open-loop leg that ended) or events
+    /// to log. Cheap: an interrupt can use it to wake the main loop.
+    pub fn needs_service(&self) -> bool {
+        !self.notes.is_empty()
+            || matches!(
+                self.activity,
+                Activity::Closed {
+                    phase: ClosedPhase::Locate { .. } | ClosedPhase::Judge { .. },
+                    ..
+                } | Activity::Open {
+                    phase: OpenPhase::Arrived { .. },
+                    ..
                 }
-                return IDLE_OUTPUTS;
-            }
-            Activity::Open { job, phase } => self.step_open(job, phase, now_us),
-            Activity::Closed { .. } => self.step_closed(now_us, inputs),
-        };
-        Outputs {
-            force_un: self.clamp(out.force_un),
-            ..out
+            )
+    }
+
+    /// The main loop's share of a switch (docs/firmware.md): logs what the interrupt step
+    /// saw, and takes its request, if any: locates the shuttle from a command's first
+    /// reading, judges a rest (verified, next leg, moved release, retry or fault: what is
+    /// learned is learned here), or assumes an open-loop leg's state and plans the next.
+    /// Each leg is planned here with what its samples need, so that
+    /// [`Controller::isr_step`] only reads it. Returns the outcome when the switch ended
+    /// in this call (an outcome is reported once: by the interrupt step that ended the
+    /// switch on a sensor fault, or by this call). Never blocks; its time grows with
+    /// nothing but the few events it logs. Calling it with nothing to do is cheap.
+    ///
+    /// `now_us` is the caller's clock: an open-loop leg planned here holds from it.
+    pub fn service(&mut self, now_us: u64) -> Option<Result<State, Fault>> {
+        self.log_notes();
+        match self.activity {
+            Activity::Closed {
+                job,
+                phase:
+                    ClosedPhase::Locate {
+                        x_um,
+                        v_um_per_us,
+                        at_us,
+                    },
+            } => self.locate(job, x_um, v_um_per_us, at_us),
+            Activity::Closed {
+                job,
+                phase: ClosedPhase::Judge { after, rest, at_us },
+            } => self.judge_rest(job, after, rest, at_us),
+            Activity::Open {
+                job,
+                phase: OpenPhase::Arrived { leg, at_us },
+            } => self.arrived_open(job, leg, at_us, now_us),
+            _ => None,
         }
     }
 
@@ -693,14 +870,11 @@ impl Controller {
         )
     }
 
-    /// The usable forces of `from -> to`, or `None` when the configuration cannot make it.
+    /// The usable forces of `from -> to`, or `None` when the configuration cannot make it
+    /// (worked out when a leg is planned, in the service: not kept, to keep the
+    /// controller small).
     fn range(&self, from: State, to: State) -> Option<ForceRange> {
-        let r = *self.ranges.get(config::window_index(from, to)?)?;
-        if r.weak_un.is_nan() {
-            None
-        } else {
-            Some(r)
-        }
+        config::range(self.table, &self.cfg, config::window_index(from, to)?)
     }
 
     fn initial_level(&self, from: State, to: State) -> f32 {
@@ -721,7 +895,7 @@ impl Controller {
     }
 
     /// The next leg from `from` towards `job.target`, at the job's force level (reset
-    /// when the aim changes); `None` when already there.
+    /// when the aim changes), with what its samples need; `None` when already there.
     fn plan_leg(&self, job: &mut Job, from: State) -> Option<Leg> {
         let target = job.target;
         if from == target {
@@ -732,19 +906,25 @@ impl Controller {
             _ => target,
         };
         let r = self.range(from, to)?;
-        if job.aim != to || job.level.is_nan() {
-            job.aim = to;
-            job.failures = 0;
-            job.early_fell_back = 0;
-            job.level = self.initial_level(from, to);
-        }
+        let level = match job.aim {
+            Some(a) if a.to == to => a.level,
+            _ => {
+                job.failures = 0;
+                job.early_fell_back = 0;
+                let level = self.initial_level(from, to);
+                job.aim = Some(Aim { to, level });
+                level
+            }
+        };
+        let halvings = job.early_fell_back.min(4);
         Some(Leg {
             from,
             to,
             upwards: learning::upwards(&self.learned.equilibria, from, to),
-            force_un: self.clamp(r.at(job.level)),
-            release_um: self.learned.release_um(from, to),
+            force_un: self.clamp(r.at(level)),
+            release_um: self.learned.release_um(from, to)?,
             ramp_us: self.cfg.ramp_us.saturating_mul(1 << job.slower.min(3)),
+            horizon_us: self.period / f32::from(1u8 << halvings),
         })
     }
 
@@ -762,83 +942,60 @@ impl Controller {
         self.log.push(e);
     }
 
-    /// Ends the switch in `fault`.
-    fn fail(&mut self, fault: Fault, now_us: u64) -> Outputs {
+    /// Logs what the interrupt step saw, oldest first.
+    fn log_notes(&mut self) {
+        while let Some(n) = self.notes.pop_front() {
+            match n {
+                Note::Began {
+                    from,
+                    to,
+                    force_un,
+                    at_us,
+                } => {
+                    let retry = match &mut self.activity {
+                        Activity::Closed { job, .. } | Activity::Open { job, .. } => {
+                            job.retry.take().map(|after| (after, job.failures))
+                        }
+                        _ => None,
+                    };
+                    if let Some((after, failures)) = retry {
+                        self.log(Event::Retry {
+                            try_no: failures.saturating_add(1),
+                            force_un,
+                            after,
+                            at_us,
+                        });
+                    }
+                    self.log(Event::SwitchStarted {
+                        from,
+                        to,
+                        force_un,
+                        at_us,
+                    });
+                }
+                Note::PointOfNoReturn { x_um, at_us } => {
+                    self.log(Event::PointOfNoReturn { x_um, at_us })
+                }
+                Note::Released { x_um, at_us } => self.log(Event::Released { x_um, at_us }),
+                Note::Fault { fault, at_us } => self.log(Event::Fault { fault, at_us }),
+            }
+        }
+    }
+
+    /// Ends the switch in `fault` (the service's and the drivers' way: logged now).
+    fn fail(&mut self, fault: Fault, now_us: u64) -> Option<Result<State, Fault>> {
         self.log(Event::Fault {
             fault,
             at_us: now_us,
         });
         self.activity = Activity::Faulted(fault);
-        Outputs {
-            force_un: 0.0,
-            done: Some(Err(fault)),
-            next_step_at_us: u64::MAX,
-        }
+        Some(Err(fault))
     }
 
     /// Ends the switch at rest in `s`.
-    fn finish(&mut self, s: State) -> Outputs {
+    fn finish(&mut self, s: State) -> Option<Result<State, Fault>> {
         self.activity = Activity::Idle(s);
-        Outputs {
-            force_un: 0.0,
-            done: Some(Ok(s)),
-            next_step_at_us: u64::MAX,
-        }
-    }
-
-    fn check_reading(&self, r: Reading, now_us: u64) -> Result<(), Fault> {
-        if r.x_um.is_nan() {
-            return Err(Fault::SensorNotFinite);
-        }
-        if !(r.x_um >= self.plausible_lo_um && r.x_um <= self.plausible_hi_um) {
-            return Err(Fault::SensorOutOfRange);
-        }
-        if r.at_us > now_us {
-            return Err(Fault::SensorFromFuture);
-        }
-        if !self.age_ok(r.at_us, now_us) {
-            return Err(Fault::SensorStale);
-        }
-        Ok(())
-    }
-
-    fn age_ok(&self, at_us: u64, now_us: u64) -> bool {
-        now_us.saturating_sub(at_us) <= u64::from(self.cfg.stale_after_us)
-    }
-
-    fn accept(&mut self, r: Reading) {
-        if !self.have_reading {
-            self.last = r;
-            self.have_reading = true;
-            return;
-        }
-        if r.at_us <= self.last.at_us {
-            // Out of order: dropped; a second reading of the same instant replaces the
-            // first (the velocity from the pair before stays).
-            if r.at_us == self.last.at_us {
-                self.last = r;
-            }
-            return;
-        }
-        let dt = r.at_us - self.last.at_us;
-        // The same rounding as `dt as f32`, without the software u64 conversion (tens of
-        // instructions on a 32-bit MCU) for the gaps that fit in 32 bits.
-        let dt_us = if dt <= u64::from(u32::MAX) {
-            dt as u32 as f32
-        } else {
-            wide_to_f32(dt)
-        };
-        self.prev_v = self.v_um_per_us;
-        // Both positions are finite and plausible, `dt_us >= 1`: a finite velocity.
-        self.v_um_per_us = (r.x_um - self.last.x_um) / dt_us;
-        self.even = dt == u64::from(self.cfg.period_us);
-        self.last = r;
-    }
-
-    fn forget_readings(&mut self) {
-        self.have_reading = false;
-        self.v_um_per_us = f32::NAN;
-        self.prev_v = f32::NAN;
+        Some(Ok(s))
     }
 }
 

@@ -1,11 +1,10 @@
 //! Open loop (no sensor): each leg holds one force inside its window for `hold_us`, then
-//! waits `settle_us` and *assumes* it arrived ([`super::Event::Unverified`]). A command
+//! waits `settle_us` and *assumes* it arrived ([`super::Event::Unverified`]). The hold
+//! and the wait are timed by the interrupt step; the service plans each leg and logs. A command
 //! whose route has a leg the table's dynamics say open loop cannot make is refused
 //! before it starts ([`CommandError::OpenLoopCannot`]).
 
-use super::{
-    driving, waiting, Activity, CommandError, Controller, Event, Job, OpenPhase, Outputs, State,
-};
+use super::{Activity, CommandError, Controller, Event, Fault, Job, Leg, OpenPhase, State};
 
 impl Controller {
     /// Refuses a command from `from` to `target` whose route has a leg the table says
@@ -58,7 +57,7 @@ impl Controller {
         self.activity = Activity::Open { job, phase };
     }
 
-    pub(super) fn log_leg_start(&mut self, leg: &super::Leg, now_us: u64) {
+    pub(super) fn log_leg_start(&mut self, leg: &Leg, now_us: u64) {
         self.log(Event::SwitchStarted {
             from: leg.from,
             to: leg.to,
@@ -67,52 +66,34 @@ impl Controller {
         });
     }
 
-    pub(super) fn step_open(&mut self, mut job: Job, phase: OpenPhase, now_us: u64) -> Outputs {
-        let hold = u64::from(self.cfg.hold_us);
-        let settle = u64::from(self.cfg.settle_us);
-        match phase {
-            OpenPhase::Holding { leg, since_us } => {
-                if now_us.saturating_sub(since_us) < hold {
-                    return driving(leg.force_un, since_us.saturating_add(hold));
-                }
-                self.log(Event::Released {
-                    x_um: None,
-                    at_us: now_us,
-                });
+    /// The service's share of an open-loop leg that ended at `at_us`: the state reached
+    /// is assumed (and logged so), and the next leg planned, holding from `now_us`.
+    pub(super) fn arrived_open(
+        &mut self,
+        mut job: Job,
+        leg: Option<Leg>,
+        at_us: u64,
+        now_us: u64,
+    ) -> Option<Result<State, Fault>> {
+        let reached = leg.map_or(job.target, |l| l.to);
+        self.log(Event::Unverified {
+            state: reached,
+            at_us,
+        });
+        job.known = Some(reached);
+        match self.plan_leg(&mut job, reached) {
+            Some(next) => {
+                self.log_leg_start(&next, now_us);
                 self.activity = Activity::Open {
                     job,
-                    phase: OpenPhase::Waiting {
-                        leg: Some(leg),
+                    phase: OpenPhase::Holding {
+                        leg: next,
                         since_us: now_us,
                     },
                 };
-                waiting(now_us.saturating_add(settle))
+                None
             }
-            OpenPhase::Waiting { leg, since_us } => {
-                if leg.is_some() && now_us.saturating_sub(since_us) < settle {
-                    return waiting(since_us.saturating_add(settle));
-                }
-                let reached = leg.map_or(job.target, |l| l.to);
-                self.log(Event::Unverified {
-                    state: reached,
-                    at_us: now_us,
-                });
-                job.known = Some(reached);
-                match self.plan_leg(&mut job, reached) {
-                    Some(next) => {
-                        self.log_leg_start(&next, now_us);
-                        self.activity = Activity::Open {
-                            job,
-                            phase: OpenPhase::Holding {
-                                leg: next,
-                                since_us: now_us,
-                            },
-                        };
-                        driving(next.force_un, now_us.saturating_add(hold))
-                    }
-                    None => self.finish(reached),
-                }
-            }
+            None => self.finish(reached),
         }
     }
 }
