@@ -72,7 +72,7 @@ def main(image, footprint=None, bare=None):
     print(f"metric dttm_core_with_tables_flash {core_flash} bytes")
     print(f"metric dttm_core_with_tables_static_ram {core_ram} bytes")
     met = lambda ok: "met" if ok else "MISSED"
-    print(f"target dttm_core_with_tables_flash {core_flash} <= 16384 bytes {met(core_flash <= 16384)}")
+    print(f"target dttm_core_with_tables_flash {core_flash} <= 8192 bytes {met(core_flash <= 8192)}")
     print(f"target dttm_core_with_tables_static_ram {core_ram} <= 1024 bytes {met(core_ram <= 1024)}")
 
 

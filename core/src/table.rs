@@ -58,32 +58,40 @@ impl ForceTable {
 
     /// The interval holding `x_um` and the local coordinate t in [0, 1].
     #[inline]
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(u >= 0)` is meant: true for NaN
     fn locate(&self, x_um: f32) -> Result<(&[f32; 4], f32, usize)> {
         let u = (x_um - self.x_min_um) * self.inv_step;
-        if u.is_nan() {
-            return Err(TableError::NotFinite);
-        }
-        if u < 0.0 {
-            return Err(TableError::BelowRange);
-        }
-        let n = self.coeffs.len();
-        // `as` saturates: +infinity becomes usize::MAX and is refused below.
-        let mut i = u as usize;
-        let mut t = u - i as f32;
-        if i >= n {
-            // The last node belongs to the last interval; a thousandth of an interval of
-            // slack absorbs the rounding of `x_max_um()`.
-            if u <= n as f32 + 1e-3 && n > 0 {
-                i = n - 1;
-                t = u - i as f32;
+        // One compare for both: NaN and below the range fail `u >= 0`.
+        if !(u >= 0.0) {
+            return Err(if u.is_nan() {
+                TableError::NotFinite
             } else {
-                return Err(TableError::AboveRange);
+                TableError::BelowRange
+            });
+        }
+        // `as` saturates: +infinity becomes usize::MAX and is refused below.
+        let i = u as usize;
+        match self.coeffs.get(i) {
+            Some(c) => Ok((c, u - i as f32, i)),
+            None => self.locate_last(u),
+        }
+    }
+
+    /// `u` (in intervals from the first node) at or past the last node: the last node
+    /// belongs to the last interval, and a thousandth of an interval of slack absorbs the
+    /// rounding of `x_max_um()`; beyond that, above the range. Out of line: the hot path
+    /// is the one above.
+    #[cold]
+    #[inline(never)]
+    fn locate_last(&self, u: f32) -> Result<(&[f32; 4], f32, usize)> {
+        let n = self.coeffs.len();
+        if n > 0 && u <= n as f32 + 1e-3 {
+            let i = n - 1;
+            if let Some(c) = self.coeffs.get(i) {
+                return Ok((c, u - i as f32, i));
             }
         }
-        match self.coeffs.get(i) {
-            Some(c) => Ok((c, t, i)),
-            None => Err(TableError::AboveRange),
-        }
+        Err(TableError::AboveRange)
     }
 
     /// Whole-device force needed to hold the shuttle at `x_um`, uN (positive upwards).

@@ -169,7 +169,7 @@ fn main() -> ! {
     // Costs.
     let lookup = per_op(ipt, force_lookup, baseline);
     metric("instructions_per_force_lookup", lookup, "instr");
-    host::target("instructions_per_force_lookup", lookup, 32.0, "instr");
+    host::target("instructions_per_force_lookup", lookup, 24.0, "instr");
     let classify = per_op(ipt, classification, baseline);
     metric("instructions_per_classification", classify, "instr");
     host::target("instructions_per_classification", classify, 16.0, "instr");
@@ -203,10 +203,29 @@ fn closed_loop_controller(start: State) -> Option<Controller> {
     Controller::new(&PAPER_2009, cfg, start).ok()
 }
 
-/// Closed-loop switching through center, up, down, center, up on the in-image plant,
-/// every switch verified; the cost of each controller step measured.
-/// Timed replays of each candidate for the worst controller step.
+/// Timed replays of each candidate for the worst interrupt step (and service call).
 const REPLAYS: u32 = 16;
+
+/// Ticks of `op` on a copy of `snapshot`, averaged over [`REPLAYS`] replays, each timed
+/// from another phase of SysTick's tick.
+fn replay(snapshot: &Controller, op: impl Fn(&mut Controller)) -> f32 {
+    let mut sum = 0u32;
+    for k in 0..REPLAYS {
+        let mut c = snapshot.clone();
+        for _ in 0..(k * 7) {
+            black_box(k);
+        }
+        let a = host::ticks();
+        op(&mut c);
+        let b = host::ticks();
+        sum += host::elapsed(a, b);
+    }
+    sum as f32 / REPLAYS as f32
+}
+
+/// Closed-loop switching through center, up, down, center, up on the in-image plant,
+/// every switch verified: each sample the interrupt step, and the service when it left
+/// work (as a timer interrupt and a main loop run them), each measured.
 
 fn switching(ipt: f32) -> bool {
     let Some(mut ctrl) = closed_loop_controller(State::Center) else {
@@ -244,6 +263,10 @@ fn switching(ipt: f32) -> bool {
     let mut worst_ticks: u32 = 0;
     let mut worst_replayed: f32 = 0.0;
     let mut steps: u32 = 0;
+    let mut services: u32 = 0;
+    let mut service_ticks: u64 = 0;
+    let mut worst_service_ticks: u32 = 0;
+    let mut worst_service: f32 = 0.0;
     let mut max_force = 0.0f32;
     for target in [State::Up, State::Down, State::Center, State::Up] {
         if ctrl.command(target, world.now_us.get()).is_err() {
@@ -260,9 +283,10 @@ fn switching(ipt: f32) -> bool {
                     at_us: now,
                 }),
             };
+            // The interrupt step, as a timer interrupt runs it.
             let snapshot = ctrl.clone();
             let a = host::ticks();
-            let out = ctrl.step(now, inputs);
+            let out = ctrl.isr_step(now, inputs);
             let b = host::ticks();
             let t = host::elapsed(a, b);
             step_ticks += u64::from(t);
@@ -273,21 +297,33 @@ fn switching(ipt: f32) -> bool {
                 // from just before it, each timed from another phase of the tick, and
                 // the times averaged.
                 worst_ticks = worst_ticks.max(t);
-                let mut sum = 0u32;
-                for k in 0..REPLAYS {
-                    let mut c = snapshot.clone();
-                    for _ in 0..(k * 7) {
-                        black_box(k);
-                    }
-                    let a = host::ticks();
-                    black_box(c.step(now, inputs));
-                    let b = host::ticks();
-                    sum += host::elapsed(a, b);
-                }
-                let replayed = sum as f32 / REPLAYS as f32;
+                let replayed = replay(&snapshot, |c| {
+                    black_box(c.isr_step(now, inputs));
+                });
                 if replayed > worst_replayed {
                     worst_replayed = replayed;
                 }
+            }
+            // The main loop's share, when the interrupt step left any.
+            let mut done = out.done;
+            if ctrl.needs_service() {
+                let snapshot = ctrl.clone();
+                let a = host::ticks();
+                let served = ctrl.service(now);
+                let b = host::ticks();
+                let t = host::elapsed(a, b);
+                services += 1;
+                service_ticks += u64::from(t);
+                if t + 1 >= worst_service_ticks {
+                    worst_service_ticks = worst_service_ticks.max(t);
+                    let replayed = replay(&snapshot, |c| {
+                        black_box(c.service(now));
+                    });
+                    if replayed > worst_service {
+                        worst_service = replayed;
+                    }
+                }
+                done = done.or(served);
             }
             let f = out.force_un;
             if f.abs() > max_force {
@@ -295,7 +331,7 @@ fn switching(ipt: f32) -> bool {
             }
             let _ = act.set_force_un(f);
             log_events(&mut ctrl);
-            if let Some(done) = out.done {
+            if let Some(done) = done {
                 verified =
                     done == Ok(target) && PAPER_2009.classify(shuttles[0].x_um()) == Ok(target);
                 break;
@@ -319,16 +355,24 @@ fn switching(ipt: f32) -> bool {
     } else {
         0.0
     };
-    // A firmware engineer budgets the worst step (it runs in the control interrupt).
+    // A firmware engineer budgets the worst interrupt step (it runs in the control
+    // interrupt, every period); the service runs in the main loop, a few times a switch.
     let worst_step = (worst_replayed - pair) * ipt;
-    metric_u("controller_steps", steps, "steps");
-    metric("instructions_per_controller_step", per_step, "instr");
-    host::target("instructions_per_controller_step", per_step, 300.0, "instr");
-    metric("instructions_per_controller_step_worst", worst_step, "instr");
-    host::target(
-        "instructions_per_controller_step_worst",
-        worst_step,
-        400.0,
+    metric_u("controller_isr_steps", steps, "steps");
+    metric("instructions_per_isr_step", per_step, "instr");
+    host::target("instructions_per_isr_step", per_step, 100.0, "instr");
+    metric("instructions_per_isr_step_worst", worst_step, "instr");
+    host::target("instructions_per_isr_step_worst", worst_step, 150.0, "instr");
+    let per_service = if services > 0 {
+        (service_ticks as f32 / services as f32 - pair) * ipt
+    } else {
+        0.0
+    };
+    metric_u("controller_service_calls", services, "calls");
+    metric("instructions_per_service_call", per_service, "instr");
+    metric(
+        "instructions_per_service_call_worst",
+        (worst_service - pair) * ipt,
         "instr",
     );
     metric(

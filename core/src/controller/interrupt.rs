@@ -13,8 +13,9 @@
 //! the switch in a fault at once). A rest waiting to be judged is judged only while it
 //! lasts: a reading that leaves its spread sends the settle back to waiting for a rest.
 //! A first reading waiting to be located is replaced by each newer one. The notes a leg
-//! can leave before it must wait for the service (its start, its release, a fault) fit
-//! the controller's room for them, so none is lost.
+//! can leave before it must wait for the service (its start, its release) fit the
+//! controller's room for them, so none is lost; a sensor fault ends the switch at once
+//! and is logged then (after the notes before it: a bounded few events, once a switch).
 
 use super::closed_loop::beyond;
 use super::{
@@ -30,8 +31,8 @@ const BRAKE_PULL_FRACTION: f32 = 0.5;
 impl Controller {
     /// The interrupt step: one sample at `now_us` with the newest reading (if any): the
     /// force to command now and, when this sample ended the switch (a sensor fault, or a
-    /// rest the service had judged), its outcome. Bounded and short: no loop, no log, no
-    /// planning (see docs/firmware.md for its cost on a Cortex-M4F). What it leaves for
+    /// rest the service had judged), its outcome. Bounded and short: no loop, no
+    /// planning, no log but a fault's (see docs/firmware.md for its cost on a Cortex-M4F). What it leaves for
     /// the main loop, [`Controller::service`] completes ([`Controller::needs_service`]
     /// says whether there is any); [`Controller::step`] is both in one call.
     pub fn isr_step(&mut self, now_us: u64, inputs: Inputs) -> Outputs {
@@ -64,13 +65,13 @@ impl Controller {
         }
     }
 
-    /// Ends the switch in `fault` from the interrupt (logged by the service).
+    /// Ends the switch in `fault` from the interrupt: the notes before it and the fault
+    /// are logged now (at most three events, once a switch: the switch is over).
+    #[cold]
+    #[inline(never)]
     fn isr_fail(&mut self, fault: Fault, now_us: u64) -> Outputs {
-        self.note(Note::Fault {
-            fault,
-            at_us: now_us,
-        });
-        self.activity = Activity::Faulted(fault);
+        self.log_notes();
+        let _ = self.fail(fault, now_us);
         Outputs {
             force_un: 0.0,
             done: Some(Err(fault)),
@@ -101,10 +102,7 @@ impl Controller {
                     leg: Some(leg),
                     since_us: now_us,
                 };
-                self.note(Note::Released {
-                    x_um: None,
-                    at_us: now_us,
-                });
+                self.note(Note::HoldEnded { at_us: now_us });
                 waiting(now_us.saturating_add(settle))
             }
             OpenPhase::Waiting { leg, since_us } => {
@@ -199,18 +197,12 @@ impl Controller {
             }
             ClosedPhase::Driving { leg, since_us } => {
                 let (leg, since_us) = (*leg, *since_us);
-                let out = self.drive(leg, since_us, motion, now_us);
-                Outputs {
-                    force_un: self.clamp(out.force_un),
-                    ..out
-                }
+                let f = self.drive(leg, since_us, motion, now_us);
+                driving(self.clamp(f), next)
             }
             ClosedPhase::Settling { .. } => {
-                let out = self.settle(motion, now_us);
-                Outputs {
-                    force_un: self.clamp(out.force_un),
-                    ..out
-                }
+                let f = self.settle(motion, now_us);
+                driving(self.clamp(f), next)
             }
             ClosedPhase::Judge { after, rest, .. } => {
                 // A rest waits for its judgement only while it lasts.
@@ -230,8 +222,9 @@ impl Controller {
         }
     }
 
-    fn drive(&mut self, leg: Leg, since_us: u64, motion: Motion, now_us: u64) -> Outputs {
-        let next = self.next(now_us);
+    /// The force of a drive sample.
+    #[inline(always)]
+    fn drive(&mut self, leg: Leg, since_us: u64, motion: Motion, now_us: u64) -> f32 {
         let x = motion.last.x_um;
         let v = motion.velocity;
         // Released when past the release point, or when it will be past it before the
@@ -262,12 +255,12 @@ impl Controller {
                 dwell: None,
                 extended: false,
             });
-            return driving(force, next);
+            return force;
         }
         let driven_us = now_us.saturating_sub(since_us);
         if driven_us >= u64::from(self.cfg.timeout_us) {
             self.note(Note::Released {
-                x_um: Some(x),
+                x_um: x,
                 at_us: now_us,
             });
             self.enter(ClosedPhase::Settling {
@@ -276,9 +269,9 @@ impl Controller {
                 dwell: None,
                 extended: false,
             });
-            return waiting(next);
+            return 0.0;
         }
-        driving(self.ramped(&leg, driven_us), next)
+        self.ramped(&leg, driven_us)
     }
 
     /// The running job's phase becomes `phase`.
@@ -288,13 +281,14 @@ impl Controller {
         }
     }
 
-    fn settle(&mut self, motion: Motion, now_us: u64) -> Outputs {
+    /// The force of a settle sample (0 at the sample that leaves a rest to judge).
+    #[inline(always)]
+    fn settle(&mut self, motion: Motion, now_us: u64) -> f32 {
         let reading = motion.last;
         let x = reading.x_um;
         let tol = self.cfg.verify_tolerance_um;
         let dwell_us = u64::from(self.dwell_us);
         let settle_us = u64::from(self.cfg.settle_us);
-        let next = self.next(now_us);
         // Updated in place: the dwell, the reach, the first swing's brake.
         let Activity::Closed {
             phase:
@@ -307,7 +301,7 @@ impl Controller {
             ..
         } = &mut self.activity
         else {
-            return waiting(u64::MAX); // only called while settling
+            return 0.0; // only called while settling
         };
         let d = match dwell {
             Some(d) => {
@@ -380,7 +374,7 @@ impl Controller {
                 rest,
                 at_us: now_us,
             });
-            return waiting(next);
+            return 0.0;
         }
         let v = motion.velocity;
         // Whom the brake of the first swing aims at, if it acts.
@@ -425,9 +419,9 @@ impl Controller {
             ring_down = *brake == Brake::Off;
         }
         let Some(v) = v else {
-            return waiting(next);
+            return 0.0;
         };
-        let force = match first_swing {
+        match first_swing {
             Some(aim) => self.brake_force(aim, v, x, true),
             // After the first swing: in an outer well (soft, slow: the sampled brake
             // leads its swing by far less than a quarter period) the brake rings the
@@ -438,8 +432,7 @@ impl Controller {
                 _ => 0.0,
             },
             None => 0.0,
-        };
-        driving(force, next)
+        }
     }
 
     /// The drive force `driven_us` into a leg, ramped linearly up to `force_un` over

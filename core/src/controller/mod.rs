@@ -81,7 +81,8 @@ pub use config::{
 };
 pub use events::{CalibrateError, CommandError, Event, Fault, EVENT_CAPACITY};
 pub use learning::{
-    Learned, PASS_FRACTION, RELEASE_LIMIT_FRACTION, RELEASE_STEP_FRACTION, REST_BAND_FRACTION,
+    Learned, MAX_LOOK_AHEAD_HALVINGS, PASS_FRACTION, RELEASE_LIMIT_FRACTION, RELEASE_STEP_FRACTION,
+    REST_BAND_FRACTION,
 };
 
 use config::ForceRange;
@@ -168,20 +169,21 @@ pub enum ControllerState {
 /// One leg of a switch, with what its samples need worked out when it is planned (in
 /// [`Controller::service`]: the interrupt step only reads it).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)] // A fixed, word-aligned layout: a leg moves between phases by word copies.
 struct Leg {
+    force_un: f32,
+    /// The drive is released beyond this position (the learned release point).
+    release_um: f32,
+    /// How far ahead of the reading the release looks, us: the period, halved for each
+    /// early release of this leg that fell back.
+    horizon_us: f32,
+    /// The drive force rises over this time, us (`ramp_us`, longer after a try that
+    /// brought too much energy at the weakest force); 0: a step.
+    ramp_us: u32,
     from: State,
     to: State,
     /// `to` lies above `from`.
     upwards: bool,
-    force_un: f32,
-    /// The drive is released beyond this position (the learned release point).
-    release_um: f32,
-    /// The drive force rises over this time, us (`ramp_us`, longer after a try that
-    /// brought too much energy at the weakest force); 0: a step.
-    ramp_us: u32,
-    /// How far ahead of the reading the release looks, us: the period, halved for each
-    /// early release of this leg that fell back.
-    horizon_us: f32,
 }
 
 /// The leg a switch is trying and where in its usable force range it drives.
@@ -208,7 +210,8 @@ struct Job {
     total: u8,
     /// An early release (made because the shuttle would pass the release point within
     /// the coming period at its speed) of this leg fell back this many times in this
-    /// command: up to [`closed_loop::MAX_EARLY_FALL_BACKS`] are no failed tries.
+    /// command: up to [`closed_loop::MAX_EARLY_FALL_BACKS`] are no failed tries (how far
+    /// ahead the leg looks is learned per leg: [`Learned::look_ahead_halvings`]).
     early_fell_back: u8,
     /// The ramp is `ramp_us` times 2 to this power: each try that brought too much
     /// energy at the weakest force doubles it (at most 8 times the configured ramp).
@@ -227,6 +230,7 @@ impl Job {
 
 /// Extremes of readings, um.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
 struct Spread {
     min_um: f32,
     max_um: f32,
@@ -249,6 +253,7 @@ impl Spread {
 /// holds the extremes of the dwell's second half (`None` before it): the rest position
 /// is their middle, where the ringing has decayed most.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
 struct Dwell {
     since_us: u64,
     all: Spread,
@@ -268,6 +273,7 @@ impl Dwell {
 
 /// What a closed-loop settle follows.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(u8)] // tag, then the variant's fields word-aligned: cheap copies
 enum After {
     /// Nothing: the shuttle was found moving or off its stable points when the command
     /// came (or after a failed try that planned no leg); wait for it to rest.
@@ -299,6 +305,7 @@ enum Brake {
 
 /// How a settle ended, for [`Controller::service`] to judge.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(u8)] // tag, then the variant's fields word-aligned: cheap copies
 enum Rest {
     /// Still: the readings stayed within the tolerance for the dwell; at this position.
     Still { rest_um: f32, dwell: Spread },
@@ -310,6 +317,7 @@ enum Rest {
 /// are requests: the interrupt step holds the force released until
 /// [`Controller::service`] has taken them.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(u8)] // tag, then the variant's fields word-aligned: cheap copies
 enum ClosedPhase {
     /// Waiting for the command's first fresh reading.
     Locating,
@@ -344,6 +352,7 @@ enum ClosedPhase {
 
 /// The phases of an open-loop switch.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(u8)] // tag, then the variant's fields word-aligned: cheap copies
 enum OpenPhase {
     /// Holding `leg`'s force since `since_us`.
     Holding { leg: Leg, since_us: u64 },
@@ -370,6 +379,7 @@ enum Activity {
 
 /// The shuttle's velocity from the readings, um/us.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
 struct Velocity {
     /// The mean over the last two readings.
     last_um_per_us: f32,
@@ -380,6 +390,7 @@ struct Velocity {
 
 /// The motion estimated from the accepted readings, worked out once per reading.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
 struct Motion {
     /// The newest accepted reading.
     last: Reading,
@@ -389,6 +400,7 @@ struct Motion {
 
 /// What the interrupt step saw that the service logs (in this order, at these times).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(u8)] // tag, then the variant's fields word-aligned: cheap copies
 enum Note {
     /// A planned leg started driving (the service logs the job's pending retry, then
     /// [`Event::SwitchStarted`]).
@@ -400,15 +412,16 @@ enum Note {
     },
     /// [`Event::PointOfNoReturn`].
     PointOfNoReturn { x_um: f32, at_us: u64 },
-    /// [`Event::Released`].
-    Released { x_um: Option<f32>, at_us: u64 },
-    /// [`Event::Fault`]: the interrupt step ended the switch.
-    Fault { fault: Fault, at_us: u64 },
+    /// [`Event::Released`] at `x_um` (closed loop: a drive that timed out).
+    Released { x_um: f32, at_us: u64 },
+    /// [`Event::Released`] with no position (open loop: the hold ended).
+    HoldEnded { at_us: u64 },
 }
 
-/// Notes the interrupt step can leave before the service must run: a leg's start, its
-/// release and a fault; after that it holds (a request waits, or the switch ended).
-const NOTE_CAPACITY: usize = 3;
+/// Notes the interrupt step can leave before the service must run: a leg's start and
+/// its release; after that it holds (a request waits). A fault the interrupt step ends
+/// a switch in is logged at once, after the notes before it.
+const NOTE_CAPACITY: usize = 2;
 
 /// The largest braking forces, uN (magnitudes), per basin (down, center, up):
 /// [`BRAKE_FRACTION`] of the threshold that would pull the basin's state away, capped by
@@ -916,7 +929,7 @@ impl Controller {
                 level
             }
         };
-        let halvings = job.early_fell_back.min(4);
+        let halvings = self.learned.look_ahead_halvings(from, to);
         Some(Leg {
             from,
             to,
@@ -943,7 +956,7 @@ impl Controller {
     }
 
     /// Logs what the interrupt step saw, oldest first.
-    fn log_notes(&mut self) {
+    pub(super) fn log_notes(&mut self) {
         while let Some(n) = self.notes.pop_front() {
             match n {
                 Note::Began {
@@ -976,14 +989,17 @@ impl Controller {
                 Note::PointOfNoReturn { x_um, at_us } => {
                     self.log(Event::PointOfNoReturn { x_um, at_us })
                 }
-                Note::Released { x_um, at_us } => self.log(Event::Released { x_um, at_us }),
-                Note::Fault { fault, at_us } => self.log(Event::Fault { fault, at_us }),
+                Note::Released { x_um, at_us } => self.log(Event::Released {
+                    x_um: Some(x_um),
+                    at_us,
+                }),
+                Note::HoldEnded { at_us } => self.log(Event::Released { x_um: None, at_us }),
             }
         }
     }
 
-    /// Ends the switch in `fault` (the service's and the drivers' way: logged now).
-    fn fail(&mut self, fault: Fault, now_us: u64) -> Option<Result<State, Fault>> {
+    /// Ends the switch in `fault`, logged now.
+    pub(super) fn fail(&mut self, fault: Fault, now_us: u64) -> Option<Result<State, Fault>> {
         self.log(Event::Fault {
             fault,
             at_us: now_us,
