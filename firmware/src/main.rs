@@ -203,6 +203,19 @@ fn closed_loop_controller(start: State) -> Option<Controller> {
     Controller::new(&PAPER_2009, cfg, start).ok()
 }
 
+/// The phase a step starts in: 0 locating, 1 driving, 2 settling, 3 otherwise.
+fn phase_index(ctrl: &Controller) -> usize {
+    use dttm_core::controller::{ControllerState, Phase};
+    match ctrl.state() {
+        ControllerState::Switching { phase, .. } => match phase {
+            Phase::Locating => 0,
+            Phase::Driving => 1,
+            Phase::Settling => 2,
+        },
+        _ => 3,
+    }
+}
+
 /// Timed replays of each candidate for the worst interrupt step (and service call).
 const REPLAYS: u32 = 16;
 
@@ -263,6 +276,9 @@ fn switching(ipt: f32) -> bool {
     let mut worst_ticks: u32 = 0;
     let mut worst_replayed: f32 = 0.0;
     let mut steps: u32 = 0;
+    let mut phase_steps = [0u32; 4];
+    let mut phase_ticks = [0u64; 4];
+    let mut worst_phase = 0usize;
     let mut services: u32 = 0;
     let mut service_ticks: u64 = 0;
     let mut worst_service_ticks: u32 = 0;
@@ -284,6 +300,7 @@ fn switching(ipt: f32) -> bool {
                 }),
             };
             // The interrupt step, as a timer interrupt runs it.
+            let phase = phase_index(&ctrl);
             let snapshot = ctrl.clone();
             let a = host::ticks();
             let out = ctrl.isr_step(now, inputs);
@@ -291,6 +308,10 @@ fn switching(ipt: f32) -> bool {
             let t = host::elapsed(a, b);
             step_ticks += u64::from(t);
             steps += 1;
+            if let (Some(n), Some(sum)) = (phase_steps.get_mut(phase), phase_ticks.get_mut(phase)) {
+                *n += 1;
+                *sum += u64::from(t);
+            }
             if t + 1 >= worst_ticks {
                 // A candidate for the worst step: SysTick counts whole ticks of many
                 // instructions, so the step is replayed on copies of the controller
@@ -302,6 +323,7 @@ fn switching(ipt: f32) -> bool {
                 });
                 if replayed > worst_replayed {
                     worst_replayed = replayed;
+                    worst_phase = phase;
                 }
             }
             // The main loop's share, when the interrupt step left any.
@@ -363,6 +385,23 @@ fn switching(ipt: f32) -> bool {
     host::target("instructions_per_isr_step", per_step, 100.0, "instr");
     metric("instructions_per_isr_step_worst", worst_step, "instr");
     host::target("instructions_per_isr_step_worst", worst_step, 150.0, "instr");
+    for (i, name) in [
+        "instructions_per_isr_step_locating",
+        "instructions_per_isr_step_driving",
+        "instructions_per_isr_step_settling",
+        "instructions_per_isr_step_other",
+    ]
+    .iter()
+    .enumerate()
+    {
+        let n = phase_steps.get(i).copied().unwrap_or(0);
+        let sum = phase_ticks.get(i).copied().unwrap_or(0);
+        if n > 0 {
+            metric(name, (sum as f32 / n as f32 - pair) * ipt, "instr");
+        }
+    }
+    // 0 locating, 1 driving, 2 settling, 3 idle or faulted: the phase before the step.
+    metric_u("isr_step_worst_phase", worst_phase as u32, "phase");
     let per_service = if services > 0 {
         (service_ticks as f32 / services as f32 - pair) * ipt
     } else {

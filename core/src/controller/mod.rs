@@ -10,15 +10,33 @@
 //! included) has a defined answer; the commanded force always lies within the
 //! [`ActuatorLimits`] the controller was built with (a NaN never leaves it).
 //!
+//! # The interrupt step and the service
+//!
+//! The work of a sample and the work of a leg are apart. [`Controller::isr_step`] (the
+//! control interrupt, every period) takes the reading and checks it, follows the ramp,
+//! compares with the release point, brakes and counts the dwell, from what the leg's
+//! plan worked out: it neither loops nor plans, and leaves what the log must say as
+//! notes and what needs more (locating the shuttle, judging a rest, assuming an
+//! open-loop leg done) as a request, holding the force released until it is taken.
+//! [`Controller::service`] (the main loop, when [`Controller::needs_service`]) logs the
+//! notes and takes the request: it locates, judges, learns and plans the next leg.
+//! [`Controller::step`] is the two in one call. A late service pauses a switch
+//! (released, readings still checked, a waiting rest judged only while it lasts); it
+//! never makes the interrupt claim a state (docs/firmware.md).
+//!
 //! # The state machine in the types
 //!
 //! What the controller does is one `Activity` (private), each with the data that only it
 //! has: at rest in a state, faulted, or running a `Job` in one of its phases. Open loop
-//! ([`open_loop`]): *holding* a force, then *waiting* out the settle time. Closed loop
-//! ([`closed_loop`]): *locating* the shuttle, *driving* a leg to its release point,
-//! *settling* (braking on the first swing, waiting for the shuttle to be still), and the
-//! judgement of the rest that starts the next leg, retries or ends the switch. What the
-//! closed loop learns on the way is kept across switches ([`learning`]).
+//! ([`open_loop`]): *holding* a force, then *waiting* out the settle time, then the
+//! service's *arrival*. Closed loop ([`closed_loop`]): *locating* the shuttle (a first
+//! reading waits for the service to *locate* it), a planned leg *starting*, *driving* a
+//! leg to its release point, *settling* (braking on the first swing, waiting for the
+//! shuttle to be still), and the rest waiting to be *judged*, which starts the next leg,
+//! retries or ends the switch. No value stands for "not valid now": the motion estimated
+//! from the readings is a struct whose velocity exists once two readings do, a dwell
+//! exists once a reading opened it. What the closed loop learns on the way is kept
+//! across switches ([`learning`]).
 //!
 //! # Modes
 //!
