@@ -384,7 +384,12 @@ fn switching(ipt: f32) -> bool {
     metric("instructions_per_isr_step", per_step, "instr");
     host::target("instructions_per_isr_step", per_step, 100.0, "instr");
     metric("instructions_per_isr_step_worst", worst_step, "instr");
-    host::target("instructions_per_isr_step_worst", worst_step, 150.0, "instr");
+    host::target(
+        "instructions_per_isr_step_worst",
+        worst_step,
+        150.0,
+        "instr",
+    );
     for (i, name) in [
         "instructions_per_isr_step_locating",
         "instructions_per_isr_step_driving",
