@@ -70,7 +70,7 @@
 //!   back drops the readings kept.
 
 use super::{
-    math, Activity, After, ClosedPhase, Controller, Event, Fault, Job, Leg, Rest, State,
+    math, Activity, After, ClosedPhase, Controller, Event, Fault, Job, Leg, Rest, State, DWELLING,
     TOTAL_TRIES_FACTOR,
 };
 
@@ -138,8 +138,7 @@ impl Controller {
             phase: ClosedPhase::Settling {
                 after: After::Locating,
                 since_us: now_us,
-                dwell: None,
-                extended: false,
+                wait: DWELLING,
             },
         };
         None

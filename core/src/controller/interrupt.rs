@@ -5,7 +5,7 @@
 //! it planned the leg; nothing here loops (over the table, the events or anything else)
 //! or logs: what it sees that the log must say it leaves as a note, and what needs
 //! planning, learning or judging it leaves as a request (`ClosedPhase::Locate`,
-//! `ClosedPhase::Judge`, `OpenPhase::Arrived`), holding the force released until the
+//! `Wait::Judge`, `OpenPhase::Arrived`), holding the force released until the
 //! service has taken it.
 //!
 //! A late service (several samples before the main loop runs) is safe: while a request
@@ -21,7 +21,7 @@ use super::closed_loop::beyond;
 use super::{
     driving, math, max_num, min_num, waiting, Activity, After, Brake, ClosedPhase, Controller,
     Dwell, Fault, Inputs, Leg, Motion, Note, OpenPhase, Outputs, Reading, Rest, Spread, State,
-    Velocity, IDLE_OUTPUTS,
+    Velocity, Wait, DWELLING, IDLE_OUTPUTS,
 };
 
 /// While the shuttle falls in towards its target, the brake stays below this fraction of
@@ -183,8 +183,7 @@ impl Controller {
                     *phase = ClosedPhase::Settling {
                         after: After::Locating,
                         since_us: now_us,
-                        dwell: None,
-                        extended: false,
+                        wait: DWELLING,
                     };
                     return waiting(next);
                 };
@@ -200,24 +199,28 @@ impl Controller {
                 let f = self.drive(leg, since_us, motion, now_us);
                 driving(self.clamp(f), next)
             }
-            ClosedPhase::Settling { .. } => {
-                let f = self.settle(motion, now_us);
-                driving(self.clamp(f), next)
-            }
-            ClosedPhase::Judge { after, rest, .. } => {
+            ClosedPhase::Settling {
+                since_us,
+                wait: wait @ Wait::Judge { .. },
+                ..
+            } => {
                 // A rest waits for its judgement only while it lasts.
-                if let Rest::Still { dwell, .. } = rest {
+                if let Wait::Judge {
+                    rest: Rest::Still { dwell, .. },
+                    ..
+                } = wait
+                {
                     let moved = max_num(dwell.max_um, x) - min_num(dwell.min_um, x) > tol;
                     if moved {
-                        *phase = ClosedPhase::Settling {
-                            after: *after,
-                            since_us: now_us,
-                            dwell: None,
-                            extended: false,
-                        };
+                        *since_us = now_us;
+                        *wait = DWELLING;
                     }
                 }
                 waiting(next)
+            }
+            ClosedPhase::Settling { .. } => {
+                let f = self.settle(motion, now_us);
+                driving(self.clamp(f), next)
             }
         }
     }
@@ -252,8 +255,7 @@ impl Controller {
                     brake,
                 },
                 since_us: now_us,
-                dwell: None,
-                extended: false,
+                wait: DWELLING,
             });
             return force;
         }
@@ -266,8 +268,7 @@ impl Controller {
             self.enter(ClosedPhase::Settling {
                 after: After::TimedOut { leg },
                 since_us: now_us,
-                dwell: None,
-                extended: false,
+                wait: DWELLING,
             });
             return 0.0;
         }
@@ -295,13 +296,15 @@ impl Controller {
                 ClosedPhase::Settling {
                     after,
                     since_us,
-                    dwell,
-                    extended,
+                    wait,
                 },
             ..
         } = &mut self.activity
         else {
             return 0.0; // only called while settling
+        };
+        let Wait::Dwelling { dwell, extended } = wait else {
+            return 0.0; // only called while dwelling
         };
         let d = match dwell {
             Some(d) => {
@@ -368,12 +371,11 @@ impl Controller {
             } else {
                 Rest::NotStill { x_um: x }
             };
-            let after = *after;
-            self.enter(ClosedPhase::Judge {
-                after,
+            // Only the wait changes: what the settle follows stays in place.
+            *wait = Wait::Judge {
                 rest,
                 at_us: now_us,
-            });
+            };
             return 0.0;
         }
         let v = motion.velocity;

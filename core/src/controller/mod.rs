@@ -331,8 +331,8 @@ enum Rest {
     NotStill { x_um: f32 },
 }
 
-/// The phases of a closed-loop switch, each with its own data. `Locate` and `Judge`
-/// are requests: the interrupt step holds the force released until
+/// The phases of a closed-loop switch, each with its own data. `Locate` and a settle's
+/// `Wait::Judge` are requests: the interrupt step holds the force released until
 /// [`Controller::service`] has taken them.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[repr(u8)] // tag, then the variant's fields word-aligned: cheap copies
@@ -351,22 +351,36 @@ enum ClosedPhase {
     Starting { leg: Option<Leg> },
     /// Driving `leg` since `since_us`.
     Driving { leg: Leg, since_us: u64 },
-    /// Force released since `since_us`; waiting for the shuttle to be still
-    /// (`extended`: the wait was given a second `settle_us`, the shuttle still ringing
-    /// in the basin it should rest in). `dwell`: `None` until the first reading.
+    /// Force released since `since_us`, after `after`: waiting for the shuttle to be
+    /// still, then for the service to judge the rest (`wait`).
     Settling {
         after: After,
         since_us: u64,
+        wait: Wait,
+    },
+}
+
+/// What a settle waits for. One field of the settle, so that the step that ends the
+/// dwell changes it alone (what the settle follows stays in place).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(u8)] // tag, then the variant's fields word-aligned: cheap copies
+enum Wait {
+    /// The shuttle to be still (`extended`: the wait was given a second `settle_us`, the
+    /// shuttle still ringing in the basin it should rest in). `dwell`: `None` until the
+    /// first reading.
+    Dwelling {
         dwell: Option<Dwell>,
         extended: bool,
     },
-    /// The settle ended (`rest`) at `at_us`: the service judges it.
-    Judge {
-        after: After,
-        rest: Rest,
-        at_us: u64,
-    },
+    /// The settle ended (`rest`) at `at_us` (a request): the service judges it.
+    Judge { rest: Rest, at_us: u64 },
 }
+
+/// The start of a settle: no reading yet, not extended.
+const DWELLING: Wait = Wait::Dwelling {
+    dwell: None,
+    extended: false,
+};
 
 /// The phases of an open-loop switch.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -717,14 +731,12 @@ impl Controller {
                     | ClosedPhase::Locate { .. }
                     | ClosedPhase::Starting { .. } => switching(from, job.target, Phase::Locating),
                     ClosedPhase::Driving { leg, .. } => of_leg(leg, Phase::Driving),
-                    ClosedPhase::Settling { after, .. } | ClosedPhase::Judge { after, .. } => {
-                        match after {
-                            After::Released { leg, .. } | After::TimedOut { leg } => {
-                                of_leg(leg, Phase::Settling)
-                            }
-                            After::Locating => switching(from, job.target, Phase::Settling),
+                    ClosedPhase::Settling { after, .. } => match after {
+                        After::Released { leg, .. } | After::TimedOut { leg } => {
+                            of_leg(leg, Phase::Settling)
                         }
-                    }
+                        After::Locating => switching(from, job.target, Phase::Settling),
+                    },
                 }
             }
         }
@@ -848,7 +860,11 @@ impl Controller {
             || matches!(
                 self.activity,
                 Activity::Closed {
-                    phase: ClosedPhase::Locate { .. } | ClosedPhase::Judge { .. },
+                    phase: ClosedPhase::Locate { .. }
+                        | ClosedPhase::Settling {
+                            wait: Wait::Judge { .. },
+                            ..
+                        },
                     ..
                 } | Activity::Open {
                     phase: OpenPhase::Arrived { .. },
@@ -882,7 +898,12 @@ impl Controller {
             } => self.locate(job, x_um, v_um_per_us, at_us),
             Activity::Closed {
                 job,
-                phase: ClosedPhase::Judge { after, rest, at_us },
+                phase:
+                    ClosedPhase::Settling {
+                        after,
+                        wait: Wait::Judge { rest, at_us },
+                        ..
+                    },
             } => self.judge_rest(job, after, rest, at_us),
             Activity::Open {
                 job,
