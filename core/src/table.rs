@@ -142,6 +142,16 @@ impl State {
             State::Up => "up",
         }
     }
+
+    /// Parses `down`, `center` or `up`.
+    pub fn parse(s: &str) -> Option<State> {
+        match s {
+            "down" => Some(State::Down),
+            "center" => Some(State::Center),
+            "up" => Some(State::Up),
+            _ => None,
+        }
+    }
 }
 
 impl fmt::Display for State {
@@ -215,24 +225,62 @@ impl Equilibria {
     }
 }
 
+/// A force in uN, as a window holds it: `f32` in a table, `f64` in the generator's
+/// analysis (`dttm-tables`), which rounds to `f32` only when it writes the table.
+pub trait Force:
+    Copy + PartialOrd + core::ops::Sub<Output = Self> + fmt::Display + sealed::Sealed
+{
+    /// Zero.
+    const ZERO: Self;
+    /// +infinity.
+    const INFINITY: Self;
+    /// Whether it is NaN.
+    fn is_nan(self) -> bool;
+}
+
+impl Force for f32 {
+    const ZERO: f32 = 0.0;
+    const INFINITY: f32 = f32::INFINITY;
+    fn is_nan(self) -> bool {
+        f32::is_nan(self)
+    }
+}
+
+impl Force for f64 {
+    const ZERO: f64 = 0.0;
+    const INFINITY: f64 = f64::INFINITY;
+    fn is_nan(self) -> bool {
+        f64::is_nan(self)
+    }
+}
+
+mod sealed {
+    pub trait Sealed {}
+    impl Sealed for f32 {}
+    impl Sealed for f64 {}
+}
+
 /// The constant forces that move the shuttle from `from` to `to` (docs/switching.md):
 /// those strictly between `force_min_un` and `force_max_un`; `None` is unbounded.
+///
+/// A table holds `SwitchWindow` (of `f32`); the generator's analysis works with
+/// `SwitchWindow<f64>` (a device's windows, and the robust windows of a population).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct SwitchWindow {
+pub struct SwitchWindow<F = f32> {
     /// Starting state.
     pub from: State,
     /// Target state.
     pub to: State,
     /// Lower bound, uN (whole device, positive upwards).
-    pub force_min_un: Option<f32>,
+    pub force_min_un: Option<F>,
     /// Upper bound, uN.
-    pub force_max_un: Option<f32>,
+    pub force_max_un: Option<F>,
 }
 
-impl SwitchWindow {
+impl<F: Force> SwitchWindow<F> {
     /// Whether a constant force `f_un` makes this switch (quasi-statically).
-    pub fn admits(&self, f_un: f32) -> bool {
+    pub fn admits(&self, f_un: F) -> bool {
         let above = match self.force_min_un {
             Some(lo) => f_un > lo,
             None => true,
@@ -246,23 +294,95 @@ impl SwitchWindow {
 
     /// Width of a bounded window, uN (zero or negative when empty); +infinity when
     /// unbounded on a side.
-    pub fn width_un(&self) -> f32 {
+    pub fn width_un(&self) -> F {
         match (self.force_min_un, self.force_max_un) {
             (Some(lo), Some(hi)) => hi - lo,
-            _ => f32::INFINITY,
+            _ => F::INFINITY,
+        }
+    }
+
+    /// Whether no constant force makes the switch (`width_un() <= 0`).
+    pub fn is_empty(&self) -> bool {
+        self.width_un() <= F::ZERO
+    }
+
+    /// The same window with each bound passed through `f` (for the generator: its `f64`
+    /// analysis rounded to a table's `f32`).
+    pub fn map<G>(self, f: impl Fn(F) -> G) -> SwitchWindow<G> {
+        SwitchWindow {
+            from: self.from,
+            to: self.to,
+            force_min_un: self.force_min_un.map(&f),
+            force_max_un: self.force_max_un.map(&f),
         }
     }
 }
 
-/// Which model computed a device's tables.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// `up -> center: -34.053 .. -25.916 uN`, with `none` for an unbounded side and
+/// ` (EMPTY)` after an empty window.
+impl<F: Force> fmt::Display for SwitchWindow<F> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} -> {}: ", self.from, self.to)?;
+        let bound = |f: &mut fmt::Formatter<'_>, v: Option<F>| match v {
+            Some(v) => write!(f, "{v:+.3}"),
+            None => f.write_str("none"),
+        };
+        bound(f, self.force_min_un)?;
+        f.write_str(" .. ")?;
+        bound(f, self.force_max_un)?;
+        f.write_str(" uN")?;
+        if self.is_empty() {
+            f.write_str(" (EMPTY)")?;
+        }
+        Ok(())
+    }
+}
+
+/// Which model computed a device's tables (`[model] kind` in a design file).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-#[non_exhaustive]
 pub enum ModelKind {
-    /// The pseudo-rigid-body model of the paper.
+    /// The pseudo-rigid-body model of the paper, the default.
+    #[default]
     Prbm,
-    /// A geometrically nonlinear beam model.
+    /// A geometrically nonlinear (co-rotational) beam model.
     Beam,
+}
+
+impl ModelKind {
+    /// Both, the paper's first.
+    pub const ALL: [ModelKind; 2] = [ModelKind::Prbm, ModelKind::Beam];
+
+    /// `"prbm"` or `"beam"`, as in design files and on the command line.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            ModelKind::Prbm => "prbm",
+            ModelKind::Beam => "beam",
+        }
+    }
+
+    /// Parses `prbm` or `beam`.
+    pub fn parse(s: &str) -> Option<ModelKind> {
+        match s {
+            "prbm" => Some(ModelKind::Prbm),
+            "beam" => Some(ModelKind::Beam),
+            _ => None,
+        }
+    }
+
+    /// A person's name for it.
+    pub const fn describe(self) -> &'static str {
+        match self {
+            ModelKind::Prbm => "pseudo-rigid-body model (the paper's)",
+            ModelKind::Beam => "co-rotational beam model",
+        }
+    }
+}
+
+impl fmt::Display for ModelKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
 }
 
 /// Whether open loop (a constant force held, then released, no sensor) can make one
@@ -464,5 +584,55 @@ impl DeviceTable {
     #[inline]
     pub fn classify(&self, x_um: f32) -> Result<State> {
         self.equilibria.classify(x_um)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_window_of_f64_reads_as_one_of_f32() {
+        let w = SwitchWindow {
+            from: State::Up,
+            to: State::Center,
+            force_min_un: Some(-34.0532_f64),
+            force_max_un: Some(-25.9161),
+        };
+        assert!(w.admits(-30.0) && !w.admits(-20.0) && !w.admits(f64::NAN));
+        assert!(!w.is_empty());
+        assert_eq!(w.to_string(), "up -> center: -34.053 .. -25.916 uN");
+        let t: SwitchWindow = w.map(|v| v as f32);
+        assert_eq!(t.force_min_un, Some(-34.0532_f32));
+        assert!(t.admits(-30.0) && !t.admits(f32::NAN));
+        let empty = SwitchWindow {
+            force_max_un: Some(-35.0),
+            ..w
+        };
+        assert!(empty.is_empty());
+        assert_eq!(
+            empty.to_string(),
+            "up -> center: -34.053 .. -35.000 uN (EMPTY)"
+        );
+        let open = SwitchWindow::<f32> {
+            from: State::Center,
+            to: State::Up,
+            force_min_un: Some(35.07),
+            force_max_un: None,
+        };
+        assert_eq!(open.width_un(), f32::INFINITY);
+        assert_eq!(open.to_string(), "center -> up: +35.070 .. none uN");
+    }
+
+    #[test]
+    fn names_parse_back() {
+        for s in State::ALL {
+            assert_eq!(State::parse(s.as_str()), Some(s));
+        }
+        for k in ModelKind::ALL {
+            assert_eq!(ModelKind::parse(&k.to_string()), Some(k));
+        }
+        assert_eq!(State::parse("middle"), None);
+        assert_eq!(ModelKind::default(), ModelKind::Prbm);
     }
 }

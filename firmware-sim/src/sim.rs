@@ -33,7 +33,7 @@ use dttm_core::controller::{
 };
 use dttm_core::hardware::{ForceActuator, PositionSensor};
 use dttm_core::table::{DeviceTable, OpenLoopVerdict, State};
-use dttm_tables::analysis::{self, Tristable};
+use dttm_tables::analysis::Tristable;
 use dttm_tables::design::{Damping, Design, ModelKind};
 use dttm_tables::force_model::{CurvePoint as _, ForceModel, Model};
 use std::fmt;
@@ -485,14 +485,6 @@ pub struct Simulation {
     trace: Vec<TracePoint>,
 }
 
-fn to_core(s: analysis::State) -> State {
-    match s {
-        analysis::State::Down => State::Down,
-        analysis::State::Center => State::Center,
-        analysis::State::Up => State::Up,
-    }
-}
-
 impl Simulation {
     /// Draws the device around the device design, solves its table with the device's
     /// model (shared between runs of the same device), takes its truth from that model's
@@ -678,7 +670,6 @@ impl Simulation {
         let model = match f.model {
             dttm_core::table::ModelKind::Prbm => "PRBM",
             dttm_core::table::ModelKind::Beam => "beam",
-            _ => "other",
         };
         let ret = match &f.return_path {
             Some(r) => format!(
@@ -749,7 +740,7 @@ impl Simulation {
     pub fn true_state(&self) -> State {
         let x = self.plant.state.x_um;
         let on = self.plant.curve.path_at(x);
-        to_core(crate::hysteresis::classify_on_branch(&self.truth, on, x))
+        crate::hysteresis::classify_on_branch(&self.truth, on, x)
     }
 
     /// The controller.
@@ -1245,7 +1236,7 @@ pub fn firmware_table_with(
     design: &Design,
     robust: Option<&dttm_tables::codegen::RobustSpec>,
 ) -> Result<&'static DeviceTable, String> {
-    use dttm_core::table::{Equilibria, ForceTable, ModelKind, SwitchWindow};
+    use dttm_core::table::{Equilibria, ForceTable, SwitchWindow};
     use std::sync::{Mutex, OnceLock};
     type Made = Mutex<Vec<(String, String, &'static DeviceTable)>>;
     static MADE: OnceLock<Made> = OnceLock::new();
@@ -1273,8 +1264,8 @@ pub fn firmware_table_with(
     let energy: &'static [f32] = Box::leak(g.energies.clone().into_boxed_slice());
     let name: &'static str = Box::leak(design.name.clone().into_boxed_str());
     let window = |from, to, lo: Option<f64>, hi: Option<f64>| SwitchWindow {
-        from: to_core(from),
-        to: to_core(to),
+        from,
+        to,
         force_min_un: lo.map(|v| v as f32),
         force_max_un: hi.map(|v| v as f32),
     };
@@ -1309,10 +1300,7 @@ pub fn firmware_table_with(
     let table = DeviceTable {
         name,
         fingerprint: design.fingerprint(),
-        model: match design.model_kind {
-            dttm_tables::design::ModelKind::Prbm => ModelKind::Prbm,
-            dttm_tables::design::ModelKind::Beam => ModelKind::Beam,
-        },
+        model: design.model_kind,
         force: ForceTable {
             x_min_um: g.x_min_um as f32,
             step_um: g.step_um as f32,
@@ -1364,15 +1352,11 @@ fn open_loop_verdicts(
     d: &dttm_tables::dynamics::DeviceDynamics,
     tri: &Tristable,
 ) -> [dttm_core::table::OpenLoopVerdict; 6] {
-    use dttm_core::table::OpenLoopVerdict as Core;
-    use dttm_tables::codegen::OpenLoopVerdict as Gen;
     let v = dttm_tables::codegen::open_loop_verdicts(d, tri);
-    core::array::from_fn(|i| match v.get(i) {
-        Some(Gen::Works) => Core::Works,
-        Some(Gen::CarriedThrough) => Core::CarriedThrough,
-        Some(Gen::EmptyWindow) => Core::EmptyWindow,
-        Some(Gen::NoRest) => Core::NoRest,
-        Some(Gen::Unknown) | None => Core::Unknown,
+    core::array::from_fn(|i| {
+        v.get(i)
+            .copied()
+            .unwrap_or(dttm_core::table::OpenLoopVerdict::Unknown)
     })
 }
 

@@ -91,11 +91,7 @@ fn check_release(
     direction_aware: bool,
 ) {
     let t = sim.truth();
-    let target = t.position_um(match r.to {
-        State::Down => dttm_tables::analysis::State::Down,
-        State::Center => dttm_tables::analysis::State::Center,
-        State::Up => dttm_tables::analysis::State::Up,
-    });
+    let target = t.position_um(r.to);
     let table_pnr = if direction_aware || r.from == State::Center {
         device_pnr_um(sim, r.from, r.to)
     } else if r.from == State::Up {

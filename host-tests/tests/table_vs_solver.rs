@@ -137,8 +137,7 @@ fn metadata_matches_a_fresh_analysis() {
         );
     }
     for w in tri.transitions() {
-        let from = state(w.from);
-        let to = state(w.to);
+        let (from, to) = (w.from, w.to);
         let tw = PAPER_2009.window(from, to).unwrap();
         for (a, b) in [
             (tw.force_min_un, w.force_min_un()),
@@ -166,14 +165,6 @@ fn metadata_matches_a_fresh_analysis() {
             f.abs() < 0.02,
             "table force {f} uN at equilibrium x = {x} um"
         );
-    }
-}
-
-fn state(s: dttm_tables::analysis::State) -> State {
-    match s {
-        dttm_tables::analysis::State::Down => State::Down,
-        dttm_tables::analysis::State::Center => State::Center,
-        dttm_tables::analysis::State::Up => State::Up,
     }
 }
 

@@ -11,7 +11,6 @@
 use crate::force_model::{CurvePoint, ForceModel};
 use crate::model::{PartName, SolveError, MAX_STEP_UM};
 use crate::path::{PathKind, Snap, SolvedPath};
-use std::fmt;
 
 /// Grid spacing used to find sign changes of the force and its extremes, um.
 pub const GRID_STEP_UM: f64 = 0.05;
@@ -52,46 +51,10 @@ pub struct Equilibrium {
     pub force_un: f64,
 }
 
-/// The three stable states of a tristable device.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum State {
-    /// The stable position below the center.
-    Down,
-    /// The as-fabricated position.
-    Center,
-    /// The stable position above the center.
-    Up,
-}
-
-impl State {
-    /// All three, in order of position.
-    pub const ALL: [State; 3] = [State::Down, State::Center, State::Up];
-
-    /// `"down"`, `"center"` or `"up"`.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            State::Down => "down",
-            State::Center => "center",
-            State::Up => "up",
-        }
-    }
-
-    /// Parses `down`, `center` or `up`.
-    pub fn parse(s: &str) -> Option<State> {
-        match s {
-            "down" => Some(State::Down),
-            "center" => Some(State::Center),
-            "up" => Some(State::Up),
-            _ => None,
-        }
-    }
-}
-
-impl fmt::Display for State {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
+/// The three stable states (dttm-core's, shared with the firmware).
+pub use dttm_core::table::State;
+/// A switching window (dttm-core's); the analysis's are of `f64`.
+pub use dttm_core::table::SwitchWindow;
 
 /// An extreme of the force on an interval between equilibria.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -102,40 +65,54 @@ pub struct Extreme {
     pub force_un: f64,
 }
 
-/// The constant forces that move the shuttle from one stable state to another: those
-/// strictly between `force_min_un` and `force_max_un` (`None`: unbounded on that side).
+/// One of the six switches of docs/switching.md: its window (the constant forces strictly
+/// between the bounds make it; `None`: unbounded on that side) and where on the curve
+/// each bound comes from. It reads as its window (`t.from`, `t.to`, `t.width_un()`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Transition {
-    /// Starting state.
-    pub from: State,
-    /// Target state.
-    pub to: State,
-    /// Lower bound, uN, and where on the curve it comes from.
-    pub force_min: Option<Extreme>,
-    /// Upper bound, uN, and where on the curve it comes from.
-    pub force_max: Option<Extreme>,
+    /// From, to and the bounds, uN.
+    pub window: SwitchWindow<f64>,
+    /// Where on the curve the lower bound is the force, um.
+    pub force_min_at_um: Option<f64>,
+    /// Where on the curve the upper bound is the force, um.
+    pub force_max_at_um: Option<f64>,
+}
+
+impl std::ops::Deref for Transition {
+    type Target = SwitchWindow<f64>;
+    fn deref(&self) -> &SwitchWindow<f64> {
+        &self.window
+    }
 }
 
 impl Transition {
     /// The lower bound, uN.
     pub fn force_min_un(&self) -> Option<f64> {
-        self.force_min.map(|e| e.force_un)
+        self.window.force_min_un
     }
     /// The upper bound, uN.
     pub fn force_max_un(&self) -> Option<f64> {
-        self.force_max.map(|e| e.force_un)
+        self.window.force_max_un
     }
-    /// Width of a bounded window, uN (negative when it is empty); infinite when unbounded.
-    pub fn width_un(&self) -> f64 {
-        match (self.force_min_un(), self.force_max_un()) {
-            (Some(a), Some(b)) => b - a,
-            _ => f64::INFINITY,
-        }
+    /// The lower bound and where it comes from.
+    pub fn force_min(&self) -> Option<Extreme> {
+        extreme(self.force_min_at_um, self.window.force_min_un)
+    }
+    /// The upper bound and where it comes from.
+    pub fn force_max(&self) -> Option<Extreme> {
+        extreme(self.force_max_at_um, self.window.force_max_un)
     }
     /// Whether some constant force makes this switch.
     pub fn is_possible(&self) -> bool {
         self.width_un() > 0.0
     }
+}
+
+fn extreme(x_um: Option<f64>, force_un: Option<f64>) -> Option<Extreme> {
+    Some(Extreme {
+        x_um: x_um?,
+        force_un: force_un?,
+    })
 }
 
 /// The positions and force extremes of a tristable device (D < u- < C < u+ < U).
@@ -186,10 +163,14 @@ impl Tristable {
     /// The six transitions of docs/switching.md.
     pub fn transitions(&self) -> Vec<Transition> {
         let t = |from, to, lo: Option<Extreme>, hi: Option<Extreme>| Transition {
-            from,
-            to,
-            force_min: lo,
-            force_max: hi,
+            window: SwitchWindow {
+                from,
+                to,
+                force_min_un: lo.map(|e| e.force_un),
+                force_max_un: hi.map(|e| e.force_un),
+            },
+            force_min_at_um: lo.map(|e| e.x_um),
+            force_max_at_um: hi.map(|e| e.x_um),
         };
         let lower_of = |a: Extreme, b: Extreme| if a.force_un <= b.force_un { a } else { b };
         let upper_of = |a: Extreme, b: Extreme| if a.force_un >= b.force_un { a } else { b };

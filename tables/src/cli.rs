@@ -735,8 +735,8 @@ pub fn check_json(
                 "to": t.to.as_str(),
                 "force_min_uN": t.force_min_un(),
                 "force_max_uN": t.force_max_un(),
-                "force_min_at_um": at(t.force_min),
-                "force_max_at_um": at(t.force_max),
+                "force_min_at_um": at(t.force_min()),
+                "force_max_at_um": at(t.force_max()),
                 "window_uN": if t.width_un().is_finite() { Some(t.width_un()) } else { None },
                 "possible": t.is_possible(),
             })

@@ -646,7 +646,7 @@ fn source(
         Some(d) => {
             let verdicts: Vec<String> = open_loop_verdicts(d, tri)
                 .iter()
-                .map(|v| format!("{m}::OpenLoopVerdict::{}", v.variant()))
+                .map(|v| format!("{m}::OpenLoopVerdict::{v:?}"))
                 .collect();
             let _ = writeln!(
                 s,
@@ -709,37 +709,8 @@ fn force_table_body(
     let _ = writeln!(s, "{ind}    ],");
 }
 
-/// Whether open loop can make a transition: what a generated table's
-/// `Dynamics::open_loop` carries (dttm-core's `table::OpenLoopVerdict`, variant for
-/// variant).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum OpenLoopVerdict {
-    /// Not worked out (the direct up <-> down push); open loop is unverified there.
-    Unknown,
-    /// It can work: to center, some held force of the analysis ends at rest in center;
-    /// away from center, any force beyond the threshold (not simulated).
-    Works,
-    /// It cannot: a held force carries the underdamped shuttle through the target into
-    /// the state beyond it.
-    CarriedThrough,
-    /// It cannot: the window is empty or narrower than twice the controller's margin.
-    EmptyWindow,
-    /// It cannot: no held force ends at rest in the target, none carries it through.
-    NoRest,
-}
-
-impl OpenLoopVerdict {
-    /// The name of dttm-core's variant.
-    pub fn variant(self) -> &'static str {
-        match self {
-            OpenLoopVerdict::Unknown => "Unknown",
-            OpenLoopVerdict::Works => "Works",
-            OpenLoopVerdict::CarriedThrough => "CarriedThrough",
-            OpenLoopVerdict::EmptyWindow => "EmptyWindow",
-            OpenLoopVerdict::NoRest => "NoRest",
-        }
-    }
-}
+/// Whether open loop can make a transition: dttm-core's, as a table carries it.
+pub use dttm_core::table::OpenLoopVerdict;
 
 /// The open-loop verdicts of a tristable device (`tri`) with dynamics `d`, in the order
 /// of `tri.transitions()` (a table's `windows`): up -> center and down -> center from

@@ -376,51 +376,10 @@ impl PartGeometry {
     }
 }
 
-/// Which model computes a design's force curve: `[model] kind` in a design file.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
-pub enum ModelKind {
-    /// The paper's pseudo-rigid-body model ([`crate::model`]), the default.
-    #[default]
-    Prbm,
-    /// The co-rotational beam model ([`crate::beam`]).
-    Beam,
-}
-
-impl ModelKind {
-    /// Both, the paper's first.
-    pub const ALL: [ModelKind; 2] = [ModelKind::Prbm, ModelKind::Beam];
-
-    /// `"prbm"` or `"beam"`, as in design files and on the command line.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            ModelKind::Prbm => "prbm",
-            ModelKind::Beam => "beam",
-        }
-    }
-
-    /// Parses `prbm` or `beam`.
-    pub fn parse(s: &str) -> Option<ModelKind> {
-        match s {
-            "prbm" => Some(ModelKind::Prbm),
-            "beam" => Some(ModelKind::Beam),
-            _ => None,
-        }
-    }
-
-    /// A person's name for it.
-    pub fn describe(self) -> &'static str {
-        match self {
-            ModelKind::Prbm => "pseudo-rigid-body model (the paper's)",
-            ModelKind::Beam => "co-rotational beam model",
-        }
-    }
-}
-
-impl fmt::Display for ModelKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
+/// Which model computes a design's force curve: `[model] kind` in a design file
+/// (dttm-core's, which a table names): the paper's PRBM ([`crate::model`], the default) or
+/// the co-rotational beam model ([`crate::beam`]).
+pub use dttm_core::table::ModelKind;
 
 /// A complete, validated device description.
 #[derive(Debug, Clone, PartialEq)]

@@ -234,8 +234,8 @@ pub fn summary(design: &Design, analysis: &Analysis) -> String {
         "transition", "lower bound", "at x", "upper bound", "at x"
     );
     for t in &transitions {
-        let (lo, lox) = bound(t.force_min);
-        let (hi, hix) = bound(t.force_max);
+        let (lo, lox) = bound(t.force_min());
+        let (hi, hix) = bound(t.force_max());
         let _ = writeln!(
             s,
             "  {:<16}  {:>11}  {:>9}  {:>11}  {:>9}  {}",

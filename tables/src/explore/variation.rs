@@ -24,7 +24,7 @@ use crate::design::Design;
 use crate::force_model::Model;
 use crate::model::SolveError;
 use crate::plot::{palette, Band, Figure, LegendPlace, Panel, Rule, Series};
-use std::fmt::{self, Write as _};
+use std::fmt::Write as _;
 use std::io::{self, Write};
 
 pub use crate::design::tolerances::{Distribution, TolError, Tolerance, Tolerances, TRUNCATION_SD};
@@ -179,34 +179,11 @@ pub fn run(
     })
 }
 
-/// The intersection of one transition's force windows over a set of devices.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RobustWindow {
-    /// Starting state.
-    pub from: State,
-    /// Target state.
-    pub to: State,
-    /// The largest lower bound over the devices, uN (`None`: unbounded below).
-    pub force_min_un: Option<f64>,
-    /// The smallest upper bound, uN (`None`: unbounded above).
-    pub force_max_un: Option<f64>,
-}
-
-impl RobustWindow {
-    /// Width, uN: infinite when unbounded, negative or zero when empty.
-    pub fn width_un(&self) -> f64 {
-        match (self.force_min_un, self.force_max_un) {
-            (Some(a), Some(b)) => b - a,
-            _ => f64::INFINITY,
-        }
-    }
-
-    /// Whether no constant force makes the switch on every device (forces are strictly
-    /// between the bounds).
-    pub fn is_empty(&self) -> bool {
-        self.width_un() <= 0.0
-    }
-}
+/// The forces that switch every device of a population, for one transition: the
+/// largest lower bound and the smallest upper bound over the devices (dttm-core's
+/// window, of `f64`); empty (`is_empty`) when no constant force makes the switch on
+/// every device.
+pub type RobustWindow = dttm_core::table::SwitchWindow<f64>;
 
 /// The robust windows of a set of devices and what they cover.
 #[derive(Debug, Clone, PartialEq)]
@@ -262,15 +239,7 @@ where
         };
         let ts = t.transitions();
         if r.windows.is_empty() {
-            r.windows = ts
-                .iter()
-                .map(|t| RobustWindow {
-                    from: t.from,
-                    to: t.to,
-                    force_min_un: t.force_min_un(),
-                    force_max_un: t.force_max_un(),
-                })
-                .collect();
+            r.windows = ts.iter().map(|t| t.window).collect();
         } else {
             for (w, t) in r.windows.iter_mut().zip(&ts) {
                 w.force_min_un = match (w.force_min_un, t.force_min_un()) {
@@ -777,20 +746,6 @@ impl Variation {
                 (Quantity::DownCenterWidth, "down \u{2192} center", 1.0),
             ],
         ))
-    }
-}
-
-impl fmt::Display for RobustWindow {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "{} -> {}: {} .. {} uN{}",
-            self.from,
-            self.to,
-            bound(self.force_min_un),
-            bound(self.force_max_un),
-            if self.is_empty() { " (EMPTY)" } else { "" }
-        )
     }
 }
 
