@@ -23,7 +23,7 @@ fn main() {
     let design = dttm_tables::design::Design::from_file(path.as_ref()).expect("paper design");
     // The same range as dttm-core's build-time table of this design.
     let table = dttm_tables::codegen::generate(&design, &Default::default()).expect("table");
-    let (lo, hi) = table.range_um;
+    let (lo, hi) = table.notes.range_um;
     // Points between the table's nodes (the hardest places for an interpolant).
     let xs: Vec<f64> = (0..REFERENCE_POINTS)
         .map(|i| lo + (hi - lo) * (i as f64 + 0.37) / REFERENCE_POINTS as f64)
@@ -48,7 +48,7 @@ fn main() {
     let _ = writeln!(
         s,
         "pub const PEAK_FORCE_UN: f32 = {:?};",
-        table.peak_force_un as f32
+        table.notes.peak_force_un as f32
     );
     // Square roots for the math backend's accuracy: 256 inputs spread logarithmically
     // over 1e-4 ..= 1e6 (a comb drive's force / k lies well inside), each with its

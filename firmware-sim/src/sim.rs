@@ -1222,8 +1222,8 @@ impl Summary {
     }
 }
 
-/// The firmware tables of `design`, made at run time the way a firmware build script
-/// makes them (dttm-tables' generator: the loading path, the return path of a design
+/// The firmware tables of `design`, made at run time by the builder a firmware build
+/// script's generator prints (`dttm_tables::table::build`: the loading path, the return path of a design
 /// whose parts snap, the dynamics of its `[dynamics]`), and kept for the rest of the
 /// process (the controller holds `&'static` tables). Made once per design.
 pub fn firmware_table_for(design: &Design) -> Result<&'static DeviceTable, String> {
@@ -1236,7 +1236,6 @@ pub fn firmware_table_with(
     design: &Design,
     robust: Option<&dttm_tables::codegen::RobustSpec>,
 ) -> Result<&'static DeviceTable, String> {
-    use dttm_core::table::{Equilibria, ForceTable, SwitchWindow};
     use std::sync::{Mutex, OnceLock};
     type Made = Mutex<Vec<(String, String, &'static DeviceTable)>>;
     static MADE: OnceLock<Made> = OnceLock::new();
@@ -1254,110 +1253,14 @@ pub fn firmware_table_with(
     {
         return Ok(t);
     }
-    let opts = dttm_tables::codegen::TableOptions {
+    let opts = dttm_tables::table::TableOptions {
         robust: robust.cloned(),
-        ..dttm_tables::codegen::TableOptions::default()
+        ..dttm_tables::table::TableOptions::default()
     };
-    let g = dttm_tables::codegen::generate(design, &opts).map_err(|e| e.to_string())?;
-    let tri = g.analysis.tristable.ok_or("the design is not tristable")?;
-    let coeffs: &'static [[f32; 4]] = Box::leak(g.coeffs.clone().into_boxed_slice());
-    let energy: &'static [f32] = Box::leak(g.energies.clone().into_boxed_slice());
-    let name: &'static str = Box::leak(design.name.clone().into_boxed_str());
-    let window = |from, to, lo: Option<f64>, hi: Option<f64>| SwitchWindow {
-        from,
-        to,
-        force_min_un: lo.map(|v| v as f32),
-        force_max_un: hi.map(|v| v as f32),
-    };
-    let tr = tri.transitions();
-    let win = |i: usize| {
-        window(
-            tr[i].from,
-            tr[i].to,
-            tr[i].force_min_un(),
-            tr[i].force_max_un(),
-        )
-    };
-    let robust_windows = match robust {
-        None => None,
-        Some(r) => {
-            let ws = dttm_tables::codegen::robust_in_table_order(&tri, &r.windows)
-                .map_err(|e| e.to_string())?;
-            let rw =
-                |i: usize| window(ws[i].from, ws[i].to, ws[i].force_min_un, ws[i].force_max_un);
-            Some([rw(0), rw(1), rw(2), rw(3), rw(4), rw(5)])
-        }
-    };
-    let peak = [
-        tri.max_center_high,
-        tri.min_low_center,
-        tri.max_down_low,
-        tri.min_high_up,
-    ]
-    .iter()
-    .map(|e| e.force_un.abs())
-    .fold(0.0, f64::max);
-    let table = DeviceTable {
-        name,
-        fingerprint: design.fingerprint(),
-        model: design.model_kind,
-        force: ForceTable {
-            x_min_um: g.x_min_um as f32,
-            step_um: g.step_um as f32,
-            inv_step: (1.0 / g.step_um) as f32,
-            coeffs,
-            energy_pj: energy,
-        },
-        equilibria: Equilibria {
-            down_um: tri.down_um as f32,
-            unstable_low_um: tri.unstable_low_um as f32,
-            center_um: tri.center_um as f32,
-            unstable_high_um: tri.unstable_high_um as f32,
-            up_um: tri.up_um as f32,
-        },
-        windows: [win(0), win(1), win(2), win(3), win(4), win(5)],
-        peak_force_un: peak as f32,
-        max_table_error_un: g.max_error_un as f32,
-        robust_windows,
-        dynamics: g.dynamics.as_ref().map(|d| dttm_core::table::Dynamics {
-            mass_ng: d.mass_ng as f32,
-            damping_un_us_per_um: d.damping_un_us_per_um as f32,
-            center_crossing_us: d.center_crossing_us as f32,
-            max_period_us: d.max_period_us as f32,
-            open_loop: open_loop_verdicts(d, &tri),
-        }),
-        return_path: g
-            .return_path
-            .as_ref()
-            .map(|r| dttm_core::table::ReturnPath {
-                force: ForceTable {
-                    x_min_um: g.x_min_um as f32,
-                    step_um: g.step_um as f32,
-                    inv_step: (1.0 / g.step_um) as f32,
-                    coeffs: Box::leak(r.coeffs.clone().into_boxed_slice()),
-                    energy_pj: Box::leak(r.energies.clone().into_boxed_slice()),
-                },
-                unstable_low_um: r.unstable_low_um as f32,
-                unstable_high_um: r.unstable_high_um as f32,
-            }),
-    };
-    let t: &'static DeviceTable = Box::leak(Box::new(table));
+    let built = dttm_tables::table::build(design, &opts).map_err(|e| e.to_string())?;
+    let t: &'static DeviceTable = built.leak();
     made.lock().expect("table list").push((key, prov, t));
     Ok(t)
-}
-
-/// The open-loop verdicts the table generator emits for dynamics `d` of `tri`
-/// (`dttm_tables::codegen::open_loop_verdicts`), as dttm-core's type, in table order.
-fn open_loop_verdicts(
-    d: &dttm_tables::dynamics::DeviceDynamics,
-    tri: &Tristable,
-) -> [dttm_core::table::OpenLoopVerdict; 6] {
-    let v = dttm_tables::codegen::open_loop_verdicts(d, tri);
-    core::array::from_fn(|i| {
-        v.get(i)
-            .copied()
-            .unwrap_or(dttm_core::table::OpenLoopVerdict::Unknown)
-    })
 }
 
 /// The robust windows of the simulator's own population ([`Variation::population`]: the

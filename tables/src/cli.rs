@@ -1053,11 +1053,11 @@ fn table_cmd(a: &TableArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
         table.ident,
         design.name,
         opts.intervals,
-        table.range_um.0,
-        table.range_um.1,
-        table.bytes,
-        table.max_error_un,
-        table.worst_x_um,
+        table.notes.range_um.0,
+        table.notes.range_um.1,
+        table.notes.bytes,
+        table.notes.max_error_un,
+        table.notes.worst_x_um,
         a.out
             .as_ref()
             .map(|p| format!("; written to {}", p.display()))

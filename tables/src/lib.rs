@@ -17,7 +17,8 @@
 //!   longest control period, and whether open-loop switching to center can work.
 //! - [`curve`] and [`ode`]: the cubic Hermite table of a curve and the RK4 step of a
 //!   shuttle's motion, shared by [`dynamics`] and the simulator's plant.
-//! - [`codegen`]: the Rust source of a device's tables for `dttm-core` (build scripts).
+//! - [`table`]: the one builder of `dttm-core` table values; [`codegen`] prints them as
+//!   Rust source (build scripts).
 //! - [`random`]: the one convention for seeded random streams (Monte Carlo, simulator).
 //! - [`explore`]: design exploration: maps over two parameters, Monte Carlo over process
 //!   tolerances with robust switching windows, calibration to a measured device.
@@ -51,3 +52,4 @@ pub mod plot;
 pub mod random;
 pub mod report;
 pub mod solver;
+pub mod table;
