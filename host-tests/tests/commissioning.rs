@@ -306,7 +306,7 @@ fn warped_device_without_commissioning_reports_faults_and_no_false_claim() {
     eprintln!("without commissioning: {t:?}");
     assert_eq!(t.false_claims, 0, "{t:?}");
     assert_eq!(t.timeouts, 0, "{t:?}");
-    assert!(t.faults > 0 && t.success_pct() < 50.0, "{t:?}");
+    assert!(t.fault_count() > 0 && t.success_pct() < 50.0, "{t:?}");
 }
 
 #[test]

@@ -735,8 +735,8 @@ pub fn check_json(
                 "to": t.to.as_str(),
                 "force_min_uN": t.force_min_un(),
                 "force_max_uN": t.force_max_un(),
-                "force_min_at_um": at(t.force_min),
-                "force_max_at_um": at(t.force_max),
+                "force_min_at_um": at(t.force_min()),
+                "force_max_at_um": at(t.force_max()),
                 "window_uN": if t.width_un().is_finite() { Some(t.width_un()) } else { None },
                 "possible": t.is_possible(),
             })
@@ -1053,11 +1053,11 @@ fn table_cmd(a: &TableArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
         table.ident,
         design.name,
         opts.intervals,
-        table.range_um.0,
-        table.range_um.1,
-        table.bytes,
-        table.max_error_un,
-        table.worst_x_um,
+        table.notes.range_um.0,
+        table.notes.range_um.1,
+        table.notes.bytes,
+        table.notes.max_error_un,
+        table.notes.worst_x_um,
         a.out
             .as_ref()
             .map(|p| format!("; written to {}", p.display()))

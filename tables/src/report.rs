@@ -251,8 +251,8 @@ fn switching_words(s: &mut String, analysis: &Analysis) {
         "transition", "lower bound", "at x", "upper bound", "at x"
     );
     for t in &transitions {
-        let (lo, lox) = bound(t.force_min);
-        let (hi, hix) = bound(t.force_max);
+        let (lo, lox) = bound(t.force_min());
+        let (hi, hix) = bound(t.force_max());
         let _ = writeln!(
             s,
             "  {:<16}  {:>11}  {:>9}  {:>11}  {:>9}  {}",

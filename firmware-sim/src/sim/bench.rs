@@ -3,7 +3,7 @@
 //! bench seen by the drive loop for one switch ([`SwitchRun`], a
 //! [`dttm_core::drive::Plant`]), which also keeps what the switch's outcome reports.
 
-use super::{to_core, TracePoint, TraceState};
+use super::{TracePoint, TraceState};
 use crate::actuator::CombDriveModel;
 use crate::fault::{FaultKind, FaultSpec, G_UM_PER_US2};
 use crate::plant::Plant;
@@ -97,7 +97,7 @@ impl Bench {
     pub(super) fn true_state(&self) -> State {
         let x = self.plant.state.x_um;
         let on = self.plant.curve.path_at(x);
-        to_core(crate::hysteresis::classify_on_branch(&self.truth, on, x))
+        crate::hysteresis::classify_on_branch(&self.truth, on, x)
     }
 
     pub(super) fn schedule_fault(&mut self, spec: FaultSpec, start_us: f64) {
