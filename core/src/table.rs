@@ -422,12 +422,39 @@ pub enum OpenLoopVerdict {
     /// (they leave the shuttle where it started, still moving, or out of the model's
     /// range).
     NoRest,
+    /// It can, with the table's shaped profile ([`Dynamics::shaped_to_center`]), not
+    /// with a constant force (which would carry the shuttle through center): a push and
+    /// then a brake, timed from the dynamics in whole control periods, that the generator
+    /// found to end at rest in center on the design's nominal device and on every corner
+    /// of its tolerance box, at 0.9 to 1.1 times the commanded force.
+    Shaped,
+}
+
+/// An open-loop profile from an outer state to center ([`OpenLoopVerdict::Shaped`]):
+/// `push_un` for `push_us`, then `brake_un` (the other way) for `brake_us`, then
+/// release. The durations are whole periods of the control period the generator timed
+/// it for (the longest whole period the dynamics allow); a controller plays it only at
+/// a period that divides both, and within its actuator's limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct ShapedPulses {
+    /// The push, uN (towards center).
+    pub push_un: f32,
+    /// How long the push is held, us.
+    pub push_us: u32,
+    /// The brake, uN (away from center).
+    pub brake_un: f32,
+    /// How long the brake is held, us.
+    pub brake_us: u32,
 }
 
 impl OpenLoopVerdict {
     /// Whether open loop tries the transition: it works, or nobody knows.
     pub const fn can_work(self) -> bool {
-        matches!(self, OpenLoopVerdict::Works | OpenLoopVerdict::Unknown)
+        matches!(
+            self,
+            OpenLoopVerdict::Works | OpenLoopVerdict::Unknown | OpenLoopVerdict::Shaped
+        )
     }
 
     /// The verdict in a few words, for messages.
@@ -440,6 +467,9 @@ impl OpenLoopVerdict {
             }
             OpenLoopVerdict::EmptyWindow => "no constant force fits its window",
             OpenLoopVerdict::NoRest => "no held force leaves the shuttle at rest in the target",
+            OpenLoopVerdict::Shaped => {
+                "a push and a brake timed from the dynamics make it (a held force would not)"
+            }
         }
     }
 }
@@ -473,6 +503,9 @@ pub struct Dynamics {
     /// up <-> down push [`OpenLoopVerdict::Unknown`]. In open loop `Controller::command`
     /// refuses a command whose route has a leg that cannot work.
     pub open_loop: [OpenLoopVerdict; 6],
+    /// The shaped profiles to center, from up and from down (in that order), where
+    /// [`Dynamics::open_loop`] says [`OpenLoopVerdict::Shaped`]; `None` elsewhere.
+    pub shaped_to_center: [Option<ShapedPulses>; 2],
 }
 
 /// For a design whose parts snap (docs/model.md): the return path, the curve a
@@ -585,6 +618,17 @@ impl DeviceTable {
                 .copied()
                 .unwrap_or(OpenLoopVerdict::Unknown),
             _ => OpenLoopVerdict::Unknown,
+        }
+    }
+
+    /// The shaped open-loop profile from `from` (up or down) to center
+    /// ([`Dynamics::shaped_to_center`]); `None` for center, or a table without one.
+    pub fn shaped_to_center(&self, from: State) -> Option<ShapedPulses> {
+        let d = self.dynamics.as_ref()?;
+        match from {
+            State::Up => d.shaped_to_center[0],
+            State::Down => d.shaped_to_center[1],
+            State::Center => None,
         }
     }
 

@@ -63,7 +63,17 @@ fn open_loop_outcomes_are_judged_against_the_truth() {
 
 #[test]
 fn open_loop_refuses_what_its_table_says_it_cannot_make_and_claims_nothing_false() {
-    let mut sim = Simulation::new(SimConfig::paper(Mode::OpenLoop)).unwrap();
+    // The paper's tables without their shaped profiles (`dttm table --no-shaped`): the
+    // constant-force verdicts alone.
+    let opts = dttm_tables::table::TableOptions {
+        shaped: false,
+        ..Default::default()
+    };
+    let mut cfg = SimConfig::paper(Mode::OpenLoop);
+    cfg.firmware = dttm_tables::table::build(&Design::paper_2009(), &opts)
+        .unwrap()
+        .leak();
+    let mut sim = Simulation::new(cfg).unwrap();
     let out = sim.run_sequence(&random_targets(12, 3, State::Center));
     for o in &out {
         consistent(o);
@@ -85,6 +95,25 @@ fn open_loop_refuses_what_its_table_says_it_cannot_make_and_claims_nothing_false
     }
     // The first switch (center -> up or down) is made and claimed truthfully.
     assert_eq!(out[0].verdict, Verdict::Reached, "{:?}", out[0]);
+}
+
+#[test]
+fn open_loop_with_the_shaped_profiles_makes_every_switch_and_claims_nothing_false() {
+    // The shipped tables: both switches to center by a push and a brake.
+    let mut sim = Simulation::new(SimConfig::paper(Mode::OpenLoop)).unwrap();
+    let out = sim.run_sequence(&random_targets(12, 3, State::Center));
+    for o in &out {
+        consistent(o);
+    }
+    let s = Summary::of(&out).tally;
+    assert_eq!(s.false_claims, 0, "{out:#?}");
+    assert_eq!(s.refused, 0, "{s:?}");
+    assert_eq!(s.successes, s.switches, "{s:?}");
+    assert!(
+        out.iter()
+            .any(|o| o.to == State::Center && o.from != State::Center),
+        "the sequence switches to center: {out:#?}"
+    );
 }
 
 fn with_fault(kind: FaultKind, index: usize, offset_us: f64) -> (Vec<SwitchOutcome>, Simulation) {

@@ -13,6 +13,7 @@ static PAPER_DYN: dttm_core::table::DeviceTable = dttm_core::table::DeviceTable 
         max_period_us: 6.0,
         // Made by hand: no open-loop verdicts (these runs are closed loop).
         open_loop: [dttm_core::table::OpenLoopVerdict::Unknown; 6],
+        shaped_to_center: [None, None],
     }),
     ..dttm_core::devices::PAPER_2009
 };

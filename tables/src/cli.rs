@@ -200,6 +200,11 @@ struct TableArgs {
     /// every sampled device.
     #[arg(long)]
     robust: bool,
+    /// Emit no shaped open-loop profile: a switch to center that a constant force cannot
+    /// make stays refused in open loop (by default the generator searches a push and a
+    /// brake that reach center on every corner of its tolerance box, and emits it).
+    #[arg(long)]
+    no_shaped: bool,
     /// With --robust: a tolerance KEY=VALUE (repeatable; see `dttm variation --help`).
     #[arg(long = "tol", value_name = "KEY=VALUE", requires = "robust")]
     tol: Vec<String>,
@@ -452,6 +457,7 @@ fn report_cmd(a: &ReportArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outco
     writeln!(out)?;
     let dynamics = crate::dynamics::of_design(&device, &analysis);
     out.write_all(report::dynamics_summary(dynamics.as_ref()).as_bytes())?;
+    out.write_all(report::shaped_summary(&design, dynamics.as_ref()).as_bytes())?;
     writeln!(out)?;
     writeln!(
         out,
@@ -1027,6 +1033,7 @@ fn table_cmd(a: &TableArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
         intervals: a.intervals.unwrap_or(defaults.intervals),
         range_um: None,
         robust,
+        shaped: !a.no_shaped,
     };
     let table = generate(&design, &opts).map_err(|e| match e {
         TableGenError::Design(e) => Failure::Design(e),

@@ -159,6 +159,17 @@ fn header(s: &mut String, design: &Design, t: &BuiltTable) {
     for line in dynamics_header(n.dynamics.as_ref()) {
         let _ = writeln!(s, "// {line}");
     }
+    if let Some(d) = &t.dynamics {
+        for (from, p) in ["up", "down"].iter().zip(&d.shaped_to_center) {
+            if let Some(p) = p {
+                let _ = writeln!(
+                    s,
+                    "// Shaped open loop {from} -> center (OpenLoopVerdict::Shaped): push {:+.3} uN for {} us, brake {:+.3} uN for {} us, release; it ends at rest in center on the nominal device and every corner of the shaped search's tolerance box (`dttm report`).",
+                    p.push_un, p.push_us, p.brake_un, p.brake_us
+                );
+            }
+        }
+    }
 }
 
 /// The header's lines on the robust windows' population.
@@ -236,12 +247,26 @@ fn device_table_body(s: &mut String, t: &BuiltTable, m: &str) {
                 .collect();
             let _ = writeln!(
                 s,
-                "    dynamics: Some({m}::Dynamics {{ mass_ng: {}, damping_un_us_per_um: {}, center_crossing_us: {}, max_period_us: {}, open_loop: [{}] }}),",
+                "    dynamics: Some({m}::Dynamics {{ mass_ng: {}, damping_un_us_per_um: {}, center_crossing_us: {}, max_period_us: {}, open_loop: [{}], shaped_to_center: [{}] }}),",
                 lit32(d.mass_ng),
                 lit32(d.damping_un_us_per_um),
                 lit32(d.center_crossing_us),
                 lit32(d.max_period_us),
-                verdicts.join(", ")
+                verdicts.join(", "),
+                d.shaped_to_center
+                    .iter()
+                    .map(|p| match p {
+                        None => "None".to_string(),
+                        Some(p) => format!(
+                            "Some({m}::ShapedPulses {{ push_un: {}, push_us: {}, brake_un: {}, brake_us: {} }})",
+                            lit32(p.push_un),
+                            p.push_us,
+                            lit32(p.brake_un),
+                            p.brake_us
+                        ),
+                    })
+                    .collect::<Vec<_>>()
+                    .join(", ")
             );
         }
     }
@@ -394,7 +419,12 @@ mod tests {
     #[test]
     fn the_dynamics_travel_into_the_table() {
         let d = Design::paper_2009();
-        let t = generate(&d, &TableOptions::default()).unwrap();
+        // Without the shaped search: the constant-force verdicts alone.
+        let opts = TableOptions {
+            shaped: false,
+            ..Default::default()
+        };
+        let t = generate(&d, &opts).unwrap();
         let dy = t
             .notes
             .dynamics
@@ -404,7 +434,7 @@ mod tests {
         assert_eq!(dy.damping_un_us_per_um, 0.45);
         let v = |name: &str| format!("::dttm_core::table::OpenLoopVerdict::{name}");
         let line = format!(
-            "    dynamics: Some(::dttm_core::table::Dynamics {{ mass_ng: 20.0, damping_un_us_per_um: 0.45, center_crossing_us: {}, max_period_us: {}, open_loop: [{}] }}),\n",
+            "    dynamics: Some(::dttm_core::table::Dynamics {{ mass_ng: 20.0, damping_un_us_per_um: 0.45, center_crossing_us: {}, max_period_us: {}, open_loop: [{}], shaped_to_center: [None, None] }}),\n",
             lit(dy.center_crossing_us),
             lit(dy.max_period_us),
             ["Works", "Works", "CarriedThrough", "CarriedThrough", "Unknown", "Unknown"]
@@ -417,7 +447,7 @@ mod tests {
         // The same curve without [dynamics]: unknown, and nothing else changes.
         let mut bare = d.clone();
         bare.dynamics = None;
-        let u = generate(&bare, &TableOptions::default()).unwrap();
+        let u = generate(&bare, &opts).unwrap();
         assert!(u.notes.dynamics.is_none());
         assert!(u.source.contains("    dynamics: None,\n"));
         assert!(u
@@ -459,12 +489,31 @@ mod tests {
         let mut opts = TableOptions {
             ident: "PAPER_2009".into(),
             crate_path: "crate".into(),
+            shaped: false,
             ..Default::default()
         };
         let core = generate(&d, &opts).unwrap();
         assert!(core.source.contains(
-            "open_loop: [crate::table::OpenLoopVerdict::Works, crate::table::OpenLoopVerdict::Works, crate::table::OpenLoopVerdict::CarriedThrough, crate::table::OpenLoopVerdict::CarriedThrough, crate::table::OpenLoopVerdict::Unknown, crate::table::OpenLoopVerdict::Unknown] }),"
+            "open_loop: [crate::table::OpenLoopVerdict::Works, crate::table::OpenLoopVerdict::Works, crate::table::OpenLoopVerdict::CarriedThrough, crate::table::OpenLoopVerdict::CarriedThrough, crate::table::OpenLoopVerdict::Unknown, crate::table::OpenLoopVerdict::Unknown], shaped_to_center: [None, None] }),"
         ));
+        // With the shaped search (the default, and what dttm-core ships): a push and a
+        // brake make both, and the table says so and carries them.
+        opts.shaped = true;
+        let shaped = generate(&d, &opts).unwrap();
+        let sd = shaped.dynamics.as_ref().unwrap();
+        assert_eq!(&sd.open_loop[2..4], &[Shaped, Shaped]);
+        let up = sd.shaped_to_center[0].expect("a profile from up");
+        let down = sd.shaped_to_center[1].expect("a profile from down");
+        assert!(up.push_un < 0.0 && up.brake_un > 0.0, "{up:?}");
+        assert_eq!((down.push_un, down.brake_un), (-up.push_un, -up.brake_un));
+        assert!(shaped
+            .source
+            .contains("crate::table::OpenLoopVerdict::Shaped"));
+        assert!(shaped
+            .source
+            .contains("shaped_to_center: [Some(crate::table::ShapedPulses { push_un: "));
+        assert!(shaped.source.contains("// Shaped open loop up -> center"));
+        opts.shaped = false;
         // A design whose shuttle is heavily damped comes to rest in center: it works.
         let mut damped = d.clone();
         if let Some(dy) = damped.dynamics.as_mut() {

@@ -485,6 +485,33 @@ pub fn dynamics_summary(dynamics: Option<&Result<DeviceDynamics, DynamicsError>>
     s
 }
 
+/// The shaped open-loop section of the report ([`crate::dynamics::shaped`]): where a
+/// constant force cannot switch the device to center, whether a push and a brake can
+/// (on every corner of the default tolerance box, at actuator gains 0.9 to 1.1), and if
+/// none can, the damping that would let open loop reach center. Empty when the device
+/// has no dynamics or a constant force already works both ways.
+pub fn shaped_summary(
+    design: &Design,
+    dynamics: Option<&Result<DeviceDynamics, DynamicsError>>,
+) -> String {
+    let Some(Ok(d)) = dynamics else {
+        return String::new();
+    };
+    if d.open_loop_to_center.iter().all(|o| o.works) {
+        return String::new();
+    }
+    let tick = crate::dynamics::shaped::default_tick_us(d.max_period_us);
+    let text = crate::dynamics::shaped::shaped_summary(design, tick);
+    let mut s = String::new();
+    for (n, line) in text.lines().filter(|l| !l.trim().is_empty()).enumerate() {
+        let (first, rest) = if n == 0 { ("", "  ") } else { ("  ", "    ") };
+        for (i, w) in wrap(line.trim_start(), 88).iter().enumerate() {
+            let _ = writeln!(s, "{}{w}", if i == 0 { first } else { rest });
+        }
+    }
+    s
+}
+
 /// `text` broken at spaces into lines of at most `width` characters (a longer word
 /// stays whole).
 fn wrap(text: &str, width: usize) -> Vec<String> {

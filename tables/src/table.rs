@@ -12,12 +12,13 @@
 
 use crate::analysis::{self, Analysis, State, Tristable};
 use crate::design::{Design, DesignError, ModelKind};
-use crate::dynamics::{self, DeviceDynamics, DynamicsError};
+use crate::dynamics::{self, shaped, DeviceDynamics, DynamicsError};
 use crate::explore::variation::{RobustWindow, RobustWindows};
 use crate::force_model::{CurvePoint, ForceModel, Model};
 use crate::model::SolveError;
 use dttm_core::table::{
-    DeviceTable, Dynamics, Equilibria, ForceTable, OpenLoopVerdict, ReturnPath, SwitchWindow,
+    DeviceTable, Dynamics, Equilibria, ForceTable, OpenLoopVerdict, ReturnPath, ShapedPulses,
+    SwitchWindow,
 };
 use std::fmt;
 
@@ -43,6 +44,10 @@ pub struct TableOptions {
     /// Robust windows to emit beside the nominal curve (`DeviceTable::robust_windows`),
     /// and what made them; `None`: a table of the nominal device only.
     pub robust: Option<RobustSpec>,
+    /// Search a shaped open-loop profile to center where a constant force cannot make
+    /// it ([`crate::dynamics::shaped`], on its default tolerance box), and emit it
+    /// (`OpenLoopVerdict::Shaped`) where one works on every corner. On by default.
+    pub shaped: bool,
 }
 
 /// Robust windows for a table, and the population they hold for.
@@ -64,6 +69,7 @@ impl Default for TableOptions {
             intervals: DEFAULT_INTERVALS,
             range_um: None,
             robust: None,
+            shaped: true,
         }
     }
 }
@@ -409,13 +415,10 @@ pub fn build(design: &Design, opts: &TableOptions) -> Result<BuiltTable, TableGe
         peak_force_un: threshold_peak_un(&tri) as f32,
         max_table_error_un: 0.0,
         robust_windows,
-        dynamics: dynamics.as_ref().map(|d| Dynamics {
-            mass_ng: d.mass_ng as f32,
-            damping_un_us_per_um: d.damping_un_us_per_um as f32,
-            center_crossing_us: d.center_crossing_us as f32,
-            max_period_us: d.max_period_us as f32,
-            open_loop: in_order(&open_loop_verdicts(d, &tri), OpenLoopVerdict::Unknown),
-        }),
+        dynamics: match dynamics.as_ref() {
+            None => None,
+            Some(d) => Some(table_dynamics(design, d, &tri, opts.shaped)?),
+        },
         return_path,
         notes: BuildNotes {
             bytes: n_bytes * if analysis.has_return_path() { 2 } else { 1 },
@@ -598,6 +601,50 @@ fn worst_error_of<P: CurvePoint>(
         }
     }
     worst
+}
+
+/// The table's dynamics: the constant-force verdicts ([`open_loop_verdicts`]) and,
+/// with `shaped`, where a switch to center cannot be made with a constant force, the
+/// shaped profile that works on every corner of [`shaped::default_box`] (its verdict
+/// then [`OpenLoopVerdict::Shaped`]), timed in the table's default control period.
+fn table_dynamics(
+    design: &Design,
+    d: &DeviceDynamics,
+    tri: &Tristable,
+    shaped: bool,
+) -> Result<Dynamics, TableGenError> {
+    let mut open_loop = in_order(&open_loop_verdicts(d, tri), OpenLoopVerdict::Unknown);
+    let mut shaped_to_center = [None; 2];
+    let to_center = [(2, State::Up), (3, State::Down)];
+    if shaped && to_center.iter().any(|(i, _)| !open_loop[*i].can_work()) {
+        let tick = shaped::default_tick_us(d.max_period_us);
+        let sides = shaped::shaped_to_center(design, &shaped::default_box(), tick)?;
+        for (k, (i, from)) in to_center.iter().enumerate() {
+            let Some(side) = sides.iter().find(|p| p.from == *from) else {
+                continue;
+            };
+            if open_loop[*i].can_work() || side.verdict != shaped::ShapedVerdict::Robust {
+                continue;
+            }
+            if let Some([push, brake]) = side.pulses {
+                open_loop[*i] = OpenLoopVerdict::Shaped;
+                shaped_to_center[k] = Some(ShapedPulses {
+                    push_un: push.force_un as f32,
+                    push_us: push.duration_us.round() as u32,
+                    brake_un: brake.force_un as f32,
+                    brake_us: brake.duration_us.round() as u32,
+                });
+            }
+        }
+    }
+    Ok(Dynamics {
+        mass_ng: d.mass_ng as f32,
+        damping_un_us_per_um: d.damping_un_us_per_um as f32,
+        center_crossing_us: d.center_crossing_us as f32,
+        max_period_us: d.max_period_us as f32,
+        open_loop,
+        shaped_to_center,
+    })
 }
 
 /// The open-loop verdicts of a tristable device (`tri`) with dynamics `d`, in the order

@@ -38,6 +38,17 @@ pub enum CommandError {
         /// Why not.
         why: OpenLoopVerdict,
     },
+    /// Open loop: the table makes the leg `from -> to` with a shaped profile
+    /// ([`crate::table::OpenLoopVerdict::Shaped`]) that this controller cannot play: its
+    /// push or brake lies beyond the actuator's limits, or its durations are not whole
+    /// multiples of the control period. Nothing was started.
+    #[error("open loop cannot play the shaped profile of {from} -> {to}: it needs forces within the actuator's limits and durations of whole control periods (DeviceTable::shaped_to_center)")]
+    ShapedNotPlayable {
+        /// The leg's start.
+        from: State,
+        /// The leg's target.
+        to: State,
+    },
 }
 
 /// Why [`super::Controller::calibrate`] refused calibrated equilibria. Each variant

@@ -89,6 +89,7 @@ impl Controller {
         let hold = u64::from(self.cfg.hold_us);
         let settle = u64::from(self.cfg.settle_us);
         let next = self.next(now_us);
+        let table = self.table;
         let Activity::Open { phase, .. } = &mut self.activity else {
             return IDLE_OUTPUTS; // only called while an open-loop switch runs
         };
@@ -97,6 +98,25 @@ impl Controller {
                 if now_us.saturating_sub(since_us) < hold {
                     let f = leg.force_un;
                     return driving(self.clamp(f), since_us.saturating_add(hold));
+                }
+                *phase = OpenPhase::Waiting {
+                    leg: Some(leg),
+                    since_us: now_us,
+                };
+                self.note(Note::HoldEnded { at_us: now_us });
+                waiting(now_us.saturating_add(settle))
+            }
+            OpenPhase::Shaped { leg, since_us } => {
+                let t = now_us.saturating_sub(since_us);
+                if let Some(p) = table.shaped_to_center(leg.from) {
+                    let (push, brake) = (u64::from(p.push_us), u64::from(p.brake_us));
+                    if t < push {
+                        return driving(self.clamp(p.push_un), since_us.saturating_add(push));
+                    }
+                    if t < push.saturating_add(brake) {
+                        let end = since_us.saturating_add(push).saturating_add(brake);
+                        return driving(self.clamp(p.brake_un), end);
+                    }
                 }
                 *phase = OpenPhase::Waiting {
                     leg: Some(leg),

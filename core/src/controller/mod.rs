@@ -388,6 +388,9 @@ const DWELLING: Wait = Wait::Dwelling {
 enum OpenPhase {
     /// Holding `leg`'s force since `since_us`.
     Holding { leg: Leg, since_us: u64 },
+    /// Playing the table's shaped profile to center for `leg` since `since_us`
+    /// ([`DeviceTable::shaped_to_center`]): its push, then its brake.
+    Shaped { leg: Leg, since_us: u64 },
     /// Released since `since_us`: waiting `settle_us` before assuming `leg.to` (no leg:
     /// the command asked for where the shuttle already is).
     Waiting { leg: Option<Leg>, since_us: u64 },
@@ -717,7 +720,9 @@ impl Controller {
             Activity::Idle(s) => ControllerState::Idle(*s),
             Activity::Faulted(f) => ControllerState::Fault(*f),
             Activity::Open { job, phase } => match phase {
-                OpenPhase::Holding { leg, .. } => of_leg(leg, Phase::Driving),
+                OpenPhase::Holding { leg, .. } | OpenPhase::Shaped { leg, .. } => {
+                    of_leg(leg, Phase::Driving)
+                }
                 OpenPhase::Waiting { leg: Some(leg), .. }
                 | OpenPhase::Arrived { leg: Some(leg), .. } => of_leg(leg, Phase::Settling),
                 OpenPhase::Waiting { leg: None, .. } | OpenPhase::Arrived { leg: None, .. } => {
@@ -848,6 +853,16 @@ impl Controller {
                 self.clamp(leg.force_un),
                 now_us.saturating_add(u64::from(self.cfg.hold_us)),
             ),
+            Activity::Open {
+                phase: OpenPhase::Shaped { leg, since_us },
+                ..
+            } if *since_us == now_us => match self.table.shaped_to_center(leg.from) {
+                Some(p) => driving(
+                    self.clamp(p.push_un),
+                    now_us.saturating_add(u64::from(p.push_us)),
+                ),
+                None => out,
+            },
             _ => out,
         }
     }

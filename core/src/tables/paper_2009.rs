@@ -153,6 +153,6 @@ pub static PAPER_2009: crate::table::DeviceTable = crate::table::DeviceTable {
     peak_force_un: 35.06971,
     max_table_error_un: 0.010528264,
     robust_windows: None,
-    dynamics: Some(crate::table::Dynamics { mass_ng: 20.0, damping_un_us_per_um: 0.45, center_crossing_us: 8.605377, max_period_us: 2.1513443, open_loop: [crate::table::OpenLoopVerdict::Works, crate::table::OpenLoopVerdict::Works, crate::table::OpenLoopVerdict::CarriedThrough, crate::table::OpenLoopVerdict::CarriedThrough, crate::table::OpenLoopVerdict::Unknown, crate::table::OpenLoopVerdict::Unknown] }),
+    dynamics: Some(crate::table::Dynamics { mass_ng: 20.0, damping_un_us_per_um: 0.45, center_crossing_us: 8.605377, max_period_us: 2.1513443, open_loop: [crate::table::OpenLoopVerdict::Works, crate::table::OpenLoopVerdict::Works, crate::table::OpenLoopVerdict::Shaped, crate::table::OpenLoopVerdict::Shaped, crate::table::OpenLoopVerdict::Unknown, crate::table::OpenLoopVerdict::Unknown], shaped_to_center: [Some(crate::table::ShapedPulses { push_un: -29.878504, push_us: 4, brake_un: 14.939252, brake_us: 4 }), Some(crate::table::ShapedPulses { push_un: 29.878504, push_us: 4, brake_un: -14.939252, brake_us: 4 })] }),
     return_path: None,
 };

@@ -78,6 +78,7 @@ mod crossing;
 mod integration;
 mod open_loop;
 mod radau;
+pub mod shaped;
 mod shuttle;
 mod time_scales;
 
