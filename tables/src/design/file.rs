@@ -1,14 +1,15 @@
 //! Reading a design file: the TOML text through serde into the tables' structs, then the
-//! checks of [`Design::validate`] and the tolerances'.
+//! checks of [`Design::validate`] and the tolerances'. The one home of reading TOML text:
+//! the tolerances of a file's text ([`Tolerances::from_design_text`]) are read here too.
 //!
 //! Every refusal is a [`DesignError`] naming the file and the key (dotted, `upper.wc_um`);
 //! where the TOML parser or a table's type saw the fault (a syntax error, a duplicate key,
 //! a string for a number), also its line and column. Unknown keys are refused in every
 //! table (`deny_unknown_fields`), the top-level ones before any table is read.
 
+use super::tolerances::Tolerances;
 use super::{
-    key_range, tolerances, Damping, Design, DesignError, DynamicsSpec, ModelKind, PartGeometry,
-    MAX_NAME_BYTES,
+    key_range, Damping, Design, DesignError, DynamicsSpec, ModelKind, PartGeometry, MAX_NAME_BYTES,
 };
 use serde::Deserialize;
 use std::path::Path;
@@ -104,11 +105,40 @@ pub(super) fn read(text: &str, file: &Path) -> Result<Design, DesignError> {
     let (design, tolerances) = doc.into_design().map_err(no_at)?;
     design.validate().map_err(no_at)?;
     if let Some(t) = tolerances {
-        tolerances::Tolerances::from_table(&t)
+        Tolerances::from_table(&t)
             .and_then(|tol| tol.check(&design))
             .map_err(no_at)?;
     }
     Ok(design)
+}
+
+impl Tolerances {
+    /// The `[tolerances]` of a design file's text, if it has one (the design itself is
+    /// read and checked by [`Design::from_toml_str`], which refuses bad tolerances too).
+    pub fn from_design_text(text: &str, file: &Path) -> Result<Option<Tolerances>, DesignError> {
+        let err = |key: String, reason: String| DesignError {
+            file: file.to_path_buf(),
+            key,
+            reason,
+            at: None,
+        };
+        let root: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+            let (key, reason, at) = toml_refusal(text, e);
+            DesignError {
+                file: file.to_path_buf(),
+                key,
+                reason,
+                at,
+            }
+        })?;
+        match root.get("tolerances") {
+            None => Ok(None),
+            Some(toml::Value::Table(t)) => Tolerances::from_table(t)
+                .map(Some)
+                .map_err(|(k, r)| err(k, r)),
+            Some(_) => Err(err("tolerances".into(), "must be a table".into())),
+        }
+    }
 }
 
 impl DesignFile {
@@ -185,7 +215,7 @@ impl DynamicsTable {
 }
 
 /// Line and column (both from 1, the column in characters) of a byte offset of `text`.
-pub(crate) fn line_col(text: &str, offset: usize) -> (usize, usize) {
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
     let mut offset = offset.min(text.len());
     while !text.is_char_boundary(offset) {
         offset -= 1;
@@ -233,7 +263,7 @@ fn key_at(text: &str, offset: usize) -> String {
 /// A TOML error (syntax, or a value of the wrong type for its key) as a refusal: the key
 /// toml's deserializer was in (else the key of the faulty line), what is wrong in words,
 /// and the line and column.
-pub(crate) fn toml_refusal(text: &str, mut e: toml::de::Error) -> Refusal {
+fn toml_refusal(text: &str, mut e: toml::de::Error) -> Refusal {
     let at = e.span().map(|s| line_col(text, s.start));
     let message = e.message().to_string();
     // Without its input the error displays the keys it was raised in (`in `a.b``).

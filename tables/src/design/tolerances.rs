@@ -17,8 +17,7 @@
 //! [`crate::explore::variation`].
 
 use super::params::{Param, Parts, Scalar};
-use super::{Design, DesignError, PART_KEYS};
-use std::path::Path;
+use super::{Design, PART_KEYS};
 
 /// Where a normal deviation is truncated, in standard deviations.
 pub const TRUNCATION_SD: f64 = 4.0;
@@ -148,33 +147,6 @@ impl Tolerances {
             out.add(&name, amount)?;
         }
         Ok(out)
-    }
-
-    /// The `[tolerances]` of a design file's text, if it has one (the design itself is
-    /// read and checked by [`Design::from_toml_str`], which refuses bad tolerances too).
-    pub fn from_design_text(text: &str, file: &Path) -> Result<Option<Tolerances>, DesignError> {
-        let err = |key: String, reason: String| DesignError {
-            file: file.to_path_buf(),
-            key,
-            reason,
-            at: None,
-        };
-        let root: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-            let (key, reason, at) = super::file::toml_refusal(text, e);
-            DesignError {
-                file: file.to_path_buf(),
-                key,
-                reason,
-                at,
-            }
-        })?;
-        match root.get("tolerances") {
-            None => Ok(None),
-            Some(toml::Value::Table(t)) => Tolerances::from_table(t)
-                .map(Some)
-                .map_err(|(k, r)| err(k, r)),
-            Some(_) => Err(err("tolerances".into(), "must be a table".into())),
-        }
     }
 
     /// Adds (or replaces) the tolerance of parameter `name`.
