@@ -558,7 +558,7 @@ pub fn robust_spec_for(
     use dttm_tables::analysis::{analyse_on_grid, default_range_um, COARSE_GRID_STEP_UM};
     use dttm_tables::force_model::Model;
     use dttm_tables::model::{PartName, SolveError};
-    let population = Variation::population(tolerances, samples, seed);
+    let population = Variation::population(tolerances.clone(), samples, seed);
     // A device the solver fails on (or an invalid draw) is kept and counted as failed,
     // as `dttm variation` does: the windows then hold for the solved devices only.
     let outcomes: Vec<_> = population
@@ -588,8 +588,8 @@ pub fn robust_spec_for(
     Ok(dttm_tables::codegen::RobustSpec {
         windows,
         provenance: format!(
-            "dttm-sim population: the 8 corners and {samples} uniform draws (seed {seed}) within over-etch +/-{} um, E +/-{} GPa, film thickness +/-{} um (one draw per die), windows divided by each device's comb-drive gain",
-            tolerances.over_etch_um, tolerances.youngs_modulus_gpa, tolerances.thickness_um
+            "dttm-sim population: the corners and {samples} draws (seed {seed}) within {} (one draw per die), windows divided by each device's comb-drive gain",
+            crate::variation::describe_tolerances(&tolerances)
         ),
     })
 }

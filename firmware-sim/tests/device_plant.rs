@@ -7,7 +7,7 @@ use dttm_firmware_sim::plant::PlantParams;
 use dttm_firmware_sim::sim::{
     plant_dynamics, random_targets, DynamicsSource, SimConfig, SimError, Simulation, Verdict,
 };
-use dttm_firmware_sim::variation::{Tolerances, Variation};
+use dttm_firmware_sim::variation::{default_tolerances, Variation};
 use dttm_tables::analysis::{self, State as AState};
 use dttm_tables::beam::BeamDevice;
 use dttm_tables::design::{Damping, Design, DynamicsSpec, ModelKind};
@@ -114,15 +114,15 @@ fn the_measured_design_as_plant_keeps_the_paper_tables_in_the_firmware() {
 
 #[test]
 fn tolerances_vary_the_device_design_not_the_firmwares() {
-    let t = Tolerances::default();
+    let t = default_tolerances();
     let mut ups = Vec::new();
     for (v, over_etch) in [
-        (Variation::SoftCorner(t), 0.13),
+        (Variation::SoftCorner(t.clone()), 0.13),
         (Variation::StiffCorner(t), 0.07),
     ] {
         let mut cfg = SimConfig::paper(Mode::ClosedLoop);
         cfg.device_design = Some(measured());
-        cfg.variation = v;
+        cfg.variation = v.clone();
         let sim = Simulation::new(cfg).unwrap();
         let d = &sim.device().design;
         assert_eq!(d.upper.a_um, measured().upper.a_um, "{}", v.describe());
@@ -181,7 +181,7 @@ fn mass_and_damping_come_from_the_device_designs_dynamics() {
     // The simulation uses them, the mass scaled by the draw's thickness.
     let mut cfg = beam_config();
     cfg.device_design = Some(dev.clone());
-    cfg.variation = Variation::StiffCorner(Tolerances::default());
+    cfg.variation = Variation::StiffCorner(default_tolerances());
     let sim = Simulation::new(cfg).unwrap();
     let p = sim.plant().params;
     let scale = sim.device().mass_scale;

@@ -6,7 +6,7 @@ use dttm_firmware_sim::fault::{FaultKind, FaultSpec, FaultTime};
 use dttm_firmware_sim::sim::{
     firmware_table_for, random_targets, SimConfig, Simulation, Summary, SwitchOutcome, Verdict,
 };
-use dttm_firmware_sim::variation::{Tolerances, Variation};
+use dttm_firmware_sim::variation::{default_tolerances, Variation};
 use dttm_tables::design::Design;
 
 fn consistent(o: &SwitchOutcome) {
@@ -148,10 +148,10 @@ fn after_a_power_loss_mid_switch_the_rebuilt_controller_finishes_it() {
 
 #[test]
 fn devices_at_the_tolerance_corners_switch_in_closed_loop() {
-    let t = Tolerances::default();
-    for v in [Variation::SoftCorner(t), Variation::StiffCorner(t)] {
+    let t = default_tolerances();
+    for v in [Variation::SoftCorner(t.clone()), Variation::StiffCorner(t)] {
         let mut cfg = SimConfig::paper(Mode::ClosedLoop);
-        cfg.variation = v;
+        cfg.variation = v.clone();
         let mut sim = Simulation::new(cfg).unwrap();
         let u = sim.truth().up_um;
         assert!((u - 20.95).abs() < 0.1, "{u}");

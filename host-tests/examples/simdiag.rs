@@ -3,7 +3,7 @@
 use dttm_core::controller::Mode;
 use dttm_core::table::State;
 use dttm_firmware_sim::sim::{random_targets, SimConfig, Simulation};
-use dttm_firmware_sim::variation::{Tolerances, Variation};
+use dttm_firmware_sim::variation::{default_tolerances, Variation};
 
 static PAPER_DYN: dttm_core::table::DeviceTable = dttm_core::table::DeviceTable {
     dynamics: Some(dttm_core::table::Dynamics {
@@ -21,17 +21,18 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let period: u64 = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(2);
     let n: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1000);
-    let t = Tolerances::default();
+    let t = default_tolerances();
     let kinds: Vec<(&str, Vec<Variation>)> = vec![
         ("nominal", vec![Variation::Nominal]),
-        ("soft", vec![Variation::SoftCorner(t)]),
-        ("stiff", vec![Variation::StiffCorner(t)]),
+        ("soft", vec![Variation::SoftCorner(t.clone())]),
+        ("stiff", vec![Variation::StiffCorner(t.clone())]),
         (
             "random",
             (0..20)
                 .map(|d| Variation::Random {
-                    tolerances: t,
-                    seed: 1 + d,
+                    tolerances: t.clone(),
+                    seed: 1,
+                    index: d,
                 })
                 .collect(),
         ),
@@ -45,7 +46,7 @@ fn main() {
                 cfg.firmware = &PAPER_DYN;
             }
             cfg.period_us = Some(period);
-            cfg.variation = *v;
+            cfg.variation = v.clone();
             cfg.seed = 1 + d as u64;
             cfg.record_trace = true;
             let mut sim = Simulation::new(cfg).unwrap();

@@ -26,7 +26,7 @@ use dttm_firmware_sim::force_table::{DenseForceTable, DeviceCurve};
 use dttm_firmware_sim::plant::{Plant as SimPlant, PlantParams, DEFAULT_DT_US};
 use dttm_firmware_sim::rng::Rng;
 use dttm_firmware_sim::sensor::{CapacitiveSensor, SensorParams};
-use dttm_firmware_sim::variation::{Tolerances, Variation};
+use dttm_firmware_sim::variation::{default_tolerances, Variation};
 use dttm_host_tests::foreign::{random_switches, Curve, Plant};
 use dttm_host_tests::warped::{
     commission, stable_points_inward, table_curve, table_equilibria, truth_of, warped_curve, Truth,
@@ -186,9 +186,9 @@ fn commission_sim(plant: &mut SimPlant) -> (Result<Record, CommissionError>, u64
 }
 
 fn check_sim(v: Variation) -> Vec<String> {
+    let what = v.describe();
     let (mut plant, truth) = sim_device(v);
     let (r, us) = commission_sim(&mut plant);
-    let what = v.describe();
     match r {
         Ok(r) => {
             eprintln!(
@@ -265,11 +265,16 @@ fn simulator_nominal_device_through_its_actuator_and_sensor() {
 #[test]
 #[ignore = "long: 22 simulated devices (about 2 min in a debug build); run with --ignored"]
 fn simulator_corners_and_random_devices_are_measured_within_the_tolerances() {
-    let t = Tolerances::default();
-    let mut devices = vec![Variation::SoftCorner(t), Variation::StiffCorner(t)];
-    devices.extend((1..=20).map(|seed| Variation::Random {
-        tolerances: t,
-        seed,
+    let t = default_tolerances();
+    let mut devices = vec![
+        Variation::SoftCorner(t.clone()),
+        Variation::StiffCorner(t.clone()),
+    ];
+    // The 20 random devices of `dttm-sim --seed 1 --devices 20`.
+    devices.extend((0..20).map(|index| Variation::Random {
+        tolerances: t.clone(),
+        seed: 1,
+        index,
     }));
     let bad: Vec<String> = devices.into_iter().flat_map(check_sim).collect();
     assert!(bad.is_empty(), "{bad:#?}");

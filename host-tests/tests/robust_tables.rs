@@ -15,7 +15,7 @@ use dttm_core::table::State;
 use dttm_firmware_sim::sim::{
     firmware_table_with, robust_spec_for, SimConfig, Simulation, Verdict,
 };
-use dttm_firmware_sim::variation::{Tolerances, Variation};
+use dttm_firmware_sim::variation::{default_tolerances, Variation};
 use dttm_tables::design::Design;
 use dttm_tables::explore::variation::{run, VariationOptions};
 
@@ -79,8 +79,8 @@ fn dttm_table_robust_emits_the_monte_carlo_windows() {
 #[test]
 fn the_sims_robust_table_plans_inside_every_devices_window_and_switches_the_corners() {
     let nominal = Design::paper_2009();
-    let tol = Tolerances::default();
-    let spec = robust_spec_for(&nominal, tol, 40, 7).unwrap();
+    let tol = default_tolerances();
+    let spec = robust_spec_for(&nominal, tol.clone(), 40, 7).unwrap();
     assert!(spec.windows.tristable >= 40, "{:?}", spec.windows);
     let table = firmware_table_with(&nominal, Some(&spec)).unwrap();
     let robust = table.robust_windows.expect("robust windows");
@@ -97,11 +97,14 @@ fn the_sims_robust_table_plans_inside_every_devices_window_and_switches_the_corn
     }
     // The robust center -> up threshold is above the nominal one (the stiff devices).
     assert!(robust[0].force_min_un.unwrap() > table.windows[0].force_min_un.unwrap());
-    for v in [Variation::SoftCorner(tol), Variation::StiffCorner(tol)] {
+    for v in [
+        Variation::SoftCorner(tol.clone()),
+        Variation::StiffCorner(tol),
+    ] {
         for target in [State::Up, State::Down] {
             let mut c = SimConfig::paper(Mode::OpenLoop);
             c.firmware = table;
-            c.variation = v;
+            c.variation = v.clone();
             let mut sim = Simulation::new(c).unwrap();
             let o = sim.switch_to(target);
             assert_eq!(o.verdict, Verdict::Reached, "{v:?} -> {target}: {o:?}");
@@ -116,7 +119,7 @@ fn calibration_moves_the_edges_towards_the_corner_devices_unstable_points() {
     let mut found = None;
     for seed in 1..200u64 {
         let mut c = SimConfig::paper(Mode::ClosedLoop);
-        c.variation = Variation::SoftCorner(Tolerances::default());
+        c.variation = Variation::SoftCorner(default_tolerances());
         c.sensor.offset_max_um = 0.4;
         c.seed = seed;
         let sim = Simulation::new(c).unwrap();

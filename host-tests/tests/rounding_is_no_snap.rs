@@ -6,13 +6,18 @@
 //! Regression cases: samples 2890 and 3651 of the README's variation command and the
 //! device of `dttm-sim --vary random --seed 1183`, written out as design files (their
 //! values do not depend on the random generators that drew them), the seed-1183 device
-//! also drawn through the simulator's own `Variation`; and a property test over random
+//! also made through the simulator's own `Variation` (as the fixed draw it was: the
+//! simulator's draws have since moved onto the tools' model, whose seed 1183 is another
+//! device, simulated too); and a property test over random
 //! devices within the simulator's tolerance box. The full sweep over seeds 1..=5000 is
 //! opt-in: `cargo test --release -p dttm-host-tests --test rounding_is_no_snap -- --ignored`.
 
 use dttm_core::controller::Mode;
 use dttm_firmware_sim::sim::{SimConfig, Simulation};
-use dttm_firmware_sim::variation::{Draw, Tolerances, Variation};
+use dttm_firmware_sim::variation::{
+    default_tolerances, Draw, Variation, DEFAULT_FILM_THICKNESS_UM, DEFAULT_OVER_ETCH_UM,
+    DEFAULT_YOUNGS_MODULUS_GPA,
+};
 use dttm_tables::analysis::{
     analyse, analyse_on_grid, default_range_um, Analysis, Stability, COARSE_GRID_STEP_UM,
 };
@@ -95,27 +100,39 @@ fn the_two_variation_samples_are_tristable() {
 fn the_simulators_seed_1183_device_is_tristable_and_simulated() {
     let file = design_file("sim-random-seed1183.toml");
     answers_on_both_grids("sim-random-seed1183.toml", &file);
-    let mut cfg = SimConfig::paper(Mode::ClosedLoop);
-    cfg.variation = Variation::Random {
-        tolerances: Tolerances::default(),
+    // The file's device as the simulator's draw (its deviations from the paper's design),
+    // and the device the simulator draws for seed 1183 now.
+    let nominal = Design::paper_2009();
+    let was = Draw::process(
+        file.over_etch_um - nominal.over_etch_um,
+        file.youngs_modulus_gpa - nominal.youngs_modulus_gpa,
+        file.upper.hc_um - nominal.upper.hc_um,
+    );
+    let now = Variation::Random {
+        tolerances: default_tolerances(),
         seed: 1183,
+        index: 0,
     };
-    let drawn = cfg.variation.apply(&cfg.nominal).unwrap().design;
-    answers_on_both_grids("dttm-sim --vary random --seed 1183", &drawn);
-    if let Err(e) = Simulation::new(cfg) {
-        panic!("dttm-sim refuses the seed-1183 device: {e}");
+    for variation in [Variation::Fixed(was), now] {
+        let mut cfg = SimConfig::paper(Mode::ClosedLoop);
+        cfg.variation = variation;
+        let drawn = cfg.variation.apply(&cfg.nominal).unwrap().design;
+        answers_on_both_grids("dttm-sim --vary random --seed 1183", &drawn);
+        if let Err(e) = Simulation::new(cfg) {
+            panic!("dttm-sim refuses the seed-1183 device: {e}");
+        }
     }
 }
 
-/// The simulator's device for `draw` (each deviation in [-1, 1] of its tolerance), and
-/// whether the analysis the simulator runs on it answers with three states.
-fn simulator_device_answers(draw: Draw) -> Result<(), String> {
-    let t = Tolerances::default();
-    let v = Variation::Fixed(Draw {
-        d_over_etch_um: draw.d_over_etch_um * t.over_etch_um,
-        d_youngs_modulus_gpa: draw.d_youngs_modulus_gpa * t.youngs_modulus_gpa,
-        d_thickness_um: draw.d_thickness_um * t.thickness_um,
-    });
+/// The simulator's device for the deviations `(e, y, h)` of over-etch, E and film
+/// thickness (each in [-1, 1] of its default tolerance), and whether the analysis the
+/// simulator runs on it answers with three states.
+fn simulator_device_answers((e, y, h): (f64, f64, f64)) -> Result<(), String> {
+    let v = Variation::Fixed(Draw::process(
+        e * DEFAULT_OVER_ETCH_UM,
+        y * DEFAULT_YOUNGS_MODULUS_GPA,
+        h * DEFAULT_FILM_THICKNESS_UM,
+    ));
     let d = v.apply(&Design::paper_2009())?.design;
     let a = analyse(&Model::new(&d)).map_err(|e| format!("{}: {e}", v.describe()))?;
     match a.tristable {
@@ -135,8 +152,7 @@ proptest! {
     fn no_device_within_the_simulators_tolerances_is_refused(
         e in -1.0f64..=1.0, y in -1.0f64..=1.0, h in -1.0f64..=1.0,
     ) {
-        let draw = Draw { d_over_etch_um: e, d_youngs_modulus_gpa: y, d_thickness_um: h };
-        if let Err(why) = simulator_device_answers(draw) {
+        if let Err(why) = simulator_device_answers((e, y, h)) {
             return Err(TestCaseError::fail(why));
         }
     }
@@ -158,8 +174,9 @@ fn no_seed_from_1_to_5000_is_refused() {
                         .filter_map(|&seed| {
                             let mut cfg = SimConfig::paper(Mode::ClosedLoop);
                             cfg.variation = Variation::Random {
-                                tolerances: Tolerances::default(),
+                                tolerances: default_tolerances(),
                                 seed,
+                                index: 0,
                             };
                             Simulation::new(cfg)
                                 .err()

@@ -33,7 +33,10 @@ use dttm_firmware_sim::sim::{
     Simulation, Summary, SwitchOutcome,
 };
 use dttm_firmware_sim::trace;
-use dttm_firmware_sim::variation::{Tolerances, Variation};
+use dttm_firmware_sim::variation::{
+    describe_tolerances, process_tolerances, Tolerances, Variation, DEFAULT_FILM_THICKNESS_UM,
+    DEFAULT_OVER_ETCH_UM, DEFAULT_YOUNGS_MODULUS_GPA,
+};
 use dttm_tables::codegen::RobustSpec;
 use dttm_tables::design::{Design, ModelKind};
 use std::path::PathBuf;
@@ -117,13 +120,13 @@ struct Args {
     #[arg(long, value_enum, default_value_t = VaryArg::None)]
     vary: VaryArg,
     /// Over-etch tolerance, +/- um.
-    #[arg(long, default_value_t = Tolerances::default().over_etch_um, value_parser = parse_tolerance)]
+    #[arg(long, default_value_t = DEFAULT_OVER_ETCH_UM, value_parser = parse_tolerance)]
     tol_over_etch_um: f64,
     /// Young's modulus tolerance, +/- GPa.
-    #[arg(long, default_value_t = Tolerances::default().youngs_modulus_gpa, value_parser = parse_tolerance)]
+    #[arg(long, default_value_t = DEFAULT_YOUNGS_MODULUS_GPA, value_parser = parse_tolerance)]
     tol_e_gpa: f64,
     /// Film thickness tolerance, +/- um.
-    #[arg(long, default_value_t = Tolerances::default().thickness_um, value_parser = parse_tolerance)]
+    #[arg(long, default_value_t = DEFAULT_FILM_THICKNESS_UM, value_parser = parse_tolerance)]
     tol_thickness_um: f64,
     /// Inject a fault: KIND[@WHEN][:DURATION_US], KIND one of stuck, dead-actuator,
     /// dropout, power-loss, shock; WHEN `T` (absolute, us) or `sN[+T]` (T us into switch
@@ -662,20 +665,22 @@ fn check_args(a: &mut Args) -> Result<(), String> {
     Ok(())
 }
 
+/// The tolerances of the `--tol-*` flags (each already checked by `parse_tolerance`), in
+/// the tools' model of process variation.
 fn tolerances(a: &Args) -> Tolerances {
-    Tolerances {
-        over_etch_um: a.tol_over_etch_um,
-        youngs_modulus_gpa: a.tol_e_gpa,
-        thickness_um: a.tol_thickness_um,
-    }
+    process_tolerances(a.tol_over_etch_um, a.tol_e_gpa, a.tol_thickness_um)
+        .expect("parse_tolerance takes finite, non-negative tolerances only")
 }
 
-fn variation(v: VaryArg, t: Tolerances, seed: u64) -> Variation {
+/// Device `index` of `--vary v` under `seed`: a random one is sample `index` of the tools'
+/// draw (`dttm variation --seed SEED`).
+fn variation(v: VaryArg, t: Tolerances, seed: u64, index: u64) -> Variation {
     match v {
         VaryArg::None => Variation::Nominal,
         VaryArg::Random => Variation::Random {
             tolerances: t,
             seed,
+            index,
         },
         VaryArg::Soft => Variation::SoftCorner(t),
         VaryArg::Stiff => Variation::StiffCorner(t),
@@ -934,7 +939,7 @@ fn print_summary(s: &Summary) {
 fn run_sequence(a: &Args) -> Result<bool, String> {
     let states = sequence_targets(a)?;
     let mut cfg = base_config(a)?;
-    cfg.variation = variation(a.vary, tolerances(a), a.seed);
+    cfg.variation = variation(a.vary, tolerances(a), a.seed, 0);
     cfg.record_trace = !a.no_trace;
     let mut sim = Simulation::new(cfg).map_err(|e| e.to_string())?;
     println!("{}", sim.plant_summary());
@@ -1014,7 +1019,7 @@ fn run_config(
 ) -> Result<SimConfig, String> {
     let mut cfg = base_config(a)?;
     cfg.mode = mode(m);
-    cfg.variation = variation(v, tolerances(a), a.seed.wrapping_add(d as u64));
+    cfg.variation = variation(v, tolerances(a), a.seed, d as u64);
     cfg.seed = a.seed.wrapping_add(d as u64);
     if period_us.is_some() {
         cfg.period_us = period_us;
@@ -1185,8 +1190,9 @@ fn print_setup(a: &Args, combos: &[(ModeArg, VaryArg)]) -> Result<(), String> {
     println!("{}", sim.firmware_summary());
     if combos.iter().any(|c| c.1 != VaryArg::None) {
         println!(
-            "devices drawn around the plant's design: {}",
-            variation(VaryArg::Random, tolerances(a), a.seed).describe()
+            "devices drawn around the plant's design: random within {} (seed {}; device d is sample d of its draws)",
+            describe_tolerances(&tolerances(a)),
+            a.seed
         );
     }
     Ok(())

@@ -6,7 +6,11 @@
 //! - a bare part key (`a_um`): both parts, which must then be equal (a symmetric design,
 //!   or a `[lower]` that repeats the value);
 //! - a scalar of the design: `youngs_modulus_gpa`, `over_etch_um`, `gamma`, `k_theta`
-//!   (with or without their table, `material.youngs_modulus_gpa`).
+//!   (with or without their table, `material.youngs_modulus_gpa`);
+//! - `film_thickness_um`, the thickness of the die's structural film: every out-of-plane
+//!   thickness of both parts (`hc_um`, `hs_um`, `hf_um`) moves with it, by the same
+//!   amount. Its value is the upper part's `hc_um`; it has no key of its own in a design
+//!   file.
 //!
 //! Promise: [`Param::set`] on a mirrored design changes only the part named, and then
 //! marks the design as no longer mirrored, so the other part keeps its values.
@@ -36,14 +40,21 @@ pub enum Scalar {
     Gamma,
     /// `model.k_theta`.
     KTheta,
+    /// The film's thickness: every `hc_um`, `hs_um`, `hf_um` of both parts at once.
+    FilmThicknessUm,
 }
 
+/// The part keys that are the film's thickness ([`Scalar::FilmThicknessUm`]).
+pub const FILM_THICKNESS_KEYS: [&str; 3] = ["hc_um", "hs_um", "hf_um"];
+
 impl Scalar {
-    const ALL: [Scalar; 4] = [
+    /// Every scalar, in the order studies draw them.
+    pub const ALL: [Scalar; 5] = [
         Scalar::YoungsModulusGpa,
         Scalar::OverEtchUm,
         Scalar::Gamma,
         Scalar::KTheta,
+        Scalar::FilmThicknessUm,
     ];
 
     /// The key without its table.
@@ -53,16 +64,19 @@ impl Scalar {
             Scalar::OverEtchUm => "over_etch_um",
             Scalar::Gamma => "gamma",
             Scalar::KTheta => "k_theta",
+            Scalar::FilmThicknessUm => "film_thickness_um",
         }
     }
 
-    /// The dotted key of the design file.
+    /// The dotted key of the design file (the film's thickness, which has none, is named
+    /// as itself).
     pub fn dotted(self) -> &'static str {
         match self {
             Scalar::YoungsModulusGpa => "material.youngs_modulus_gpa",
             Scalar::OverEtchUm => "process.over_etch_um",
             Scalar::Gamma => "model.gamma",
             Scalar::KTheta => "model.k_theta",
+            Scalar::FilmThicknessUm => "film_thickness_um",
         }
     }
 }
@@ -196,6 +210,7 @@ impl Param {
             Param::Scalar(Scalar::OverEtchUm) => design.over_etch_um,
             Param::Scalar(Scalar::Gamma) => design.gamma,
             Param::Scalar(Scalar::KTheta) => design.k_theta,
+            Param::Scalar(Scalar::FilmThicknessUm) => design.upper.hc_um,
             Param::Part {
                 parts: Parts::Lower,
                 key,
@@ -211,6 +226,14 @@ impl Param {
             Param::Scalar(Scalar::OverEtchUm) => design.over_etch_um = v,
             Param::Scalar(Scalar::Gamma) => design.gamma = v,
             Param::Scalar(Scalar::KTheta) => design.k_theta = v,
+            Param::Scalar(Scalar::FilmThicknessUm) => {
+                let shift = v - design.upper.hc_um;
+                for g in [&mut design.upper, &mut design.lower] {
+                    for key in FILM_THICKNESS_KEYS {
+                        *g.get_mut(key).expect("known key") += shift;
+                    }
+                }
+            }
             Param::Part { parts, key } => {
                 if parts != Parts::Lower {
                     *design.upper.get_mut(key).expect("known key") = v;
@@ -255,6 +278,25 @@ mod tests {
         );
         assert!(Param::parse("upper.foo").unwrap_err().contains("foo"));
         assert!(Param::parse("middle.a_um").is_err());
+        assert_eq!(
+            Param::parse("film_thickness_um").unwrap(),
+            Param::Scalar(Scalar::FilmThicknessUm)
+        );
+    }
+
+    #[test]
+    fn the_film_thickness_moves_every_thickness_of_both_parts() {
+        let d = Design::paper_2009();
+        let p = Param::Scalar(Scalar::FilmThicknessUm);
+        assert_eq!(p.get(&d), d.upper.hc_um);
+        let e = p.with(&d, d.upper.hc_um + 0.15).unwrap();
+        for (g, n) in [(&e.upper, &d.upper), (&e.lower, &d.lower)] {
+            assert!((g.hc_um - n.hc_um - 0.15).abs() < 1e-12);
+            assert!((g.hs_um - n.hs_um - 0.15).abs() < 1e-12);
+            assert!((g.hf_um - n.hf_um - 0.15).abs() < 1e-12);
+            assert_eq!(g.wc_um, n.wc_um);
+        }
+        assert!(e.lower_is_mirror);
     }
 
     #[test]

@@ -13,8 +13,13 @@
 //! Promise: [`Tolerances::check`] accepts a set of tolerances only if every device they
 //! can produce (each parameter alone at both extremes, and all widths at their narrowest
 //! with the over-etch at its largest) is a valid design; the error names the tolerance
-//! and the design key. The Monte Carlo that draws from them is
-//! [`crate::explore::variation`].
+//! and the design key.
+//!
+//! **Drawing.** Device `index` under `seed` ([`sample_design`]) draws from its own
+//! stream, [`crate::random::stream`]`(seed, index)`, one deviation per target of
+//! [`Tolerances::targets`] in that order: the one draw of every tool (`dttm variation`,
+//! `dttm table --robust`, the simulator's devices). The Monte Carlo that analyses the
+//! draws is [`crate::explore::variation`].
 
 use super::params::{Param, Parts, Scalar};
 use super::{Design, PART_KEYS};
@@ -183,17 +188,12 @@ impl Tolerances {
         self.add(k.trim(), amount)
     }
 
-    /// The parameters actually drawn, each part separately, in a fixed order (scalars,
-    /// then the upper part's keys, then the lower part's, in file order), with their
+    /// The parameters actually drawn, each part separately, in a fixed order (scalars in
+    /// the order of [`Scalar::ALL`], then the upper part's keys, then the lower part's, in file order), with their
     /// tolerance; a part-specific tolerance overrides a bare one.
     pub fn targets(&self) -> Vec<(Param, f64)> {
         let mut out = Vec::new();
-        for s in [
-            Scalar::YoungsModulusGpa,
-            Scalar::OverEtchUm,
-            Scalar::Gamma,
-            Scalar::KTheta,
-        ] {
+        for s in Scalar::ALL {
             if let Some(t) = self.items.iter().find(|t| t.param == Param::Scalar(s)) {
                 out.push((t.param, t.amount));
             }
@@ -274,6 +274,62 @@ impl Tolerances {
         }
         Ok(())
     }
+}
+
+/// The random stream of one Monte Carlo sample: [`crate::random::stream`]`(seed, index)`,
+/// with the two deviations a tolerance can ask for.
+#[derive(Debug, Clone)]
+pub struct Rng(crate::random::Xoshiro256PlusPlus);
+
+impl Rng {
+    /// The stream of sample `index` under `seed`.
+    pub fn for_sample(seed: u64, index: u64) -> Rng {
+        Rng(crate::random::stream(seed, index))
+    }
+
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        use crate::random::Rng as _;
+        self.0.next_u64()
+    }
+
+    /// Standard normal (rand_distr's ziggurat), redrawn beyond ±`limit`.
+    pub fn normal_truncated(&mut self, limit: f64) -> f64 {
+        crate::random::normal_truncated(&mut self.0, limit)
+    }
+
+    /// One deviation in tolerances: normal (truncated at ±[`TRUNCATION_SD`]) or uniform
+    /// on [-1, 1).
+    pub fn deviation(&mut self, d: Distribution) -> f64 {
+        use crate::random::Distribution as _;
+        match d {
+            Distribution::Normal => self.normal_truncated(TRUNCATION_SD),
+            Distribution::Uniform => {
+                let u: f64 = crate::random::StandardUniform.sample(&mut self.0);
+                2.0 * u - 1.0
+            }
+        }
+    }
+}
+
+/// The design of sample `index`, and the values drawn.
+pub fn sample_design(
+    design: &Design,
+    tolerances: &Tolerances,
+    targets: &[(Param, f64)],
+    seed: u64,
+    index: usize,
+) -> (Design, Vec<f64>) {
+    let mut rng = Rng::for_sample(seed, index as u64);
+    let mut d = design.clone();
+    let mut values = Vec::with_capacity(targets.len());
+    for (p, t) in targets {
+        let z = rng.deviation(tolerances.distribution);
+        let v = p.get(design) + t * z;
+        p.set(&mut d, v);
+        values.push(v);
+    }
+    (d, values)
 }
 
 #[cfg(test)]

@@ -264,6 +264,7 @@ pub fn default_bounds(p: &Param, design: &Design) -> (f64, f64) {
         }
         Param::Scalar(Scalar::Gamma) => (0.5, 0.95),
         Param::Scalar(Scalar::KTheta) => (0.5, 5.0),
+        Param::Scalar(Scalar::FilmThicknessUm) => (v / 10.0, v * 10.0),
         Param::Part { key, .. } if key.ends_with("_deg") => (-44.0, 44.0),
         Param::Part { key, .. } if *key == "ln_um" => {
             (v - 10.0 * v.abs().max(1.0), v + 10.0 * v.abs().max(1.0))

@@ -27,43 +27,9 @@ use crate::plot::{palette, Band, Figure, LegendPlace, Panel, Rule, Series};
 use std::fmt::Write as _;
 use std::io::{self, Write};
 
-pub use crate::design::tolerances::{Distribution, TolError, Tolerance, Tolerances, TRUNCATION_SD};
-
-/// The random stream of one Monte Carlo sample: [`crate::random::stream`]`(seed, index)`,
-/// with the two deviations a tolerance can ask for.
-#[derive(Debug, Clone)]
-pub struct Rng(crate::random::Xoshiro256PlusPlus);
-
-impl Rng {
-    /// The stream of sample `index` under `seed`.
-    pub fn for_sample(seed: u64, index: u64) -> Rng {
-        Rng(crate::random::stream(seed, index))
-    }
-
-    /// The next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        use crate::random::Rng as _;
-        self.0.next_u64()
-    }
-
-    /// Standard normal (rand_distr's ziggurat), redrawn beyond ±`limit`.
-    pub fn normal_truncated(&mut self, limit: f64) -> f64 {
-        crate::random::normal_truncated(&mut self.0, limit)
-    }
-
-    /// One deviation in tolerances: normal (truncated at ±[`TRUNCATION_SD`]) or uniform
-    /// on [-1, 1).
-    pub fn deviation(&mut self, d: Distribution) -> f64 {
-        use crate::random::Distribution as _;
-        match d {
-            Distribution::Normal => self.normal_truncated(TRUNCATION_SD),
-            Distribution::Uniform => {
-                let u: f64 = crate::random::StandardUniform.sample(&mut self.0);
-                2.0 * u - 1.0
-            }
-        }
-    }
-}
+pub use crate::design::tolerances::{
+    sample_design, Distribution, Rng, TolError, Tolerance, Tolerances, TRUNCATION_SD,
+};
 
 /// One sampled device.
 #[derive(Debug, Clone, PartialEq)]
@@ -112,26 +78,6 @@ pub struct Variation {
     pub nominal: Result<Analysis, SolveError>,
     /// Every sample, in index order.
     pub samples: Vec<Sample>,
-}
-
-/// The design of sample `index`, and the values drawn.
-pub fn sample_design(
-    design: &Design,
-    tolerances: &Tolerances,
-    targets: &[(Param, f64)],
-    seed: u64,
-    index: usize,
-) -> (Design, Vec<f64>) {
-    let mut rng = Rng::for_sample(seed, index as u64);
-    let mut d = design.clone();
-    let mut values = Vec::with_capacity(targets.len());
-    for (p, t) in targets {
-        let z = rng.deviation(tolerances.distribution);
-        let v = p.get(design) + t * z;
-        p.set(&mut d, v);
-        values.push(v);
-    }
-    (d, values)
 }
 
 fn analyse_design(d: &Design, grid_step_um: f64) -> Result<Analysis, SolveError> {
