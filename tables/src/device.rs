@@ -13,6 +13,41 @@ use crate::design::{Design, ModelKind};
 use crate::path::{follow, BranchCurve, BranchModel, Halves, SolvedPath};
 use crate::solver::{check_finite, linspace, part_error, CurvePoint, PartName, SolveError};
 
+/// The walk of both models' fast paths from `from_x` to `x`: steps of at most
+/// `max_step_um`, a step's length doubled (up to `max_step_um`) after it is taken and
+/// halved after it is refused, until a refused step is no longer than `min_step_um`.
+/// `step(target)` tries the step from the last point taken (which the caller keeps) to
+/// `target` and gives its point, or why it is refused; the walk gives the last step's
+/// point at `x`, or the target and reason of the step it gave up at.
+pub(crate) fn halving_walk<T, W>(
+    from_x: f64,
+    x: f64,
+    max_step_um: f64,
+    min_step_um: f64,
+    mut step: impl FnMut(f64) -> Result<T, W>,
+) -> Result<T, (f64, W)> {
+    let (mut at, mut h) = (from_x, max_step_um);
+    loop {
+        let remaining = x - at;
+        let target = if remaining.abs() <= h {
+            x
+        } else {
+            at + h * remaining.signum()
+        };
+        match step(target) {
+            Ok(point) => {
+                if target == x {
+                    return Ok(point);
+                }
+                at = target;
+                h = (h * 2.0).min(max_step_um);
+            }
+            Err(_) if h > min_step_um => h *= 0.5,
+            Err(why) => return Err((target, why)),
+        }
+    }
+}
+
 /// A part of the half model, whichever model solves it: [`crate::model::Part`] or
 /// [`crate::beam::BeamPart`].
 pub trait DevicePart {

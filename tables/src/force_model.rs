@@ -193,37 +193,76 @@ impl CurvePoint for ModelPoint {
     }
 }
 
+/// How a model's own points stand among [`ModelPoint`]s: the one difference between the
+/// two arms of every method of [`Model`].
+trait OwnPoint: Sized {
+    /// The point as a [`ModelPoint`].
+    fn wrap(self) -> ModelPoint;
+    /// The point, when `p` is this model's.
+    fn own(p: &ModelPoint) -> Option<&Self>;
+}
+
+impl OwnPoint for DevicePoint {
+    fn wrap(self) -> ModelPoint {
+        ModelPoint::Prbm(self)
+    }
+    fn own(p: &ModelPoint) -> Option<&Self> {
+        match p {
+            ModelPoint::Prbm(p) => Some(p),
+            ModelPoint::Beam(_) => None,
+        }
+    }
+}
+
+impl OwnPoint for BeamPoint {
+    fn wrap(self) -> ModelPoint {
+        ModelPoint::Beam(Box::new(self))
+    }
+    fn own(p: &ModelPoint) -> Option<&Self> {
+        match p {
+            ModelPoint::Beam(p) => Some(p),
+            ModelPoint::Prbm(_) => None,
+        }
+    }
+}
+
+/// `$body` with `$d` bound to the model's device, whichever it is: each method of
+/// [`Model`] is written once, for both.
+macro_rules! on_device {
+    ($model:expr, $d:ident => $body:expr) => {
+        match $model {
+            Model::Prbm($d) => $body,
+            Model::Beam($d) => $body,
+        }
+    };
+}
+
+/// The refusal to continue a point or path of the other model.
+fn other_model(x_um: f64, what: &str) -> SolveError {
+    SolveError {
+        x_um,
+        part: PartName::Upper,
+        reason: format!("a {what} of the other model cannot be continued"),
+    }
+}
+
 impl ForceModel for Model {
     type Point = ModelPoint;
     fn design(&self) -> &Design {
-        match self {
-            Model::Prbm(d) => &d.design,
-            Model::Beam(d) => &d.design,
-        }
+        on_device!(self, d => d.design())
     }
     fn kind(&self) -> ModelKind {
-        match self {
-            Model::Prbm(_) => ModelKind::Prbm,
-            Model::Beam(_) => ModelKind::Beam,
-        }
+        on_device!(self, d => d.kind())
     }
     fn loading_path(&self, xs: &[f64]) -> Result<SolvedPath<ModelPoint>, SolveError> {
-        Ok(match self {
-            Model::Prbm(d) => map_path(d.loading_path(xs)?, ModelPoint::Prbm),
-            Model::Beam(d) => map_path(d.loading_path(xs)?, |p| ModelPoint::Beam(Box::new(p))),
-        })
+        on_device!(self, d => Ok(map_path(d.loading_path(xs)?, OwnPoint::wrap)))
     }
     fn return_path(
         &self,
         xs: &[f64],
         from_um: (f64, f64),
     ) -> Result<SolvedPath<ModelPoint>, SolveError> {
-        Ok(match self {
-            Model::Prbm(d) => map_path(d.return_path(xs, from_um)?, ModelPoint::Prbm),
-            Model::Beam(d) => map_path(d.return_path(xs, from_um)?, |p| {
-                ModelPoint::Beam(Box::new(p))
-            }),
-        })
+        on_device!(self, d => Ok(map_path(d.return_path(xs, from_um)?, OwnPoint::wrap)))
     }
     fn return_path_after(
         &self,
@@ -231,30 +270,9 @@ impl ForceModel for Model {
         xs: &[f64],
         from_um: (f64, f64),
     ) -> Result<SolvedPath<ModelPoint>, SolveError> {
-        let other = || SolveError {
-            x_um: 0.0,
-            part: PartName::Upper,
-            reason: "a path of the other model cannot be continued".into(),
-        };
-        Ok(match self {
-            Model::Prbm(d) => {
-                let own = unmap_path(loading, |p| match p {
-                    ModelPoint::Prbm(p) => Some(*p),
-                    ModelPoint::Beam(_) => None,
-                })
-                .ok_or_else(other)?;
-                map_path(d.return_path_after(&own, xs, from_um)?, ModelPoint::Prbm)
-            }
-            Model::Beam(d) => {
-                let own = unmap_path(loading, |p| match p {
-                    ModelPoint::Beam(p) => Some((**p).clone()),
-                    ModelPoint::Prbm(_) => None,
-                })
-                .ok_or_else(other)?;
-                map_path(d.return_path_after(&own, xs, from_um)?, |p| {
-                    ModelPoint::Beam(Box::new(p))
-                })
-            }
+        on_device!(self, d => {
+            let own = unmap_path(loading, OwnPoint::own).ok_or_else(|| other_model(0.0, "path"))?;
+            Ok(map_path(d.return_path_after(&own, xs, from_um)?, OwnPoint::wrap))
         })
     }
     fn branches(
@@ -262,44 +280,21 @@ impl ForceModel for Model {
         xs: &[f64],
         starts: Option<(f64, f64)>,
     ) -> Result<Vec<BranchCurve<ModelPoint>>, SolveError> {
-        let map = |b: BranchCurve<_>, f: &dyn Fn(_) -> ModelPoint| BranchCurve {
-            label: b.label,
-            stable: b.stable,
-            points: b.points.into_iter().map(f).collect(),
-        };
-        Ok(match self {
-            Model::Prbm(d) => d
-                .branches(xs, starts)?
-                .into_iter()
-                .map(|b| map(b, &ModelPoint::Prbm))
-                .collect(),
-            Model::Beam(d) => d
-                .branches(xs, starts)?
-                .into_iter()
-                .map(|b| BranchCurve {
-                    label: b.label,
-                    stable: b.stable,
-                    points: b
-                        .points
-                        .into_iter()
-                        .map(|p| ModelPoint::Beam(Box::new(p)))
-                        .collect(),
-                })
-                .collect(),
-        })
+        on_device!(self, d => Ok(d
+            .branches(xs, starts)?
+            .into_iter()
+            .map(|b| BranchCurve {
+                label: b.label,
+                stable: b.stable,
+                points: b.points.into_iter().map(OwnPoint::wrap).collect(),
+            })
+            .collect()))
     }
     fn solve_from(&self, from: &ModelPoint, x: f64) -> Result<ModelPoint, SolveError> {
-        match (self, from) {
-            (Model::Prbm(d), ModelPoint::Prbm(p)) => Ok(ModelPoint::Prbm(d.solve_from(p, x)?)),
-            (Model::Beam(d), ModelPoint::Beam(p)) => {
-                Ok(ModelPoint::Beam(Box::new(d.solve_from(p, x)?)))
-            }
-            _ => Err(SolveError {
-                x_um: x,
-                part: PartName::Upper,
-                reason: "a point of the other model cannot be continued".into(),
-            }),
-        }
+        on_device!(self, d => {
+            let from = OwnPoint::own(from).ok_or_else(|| other_model(x, "point"))?;
+            Ok(d.solve_from(from, x)?.wrap())
+        })
     }
 }
 
@@ -323,12 +318,16 @@ fn map_path<P>(p: SolvedPath<P>, f: impl Fn(P) -> ModelPoint) -> SolvedPath<Mode
 
 /// The points of a path of [`ModelPoint`]s as one model's (`None` when one is the other
 /// model's); its snaps are not needed to continue it and are left out.
-fn unmap_path<P>(
+fn unmap_path<P: Clone>(
     p: &SolvedPath<ModelPoint>,
-    f: impl Fn(&ModelPoint) -> Option<P>,
+    f: impl Fn(&ModelPoint) -> Option<&P>,
 ) -> Option<SolvedPath<P>> {
     Some(SolvedPath {
-        points: p.points.iter().map(f).collect::<Option<Vec<P>>>()?,
+        points: p
+            .points
+            .iter()
+            .map(|q| f(q).cloned())
+            .collect::<Option<Vec<P>>>()?,
         snaps: Vec::new(),
     })
 }

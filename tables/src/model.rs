@@ -15,7 +15,7 @@
 //! Units: um, uN, pJ, radians. E is carried in uN/um^2 (1 GPa = 1000 uN/um^2).
 
 use crate::design::{Design, ModelKind, PartGeometry};
-use crate::device::{DevicePart, HalfPart, TwoPart, TwoPartPoint};
+use crate::device::{halving_walk, DevicePart, HalfPart, TwoPart, TwoPartPoint};
 use crate::fold::{Equilibria, Eval};
 use crate::path::{BranchModel, Stop};
 /// The solver's vocabulary, first named here ([`crate::solver`]).
@@ -461,20 +461,13 @@ fn march(part: &Part, cur: &mut Cursor, x: f64) -> Result<PartState, String> {
         *cur = Cursor::from_state(x, &s);
         return Ok(s);
     }
-    let mut h = MAX_STEP_UM;
-    loop {
-        let remaining = x - cur.x;
-        let target = if remaining.abs() <= h {
-            x
-        } else {
-            cur.x + h * remaining.signum()
-        };
+    halving_walk(cur.x, x, MAX_STEP_UM, FAST_MIN_STEP_UM, |target| {
         let dx = target - cur.x;
         // Second order: the tangent, and its change over the step that reached `cur`.
         let guess: [f64; 2] = std::array::from_fn(|i| {
             cur.theta[i] + (cur.dtheta_dx[i] + 0.5 * cur.d2theta_dx2[i] * dx) * dx
         });
-        let why = match part.newton(guess, target) {
+        match part.newton(guess, target) {
             // The step must be consistent with the tangents at both of its ends (the
             // trapezoid rule): on one smooth branch the mismatch is O(step^3) and
             // vanishes as the step is halved; a minimum on another branch (a part
@@ -482,24 +475,16 @@ fn march(part: &Part, cur: &mut Cursor, x: f64) -> Result<PartState, String> {
             Ok(mut s) if branch_mismatch(cur, &s, dx) < BRANCH_TOL_RAD => {
                 s.d2theta_dx2 = std::array::from_fn(|i| (s.dtheta_dx[i] - cur.dtheta_dx[i]) / dx);
                 *cur = Cursor::from_state(target, &s);
-                if target == x {
-                    return Ok(s);
-                }
-                h = (h * 2.0).min(MAX_STEP_UM);
-                continue;
+                Ok(s)
             }
-            Ok(s) => StepRefused::Jump(
+            Ok(s) => Err(StepRefused::Jump(
                 [s.theta[0] - cur.theta[0], s.theta[1] - cur.theta[1]],
                 target,
-            ),
-            Err(r) => StepRefused::Newton(r),
-        };
-        if h > FAST_MIN_STEP_UM {
-            h *= 0.5;
-        } else {
-            return Err(why.to_string());
+            )),
+            Err(r) => Err(StepRefused::Newton(r)),
         }
-    }
+    })
+    .map_err(|(_, why)| why.to_string())
 }
 
 impl Equilibria for Part {

@@ -7,6 +7,7 @@
 
 use super::block::{Factor, System};
 use super::element::{Assembly, BeamChain, ChainState, TipSupport};
+use crate::device::halving_walk;
 use crate::fold::{arc_step_budget, Equilibria, Eval, Lu};
 use crate::path::{BranchModel, Stop};
 
@@ -174,39 +175,29 @@ impl BeamChain {
             return Ok(from.clone());
         }
         let mut cur = from.clone();
-        let mut h = MAX_STEP_UM;
         let mut guess = vec![[0.0; 3]; self.nodes.len()];
-        loop {
-            let remaining = x - cur.x_um;
-            let target = if remaining.abs() <= h {
-                x
-            } else {
-                cur.x_um + h * remaining.signum()
-            };
+        let walk = halving_walk(from.x_um, x, MAX_STEP_UM, h_min, |target| {
             let dx = target - cur.x_um;
             for ((g, d), r) in guess.iter_mut().zip(&cur.displacement).zip(&cur.rate) {
                 for q in 0..3 {
                     g[q] = d[q] + r[q] * dx;
                 }
             }
-            let why = match self.relax(&guess, target) {
+            match self.relax(&guess, target) {
                 Ok(s) if self.on_path(&guess, &s, dx) => {
                     cur = s;
-                    if target == x {
-                        return Ok(cur);
-                    }
-                    h = (h * 2.0).min(MAX_STEP_UM);
-                    continue;
+                    Ok(())
                 }
-                Ok(_) => "the branch of minima is lost: the equilibrium jumps away from the path"
-                    .to_string(),
-                Err(r) => r,
-            };
-            if h > h_min {
-                h *= 0.5;
-            } else {
-                return Err((cur, target, why));
+                Ok(_) => Err(
+                    "the branch of minima is lost: the equilibrium jumps away from the path"
+                        .to_string(),
+                ),
+                Err(r) => Err(r),
             }
+        });
+        match walk {
+            Ok(()) => Ok(cur),
+            Err((target, why)) => Err((cur, target, why)),
         }
     }
 
