@@ -561,6 +561,24 @@ fn write_file(path: &Path, bytes: &[u8], what: &str) -> Result<(), Failure> {
 }
 
 fn curve_cmd(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome {
+    check_curve_args(a)?;
+    let design = load(&a.design)?;
+    let model = model_of(&design, err);
+    let xs = crate::model::linspace(a.from_um, a.to_um, a.points);
+    let mut buf = io::BufWriter::new(out);
+    if a.path == "all" {
+        let starts = outer_states(&design, &model)?;
+        write_branches_csv(&mut buf, &model.branches(&xs, starts)?)?;
+    } else {
+        let path = curve_path(a, &design, &model, &xs)?;
+        write_path_csv(&mut buf, &path, (a.from_um, a.to_um))?;
+    }
+    buf.flush()?;
+    Ok(EXIT_OK)
+}
+
+/// The refusals of `dttm curve`'s range and point count.
+fn check_curve_args(a: &CurveArgs) -> Result<(), Failure> {
     if !a.from_um.is_finite() {
         return Err(Failure::Usage(format!(
             "--from-um must be a finite number of um, found {}",
@@ -598,53 +616,70 @@ fn curve_cmd(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
             a.points
         )));
     }
-    let design = load(&a.design)?;
-    let model = model_of(&design, err);
-    let xs = crate::model::linspace(a.from_um, a.to_um, a.points);
-    let mut buf = io::BufWriter::new(out);
-    if a.path == "all" {
-        let starts = outer_states(&design, &model)?;
-        let branches = model.branches(&xs, starts)?;
-        writeln!(
-            buf,
-            "x_um,force_uN,energy_pJ,stiffness_uN_per_um,branch,stability"
-        )?;
-        for b in &branches {
-            for p in &b.points {
-                writeln!(
-                    buf,
-                    "{:.6},{:.9},{:.9},{:.9},{},{}",
-                    p.x_um(),
-                    p.force_un(),
-                    p.energy_pj(),
-                    p.stiffness_un_per_um(),
-                    b.label,
-                    if b.stable { "stable" } else { "unstable" }
-                )?;
-            }
+    Ok(())
+}
+
+/// `--path all`: every branch, one row per point with its branch and stability.
+fn write_branches_csv(
+    buf: &mut dyn Write,
+    branches: &[crate::path::BranchCurve<crate::force_model::ModelPoint>],
+) -> Result<(), Failure> {
+    writeln!(
+        buf,
+        "x_um,force_uN,energy_pJ,stiffness_uN_per_um,branch,stability"
+    )?;
+    for b in branches {
+        for p in &b.points {
+            writeln!(
+                buf,
+                "{:.6},{:.9},{:.9},{:.9},{},{}",
+                p.x_um(),
+                p.force_un(),
+                p.energy_pj(),
+                p.stiffness_un_per_um(),
+                b.label,
+                if b.stable { "stable" } else { "unstable" }
+            )?;
         }
-        buf.flush()?;
-        return Ok(EXIT_OK);
     }
-    let path = if a.path == "return" {
-        match outer_states(&design, &model)? {
-            Some(starts) => model.return_path(&xs, starts)?,
-            None => {
-                let analysis = analyse(&model)?;
-                return Err(Failure::NotTristable(format!(
-                    "{}; the return path starts at the outer stable states, and it has none \
-                     off center",
-                    not_tristable_sentence(&design, &analysis)
-                )));
-            }
+    Ok(())
+}
+
+/// The loading path, or with `--path return` the return path (refused on a device with
+/// no outer stable states).
+fn curve_path(
+    a: &CurveArgs,
+    design: &Design,
+    model: &Model,
+    xs: &[f64],
+) -> Result<crate::path::SolvedPath<crate::force_model::ModelPoint>, Failure> {
+    if a.path != "return" {
+        return Ok(model.loading_path(xs)?);
+    }
+    match outer_states(design, model)? {
+        Some(starts) => Ok(model.return_path(xs, starts)?),
+        None => {
+            let analysis = analyse(model)?;
+            Err(Failure::NotTristable(format!(
+                "{}; the return path starts at the outer stable states, and it has none \
+                 off center",
+                not_tristable_sentence(design, &analysis)
+            )))
         }
-    } else {
-        model.loading_path(&xs)?
-    };
+    }
+}
+
+/// One path as CSV: with a `snap` column, and each snap within `range` as its before
+/// and after rows, when it has any.
+fn write_path_csv(
+    buf: &mut dyn Write,
+    path: &crate::path::SolvedPath<crate::force_model::ModelPoint>,
+    (from_um, to_um): (f64, f64),
+) -> Result<(), Failure> {
     let snaps: Vec<_> = path
         .snaps
         .iter()
-        .filter(|s| s.x_um >= a.from_um && s.x_um <= a.to_um)
+        .filter(|s| s.x_um >= from_um && s.x_um <= to_um)
         .collect();
     let row = |buf: &mut dyn Write, p: &crate::force_model::ModelPoint| {
         write!(
@@ -675,7 +710,7 @@ fn curve_cmd(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
     if snaps.is_empty() {
         writeln!(buf, "x_um,force_uN,energy_pJ,stiffness_uN_per_um")?;
         for p in &path.points {
-            row(&mut buf, p)?;
+            row(buf, p)?;
             writeln!(buf)?;
         }
     } else {
@@ -683,24 +718,23 @@ fn curve_cmd(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
         let mut k = 0;
         for p in &path.points {
             while k < snaps.len() && snaps[k].x_um < p.x_um() {
-                fold_row(&mut buf, &snaps[k].before)?;
+                fold_row(buf, &snaps[k].before)?;
                 writeln!(buf, ",{} snaps (before)", part_word(snaps[k].part))?;
-                row(&mut buf, &snaps[k].after)?;
+                row(buf, &snaps[k].after)?;
                 writeln!(buf, ",{} snaps (after)", part_word(snaps[k].part))?;
                 k += 1;
             }
-            row(&mut buf, p)?;
+            row(buf, p)?;
             writeln!(buf, ",")?;
         }
         for s in &snaps[k..] {
-            fold_row(&mut buf, &s.before)?;
+            fold_row(buf, &s.before)?;
             writeln!(buf, ",{} snaps (before)", part_word(s.part))?;
-            row(&mut buf, &s.after)?;
+            row(buf, &s.after)?;
             writeln!(buf, ",{} snaps (after)", part_word(s.part))?;
         }
     }
-    buf.flush()?;
-    Ok(EXIT_OK)
+    Ok(())
 }
 
 /// `upper` or `lower`.

@@ -640,6 +640,17 @@ impl Panel {
             f.left, f.top, f.width, f.height
         );
         let _ = writeln!(out, r#"<g class="panel" id="panel-{index}">"#);
+        self.render_grid(out, &map, &xt, &yt);
+        self.render_contents(out, &map, &clip);
+        self.render_markers(out, &map);
+        self.render_axes(out, &map, &xt, &yt, show_x);
+        self.render_legend(out, index, f);
+        let _ = writeln!(out, "</g>");
+    }
+
+    /// The plot area's background and grid lines.
+    fn render_grid(&self, out: &mut String, map: &Map, xt: &Ticks, yt: &Ticks) {
+        let f = map.f;
         // Plot area and grid.
         let _ = writeln!(
             out,
@@ -660,10 +671,14 @@ impl Panel {
             r#"<path d="{grid}" stroke="{}" stroke-width="1" fill="none"/>"#,
             palette::GRID
         );
+    }
 
+    /// What the plot area clips: bands, zero lines, rules and series.
+    fn render_contents(&self, out: &mut String, map: &Map, clip: &str) {
+        let (f, xr, yr) = (map.f, map.x, map.y);
         let _ = writeln!(out, r#"<g clip-path="url(#{clip})">"#);
         for b in &self.bands {
-            b.render(out, &map);
+            b.render(out, map);
         }
         if self.y_axis.zero_line && yr.0 < 0.0 && yr.1 > 0.0 {
             let py = map.py(0.0);
@@ -684,13 +699,17 @@ impl Panel {
             );
         }
         for r in &self.rules {
-            r.render(out, &map);
+            r.render(out, map);
         }
         for s in &self.series {
-            s.render(out, &map);
+            s.render(out, map);
         }
         let _ = writeln!(out, "</g>");
+    }
 
+    /// The markers within the ranges, then their labels.
+    fn render_markers(&self, out: &mut String, map: &Map) {
+        let (xr, yr) = (map.x, map.y);
         for m in &self.markers {
             if m.x.is_finite()
                 && m.y.is_finite()
@@ -704,10 +723,15 @@ impl Panel {
         }
         for m in &self.markers {
             if !m.label.is_empty() && m.x >= xr.0 && m.x <= xr.1 && m.y >= yr.0 && m.y <= yr.1 {
-                m.render_label(out, &map);
+                m.render_label(out, map);
             }
         }
+    }
 
+    /// The frame, the ticks and their labels, the axes' titles (the x axis' only when
+    /// `show_x`).
+    fn render_axes(&self, out: &mut String, map: &Map, xt: &Ticks, yt: &Ticks, show_x: bool) {
+        let f = map.f;
         // Axes: a light frame, ticks outside, labels.
         let _ = writeln!(
             out,
@@ -768,8 +792,6 @@ impl Panel {
             palette::INK,
             esc(&self.y_axis.label)
         );
-        self.render_legend(out, index, f);
-        let _ = writeln!(out, "</g>");
     }
 
     fn render_legend(&self, out: &mut String, index: usize, f: Frame) {

@@ -393,6 +393,15 @@ impl Variation {
     /// give the same text.
     pub fn summary(&self) -> String {
         let mut s = String::new();
+        self.summary_tolerances(&mut s);
+        let tri = self.summary_counts(&mut s);
+        self.summary_stats(&mut s, tri);
+        self.summary_robust_windows(&mut s);
+        s
+    }
+
+    /// The summary's head: what was drawn, and how.
+    fn summary_tolerances(&self, s: &mut String) {
         let n = self.samples.len();
         let _ = writeln!(
             s,
@@ -414,6 +423,11 @@ impl Variation {
                 t.param.get(&self.design)
             );
         }
+    }
+
+    /// How many devices are tristable (returned), and what the others are.
+    fn summary_counts(&self, s: &mut String) -> usize {
+        let n = self.samples.len();
         let counts = self.counts();
         let tri: usize = counts
             .iter()
@@ -441,6 +455,11 @@ impl Variation {
                 let _ = writeln!(s, "  first solver failure, sample {}: {e}", first.index);
             }
         }
+        tri
+    }
+
+    /// The statistics of every quantity over the `tri` tristable devices.
+    fn summary_stats(&self, s: &mut String, tri: usize) {
         let _ = writeln!(
             s,
             "\nOver the {tri} tristable devices (forces: whole device, uN, positive upwards):"
@@ -479,6 +498,10 @@ impl Variation {
                 }
             }
         }
+    }
+
+    /// The robust windows against the nominal ones.
+    fn summary_robust_windows(&self, s: &mut String) {
         let rw = self.robust_windows();
         let nominal_ts = self
             .nominal
@@ -534,7 +557,6 @@ impl Variation {
                 rw.not_tristable, rw.failed
             );
         }
-        s
     }
 
     /// Per-sample CSV: `index`, the drawn values (one column per drawn parameter), then
@@ -559,83 +581,6 @@ impl Variation {
     /// values and the robust windows marked.
     pub fn figure(&self) -> Figure {
         let rw = self.robust_windows();
-        let nominal = |q: Quantity| self.nominal.as_ref().ok().and_then(|a| q.of(a));
-        let hist_panel = |x_label: &str, qs: &[(Quantity, &str, f64)]| -> Panel {
-            let sets: Vec<Vec<f64>> = qs
-                .iter()
-                .map(|(q, _, sign)| self.values(*q).iter().map(|v| v * sign).collect())
-                .collect();
-            let all: Vec<f64> = sets.iter().flatten().copied().collect();
-            let mut p = Panel::new(x_label, "devices").legend(LegendPlace::Above);
-            let (lo, hi) = all
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
-                    (a.min(v), b.max(v))
-                });
-            if !(lo.is_finite() && hi.is_finite()) {
-                return p;
-            }
-            let bins = 40usize;
-            let width = if hi > lo {
-                (hi - lo) / bins as f64
-            } else {
-                lo.abs().max(1.0) * 1e-3
-            };
-            // A mirrored histogram: the first quantity's bars up from zero, the second's
-            // down, each in its own colour: two sets that coincide still read as two.
-            let mut tallest = [0usize; 2];
-            for (k, (((q, label, sign), set), colour)) in
-                qs.iter().zip(&sets).zip(palette::CYCLE).enumerate()
-            {
-                let mut counts = vec![0usize; bins];
-                for v in set {
-                    let i = (((v - lo) / width).floor() as usize).min(bins - 1);
-                    counts[i] += 1;
-                }
-                let down = k % 2 == 1;
-                let t = &mut tallest[usize::from(down)];
-                *t = (*t).max(counts.iter().copied().max().unwrap_or(0));
-                let pts: Vec<(f64, f64)> = counts
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, c)| **c > 0)
-                    .map(|(i, c)| {
-                        let n = *c as f64;
-                        (lo + (i as f64 + 0.5) * width, if down { -n } else { n })
-                    })
-                    .collect();
-                let label = if qs.len() > 1 {
-                    format!("{label} ({})", if down { "below" } else { "above" })
-                } else {
-                    label.to_string()
-                };
-                p = p.series(Series::bars(label, pts, width * 0.92, colour));
-                if let Some(v) = nominal(*q) {
-                    p = p.rule(Rule::vertical(v * sign, colour));
-                }
-            }
-            let room = |n: usize| (n as f64 * 1.15).ceil().max(1.0);
-            let lo_y = if qs.len() > 1 { -room(tallest[1]) } else { 0.0 };
-            p.y_magnitude_labels()
-                .y_whole_ticks()
-                .y_range(lo_y, room(tallest[0]))
-        };
-        let window_panel = |from: State, to: State, qmin: Quantity, qmax: Quantity| {
-            let mut p = hist_panel(
-                &format!("{from} \u{2192} {to} window bounds, whole-device force (\u{b5}N)"),
-                &[(qmin, "lower bound", 1.0), (qmax, "upper bound", 1.0)],
-            );
-            if let Some(w) = rw.get(from, to) {
-                if let (Some(a), Some(b)) = (w.force_min_un, w.force_max_un) {
-                    if a < b {
-                        p = p.band(Band::vertical(a, b, palette::GREEN).label("robust window"));
-                    } else {
-                        p = p.rule(Rule::vertical(a, palette::RED).label("robust window EMPTY"));
-                    }
-                }
-            }
-            p
-        };
         let counts = self.counts();
         Figure::new(format!(
             "Process variation of \"{}\": {} devices",
@@ -655,14 +600,14 @@ impl Variation {
         ))
         .footer("dttm variation")
         .size(960.0, 200.0)
-        .panel(hist_panel(
+        .panel(self.histogram_panel(
             "stable position (\u{b5}m); down shown as \u{2212}D",
             &[
                 (Quantity::UpUm, "up U", 1.0),
                 (Quantity::DownUm, "down \u{2212}D", -1.0),
             ],
         ))
-        .panel(hist_panel(
+        .panel(self.histogram_panel(
             "switching threshold from center, whole-device force (\u{b5}N); down shown negated",
             &[
                 (Quantity::ThresholdCenterUp, "center \u{2192} up", 1.0),
@@ -673,25 +618,115 @@ impl Variation {
                 ),
             ],
         ))
-        .panel(window_panel(
+        .panel(self.window_panel(
+            &rw,
             State::Up,
             State::Center,
             Quantity::UpCenterMin,
             Quantity::UpCenterMax,
         ))
-        .panel(window_panel(
+        .panel(self.window_panel(
+            &rw,
             State::Down,
             State::Center,
             Quantity::DownCenterMin,
             Quantity::DownCenterMax,
         ))
-        .panel(hist_panel(
+        .panel(self.histogram_panel(
             "return window width (\u{b5}N)",
             &[
                 (Quantity::UpCenterWidth, "up \u{2192} center", 1.0),
                 (Quantity::DownCenterWidth, "down \u{2192} center", 1.0),
             ],
         ))
+    }
+
+    /// A panel of histograms of one or two quantities (each value times its sign), the
+    /// second mirrored below the axis, with the nominal device's values as rules.
+    fn histogram_panel(&self, x_label: &str, qs: &[(Quantity, &str, f64)]) -> Panel {
+        let sets: Vec<Vec<f64>> = qs
+            .iter()
+            .map(|(q, _, sign)| self.values(*q).iter().map(|v| v * sign).collect())
+            .collect();
+        let all: Vec<f64> = sets.iter().flatten().copied().collect();
+        let mut p = Panel::new(x_label, "devices").legend(LegendPlace::Above);
+        let (lo, hi) = all
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
+        if !(lo.is_finite() && hi.is_finite()) {
+            return p;
+        }
+        let bins = 40usize;
+        let width = if hi > lo {
+            (hi - lo) / bins as f64
+        } else {
+            lo.abs().max(1.0) * 1e-3
+        };
+        // A mirrored histogram: the first quantity's bars up from zero, the second's
+        // down, each in its own colour: two sets that coincide still read as two.
+        let mut tallest = [0usize; 2];
+        for (k, (((q, label, sign), set), colour)) in
+            qs.iter().zip(&sets).zip(palette::CYCLE).enumerate()
+        {
+            let mut counts = vec![0usize; bins];
+            for v in set {
+                let i = (((v - lo) / width).floor() as usize).min(bins - 1);
+                counts[i] += 1;
+            }
+            let down = k % 2 == 1;
+            let t = &mut tallest[usize::from(down)];
+            *t = (*t).max(counts.iter().copied().max().unwrap_or(0));
+            let pts: Vec<(f64, f64)> = counts
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| **c > 0)
+                .map(|(i, c)| {
+                    let n = *c as f64;
+                    (lo + (i as f64 + 0.5) * width, if down { -n } else { n })
+                })
+                .collect();
+            let label = if qs.len() > 1 {
+                format!("{label} ({})", if down { "below" } else { "above" })
+            } else {
+                label.to_string()
+            };
+            p = p.series(Series::bars(label, pts, width * 0.92, colour));
+            if let Some(v) = self.nominal.as_ref().ok().and_then(|a| q.of(a)) {
+                p = p.rule(Rule::vertical(v * sign, colour));
+            }
+        }
+        let room = |n: usize| (n as f64 * 1.15).ceil().max(1.0);
+        let lo_y = if qs.len() > 1 { -room(tallest[1]) } else { 0.0 };
+        p.y_magnitude_labels()
+            .y_whole_ticks()
+            .y_range(lo_y, room(tallest[0]))
+    }
+
+    /// The histograms of a transition's window bounds, with its robust window.
+    fn window_panel(
+        &self,
+        rw: &RobustWindows,
+        from: State,
+        to: State,
+        qmin: Quantity,
+        qmax: Quantity,
+    ) -> Panel {
+        let mut p = self.histogram_panel(
+            &format!("{from} \u{2192} {to} window bounds, whole-device force (\u{b5}N)"),
+            &[(qmin, "lower bound", 1.0), (qmax, "upper bound", 1.0)],
+        );
+        if let Some(w) = rw.get(from, to) {
+            if let (Some(a), Some(b)) = (w.force_min_un, w.force_max_un) {
+                if a < b {
+                    p = p.band(Band::vertical(a, b, palette::GREEN).label("robust window"));
+                } else {
+                    p = p.rule(Rule::vertical(a, palette::RED).label("robust window EMPTY"));
+                }
+            }
+        }
+        p
     }
 }
 
