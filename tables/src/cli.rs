@@ -197,7 +197,7 @@ struct TableArgs {
     /// Emit robust windows beside the nominal curve (`DeviceTable::robust_windows`, used
     /// by dttm-core's open loop): a Monte Carlo over the tolerances (the design file's
     /// [tolerances] and --tol, as for `dttm variation`) intersects the force windows of
-    /// every sampled device.
+    /// every sampled device (--samples and --seed set it).
     #[arg(long)]
     robust: bool,
     /// With --robust: a tolerance KEY=VALUE (repeatable; see `dttm variation --help`).
@@ -206,22 +206,8 @@ struct TableArgs {
     /// With --robust: shape of the deviations [default: the file's, else normal].
     #[arg(long, value_name = "normal|uniform", requires = "robust")]
     distribution: Option<String>,
-    /// With --robust: number of sampled devices.
-    #[arg(
-        long,
-        value_name = "N",
-        default_value_t = 1000,
-        allow_hyphen_values = true
-    )]
-    samples: usize,
-    /// With --robust: seed of the random streams.
-    #[arg(
-        long,
-        value_name = "S",
-        default_value_t = 1,
-        allow_hyphen_values = true
-    )]
-    seed: u64,
+    #[command(flatten)]
+    sampling: explore_cmds::SampleArgs,
 }
 
 /// Why a subcommand stopped; each maps to one exit status.
@@ -737,6 +723,25 @@ fn write_path_csv(
     Ok(())
 }
 
+/// `dttm check`'s list of equilibria under its title: one line each, x, kind, stiffness.
+fn write_equilibria(
+    out: &mut dyn Write,
+    title: &str,
+    equilibria: &[crate::analysis::Equilibrium],
+) -> io::Result<()> {
+    writeln!(out, "{title} (x um, kind, stiffness uN/um):")?;
+    for e in equilibria {
+        writeln!(
+            out,
+            "  {:+12.6}  {:<8}  {:+.4}",
+            e.x_um,
+            e.kind.as_str(),
+            e.stiffness_un_per_um
+        )?;
+    }
+    Ok(())
+}
+
 /// `upper` or `lower`.
 fn part_word(p: crate::model::PartName) -> &'static str {
     match p {
@@ -938,16 +943,7 @@ fn check_cmd(a: &CheckArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
             design.fingerprint(),
             design.model_kind
         )?;
-        writeln!(out, "equilibria (x um, kind, stiffness uN/um):")?;
-        for e in &analysis.equilibria {
-            writeln!(
-                out,
-                "  {:+12.6}  {:<8}  {:+.4}",
-                e.x_um,
-                e.kind.as_str(),
-                e.stiffness_un_per_um
-            )?;
-        }
+        write_equilibria(out, "equilibria", &analysis.equilibria)?;
         if !analysis.snaps.is_empty() {
             writeln!(
                 out,
@@ -972,16 +968,7 @@ fn check_cmd(a: &CheckArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
             }
         }
         if analysis.has_return_path() {
-            writeln!(out, "return-path equilibria (x um, kind, stiffness uN/um):")?;
-            for e in &analysis.return_equilibria {
-                writeln!(
-                    out,
-                    "  {:+12.6}  {:<8}  {:+.4}",
-                    e.x_um,
-                    e.kind.as_str(),
-                    e.stiffness_un_per_um
-                )?;
-            }
+            write_equilibria(out, "return-path equilibria", &analysis.return_equilibria)?;
             if let Some(t) = &analysis.tristable {
                 writeln!(
                     out,
@@ -1106,17 +1093,15 @@ fn robust_spec(
     design: &Design,
     err: &mut dyn Write,
 ) -> Result<crate::codegen::RobustSpec, Failure> {
-    use crate::explore::variation::{run, VariationOptions};
-    explore_cmds::check_samples(a.samples, design.model_kind)?;
-    let tol = explore_cmds::load_tolerances(&a.design, &a.tol, a.distribution.as_deref())?;
-    let options = VariationOptions {
-        samples: a.samples,
-        seed: a.seed,
-        ..VariationOptions::default()
-    };
-    let v = run(design, &tol, &options, &|| {}).map_err(|(key, reason)| {
-        Failure::Usage(format!("design \"{}\": key `{key}`: {reason}", design.name))
-    })?;
+    let (tol, options) = explore_cmds::monte_carlo(
+        &a.design,
+        design,
+        &a.tol,
+        a.distribution.as_deref(),
+        &a.sampling,
+        crate::explore::variation::VariationOptions::default().grid_step_um,
+    )?;
+    let v = explore_cmds::run_monte_carlo(design, &tol, &options, &|| {})?;
     let windows = v.robust_windows();
     let items: Vec<String> = tol
         .items
@@ -1127,13 +1112,13 @@ fn robust_spec(
         "tolerances ({}): {}; {} samples, seed {}",
         tol.distribution.meaning(),
         items.join(", "),
-        a.samples,
-        a.seed
+        options.samples,
+        options.seed
     );
     let _ = writeln!(
         err,
         "dttm: robust windows over {} of {} sampled devices (tristable); {provenance}",
-        windows.tristable, a.samples
+        windows.tristable, options.samples
     );
     for w in &windows.windows {
         let _ = writeln!(err, "dttm:   {w}");

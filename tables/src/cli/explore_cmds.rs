@@ -6,8 +6,9 @@
 
 use super::{check_outputs, default_path, load, write_file, DesignArg, Failure, Outcome, EXIT_OK};
 use crate::analysis::{COARSE_GRID_STEP_UM, GRID_STEP_UM};
-use crate::design::ModelKind;
+use crate::design::{Design, ModelKind};
 use crate::explore::map::{map_design, Axis, DesignMap};
+use crate::explore::variation::{Tolerances, Variation, VariationOptions};
 use clap::Args;
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -258,22 +259,8 @@ pub(super) struct VariationArgs {
     /// Shape of the deviations [default: the file's, else normal].
     #[arg(long, value_name = "normal|uniform")]
     distribution: Option<String>,
-    /// Number of sampled devices.
-    #[arg(
-        long,
-        value_name = "N",
-        default_value_t = 1000,
-        allow_hyphen_values = true
-    )]
-    samples: usize,
-    /// Seed of the random streams (the same seed and N give the same output).
-    #[arg(
-        long,
-        value_name = "S",
-        default_value_t = 1,
-        allow_hyphen_values = true
-    )]
-    seed: u64,
+    #[command(flatten)]
+    sampling: SampleArgs,
     /// Write one CSV row per sampled device to this file.
     #[arg(long, value_name = "FILE")]
     csv: Option<PathBuf>,
@@ -283,6 +270,62 @@ pub(super) struct VariationArgs {
     /// Grid step of the search for equilibria, um.
     #[arg(long, value_name = "UM", default_value_t = COARSE_GRID_STEP_UM, allow_hyphen_values = true)]
     grid_step_um: f64,
+}
+
+/// How many devices a Monte Carlo draws, and from which seed (`dttm variation`, `dttm
+/// table --robust`).
+#[derive(Args, Debug)]
+pub(super) struct SampleArgs {
+    /// Number of sampled devices of the Monte Carlo.
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 1000,
+        allow_hyphen_values = true
+    )]
+    pub(super) samples: usize,
+    /// Seed of the Monte Carlo's random streams (the same seed and N give the same
+    /// output).
+    #[arg(
+        long,
+        value_name = "S",
+        default_value_t = 1,
+        allow_hyphen_values = true
+    )]
+    pub(super) seed: u64,
+}
+
+/// A study's Monte Carlo before it runs: `--samples` checked for the design's model, its
+/// tolerances ([`load_tolerances`]) and its options.
+pub(super) fn monte_carlo(
+    file: &DesignArg,
+    design: &Design,
+    tol_options: &[String],
+    distribution: Option<&str>,
+    sampling: &SampleArgs,
+    grid_step_um: f64,
+) -> Result<(Tolerances, VariationOptions), Failure> {
+    check_samples(sampling.samples, design.model_kind)?;
+    let tol = load_tolerances(file, tol_options, distribution)?;
+    let options = VariationOptions {
+        samples: sampling.samples,
+        seed: sampling.seed,
+        grid_step_um,
+    };
+    Ok((tol, options))
+}
+
+/// Runs a study's Monte Carlo; tolerances that make an invalid device are a usage error
+/// naming the design and the key.
+pub(super) fn run_monte_carlo(
+    design: &Design,
+    tol: &Tolerances,
+    options: &VariationOptions,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Variation, Failure> {
+    crate::explore::variation::run(design, tol, options, progress).map_err(|(key, reason)| {
+        Failure::Usage(format!("design \"{}\": key `{key}`: {reason}", design.name))
+    })
 }
 
 /// The tolerances of a study: the design file's `[tolerances]`, then each `--tol`
@@ -328,24 +371,22 @@ pub(super) fn variation_cmd(
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> Outcome {
-    use crate::explore::variation::{run, VariationOptions};
     check_grid_step(a.grid_step_um)?;
     check_outputs(&[("--csv", a.csv.as_ref()), ("--plot", a.plot.as_ref())])?;
     let design = load(&a.design)?;
-    check_samples(a.samples, design.model_kind)?;
-    let tol = load_tolerances(&a.design, &a.tol, a.distribution.as_deref())?;
-    let options = VariationOptions {
-        samples: a.samples,
-        seed: a.seed,
-        grid_step_um: a.grid_step_um,
-    };
+    let (tol, options) = monte_carlo(
+        &a.design,
+        &design,
+        &a.tol,
+        a.distribution.as_deref(),
+        &a.sampling,
+        a.grid_step_um,
+    )?;
     let started = Instant::now();
-    let progress = Progress::new(a.samples, "variation");
-    let v = run(&design, &tol, &options, &|| progress.tick());
+    let progress = Progress::new(options.samples, "variation");
+    let v = run_monte_carlo(&design, &tol, &options, &|| progress.tick());
     progress.done();
-    let v = v.map_err(|(key, reason)| {
-        Failure::Usage(format!("design \"{}\": key `{key}`: {reason}", design.name))
-    })?;
+    let v = v?;
     let elapsed = started.elapsed().as_secs_f64();
 
     let svg_path = a
@@ -366,7 +407,7 @@ pub(super) fn variation_cmd(
     let _ = writeln!(
         err,
         "dttm: {} devices analysed in {elapsed:.2} s",
-        a.samples
+        options.samples
     );
     match &v.nominal {
         Ok(n) if n.tristable.is_some() => Ok(EXIT_OK),
