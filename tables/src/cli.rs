@@ -197,7 +197,7 @@ struct TableArgs {
     /// Emit robust windows beside the nominal curve (`DeviceTable::robust_windows`, used
     /// by dttm-core's open loop): a Monte Carlo over the tolerances (the design file's
     /// [tolerances] and --tol, as for `dttm variation`) intersects the force windows of
-    /// every sampled device.
+    /// every sampled device (--samples and --seed set it).
     #[arg(long)]
     robust: bool,
     /// Emit no shaped open-loop profile: a switch to center that a constant force cannot
@@ -211,22 +211,8 @@ struct TableArgs {
     /// With --robust: shape of the deviations [default: the file's, else normal].
     #[arg(long, value_name = "normal|uniform", requires = "robust")]
     distribution: Option<String>,
-    /// With --robust: number of sampled devices.
-    #[arg(
-        long,
-        value_name = "N",
-        default_value_t = 1000,
-        allow_hyphen_values = true
-    )]
-    samples: usize,
-    /// With --robust: seed of the random streams.
-    #[arg(
-        long,
-        value_name = "S",
-        default_value_t = 1,
-        allow_hyphen_values = true
-    )]
-    seed: u64,
+    #[command(flatten)]
+    sampling: explore_cmds::SampleArgs,
 }
 
 /// Why a subcommand stopped; each maps to one exit status.
@@ -567,6 +553,24 @@ fn write_file(path: &Path, bytes: &[u8], what: &str) -> Result<(), Failure> {
 }
 
 fn curve_cmd(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome {
+    check_curve_args(a)?;
+    let design = load(&a.design)?;
+    let model = model_of(&design, err);
+    let xs = crate::model::linspace(a.from_um, a.to_um, a.points);
+    let mut buf = io::BufWriter::new(out);
+    if a.path == "all" {
+        let starts = outer_states(&design, &model)?;
+        write_branches_csv(&mut buf, &model.branches(&xs, starts)?)?;
+    } else {
+        let path = curve_path(a, &design, &model, &xs)?;
+        write_path_csv(&mut buf, &path, (a.from_um, a.to_um))?;
+    }
+    buf.flush()?;
+    Ok(EXIT_OK)
+}
+
+/// The refusals of `dttm curve`'s range and point count.
+fn check_curve_args(a: &CurveArgs) -> Result<(), Failure> {
     if !a.from_um.is_finite() {
         return Err(Failure::Usage(format!(
             "--from-um must be a finite number of um, found {}",
@@ -604,53 +608,70 @@ fn curve_cmd(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
             a.points
         )));
     }
-    let design = load(&a.design)?;
-    let model = model_of(&design, err);
-    let xs = crate::model::linspace(a.from_um, a.to_um, a.points);
-    let mut buf = io::BufWriter::new(out);
-    if a.path == "all" {
-        let starts = outer_states(&design, &model)?;
-        let branches = model.branches(&xs, starts)?;
-        writeln!(
-            buf,
-            "x_um,force_uN,energy_pJ,stiffness_uN_per_um,branch,stability"
-        )?;
-        for b in &branches {
-            for p in &b.points {
-                writeln!(
-                    buf,
-                    "{:.6},{:.9},{:.9},{:.9},{},{}",
-                    p.x_um(),
-                    p.force_un(),
-                    p.energy_pj(),
-                    p.stiffness_un_per_um(),
-                    b.label,
-                    if b.stable { "stable" } else { "unstable" }
-                )?;
-            }
+    Ok(())
+}
+
+/// `--path all`: every branch, one row per point with its branch and stability.
+fn write_branches_csv(
+    buf: &mut dyn Write,
+    branches: &[crate::path::BranchCurve<crate::force_model::ModelPoint>],
+) -> Result<(), Failure> {
+    writeln!(
+        buf,
+        "x_um,force_uN,energy_pJ,stiffness_uN_per_um,branch,stability"
+    )?;
+    for b in branches {
+        for p in &b.points {
+            writeln!(
+                buf,
+                "{:.6},{:.9},{:.9},{:.9},{},{}",
+                p.x_um(),
+                p.force_un(),
+                p.energy_pj(),
+                p.stiffness_un_per_um(),
+                b.label,
+                if b.stable { "stable" } else { "unstable" }
+            )?;
         }
-        buf.flush()?;
-        return Ok(EXIT_OK);
     }
-    let path = if a.path == "return" {
-        match outer_states(&design, &model)? {
-            Some(starts) => model.return_path(&xs, starts)?,
-            None => {
-                let analysis = analyse(&model)?;
-                return Err(Failure::NotTristable(format!(
-                    "{}; the return path starts at the outer stable states, and it has none \
-                     off center",
-                    not_tristable_sentence(&design, &analysis)
-                )));
-            }
+    Ok(())
+}
+
+/// The loading path, or with `--path return` the return path (refused on a device with
+/// no outer stable states).
+fn curve_path(
+    a: &CurveArgs,
+    design: &Design,
+    model: &Model,
+    xs: &[f64],
+) -> Result<crate::path::SolvedPath<crate::force_model::ModelPoint>, Failure> {
+    if a.path != "return" {
+        return Ok(model.loading_path(xs)?);
+    }
+    match outer_states(design, model)? {
+        Some(starts) => Ok(model.return_path(xs, starts)?),
+        None => {
+            let analysis = analyse(model)?;
+            Err(Failure::NotTristable(format!(
+                "{}; the return path starts at the outer stable states, and it has none \
+                 off center",
+                not_tristable_sentence(design, &analysis)
+            )))
         }
-    } else {
-        model.loading_path(&xs)?
-    };
+    }
+}
+
+/// One path as CSV: with a `snap` column, and each snap within `range` as its before
+/// and after rows, when it has any.
+fn write_path_csv(
+    buf: &mut dyn Write,
+    path: &crate::path::SolvedPath<crate::force_model::ModelPoint>,
+    (from_um, to_um): (f64, f64),
+) -> Result<(), Failure> {
     let snaps: Vec<_> = path
         .snaps
         .iter()
-        .filter(|s| s.x_um >= a.from_um && s.x_um <= a.to_um)
+        .filter(|s| s.x_um >= from_um && s.x_um <= to_um)
         .collect();
     let row = |buf: &mut dyn Write, p: &crate::force_model::ModelPoint| {
         write!(
@@ -681,7 +702,7 @@ fn curve_cmd(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
     if snaps.is_empty() {
         writeln!(buf, "x_um,force_uN,energy_pJ,stiffness_uN_per_um")?;
         for p in &path.points {
-            row(&mut buf, p)?;
+            row(buf, p)?;
             writeln!(buf)?;
         }
     } else {
@@ -689,24 +710,42 @@ fn curve_cmd(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
         let mut k = 0;
         for p in &path.points {
             while k < snaps.len() && snaps[k].x_um < p.x_um() {
-                fold_row(&mut buf, &snaps[k].before)?;
+                fold_row(buf, &snaps[k].before)?;
                 writeln!(buf, ",{} snaps (before)", part_word(snaps[k].part))?;
-                row(&mut buf, &snaps[k].after)?;
+                row(buf, &snaps[k].after)?;
                 writeln!(buf, ",{} snaps (after)", part_word(snaps[k].part))?;
                 k += 1;
             }
-            row(&mut buf, p)?;
+            row(buf, p)?;
             writeln!(buf, ",")?;
         }
         for s in &snaps[k..] {
-            fold_row(&mut buf, &s.before)?;
+            fold_row(buf, &s.before)?;
             writeln!(buf, ",{} snaps (before)", part_word(s.part))?;
-            row(&mut buf, &s.after)?;
+            row(buf, &s.after)?;
             writeln!(buf, ",{} snaps (after)", part_word(s.part))?;
         }
     }
-    buf.flush()?;
-    Ok(EXIT_OK)
+    Ok(())
+}
+
+/// `dttm check`'s list of equilibria under its title: one line each, x, kind, stiffness.
+fn write_equilibria(
+    out: &mut dyn Write,
+    title: &str,
+    equilibria: &[crate::analysis::Equilibrium],
+) -> io::Result<()> {
+    writeln!(out, "{title} (x um, kind, stiffness uN/um):")?;
+    for e in equilibria {
+        writeln!(
+            out,
+            "  {:+12.6}  {:<8}  {:+.4}",
+            e.x_um,
+            e.kind.as_str(),
+            e.stiffness_un_per_um
+        )?;
+    }
+    Ok(())
 }
 
 /// `upper` or `lower`.
@@ -910,16 +949,7 @@ fn check_cmd(a: &CheckArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
             design.fingerprint(),
             design.model_kind
         )?;
-        writeln!(out, "equilibria (x um, kind, stiffness uN/um):")?;
-        for e in &analysis.equilibria {
-            writeln!(
-                out,
-                "  {:+12.6}  {:<8}  {:+.4}",
-                e.x_um,
-                e.kind.as_str(),
-                e.stiffness_un_per_um
-            )?;
-        }
+        write_equilibria(out, "equilibria", &analysis.equilibria)?;
         if !analysis.snaps.is_empty() {
             writeln!(
                 out,
@@ -944,16 +974,7 @@ fn check_cmd(a: &CheckArgs, out: &mut dyn Write, err: &mut dyn Write) -> Outcome
             }
         }
         if analysis.has_return_path() {
-            writeln!(out, "return-path equilibria (x um, kind, stiffness uN/um):")?;
-            for e in &analysis.return_equilibria {
-                writeln!(
-                    out,
-                    "  {:+12.6}  {:<8}  {:+.4}",
-                    e.x_um,
-                    e.kind.as_str(),
-                    e.stiffness_un_per_um
-                )?;
-            }
+            write_equilibria(out, "return-path equilibria", &analysis.return_equilibria)?;
             if let Some(t) = &analysis.tristable {
                 writeln!(
                     out,
@@ -1079,17 +1100,15 @@ fn robust_spec(
     design: &Design,
     err: &mut dyn Write,
 ) -> Result<crate::codegen::RobustSpec, Failure> {
-    use crate::explore::variation::{run, VariationOptions};
-    explore_cmds::check_samples(a.samples, design.model_kind)?;
-    let tol = explore_cmds::load_tolerances(&a.design, &a.tol, a.distribution.as_deref())?;
-    let options = VariationOptions {
-        samples: a.samples,
-        seed: a.seed,
-        ..VariationOptions::default()
-    };
-    let v = run(design, &tol, &options, &|| {}).map_err(|(key, reason)| {
-        Failure::Usage(format!("design \"{}\": key `{key}`: {reason}", design.name))
-    })?;
+    let (tol, options) = explore_cmds::monte_carlo(
+        &a.design,
+        design,
+        &a.tol,
+        a.distribution.as_deref(),
+        &a.sampling,
+        crate::explore::variation::VariationOptions::default().grid_step_um,
+    )?;
+    let v = explore_cmds::run_monte_carlo(design, &tol, &options, &|| {})?;
     let windows = v.robust_windows();
     let items: Vec<String> = tol
         .items
@@ -1100,13 +1119,13 @@ fn robust_spec(
         "tolerances ({}): {}; {} samples, seed {}",
         tol.distribution.meaning(),
         items.join(", "),
-        a.samples,
-        a.seed
+        options.samples,
+        options.seed
     );
     let _ = writeln!(
         err,
         "dttm: robust windows over {} of {} sampled devices (tristable); {provenance}",
-        windows.tristable, a.samples
+        windows.tristable, options.samples
     );
     for w in &windows.windows {
         let _ = writeln!(err, "dttm:   {w}");

@@ -13,12 +13,16 @@
 //! Promise: [`Tolerances::check`] accepts a set of tolerances only if every device they
 //! can produce (each parameter alone at both extremes, and all widths at their narrowest
 //! with the over-etch at its largest) is a valid design; the error names the tolerance
-//! and the design key. The Monte Carlo that draws from them is
-//! [`crate::explore::variation`].
+//! and the design key.
+//!
+//! **Drawing.** Device `index` under `seed` ([`sample_design`]) draws from its own
+//! stream, [`crate::random::stream`]`(seed, index)`, one deviation per target of
+//! [`Tolerances::targets`] in that order: the one draw of every tool (`dttm variation`,
+//! `dttm table --robust`, the simulator's devices). The Monte Carlo that analyses the
+//! draws is [`crate::explore::variation`].
 
 use super::params::{Param, Parts, Scalar};
-use super::{Design, DesignError, PART_KEYS};
-use std::path::Path;
+use super::{Design, PART_KEYS};
 
 /// Where a normal deviation is truncated, in standard deviations.
 pub const TRUNCATION_SD: f64 = 4.0;
@@ -150,33 +154,6 @@ impl Tolerances {
         Ok(out)
     }
 
-    /// The `[tolerances]` of a design file's text, if it has one (the design itself is
-    /// read and checked by [`Design::from_toml_str`], which refuses bad tolerances too).
-    pub fn from_design_text(text: &str, file: &Path) -> Result<Option<Tolerances>, DesignError> {
-        let err = |key: String, reason: String| DesignError {
-            file: file.to_path_buf(),
-            key,
-            reason,
-            at: None,
-        };
-        let root: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-            let (key, reason, at) = super::file::toml_refusal(text, e);
-            DesignError {
-                file: file.to_path_buf(),
-                key,
-                reason,
-                at,
-            }
-        })?;
-        match root.get("tolerances") {
-            None => Ok(None),
-            Some(toml::Value::Table(t)) => Tolerances::from_table(t)
-                .map(Some)
-                .map_err(|(k, r)| err(k, r)),
-            Some(_) => Err(err("tolerances".into(), "must be a table".into())),
-        }
-    }
-
     /// Adds (or replaces) the tolerance of parameter `name`.
     pub fn add(&mut self, name: &str, amount: f64) -> Result<(), TolError> {
         let param = Param::parse(name).map_err(|r| (tol_key(name), r))?;
@@ -211,17 +188,12 @@ impl Tolerances {
         self.add(k.trim(), amount)
     }
 
-    /// The parameters actually drawn, each part separately, in a fixed order (scalars,
-    /// then the upper part's keys, then the lower part's, in file order), with their
+    /// The parameters actually drawn, each part separately, in a fixed order (scalars in
+    /// the order of [`Scalar::ALL`], then the upper part's keys, then the lower part's, in file order), with their
     /// tolerance; a part-specific tolerance overrides a bare one.
     pub fn targets(&self) -> Vec<(Param, f64)> {
         let mut out = Vec::new();
-        for s in [
-            Scalar::YoungsModulusGpa,
-            Scalar::OverEtchUm,
-            Scalar::Gamma,
-            Scalar::KTheta,
-        ] {
+        for s in Scalar::ALL {
             if let Some(t) = self.items.iter().find(|t| t.param == Param::Scalar(s)) {
                 out.push((t.param, t.amount));
             }
@@ -302,6 +274,62 @@ impl Tolerances {
         }
         Ok(())
     }
+}
+
+/// The random stream of one Monte Carlo sample: [`crate::random::stream`]`(seed, index)`,
+/// with the two deviations a tolerance can ask for.
+#[derive(Debug, Clone)]
+pub struct Rng(crate::random::Xoshiro256PlusPlus);
+
+impl Rng {
+    /// The stream of sample `index` under `seed`.
+    pub fn for_sample(seed: u64, index: u64) -> Rng {
+        Rng(crate::random::stream(seed, index))
+    }
+
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        use crate::random::Rng as _;
+        self.0.next_u64()
+    }
+
+    /// Standard normal (rand_distr's ziggurat), redrawn beyond ±`limit`.
+    pub fn normal_truncated(&mut self, limit: f64) -> f64 {
+        crate::random::normal_truncated(&mut self.0, limit)
+    }
+
+    /// One deviation in tolerances: normal (truncated at ±[`TRUNCATION_SD`]) or uniform
+    /// on [-1, 1).
+    pub fn deviation(&mut self, d: Distribution) -> f64 {
+        use crate::random::Distribution as _;
+        match d {
+            Distribution::Normal => self.normal_truncated(TRUNCATION_SD),
+            Distribution::Uniform => {
+                let u: f64 = crate::random::StandardUniform.sample(&mut self.0);
+                2.0 * u - 1.0
+            }
+        }
+    }
+}
+
+/// The design of sample `index`, and the values drawn.
+pub fn sample_design(
+    design: &Design,
+    tolerances: &Tolerances,
+    targets: &[(Param, f64)],
+    seed: u64,
+    index: usize,
+) -> (Design, Vec<f64>) {
+    let mut rng = Rng::for_sample(seed, index as u64);
+    let mut d = design.clone();
+    let mut values = Vec::with_capacity(targets.len());
+    for (p, t) in targets {
+        let z = rng.deviation(tolerances.distribution);
+        let v = p.get(design) + t * z;
+        p.set(&mut d, v);
+        values.push(v);
+    }
+    (d, values)
 }
 
 #[cfg(test)]
