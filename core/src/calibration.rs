@@ -76,6 +76,10 @@ pub enum CalibrationError {
     /// too narrow for its `verify_tolerance_um`).
     #[error("the calibrated equilibria do not suit the controller")]
     Unusable,
+    /// A commissioned device's tables were made from other tables than the controller's
+    /// ([`crate::controller::Controller::calibrate_from`]).
+    #[error("the commissioning was measured against other tables than the controller's")]
+    OtherTables,
 }
 
 /// Calibrated equilibria and what the rule did.

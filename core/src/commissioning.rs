@@ -55,11 +55,13 @@
 //! measured against, the figures, and a CRC-32 (IEEE, the `crc32fast` crate) over all
 //! the bytes before it. With the `serde` feature it serialises (to JSON, for instance).
 //! [`Record::commissioned_table`] makes the [`DeviceTable`] of the measured device that
-//! the controller classifies, releases and verifies by; [`Record::calibrated_equilibria`]
-//! gives what [`crate::controller::Controller::calibrate`] takes.
+//! the controller classifies, releases and verifies by; [`Commissioned`] keeps the two
+//! together for [`Controller::calibrate_from`], the controller's entry point for the
+//! whole measurement; [`Record::calibrated_equilibria`] gives what
+//! [`crate::controller::Controller::calibrate`] takes (the points alone).
 
-use crate::calibration::CalibratedEquilibria;
-use crate::controller::{ActuatorLimits, Reading};
+use crate::calibration::{CalibratedEquilibria, CalibrationError};
+use crate::controller::{ActuatorLimits, CalibrateError, Controller, Reading};
 use crate::math;
 use crate::table::{DeviceTable, Equilibria, ReturnPath, State, SwitchWindow};
 
@@ -634,6 +636,87 @@ impl Record {
             return_path,
             ..*base
         })
+    }
+}
+
+/// A commissioned device: its [`Record`] and the table made from it
+/// ([`Record::commissioned_table`]), what [`Controller::calibrate_from`] takes.
+///
+/// The controller keeps a `&'static` reference to its table, so a `Commissioned` lives
+/// as long as the controller uses it: a firmware keeps it in a `static` it owns (written
+/// once at start, after loading the record), a host leaks a `Box`.
+///
+/// ```
+/// use dttm_core::commissioning::{Commissioned, Record};
+/// use dttm_core::controller::{ActuatorLimits, Controller, ControllerConfig, Mode};
+/// use dttm_core::devices::PAPER_2009;
+/// use dttm_core::table::State;
+///
+/// fn controller_from(
+///     stored: &[u8],
+///     slot: &'static mut Option<Commissioned>,
+///     limits: ActuatorLimits,
+/// ) -> Option<Controller> {
+///     let cfg = ControllerConfig::default_for(&PAPER_2009, limits, Mode::ClosedLoop);
+///     let mut ctrl = Controller::new(&PAPER_2009, cfg, State::Center).ok()?;
+///     let record = Record::from_bytes(stored).ok()?; // damaged, erased: commission again
+///     let c: &'static Commissioned = slot.insert(Commissioned::new(record, &PAPER_2009).ok()?);
+///     ctrl.calibrate_from(c).ok()?; // measured against other tables: again
+///     Some(ctrl)
+/// }
+/// let limits = ActuatorLimits { max_up_un: 57.0, max_down_un: 57.0, resolution_un: 0.11 };
+/// let slot = Box::leak(Box::new(None));
+/// assert!(controller_from(&[0xff; 84], slot, limits).is_none()); // nothing stored
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Commissioned {
+    record: Record,
+    table: DeviceTable,
+}
+
+impl Commissioned {
+    /// The device `record` measured against `base`; refused for a record of other tables
+    /// ([`CommissionError::OtherTables`]) or an invalid one.
+    pub fn new(record: Record, base: &DeviceTable) -> Result<Commissioned, CommissionError> {
+        let table = record.commissioned_table(base)?;
+        Ok(Commissioned { record, table })
+    }
+
+    /// What was measured.
+    pub const fn record(&self) -> &Record {
+        &self.record
+    }
+
+    /// The measured device as a table: the base's force curve and dynamics, the measured
+    /// equilibria, windows and points of no return.
+    pub const fn table(&self) -> &DeviceTable {
+        &self.table
+    }
+}
+
+impl Controller {
+    /// Classify, release and verify by the measured device from now on: its stable
+    /// points (the rest bands around them), its windows (the forces each leg drives
+    /// with, the brake's bounds) and its points of no return (where each leg releases),
+    /// all from `c`'s table. The configuration stays the controller's and is checked
+    /// against the measured device; what was learned is forgotten.
+    /// [`Controller::calibrate`], by contrast, moves the stable and unstable points alone
+    /// and keeps judging rests by the table's positions and driving by its windows.
+    ///
+    /// Refused while a switch runs ([`CommandError::Busy`]), for a record measured
+    /// against other tables than the controller's ([`CalibrationError::OtherTables`]),
+    /// and when the configuration does not suit the measured device (a basin too narrow
+    /// for `verify_tolerance_um`, a window too narrow for the margins:
+    /// [`CalibrationError::Unusable`]). [`Controller::table`] then returns `c.table()`,
+    /// and [`Controller::clear_calibration`] returns to its equilibria.
+    ///
+    /// [`CommandError::Busy`]: crate::controller::CommandError::Busy
+    pub fn calibrate_from(&mut self, c: &'static Commissioned) -> Result<(), CalibrateError> {
+        // The commissioned table keeps its base's fingerprint, the record's.
+        if c.table.fingerprint != self.table().fingerprint {
+            return Err(CalibrationError::OtherTables.into());
+        }
+        self.retable(&c.table)
     }
 }
 
@@ -1440,6 +1523,71 @@ mod tests {
             duration_us: 60_000,
             pulses: 70,
         }
+    }
+
+    /// The table's record with the stable points and points of no return 25 % inward.
+    fn inward_record() -> Record {
+        let mut r = table_record();
+        for x in [&mut r.stable_um.down, &mut r.stable_um.up] {
+            *x *= 0.75;
+        }
+        let p = &mut r.point_of_no_return_um;
+        for x in [
+            &mut p.center_up,
+            &mut p.center_down,
+            &mut p.up_center,
+            &mut p.down_center,
+        ] {
+            *x *= 0.8;
+        }
+        r
+    }
+
+    #[test]
+    fn calibrate_from_switches_by_the_measured_device() {
+        let cfg = ControllerConfig::default_for(&PAPER_2009, LIMITS, Mode::ClosedLoop);
+        let mut ctrl = Controller::new(&PAPER_2009, cfg, State::Center).unwrap();
+        let r = inward_record();
+        let c: &'static Commissioned = std::boxed::Box::leak(std::boxed::Box::new(
+            Commissioned::new(r, &PAPER_2009).unwrap(),
+        ));
+        assert_eq!(ctrl.calibrate_from(c), Ok(()));
+        assert_eq!(ctrl.table().equilibria, r.equilibria());
+        assert_eq!(*ctrl.equilibria(), r.equilibria());
+        assert_eq!(ctrl.table().windows, r.windows());
+        // Again (the controller's table is now the commissioned one, same fingerprint).
+        assert_eq!(ctrl.calibrate_from(c), Ok(()));
+        // Another table's controller refuses it.
+        let other: &'static DeviceTable =
+            std::boxed::Box::leak(std::boxed::Box::new(DeviceTable {
+                fingerprint: PAPER_2009.fingerprint ^ 1,
+                ..PAPER_2009
+            }));
+        let mut o = Controller::new(other, cfg, State::Center).unwrap();
+        assert_eq!(
+            o.calibrate_from(c),
+            Err(CalibrationError::OtherTables.into())
+        );
+        assert_eq!(o.table().equilibria, PAPER_2009.equilibria);
+        // A configuration whose verify tolerance the measured basins cannot hold.
+        let mut narrow = r;
+        narrow.stable_um.up = narrow.point_of_no_return_um.up_center + 0.5;
+        narrow.stable_um.down = narrow.point_of_no_return_um.down_center - 0.5;
+        let n: &'static Commissioned = std::boxed::Box::leak(std::boxed::Box::new(
+            Commissioned::new(narrow, &PAPER_2009).unwrap(),
+        ));
+        let mut ctrl = Controller::new(&PAPER_2009, cfg, State::Center).unwrap();
+        assert_eq!(
+            ctrl.calibrate_from(n),
+            Err(CalibrationError::Unusable.into())
+        );
+        assert_eq!(ctrl.table().equilibria, PAPER_2009.equilibria, "unchanged");
+        // Busy while a switch runs.
+        ctrl.command(State::Up, 0).unwrap();
+        assert_eq!(
+            ctrl.calibrate_from(c),
+            Err(crate::controller::CommandError::Busy.into())
+        );
     }
 
     #[test]

@@ -17,7 +17,9 @@
 
 use std::sync::Arc;
 
-use dttm_core::commissioning::{CommissionConfig, CommissionError, Record, RecordError};
+use dttm_core::commissioning::{
+    CommissionConfig, CommissionError, Commissioned, Record, RecordError,
+};
 use dttm_core::controller::{ActuatorLimits, Controller, ControllerConfig, Mode};
 use dttm_core::devices::PAPER_2009;
 use dttm_core::table::{DeviceTable, State};
@@ -280,17 +282,45 @@ fn controller_for(table: &'static DeviceTable) -> Controller {
     Controller::new(table, cfg, State::Center).expect("a usable configuration")
 }
 
-/// Commissions the warped device once, then `n` random switches with the commissioned
-/// table.
-fn warped_switches(n: usize) -> dttm_host_tests::foreign::Tally {
+/// How the controller takes the warped device's commissioning.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Taken {
+    /// A controller built on the commissioned table (`Record::commissioned_table`).
+    Table,
+    /// A controller of the paper's tables, then `Controller::calibrate_from`.
+    CalibrateFrom,
+    /// A controller of the paper's tables, then `Controller::calibrate` with the
+    /// record's equilibria alone.
+    EquilibriaAlone,
+}
+
+/// Commissions the warped device once, then `n` random switches with the commissioning
+/// taken as `how`.
+fn warped_switches(n: usize, how: Taken) -> dttm_host_tests::foreign::Tally {
     let mut plant = Plant::new(inward_curve(), MASS_NG, q_center());
     let (r, _) = commission_plant(&mut plant);
     let r = r.expect("commissioned");
-    let table = leaked(
-        r.commissioned_table(&PAPER_2009)
-            .expect("the paper's tables"),
-    );
-    let mut ctrl = controller_for(table);
+    let mut ctrl = match how {
+        Taken::Table => controller_for(leaked(
+            r.commissioned_table(&PAPER_2009)
+                .expect("the paper's tables"),
+        )),
+        Taken::CalibrateFrom => {
+            let c: &'static Commissioned = Box::leak(Box::new(
+                Commissioned::new(r, &PAPER_2009).expect("the paper's tables"),
+            ));
+            let mut ctrl = controller_for(&PAPER_2009);
+            ctrl.calibrate_from(c).expect("a usable commissioning");
+            assert_eq!(ctrl.table().equilibria, r.equilibria());
+            ctrl
+        }
+        Taken::EquilibriaAlone => {
+            let mut ctrl = controller_for(&PAPER_2009);
+            ctrl.calibrate(&r.calibrated_equilibria())
+                .expect("usable equilibria");
+            ctrl
+        }
+    };
     let period = u64::from(ctrl.config().period_us);
     assert_eq!(period, 2, "the default period");
     let mut now = 0;
@@ -311,7 +341,7 @@ fn warped_device_without_commissioning_reports_faults_and_no_false_claim() {
 
 #[test]
 fn warped_device_commissioned_switches() {
-    let t = warped_switches(300);
+    let t = warped_switches(300, Taken::Table);
     eprintln!("commissioned: {t:?}");
     assert_eq!(t.false_claims, 0, "{t:?}");
     assert!(t.success_pct() >= 99.0, "{t:?}");
@@ -320,9 +350,39 @@ fn warped_device_commissioned_switches() {
 #[test]
 #[ignore = "long: 10 000 switches (about 6 min in a debug build); run with --ignored"]
 fn warped_device_commissioned_switches_ten_thousand() {
-    let t = warped_switches(10_000);
+    let t = warped_switches(10_000, Taken::Table);
     eprintln!(
         "commissioned, 10 000 switches: {:.2} % {t:?}",
+        t.success_pct()
+    );
+    assert_eq!(t.false_claims, 0, "{t:?}");
+    assert!(t.success_pct() >= 99.9, "{t:?}");
+}
+
+/// The controller's entry point: a controller of the paper's tables takes the whole
+/// measurement (`Controller::calibrate_from`) and switches as one built on the
+/// commissioned table; the equilibria alone (`Controller::calibrate`) do not suffice.
+#[test]
+fn warped_device_calibrated_from_its_commissioning_switches() {
+    let t = warped_switches(300, Taken::CalibrateFrom);
+    eprintln!("calibrate_from: {:.2} % {t:?}", t.success_pct());
+    assert_eq!(t.false_claims, 0, "{t:?}");
+    assert!(t.success_pct() >= 99.0, "{t:?}");
+    let e = warped_switches(300, Taken::EquilibriaAlone);
+    eprintln!(
+        "calibrate (equilibria alone): {:.2} % {e:?}",
+        e.success_pct()
+    );
+    assert_eq!(e.false_claims, 0, "{e:?}");
+    assert!(e.success_pct() < t.success_pct(), "{e:?} against {t:?}");
+}
+
+#[test]
+#[ignore = "long: 10 000 switches (about 6 min in a debug build); run with --ignored"]
+fn warped_device_calibrated_from_its_commissioning_ten_thousand() {
+    let t = warped_switches(10_000, Taken::CalibrateFrom);
+    eprintln!(
+        "calibrate_from, 10 000 switches: {:.2} % {t:?}",
         t.success_pct()
     );
     assert_eq!(t.false_claims, 0, "{t:?}");

@@ -680,6 +680,23 @@ impl Controller {
         self.learned = Learned::from(self.table, self.table.equilibria);
     }
 
+    /// Switch by `table` from now on (same configuration, re-checked against it), with
+    /// what was learned forgotten: the commissioning's entry point
+    /// ([`crate::commissioning`], `Controller::calibrate_from`). Refused while running.
+    pub(crate) fn retable(&mut self, table: &'static DeviceTable) -> Result<(), CalibrateError> {
+        if self.running() {
+            return Err(CommandError::Busy.into());
+        }
+        let usable = config::check(table, &self.cfg).and(config::ranges(table, &self.cfg));
+        if usable.is_err() {
+            return Err(CalibrationError::Unusable.into());
+        }
+        self.table = table;
+        self.brake = brake_limits(table, &self.cfg);
+        self.learned = Learned::from(table, table.equilibria);
+        Ok(())
+    }
+
     /// Whether up <-> down goes in one push (the resolved [`Route`]).
     pub fn goes_direct(&self) -> bool {
         self.direct
