@@ -23,13 +23,16 @@
 //! way: a sensor error is a missing reading (the controller's staleness check decides),
 //! not an immediate fault. The parts: `config` (what a run is made of), `outcome` (what a
 //! switch gives back), `bench` (the simulated hardware and its faults), `summary` (the
-//! totals).
+//! totals), `commission` (commissioning the device before it switches,
+//! [`Simulation::commission`]).
 
 mod bench;
+mod commission;
 mod config;
 mod outcome;
 mod summary;
 
+pub use commission::{CommissionFailure, Commissioning, Figure};
 pub use config::{plant_dynamics, DynamicsSource, PlantDynamics, SimConfig, SimError};
 pub use outcome::{SwitchOutcome, TracePoint, TraceState, Verdict};
 pub use summary::Summary;

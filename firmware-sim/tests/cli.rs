@@ -596,3 +596,98 @@ fn the_plot_marks_each_switch_and_its_title_says_what_happened() {
         .unwrap();
     assert_eq!(fell > 0, out.contains(">fell back</text>"), "{fell}");
 }
+
+/// The figure rows of a commissioning: name -> (measured, plant).
+fn commissioning_figures(text: &str) -> Vec<(String, f64, f64)> {
+    text.lines()
+        .filter(|l| {
+            let t = l.trim_start();
+            ["stable ", "stiffness ", "threshold ", "point of no return "]
+                .iter()
+                .any(|p| t.starts_with(p))
+        })
+        .map(|l| {
+            let (name, rest) = l.trim().split_at(l.trim().find(')').unwrap() + 1);
+            let v: Vec<f64> = rest
+                .split_whitespace()
+                .take(2)
+                .map(|x| x.parse().unwrap())
+                .collect();
+            (name.to_string(), v[0], v[1])
+        })
+        .collect()
+}
+
+#[test]
+fn commission_measures_the_soft_corner_beside_its_truth_and_switches_by_it() {
+    let dir = scratch("commission");
+    let record = dir.join("soft.json");
+    let (code, text, err) = sim(&[
+        "--commission",
+        "--vary",
+        "soft",
+        "--sequence",
+        "center,up,down,center",
+        "--no-trace",
+        "--commission-record",
+        record.to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(0), "{text}{err}");
+    let json = std::fs::read_to_string(&record).unwrap();
+    for key in [
+        "\"stable_um\"",
+        "\"threshold_un\"",
+        "\"point_of_no_return_um\"",
+    ] {
+        assert!(json.contains(key), "{key} in {json}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(
+        text.contains("commissioning: ") && text.contains("calibrate_from"),
+        "{text}"
+    );
+    let figures = commissioning_figures(&text);
+    assert_eq!(figures.len(), 14, "{text}");
+    for (name, measured, plant) in &figures {
+        let ok = if name.starts_with("stable") {
+            // The sensor's offset (0.045 um at most) and noise.
+            (measured - plant).abs() < 0.1
+        } else if name.starts_with("point of no return") {
+            (measured - plant).abs() < 0.6
+        } else {
+            ((measured - plant) / plant).abs() < 0.02
+        };
+        assert!(ok, "{name}: measured {measured} against {plant}: {text}");
+    }
+    // The soft corner's thresholds lie below the nominal 35.07 uN, and were measured so.
+    let (_, thr, _) = figures
+        .iter()
+        .find(|f| f.0.starts_with("threshold center -> up"))
+        .unwrap();
+    assert!(*thr < 34.0, "{text}");
+    exit_matches_summary(code, &text);
+    // A run with commissioning: a row without and a row with, and the worst figures.
+    let (code, text, err) = sim(&["--commission", "--random", "60", "--no-trace"]);
+    assert_eq!(code, Some(0), "{text}{err}");
+    let header = text.lines().find(|l| l.starts_with("mode")).unwrap();
+    assert!(header.contains(" comm "), "{text}");
+    let rows: Vec<&str> = text.lines().filter(|l| l.starts_with("closed")).collect();
+    assert_eq!(rows.len(), 2, "{text}");
+    assert!(
+        rows[0].contains(" no ") && rows[1].contains(" yes "),
+        "{text}"
+    );
+    assert!(
+        text.contains("commissioned 1 device(s) (0 refused)"),
+        "{text}"
+    );
+    // Without --commission the table keeps its columns.
+    let (_, text, _) = sim(&["--random", "4", "--no-trace"]);
+    let header = text.lines().find(|l| l.starts_with("mode")).unwrap();
+    assert!(!header.contains("comm"), "{text}");
+    // Open loop has no sensor to commission with.
+    refused(
+        &["--commission", "--mode", "open", "--no-trace"],
+        &["--commission", "closed loop only"],
+    );
+}

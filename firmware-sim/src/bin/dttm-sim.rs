@@ -235,6 +235,22 @@ struct Args {
     /// With --random: also print the success rate of each transition.
     #[arg(long)]
     by_transition: bool,
+    /// Commission the simulated device before it switches (closed loop only): dttm-core's
+    /// commissioning measures its stable points, stiffnesses, thresholds and points of no
+    /// return through the simulator's drives and sensor, prints them beside the plant's
+    /// truth, and the controller switches by what it measured. With --random, every
+    /// closed-loop row is run twice, without and with commissioning (column `comm`).
+    #[arg(long)]
+    commission: bool,
+    /// With --commission (a sequence run): write the commissioning record as JSON to
+    /// FILE (what `dttm calibrate --record FILE` fits a design to).
+    #[arg(
+        long,
+        value_name = "FILE",
+        requires = "commission",
+        conflicts_with = "random"
+    )]
+    commission_record: Option<PathBuf>,
     /// With --random: start every switch at rest in the state the random sequence's
     /// previous target names (the shuttle put there, the controller told so), so that a
     /// failed switch does not change which transitions the next ones make.
@@ -629,6 +645,11 @@ fn check_args(a: &mut Args) -> Result<(), String> {
             check_fault_switches(a, share, &what)?;
         }
     }
+    if a.commission && a.mode == Some(ModeArg::Open) {
+        return Err(
+            "--commission: commissioning needs the position sensor, which --mode open does not use: closed loop only".into(),
+        );
+    }
     let cfg = base_config(a)?;
     let modes: Vec<Mode> = run_modes(a).into_iter().map(mode).collect();
     if let Some(p) = a.period_us {
@@ -640,6 +661,9 @@ fn check_args(a: &mut Args) -> Result<(), String> {
         .iter()
         .map(|&p| check_period(&cfg, &modes, "--period-sweep", p, false))
         .collect::<Result<_, _>>()?;
+    if let Some(p) = &a.commission_record {
+        check_writable("--commission-record", p)?;
+    }
     if a.random.is_none() && !a.no_trace {
         let (csv, svg) = output_paths(a);
         check_writable(
@@ -931,6 +955,109 @@ fn print_summary(s: &Summary) {
     );
 }
 
+/// Commissions `sim`'s device and prints what it measured beside the plant's truth;
+/// false (after saying why) when the device was not commissioned.
+fn commission_and_print(
+    sim: &mut Simulation,
+    record_to: Option<&std::path::Path>,
+) -> Result<bool, String> {
+    let c = match sim.commission().map_err(|e| e.to_string())? {
+        Ok(c) => c,
+        Err(e) => {
+            println!("commissioning: {e}; no switch made");
+            return Ok(false);
+        }
+    };
+    println!(
+        "commissioning: {:.1} ms simulated, {} pulses, through the simulator's drives and sensor; the controller switches by what it measured (Controller::calibrate_from)",
+        c.duration_us as f64 / 1000.0,
+        c.record.pulses
+    );
+    println!(
+        "  {:<38} {:>10} {:>10} {:>10} {:>8}",
+        "figure", "measured", "plant", "difference", "%"
+    );
+    for f in sim.figures(&c.record) {
+        let rel = f.relative();
+        println!(
+            "  {:<38} {:>+10.3} {:>+10.3} {:>+10.3} {:>8}",
+            f.name,
+            f.measured,
+            f.truth,
+            f.difference(),
+            if rel.is_finite() {
+                format!("{:+.2}", 100.0 * rel)
+            } else {
+                "-".into()
+            }
+        );
+    }
+    println!(
+        "  (forces commanded: the plant's over its comb gain {:.4}; stiffness the secant between the rests under the commissioning's step either way; positions in the sensor's frame)",
+        sim.device().comb_gain
+    );
+    if let Some(path) = record_to {
+        let json = serde_json::to_string_pretty(&c.record).map_err(|e| e.to_string())?;
+        std::fs::write(path, json + "\n").map_err(|e| format!("{}: {e}", path.display()))?;
+        println!("commissioning record: {}", path.display());
+    }
+    Ok(true)
+}
+
+/// The worst of the commissionings of a random row: per kind of figure, the largest
+/// |measured - plant| (positions, um) or |relative| (thresholds, stiffness).
+#[derive(Debug, Default, Clone, Copy)]
+struct Worst {
+    devices: usize,
+    failed: usize,
+    stable_um: f64,
+    stiffness: f64,
+    threshold: f64,
+    no_return_um: f64,
+    min_ms: f64,
+    max_ms: f64,
+}
+
+impl Worst {
+    fn add(&mut self, sim: &Simulation, c: &dttm_firmware_sim::sim::Commissioning) {
+        let ms = c.duration_us as f64 / 1000.0;
+        if self.devices == 0 {
+            (self.min_ms, self.max_ms) = (ms, ms);
+        }
+        self.devices += 1;
+        self.min_ms = self.min_ms.min(ms);
+        self.max_ms = self.max_ms.max(ms);
+        for f in sim.figures(&c.record) {
+            let (slot, v) = if f.name.starts_with("stable") {
+                (&mut self.stable_um, f.difference().abs())
+            } else if f.name.starts_with("stiffness") {
+                (&mut self.stiffness, f.relative().abs())
+            } else if f.name.starts_with("threshold") {
+                (&mut self.threshold, f.relative().abs())
+            } else {
+                (&mut self.no_return_um, f.difference().abs())
+            };
+            if v > *slot || v.is_nan() {
+                *slot = v;
+            }
+        }
+    }
+
+    fn line(&self) -> String {
+        format!(
+            "commissioned {} device(s) ({} refused), {:.1} .. {:.1} ms each; worst against the plant: stable points {:.3} um, stiffness {:.1} %, thresholds {:.2} %, points of no return {:.3} um",
+            self.devices,
+            self.failed,
+            self.min_ms,
+            self.max_ms,
+            self.stable_um,
+            100.0 * self.stiffness,
+            100.0 * self.threshold,
+            self.no_return_um
+        )
+    }
+}
+
 fn run_sequence(a: &Args) -> Result<bool, String> {
     let states = sequence_targets(a)?;
     let mut cfg = base_config(a)?;
@@ -939,6 +1066,9 @@ fn run_sequence(a: &Args) -> Result<bool, String> {
     let mut sim = Simulation::new(cfg).map_err(|e| e.to_string())?;
     println!("{}", sim.plant_summary());
     println!("{}", sim.firmware_summary());
+    if a.commission && !commission_and_print(&mut sim, a.commission_record.as_deref())? {
+        return Ok(false);
+    }
     let outcomes = sim.run_sequence(&states);
     for o in &outcomes {
         println!("{}", outcome_line(o));
@@ -1032,7 +1162,9 @@ fn random_run(
     v: VaryArg,
     period_us: Option<u64>,
     n: usize,
-) -> Result<(Summary, u64, Vec<SwitchOutcome>), String> {
+    comm: bool,
+) -> Result<(Summary, u64, Vec<SwitchOutcome>, Worst), String> {
+    let mut worst = Worst::default();
     let mut total = Vec::with_capacity(n);
     let mut violations = 0;
     let mut not_injected: Option<(String, usize)> = None;
@@ -1046,6 +1178,16 @@ fn random_run(
         let share = n / devices + usize::from(d < n % devices);
         let cfg = run_config(a, m, v, period_us, d)?;
         let mut sim = Simulation::new(cfg).map_err(|e| e.to_string())?;
+        if comm {
+            // A device that is not commissioned switches by the tables, and is counted.
+            match sim.commission().map_err(|e| e.to_string())? {
+                Ok(c) => worst.add(&sim, &c),
+                Err(e) => {
+                    worst.failed += 1;
+                    println!("  device {d}: {e}; it switches by the tables");
+                }
+            }
+        }
         let targets = random_targets(share, a.seed.wrapping_add(1000 + d as u64), State::Center);
         // As `Simulation::run_sequence`, a switch at a time for the progress bar.
         let mut at = State::Center;
@@ -1077,7 +1219,7 @@ fn random_run(
     if let Some(p) = progress {
         p.finish_and_clear();
     }
-    Ok((Summary::of(&total), violations, total))
+    Ok((Summary::of(&total), violations, total, worst))
 }
 
 /// A progress bar on standard error when it is a terminal (random runs take minutes).
@@ -1158,8 +1300,12 @@ fn print_robust(a: &Args) -> Result<(), String> {
     Ok(())
 }
 
-/// The (mode, device) rows of a random run.
-fn random_combos(a: &Args) -> Vec<(ModeArg, VaryArg)> {
+/// One row kind of a random run: mode, device, and whether it is commissioned.
+type Combo = (ModeArg, VaryArg, bool);
+
+/// The (mode, device, commissioned) rows of a random run: with --commission every
+/// closed-loop row without and with commissioning.
+fn random_combos(a: &Args) -> Vec<Combo> {
     let modes = run_modes(a);
     let devices = if a.matrix {
         vec![
@@ -1171,14 +1317,25 @@ fn random_combos(a: &Args) -> Vec<(ModeArg, VaryArg)> {
     } else {
         vec![a.vary]
     };
+    let comms = |m: ModeArg| {
+        if a.commission && m == ModeArg::Closed {
+            vec![false, true]
+        } else {
+            vec![false]
+        }
+    };
     modes
         .iter()
-        .flat_map(|&m| devices.iter().map(move |&d| (m, d)))
+        .flat_map(|&m| {
+            devices
+                .iter()
+                .flat_map(move |&d| comms(m).into_iter().map(move |c| (m, d, c)))
+        })
         .collect()
 }
 
 /// What is simulated against what: the first combination's device, undrawn.
-fn print_setup(a: &Args, combos: &[(ModeArg, VaryArg)]) -> Result<(), String> {
+fn print_setup(a: &Args, combos: &[Combo]) -> Result<(), String> {
     let cfg = run_config(a, combos[0].0, VaryArg::None, None, 0)?;
     let sim = Simulation::new(cfg).map_err(|e| e.to_string())?;
     println!("{}", sim.plant_summary());
@@ -1221,11 +1378,12 @@ fn print_planned_forces(a: &Args) -> Result<(), String> {
     Ok(())
 }
 
-fn print_header() {
+fn print_header(a: &Args) {
     println!(
-        "{:<7} {:<8} {:>6} {:>8} {:>10} {:>9} {:>7} {:>12} {:>8} {:>8} {:>10} {:>8}",
+        "{:<7} {:<8} {}{:>6} {:>8} {:>10} {:>9} {:>7} {:>12} {:>8} {:>8} {:>10} {:>8}",
         "mode",
         "device",
+        if a.commission { "comm " } else { "" },
         "period",
         "switches",
         "success %",
@@ -1270,8 +1428,14 @@ struct Row {
 }
 
 /// One row: the random switches of mode `m` on devices `v` at period `p`, printed.
-fn random_row(a: &Args, m: ModeArg, v: VaryArg, p: Option<u64>, n: usize) -> Result<Row, String> {
+fn random_row(a: &Args, (m, v, comm): Combo, p: Option<u64>, n: usize) -> Result<Row, String> {
     let (dev, mode_s) = (device_word(v), mode_word(m));
+    // The commissioning column, with --commission only.
+    let comm_s = match (a.commission, comm) {
+        (false, _) => "",
+        (true, false) => "no   ",
+        (true, true) => "yes  ",
+    };
     // The period column: the one asked for, else the controller's default.
     let cfg = run_config(a, m, v, p, 0)?;
     let period = cfg.controller_config().period_us;
@@ -1279,7 +1443,7 @@ fn random_row(a: &Args, m: ModeArg, v: VaryArg, p: Option<u64>, n: usize) -> Res
         // A period the controller refuses is a result of the sweep, not an error.
         match Simulation::new(cfg) {
             Err(SimError::Config(e)) => {
-                println!("{mode_s:<7} {dev:<8} {period:>6} refused by the controller: {e}");
+                println!("{mode_s:<7} {dev:<8} {comm_s}{period:>6} refused by the controller: {e}");
                 return Ok(Row {
                     period: u64::from(period),
                     refused: true,
@@ -1292,12 +1456,13 @@ fn random_row(a: &Args, m: ModeArg, v: VaryArg, p: Option<u64>, n: usize) -> Res
         }
     }
     let t0 = Instant::now();
-    let (s, violations, outcomes) = random_run(a, m, v, p, n)?;
+    let (s, violations, outcomes, worst) = random_run(a, m, v, p, n, comm)?;
     let t = &s.tally;
     println!(
-        "{:<7} {:<8} {:>6} {:>8} {:>10.2} {:>9} {:>7} {:>12} {:>8} {:>8} {:>10.0} {:>8.2}",
+        "{:<7} {:<8} {}{:>6} {:>8} {:>10.2} {:>9} {:>7} {:>12} {:>8} {:>8} {:>10.0} {:>8.2}",
         mode_s,
         dev,
+        comm_s,
         period,
         t.switches,
         100.0 * t.success_rate(),
@@ -1320,6 +1485,9 @@ fn random_row(a: &Args, m: ModeArg, v: VaryArg, p: Option<u64>, n: usize) -> Res
     if violations > 0 {
         println!("  the controller asked beyond the actuator's limits {violations} times");
     }
+    if comm {
+        println!("  {}", worst.line());
+    }
     if m == ModeArg::Closed {
         println!("  {}", releases_line(&outcomes));
     }
@@ -1329,24 +1497,24 @@ fn random_row(a: &Args, m: ModeArg, v: VaryArg, p: Option<u64>, n: usize) -> Res
     Ok(Row {
         period: u64::from(period),
         refused: false,
-        all_ok: t.successes == t.switches && violations == 0,
+        all_ok: t.successes == t.switches && violations == 0 && worst.failed == 0,
         keeps: t.success_rate() >= 0.999 && t.false_claims == 0,
     })
 }
 
 /// A sweep's verdict per combination: the longest period up to which every swept period
 /// keeps 99.9 % with no false claim.
-fn print_sweep_verdicts(combos: &[(ModeArg, VaryArg)], kept: &[((ModeArg, VaryArg), Row)]) {
-    for &(m, v) in combos {
+fn print_sweep_verdicts(combos: &[Combo], kept: &[(Combo, Row)]) {
+    for &(m, v, comm) in combos {
         let mut these: Vec<(u64, bool)> = kept
             .iter()
-            .filter(|k| k.0 == (m, v))
+            .filter(|k| k.0 == (m, v, comm))
             .map(|k| (k.1.period, k.1.keeps))
             .collect();
         these.sort_unstable();
         let longest = these.iter().take_while(|k| k.1).last().map(|k| k.0);
         println!(
-            "{} loop, {} device(s): longest swept period keeping >= 99.9 % with no false claim: {}",
+            "{} loop, {} device(s){}: longest swept period keeping >= 99.9 % with no false claim: {}",
             mode_word(m),
             match v {
                 VaryArg::None => "nominal",
@@ -1354,6 +1522,7 @@ fn print_sweep_verdicts(combos: &[(ModeArg, VaryArg)], kept: &[((ModeArg, VaryAr
                 VaryArg::Stiff => "stiff-corner",
                 VaryArg::Random => "random",
             },
+            if comm { ", commissioned" } else { "" },
             longest.map_or("none".to_string(), |p| format!("{p} us"))
         );
     }
@@ -1371,11 +1540,11 @@ fn run_random(a: &Args, n: usize) -> Result<bool, String> {
     if a.by_transition {
         print_planned_forces(a)?;
     }
-    print_header();
-    let mut kept: Vec<((ModeArg, VaryArg), Row)> = Vec::new();
+    print_header(a);
+    let mut kept: Vec<(Combo, Row)> = Vec::new();
     for &p in &periods {
-        for &(m, v) in &combos {
-            kept.push(((m, v), random_row(a, m, v, p, n)?));
+        for &c in &combos {
+            kept.push((c, random_row(a, c, p, n)?));
         }
     }
     let all_ok = kept.iter().all(|k| k.1.all_ok);

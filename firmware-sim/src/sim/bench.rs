@@ -9,6 +9,7 @@ use crate::fault::{FaultKind, FaultSpec, G_UM_PER_US2};
 use crate::plant::Plant;
 use crate::releases::ReleaseWatch;
 use crate::sensor::CapacitiveSensor;
+use dttm_core::commissioning::Commissioned;
 use dttm_core::controller::{
     Controller, ControllerConfig, ControllerState, Event, Fault, Inputs, Mode, Outputs, Reading,
 };
@@ -57,6 +58,10 @@ pub(super) struct Bench {
     /// point).
     last_reading: Option<f32>,
     pub(super) trace: Vec<TracePoint>,
+    /// The device's commissioning once made ([`super::Simulation::commission`]): a
+    /// controller rebuilt after a power loss is calibrated from it, as a firmware loads
+    /// its stored record at start.
+    pub(super) commissioned: Option<&'static Commissioned>,
 }
 
 impl Bench {
@@ -90,6 +95,7 @@ impl Bench {
             in_switch: None,
             last_reading: None,
             trace: Vec::new(),
+            commissioned: None,
         }
     }
 
@@ -240,8 +246,14 @@ impl Bench {
         self.actuator.powered = true;
         self.restart_at_us = None;
         // The configuration was accepted at start-up; it is the same now.
-        Controller::new(self.firmware, self.ctrl_cfg, believed)
-            .expect("the configuration was accepted before")
+        let mut ctrl = Controller::new(self.firmware, self.ctrl_cfg, believed)
+            .expect("the configuration was accepted before");
+        if let Some(c) = self.commissioned {
+            // Accepted when it was made; the same tables and configuration now.
+            ctrl.calibrate_from(c)
+                .expect("the commissioning was accepted before");
+        }
+        ctrl
     }
 
     /// Whether power is due back now (after a power loss).
