@@ -517,3 +517,65 @@ fn a_bad_configuration_is_refused() {
     assert_eq!(r.0, Err(CommissionError::BadConfig));
     assert_eq!(r.1, 0);
 }
+
+/// `dttm calibrate --record`: a record taken on the simulator's soft tolerance corner
+/// (through its comb drives and sensor, `Simulation::commission`, as `dttm-sim
+/// --commission --vary soft` takes it) gives back the corner's over-etch within a third
+/// of the tolerance it was drawn from, and the report sets every one of the 13 figures
+/// against the fitted design.
+#[test]
+fn calibrate_on_a_soft_corner_record_recovers_its_over_etch() {
+    use dttm_firmware_sim::sim::{SimConfig, Simulation};
+    let t = Tolerances::default();
+    let mut cfg = SimConfig::paper(Mode::ClosedLoop);
+    cfg.variation = Variation::SoftCorner(t);
+    let mut sim = Simulation::new(cfg).expect("the soft corner");
+    let c = sim
+        .commission()
+        .expect("closed loop")
+        .expect("commissioned");
+    let dir = std::env::temp_dir().join(format!("dttm-calibrate-record-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let record = dir.join("soft.json");
+    let fitted = dir.join("fitted.toml");
+    std::fs::write(&record, serde_json::to_string_pretty(&c.record).unwrap()).unwrap();
+    let (mut out, mut err) = (Vec::new(), Vec::new());
+    let code = dttm_tables::cli::run(
+        [
+            "dttm",
+            "calibrate",
+            "--record",
+            record.to_str().unwrap(),
+            "--out",
+            fitted.to_str().unwrap(),
+        ],
+        &mut out,
+        &mut err,
+    );
+    let (out, err) = (
+        String::from_utf8_lossy(&out).into_owned(),
+        String::from_utf8_lossy(&err).into_owned(),
+    );
+    eprintln!("{out}{err}");
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(
+        out.contains("fitted to 13 measurement(s), converged"),
+        "{out}"
+    );
+    for figure in [
+        "up position (um)",
+        "up->center threshold, magnitude (uN)",
+        "point of no return down->center (um)",
+        "stiffness at center (uN/um)",
+    ] {
+        assert!(out.contains(figure), "{figure}: {out}");
+    }
+    let design = Design::from_file(&fitted).expect("the fitted design");
+    let _ = std::fs::remove_dir_all(&dir);
+    let truth = Design::paper_2009().over_etch_um + t.over_etch_um;
+    assert!(
+        (design.over_etch_um - truth).abs() < t.over_etch_um / 3.0,
+        "over-etch {} against the corner's {truth}: {out}",
+        design.over_etch_um
+    );
+}

@@ -383,6 +383,12 @@ pub(super) fn variation_cmd(
 pub(super) struct CalibrateArgs {
     #[command(flatten)]
     design: DesignArg,
+    /// A commissioning record (JSON, as dttm-core's `Record` serialises; `dttm-sim
+    /// --commission-record` writes one): fit the design to all its figures (stable
+    /// points, stiffnesses, thresholds, points of no return) instead of --up-um and the
+    /// rest [default fit: over_etch_um, youngs_modulus_gpa].
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["up_um", "down_um", "threshold_up_un", "threshold_down_un"])]
+    record: Option<PathBuf>,
     /// Measured up stable position, um (positive).
     #[arg(long, value_name = "UM", allow_hyphen_values = true)]
     up_um: Option<f64>,
@@ -423,6 +429,17 @@ pub(super) struct CalibrateArgs {
         allow_hyphen_values = true
     )]
     force_sd_un: f64,
+    /// With --record: standard deviation of a leg's point of no return, um [default:
+    /// 0.5].
+    #[arg(long, value_name = "UM", allow_hyphen_values = true)]
+    no_return_sd_um: Option<f64>,
+    /// With --record: standard deviation of a stiffness, % of it [default: 2].
+    #[arg(long, value_name = "PCT", allow_hyphen_values = true)]
+    stiffness_sd_pct: Option<f64>,
+    /// With --record: the commissioning's stiffness step, uN [default: dttm-core's, 5 %
+    /// of the design's weakest threshold].
+    #[arg(long, value_name = "UN", allow_hyphen_values = true)]
+    stiffness_step_un: Option<f64>,
     /// Write the fitted design file here.
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
@@ -432,9 +449,23 @@ pub(super) struct CalibrateArgs {
 }
 
 pub(super) fn calibrate_cmd(a: &CalibrateArgs, out: &mut dyn Write) -> Outcome {
-    use crate::explore::calibrate::{calibrate, CalibrateError, FitOptions, Measurements};
+    use crate::explore::calibrate::{
+        calibrate, calibrate_record, CalibrateError, FitOptions, Measurements,
+    };
     use crate::explore::params::Param;
     check_grid_step(a.grid_step_um)?;
+    if a.record.is_none() {
+        let only_with_record = [
+            ("--no-return-sd-um", a.no_return_sd_um.is_some()),
+            ("--stiffness-sd-pct", a.stiffness_sd_pct.is_some()),
+            ("--stiffness-step-un", a.stiffness_step_un.is_some()),
+        ];
+        if let Some((flag, _)) = only_with_record.iter().find(|f| f.1) {
+            return Err(Failure::Usage(format!(
+                "{flag}: a figure of a commissioning record: give --record FILE"
+            )));
+        }
+    }
     check_outputs(&[("--out", a.out.as_ref())])?;
     let params = match &a.fit {
         None => Vec::new(),
@@ -444,6 +475,25 @@ pub(super) fn calibrate_cmd(a: &CalibrateArgs, out: &mut dyn Write) -> Outcome {
             .map(Param::parse)
             .collect::<Result<Vec<_>, _>>()
             .map_err(|m| Failure::Usage(format!("--fit: {m}")))?,
+    };
+    // The record is read before anything is solved; a bad one names the file.
+    let record = match &a.record {
+        None => None,
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|e| {
+                Failure::Usage(format!(
+                    "--record {}: cannot read the file: {e}",
+                    path.display()
+                ))
+            })?;
+            let r: dttm_core::commissioning::Record = serde_json::from_str(&text).map_err(|e| {
+                Failure::Usage(format!(
+                    "--record {}: not a commissioning record (the JSON of dttm-core's Record): {e}",
+                    path.display()
+                ))
+            })?;
+            Some(r)
+        }
     };
     let design = load(&a.design)?;
     let m = Measurements {
@@ -456,10 +506,27 @@ pub(super) fn calibrate_cmd(a: &CalibrateArgs, out: &mut dyn Write) -> Outcome {
         params,
         position_sd_um: a.position_sd_um,
         force_sd_un: a.force_sd_un,
+        no_return_sd_um: a
+            .no_return_sd_um
+            .unwrap_or(FitOptions::default().no_return_sd_um),
+        stiffness_sd_fraction: a
+            .stiffness_sd_pct
+            .map_or(FitOptions::default().stiffness_sd_fraction, |p| p / 100.0),
+        stiffness_step_un: a.stiffness_step_un,
         grid_step_um: a.grid_step_um,
         ..FitOptions::default()
     };
-    let fit = match calibrate(&design, &m, &opts) {
+    let result = match &record {
+        Some(r) => calibrate_record(&design, r, &opts).map_err(|e| match e {
+            CalibrateError::Input(m) => {
+                let file = a.record.as_ref().map(|p| p.display().to_string());
+                CalibrateError::Input(format!("--record {}: {m}", file.unwrap_or_default()))
+            }
+            e => e,
+        }),
+        None => calibrate(&design, &m, &opts),
+    };
+    let fit = match result {
         Ok(fit) => fit,
         Err(CalibrateError::Unexplained { why, fit }) => {
             // The refused fit is shown; no design file is written.
@@ -488,4 +555,71 @@ pub(super) fn calibrate_cmd(a: &CalibrateArgs, out: &mut dyn Write) -> Outcome {
         writeln!(out, "Fitted design written to {}", path.display())?;
     }
     Ok(EXIT_OK)
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::cli::{run, EXIT_USAGE};
+
+    fn dttm(args: &[&str]) -> (i32, String, String) {
+        let (mut out, mut err) = (Vec::new(), Vec::new());
+        let code = run(
+            std::iter::once("dttm").chain(args.iter().copied()),
+            &mut out,
+            &mut err,
+        );
+        (
+            code,
+            String::from_utf8_lossy(&out).into_owned(),
+            String::from_utf8_lossy(&err).into_owned(),
+        )
+    }
+
+    #[test]
+    fn a_bad_record_is_refused_naming_it_and_writes_nothing() {
+        let dir = std::env::temp_dir().join(format!("dttm-record-cli-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let out = dir.join("fitted.toml");
+        let out_s = out.to_str().unwrap();
+        let missing = dir.join("missing.json");
+        let (code, _, err) = dttm(&[
+            "calibrate",
+            "--record",
+            missing.to_str().unwrap(),
+            "--out",
+            out_s,
+        ]);
+        assert_eq!(code, EXIT_USAGE, "{err}");
+        assert!(
+            err.contains("--record") && err.contains("missing.json"),
+            "{err}"
+        );
+        let garbled = dir.join("garbled.json");
+        std::fs::write(&garbled, "{\"version\": 1, \"stable_um\": 3}").unwrap();
+        let (code, _, err) = dttm(&[
+            "calibrate",
+            "--record",
+            garbled.to_str().unwrap(),
+            "--out",
+            out_s,
+        ]);
+        assert_eq!(code, EXIT_USAGE, "{err}");
+        assert!(err.contains("not a commissioning record"), "{err}");
+        let (code, _, err) = dttm(&[
+            "calibrate",
+            "--record",
+            garbled.to_str().unwrap(),
+            "--up-um",
+            "19.6",
+        ]);
+        assert_eq!(code, EXIT_USAGE, "{err}");
+        let (code, _, err) = dttm(&["calibrate", "--up-um", "19.6", "--no-return-sd-um", "1"]);
+        assert_eq!(code, EXIT_USAGE, "{err}");
+        assert!(
+            err.contains("--no-return-sd-um") && err.contains("--record"),
+            "{err}"
+        );
+        assert!(!out.exists(), "nothing written");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

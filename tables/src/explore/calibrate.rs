@@ -13,6 +13,22 @@
 //! at most [`FitOptions::max_analyses`] device analyses (400 by default), which bounds
 //! its time; a fit stopped there says it did not converge.
 //!
+//! **A commissioning record** ([`calibrate_record`], `dttm calibrate --record FILE`):
+//! dttm-core's commissioning measures more than the two positions: the stable points,
+//! the stiffness at each, the static threshold and the point of no return of each of
+//! the four legs to and from center. The fit takes them all: positions relative to the
+//! record's center (the sensor's offset is no property of the design), each leg's point
+//! of no return against the model's unstable point on the leg's path (loading path from
+//! center, return path into it), each threshold's magnitude against the model's extreme,
+//! and each stiffness against the same secant on the model's curve (the span between the
+//! rests under the commissioning's stiffness step either way). By default it fits the
+//! over-etch and Young's modulus, the process's figures (the drawn geometry is the
+//! design file's); `--fit` can add the frame arm `a_um`, whose effect on the positions
+//! is close to the over-etch's, which then comes out far less certain. Positions alone do not depend on
+//! Young's modulus; every force scales with it, and equally with the film thickness and
+//! with the actuator's calibration (the record's forces are what the actuator was
+//! commanded): the fitted modulus stands for all three.
+//!
 //! **Identifiability.** Before fitting, the Jacobian at the nominal design is examined
 //! column by column, in the order the parameters were asked for: a parameter the
 //! measurements do not depend on (Young's modulus from positions alone), or whose effect
@@ -23,7 +39,10 @@
 use super::params::{Param, Scalar};
 use crate::analysis::{analyse_on_grid, default_range_um, Analysis, COARSE_GRID_STEP_UM};
 use crate::design::Design;
-use crate::force_model::Model;
+use crate::force_model::{ForceModel, Model};
+use crate::solver::CurvePoint;
+use dttm_core::commissioning::Record;
+use dttm_core::table::State;
 use std::fmt::Write as _;
 
 /// What was measured on the device. Positions in um (up positive, down negative);
@@ -51,6 +70,28 @@ pub enum Observable {
     ThresholdUpUn,
     /// Center -> down threshold magnitude, uN.
     ThresholdDownUn,
+    /// Up -> center threshold magnitude (min F on [u+, U], the return path), uN.
+    ThresholdUpCenterUn,
+    /// Down -> center threshold (max F on [D, u-], the return path), uN.
+    ThresholdDownCenterUn,
+    /// The point of no return of a leg, um: the unstable point on the leg's path.
+    NoReturnUm(Leg),
+    /// The stiffness at a stable point, uN/um: the secant between the rests under the
+    /// stiffness step either way ([`FitOptions::stiffness_step_un`]).
+    StiffnessUnPerUm(State),
+}
+
+/// A leg to or from center, as a commissioning measures it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Leg {
+    /// Center -> up: the loading path's u+.
+    CenterUp,
+    /// Center -> down: the loading path's u-.
+    CenterDown,
+    /// Up -> center: the return path's u+.
+    UpCenter,
+    /// Down -> center: the return path's u-.
+    DownCenter,
 }
 
 impl Observable {
@@ -61,10 +102,20 @@ impl Observable {
             Observable::DownUm => "down position (um)",
             Observable::ThresholdUpUn => "center->up threshold (uN)",
             Observable::ThresholdDownUn => "center->down threshold, magnitude (uN)",
+            Observable::ThresholdUpCenterUn => "up->center threshold, magnitude (uN)",
+            Observable::ThresholdDownCenterUn => "down->center threshold (uN)",
+            Observable::NoReturnUm(Leg::CenterUp) => "point of no return center->up (um)",
+            Observable::NoReturnUm(Leg::CenterDown) => "point of no return center->down (um)",
+            Observable::NoReturnUm(Leg::UpCenter) => "point of no return up->center (um)",
+            Observable::NoReturnUm(Leg::DownCenter) => "point of no return down->center (um)",
+            Observable::StiffnessUnPerUm(State::Down) => "stiffness at down (uN/um)",
+            Observable::StiffnessUnPerUm(State::Center) => "stiffness at center (uN/um)",
+            Observable::StiffnessUnPerUm(State::Up) => "stiffness at up (uN/um)",
         }
     }
 
-    /// Its model value for a tristable analysis.
+    /// Its model value for a tristable analysis; `None` for a stiffness (it needs the
+    /// model's curve, [`Evaluated`]).
     pub fn of(self, a: &Analysis) -> Option<f64> {
         let t = a.tristable?;
         Some(match self {
@@ -72,14 +123,90 @@ impl Observable {
             Observable::DownUm => t.down_um,
             Observable::ThresholdUpUn => t.max_center_high.force_un,
             Observable::ThresholdDownUn => -t.min_low_center.force_un,
+            Observable::ThresholdUpCenterUn => -t.min_high_up.force_un,
+            Observable::ThresholdDownCenterUn => t.max_down_low.force_un,
+            Observable::NoReturnUm(Leg::CenterUp) => t.unstable_high_um,
+            Observable::NoReturnUm(Leg::CenterDown) => t.unstable_low_um,
+            Observable::NoReturnUm(Leg::UpCenter) => t.return_unstable_high_um,
+            Observable::NoReturnUm(Leg::DownCenter) => t.return_unstable_low_um,
+            Observable::StiffnessUnPerUm(_) => return None,
         })
+    }
+
+    /// Its model value for an evaluated design.
+    fn value(self, e: &Evaluated) -> Option<f64> {
+        match self {
+            Observable::StiffnessUnPerUm(s) => e.secant_un_per_um.and_then(|k| {
+                let v = match s {
+                    State::Down => k[0],
+                    State::Center => k[1],
+                    State::Up => k[2],
+                };
+                v.is_finite().then_some(v)
+            }),
+            o => o.of(&e.analysis),
+        }
     }
 
     fn is_force(self) -> bool {
         matches!(
             self,
-            Observable::ThresholdUpUn | Observable::ThresholdDownUn
+            Observable::ThresholdUpUn
+                | Observable::ThresholdDownUn
+                | Observable::ThresholdUpCenterUn
+                | Observable::ThresholdDownCenterUn
         )
+    }
+
+    fn unit(self) -> &'static str {
+        match self {
+            Observable::StiffnessUnPerUm(_) => "uN/um",
+            o if o.is_force() => "uN",
+            _ => "um",
+        }
+    }
+}
+
+/// A design's analysis and, when the fit needs them, the secant stiffnesses at its
+/// stable points (down, center, up), uN/um.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Evaluated {
+    /// The analysis.
+    pub analysis: Analysis,
+    /// The secants ([`Observable::StiffnessUnPerUm`]); `None` when not asked for.
+    pub secant_un_per_um: Option<[f64; 3]>,
+}
+
+/// The secant stiffness of `model` at its stable point `x0`: twice `step` over the span
+/// between the rests under `+step` and `-step` (Newton from the tangent), uN/um; NaN
+/// when a rest is not found.
+fn secant_un_per_um(model: &Model, x0: f64, step: f64) -> f64 {
+    let k0 = match model.at(x0) {
+        Ok(p) => p.stiffness_un_per_um(),
+        Err(_) => return f64::NAN,
+    };
+    if !(k0 > 0.0 && k0.is_finite()) {
+        return f64::NAN;
+    }
+    let rest = |f: f64| -> Option<f64> {
+        let mut x = x0 + f / k0;
+        for _ in 0..40 {
+            let p = model.at(x).ok()?;
+            let k = p.stiffness_un_per_um();
+            if !(k > 0.0 && k.is_finite()) {
+                return None;
+            }
+            let dx = (p.force_un() - f) / k;
+            x -= dx;
+            if dx.abs() < 1e-10 {
+                return Some(x);
+            }
+        }
+        None
+    };
+    match (rest(step), rest(-step)) {
+        (Some(hi), Some(lo)) if hi > lo => 2.0 * step / (hi - lo),
+        _ => f64::NAN,
     }
 }
 
@@ -113,6 +240,14 @@ pub struct FitOptions {
     pub position_sd_um: f64,
     /// Standard deviation of a force measurement, uN.
     pub force_sd_un: f64,
+    /// Standard deviation of a leg's point of no return, um (a one-sided bound: the leg
+    /// from center turns short of the saddle, the one into center beyond it).
+    pub no_return_sd_um: f64,
+    /// Standard deviation of a stiffness, as a fraction of it.
+    pub stiffness_sd_fraction: f64,
+    /// The force of the commissioning's stiffness steps, uN; `None`: dttm-core's default,
+    /// 5 % of the design's weakest threshold.
+    pub stiffness_step_un: Option<f64>,
     /// Root search grid, um.
     pub grid_step_um: f64,
     /// Most Levenberg-Marquardt iterations.
@@ -129,6 +264,9 @@ impl Default for FitOptions {
             params: Vec::new(),
             position_sd_um: 0.1,
             force_sd_un: 1.0,
+            no_return_sd_um: 0.5,
+            stiffness_sd_fraction: 0.02,
+            stiffness_step_un: None,
             grid_step_um: COARSE_GRID_STEP_UM,
             max_iterations: 100,
             max_analyses: 400,
@@ -212,6 +350,9 @@ pub struct Fit {
     pub converged: bool,
     /// The fitted design's analysis.
     pub analysis: Analysis,
+    /// What the summary must say about how the measurements were taken (a record's
+    /// positions relative to its center, the stiffness step).
+    pub notes: Vec<String>,
 }
 
 /// Why a calibration could not be made.
@@ -290,6 +431,8 @@ struct Problem<'a> {
     scale: Vec<f64>,
     obs: Vec<(Observable, f64, f64)>, // observable, measured, sigma
     grid_step_um: f64,
+    /// The stiffness step, uN, when a stiffness is observed.
+    stiffness_step_un: Option<f64>,
     /// Analyses made so far (shared by every problem of one fit) and how many may be.
     spent: &'a std::cell::Cell<usize>,
     budget: usize,
@@ -311,7 +454,7 @@ impl Problem<'_> {
     }
 
     /// The analysis of the design at `p`, counted against the budget.
-    fn analyse(&self, p: &[f64]) -> Result<(Design, Analysis), String> {
+    fn analyse(&self, p: &[f64]) -> Result<(Design, Evaluated), String> {
         if self.exhausted() {
             return Err(format!(
                 "the fit's {} device analyses are spent",
@@ -323,27 +466,37 @@ impl Problem<'_> {
     }
 
     /// The analysis of the design at `p`, not counted (the fitted design's own).
-    fn evaluate(&self, p: &[f64]) -> Result<(Design, Analysis), String> {
+    fn evaluate(&self, p: &[f64]) -> Result<(Design, Evaluated), String> {
         let d = self.design_at(p)?;
         let device = Model::new(&d); // the model the design names
         let a = analyse_on_grid(&device, default_range_um(&device), self.grid_step_um)
             .map_err(|e| e.to_string())?;
-        if a.tristable.is_none() {
+        let Some(t) = a.tristable else {
             return Err(format!(
                 "not tristable: {}",
                 a.not_tristable_because.as_deref().unwrap_or("")
             ));
+        };
+        let secant_un_per_um = self.stiffness_step_un.map(|step| {
+            [t.down_um, t.center_um, t.up_um].map(|x| secant_un_per_um(&device, x, step))
+        });
+        let e = Evaluated {
+            analysis: a,
+            secant_un_per_um,
+        };
+        if let Some((o, _, _)) = self.obs.iter().find(|(o, _, _)| o.value(&e).is_none()) {
+            return Err(format!("the model has no {}", o.name()));
         }
-        Ok((d, a))
+        Ok((d, e))
     }
 
     /// Weighted residuals.
     fn residuals(&self, p: &[f64]) -> Result<Vec<f64>, String> {
-        let (_, a) = self.analyse(p)?;
+        let (_, e) = self.analyse(p)?;
         Ok(self
             .obs
             .iter()
-            .map(|(o, m, s)| (o.of(&a).expect("tristable") - m) / s)
+            .map(|(o, m, s)| (o.value(&e).unwrap_or(f64::NAN) - m) / s)
             .collect())
     }
 
@@ -414,7 +567,7 @@ pub fn calibrate(
     opts: &FitOptions,
 ) -> Result<Fit, CalibrateError> {
     let given = checked_observations(m, opts)?;
-    let params = chosen_params(design, m, opts)?;
+    let params = chosen_params(design, default_params(m.has_force()), opts)?;
     let obs: Vec<(Observable, f64, f64)> = given
         .iter()
         .map(|&(o, v)| {
@@ -426,6 +579,19 @@ pub fn calibrate(
             (o, v, s)
         })
         .collect();
+    fit(design, params, obs, None, Vec::new(), opts)
+}
+
+/// The fit of `params` to the observations `obs` (observable, measured, sigma), with the
+/// stiffness step when a stiffness is observed; `notes` go into the summary.
+fn fit(
+    design: &Design,
+    params: Vec<Param>,
+    obs: Vec<(Observable, f64, f64)>,
+    stiffness_step_un: Option<f64>,
+    notes: Vec<String>,
+    opts: &FitOptions,
+) -> Result<Fit, CalibrateError> {
     let bounds: Vec<(f64, f64)> = params.iter().map(|p| bounds_in_range(p, design)).collect();
     let start: Vec<f64> = params
         .iter()
@@ -446,6 +612,7 @@ pub fn calibrate(
         scale: scale.clone(),
         obs: obs.clone(),
         grid_step_um: opts.grid_step_um,
+        stiffness_step_un,
         spent: &spent,
         budget: opts.max_analyses,
     };
@@ -474,6 +641,7 @@ pub fn calibrate(
         scale: kept.iter().map(|&i| scale[i]).collect(),
         obs: obs.clone(),
         grid_step_um: opts.grid_step_um,
+        stiffness_step_un,
         spent: &spent,
         budget: opts.max_analyses,
     };
@@ -486,7 +654,7 @@ pub fn calibrate(
         converged,
     } = levenberg_marquardt(&prob, p0, opts.max_iterations)?;
     let n = p.len();
-    let (mut fitted_design, analysis) = prob.evaluate(&p).map_err(CalibrateError::Start)?;
+    let (mut fitted_design, evaluated) = prob.evaluate(&p).map_err(CalibrateError::Start)?;
     fitted_design.name = format!("{}-calibrated", design.name);
     let sds = linearised_sds(&jac, &prob.scale);
     let fitted = (0..n)
@@ -503,8 +671,8 @@ pub fn calibrate(
         .map(|&(o, measured, sigma)| Residual {
             observable: o,
             measured,
-            model: o.of(&analysis).expect("tristable"),
-            nominal: o.of(&nominal_analysis).expect("tristable"),
+            model: o.value(&evaluated).unwrap_or(f64::NAN),
+            nominal: o.value(&nominal_analysis).unwrap_or(f64::NAN),
             sigma,
         })
         .collect();
@@ -516,7 +684,8 @@ pub fn calibrate(
         cost,
         iterations,
         converged,
-        analysis,
+        analysis: evaluated.analysis,
+        notes,
     };
     match fit.unexplained() {
         Some(why) => Err(CalibrateError::Unexplained {
@@ -524,6 +693,135 @@ pub fn calibrate(
             fit: Box::new(fit),
         }),
         None => Ok(fit),
+    }
+}
+
+/// Fits the design to a commissioning record (see the module docs): the design's
+/// over-etch and Young's modulus unless [`FitOptions::params`] names others. Refused ([`CalibrateError::Input`]) for a record that is not a tristable
+/// device's, one measured against the tables of another design (its
+/// `table_fingerprint` is not the design's [`Design::fingerprint`]), or a standard
+/// deviation that is not positive.
+pub fn calibrate_record(
+    design: &Design,
+    record: &Record,
+    opts: &FitOptions,
+) -> Result<Fit, CalibrateError> {
+    if !record.is_valid() {
+        return Err(CalibrateError::Input(
+            "the record's figures are not a tristable device's (not finite, out of the order D < u- < C < u+ < U, a stiffness not positive or a threshold of the wrong sign)".into(),
+        ));
+    }
+    if record.table_fingerprint != design.fingerprint() {
+        return Err(CalibrateError::Input(format!(
+            "the record was measured against tables of fingerprint {:016x}, not those of \"{}\" ({:016x}): give the design its tables were made from (--design)",
+            record.table_fingerprint,
+            design.name,
+            design.fingerprint()
+        )));
+    }
+    for (what, v) in [
+        ("--position-sd-um", opts.position_sd_um),
+        ("--force-sd-un", opts.force_sd_un),
+        ("--no-return-sd-um", opts.no_return_sd_um),
+        ("--stiffness-sd-pct", opts.stiffness_sd_fraction),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(CalibrateError::Input(format!(
+                "{what}: a measurement standard deviation must be positive, found {v}"
+            )));
+        }
+    }
+    let step = match opts.stiffness_step_un {
+        Some(f) if f.is_finite() && f > 0.0 => f,
+        Some(f) => {
+            return Err(CalibrateError::Input(format!(
+                "--stiffness-step-un: the stiffness step must be a positive force, found {f}"
+            )))
+        }
+        None => default_stiffness_step_un(design, opts.grid_step_um)?,
+    };
+    let c = f64::from(record.stable_um.center);
+    let pos = |x: f32| f64::from(x) - c;
+    let mag = |f: f32| f64::from(f).abs();
+    let (ps, fs, ns) = (opts.position_sd_um, opts.force_sd_un, opts.no_return_sd_um);
+    let t = &record.threshold_un;
+    let p = &record.point_of_no_return_um;
+    let k = &record.stiffness_un_per_um;
+    let ks = |v: f32| (f64::from(v), opts.stiffness_sd_fraction * f64::from(v));
+    let mut obs = vec![
+        (Observable::UpUm, pos(record.stable_um.up), ps),
+        (Observable::DownUm, pos(record.stable_um.down), ps),
+        (Observable::ThresholdUpUn, mag(t.center_up), fs),
+        (Observable::ThresholdDownUn, mag(t.center_down), fs),
+        (Observable::ThresholdUpCenterUn, mag(t.up_center), fs),
+        (Observable::ThresholdDownCenterUn, mag(t.down_center), fs),
+        (Observable::NoReturnUm(Leg::CenterUp), pos(p.center_up), ns),
+        (
+            Observable::NoReturnUm(Leg::CenterDown),
+            pos(p.center_down),
+            ns,
+        ),
+        (Observable::NoReturnUm(Leg::UpCenter), pos(p.up_center), ns),
+        (
+            Observable::NoReturnUm(Leg::DownCenter),
+            pos(p.down_center),
+            ns,
+        ),
+    ];
+    for (st, v) in [
+        (State::Down, k.down),
+        (State::Center, k.center),
+        (State::Up, k.up),
+    ] {
+        let (v, sd) = ks(v);
+        obs.push((Observable::StiffnessUnPerUm(st), v, sd));
+    }
+    let defaults = vec![
+        Param::Scalar(Scalar::OverEtchUm),
+        Param::Scalar(Scalar::YoungsModulusGpa),
+    ];
+    let params = chosen_params(design, defaults, opts)?;
+    let notes = vec![
+        format!(
+            "positions relative to the record's center, {c:+.4} um in the sensor's frame (an offset is no property of the design)"
+        ),
+        format!(
+            "stiffness: the secant between the rests under +/-{step:.4} uN (the commissioning's stiffness step), on the model's curve as on the device"
+        ),
+        "forces as the actuator was commanded: a fitted Young's modulus also stands for the film thickness and the actuator's calibration, which scale every force alike".into(),
+    ];
+    fit(design, params, obs, Some(step), notes, opts)
+}
+
+/// dttm-core's default stiffness step for the design's tables
+/// (`CommissionConfig::default_for`): 5 % of the weakest of the design's four thresholds.
+fn default_stiffness_step_un(design: &Design, grid_step_um: f64) -> Result<f64, CalibrateError> {
+    let device = Model::new(design);
+    let a = analyse_on_grid(&device, default_range_um(&device), grid_step_um)
+        .map_err(|e| CalibrateError::Start(e.to_string()))?;
+    let t = a.tristable.ok_or_else(|| {
+        CalibrateError::Start(format!(
+            "the starting design \"{}\" is not tristable: {}",
+            design.name,
+            a.not_tristable_because.as_deref().unwrap_or("")
+        ))
+    })?;
+    let weakest = [
+        t.max_down_low.force_un,
+        t.min_low_center.force_un,
+        t.max_center_high.force_un,
+        t.min_high_up.force_un,
+    ]
+    .into_iter()
+    .map(f64::abs)
+    .filter(|f| f.is_finite() && *f > 0.0)
+    .fold(f64::INFINITY, f64::min);
+    if weakest.is_finite() {
+        Ok(0.05 * weakest)
+    } else {
+        Err(CalibrateError::Start(
+            "the starting design has no finite threshold for the stiffness step".into(),
+        ))
     }
 }
 
@@ -567,19 +865,26 @@ fn checked_observations(
     Ok(given)
 }
 
+/// The default parameters of positions and thresholds: `a_um`, and `youngs_modulus_gpa`
+/// when a force is measured.
+fn default_params(has_force: bool) -> Vec<Param> {
+    let mut params = vec![Param::parse("a_um").expect("known")];
+    if has_force {
+        params.push(Param::Scalar(Scalar::YoungsModulusGpa));
+    }
+    params
+}
+
 /// The parameters to fit: those asked for (at most 3, each once, each applying to the
-/// design), or by default `a_um`, and `youngs_modulus_gpa` when a force is measured.
+/// design), or by default `defaults`.
 fn chosen_params(
     design: &Design,
-    m: &Measurements,
+    defaults: Vec<Param>,
     opts: &FitOptions,
 ) -> Result<Vec<Param>, CalibrateError> {
     let mut params = opts.params.clone();
     if params.is_empty() {
-        params.push(Param::parse("a_um").expect("known"));
-        if m.has_force() {
-            params.push(Param::Scalar(Scalar::YoungsModulusGpa));
-        }
+        params = defaults;
     }
     if params.len() > 3 {
         return Err(CalibrateError::Input(format!(
@@ -855,7 +1160,7 @@ impl Fit {
         if worst.is_empty() {
             return None;
         }
-        let unit = |r: &Residual| if r.observable.is_force() { "uN" } else { "um" };
+        let unit = |r: &Residual| r.observable.unit();
         let each: Vec<String> = worst
             .iter()
             .map(|r| {
@@ -952,6 +1257,9 @@ impl Fit {
                 );
             }
         }
+        for n in &self.notes {
+            let _ = writeln!(s, "Note: {n}");
+        }
         let _ = writeln!(s, "Residuals (model - measured):");
         let _ = writeln!(
             s,
@@ -1024,6 +1332,100 @@ mod tests {
         let x = solve(vec![vec![2.0, 1.0], vec![1.0, 3.0]], vec![3.0, 5.0]).unwrap();
         assert!((x[0] - 0.8).abs() < 1e-12 && (x[1] - 1.4).abs() < 1e-12);
         assert!(solve(vec![vec![0.0, 0.0], vec![0.0, 0.0]], vec![1.0, 1.0]).is_none());
+    }
+
+    /// A perfect record of `truth` (its own analysis and secants), every position read
+    /// `offset_um` off, as measured against the tables of `against`.
+    fn record_of(truth: &Design, against: &Design, offset_um: f64) -> Record {
+        use dttm_core::commissioning::{PerLeg, PerState, RECORD_VERSION};
+        let step = default_stiffness_step_un(against, COARSE_GRID_STEP_UM).unwrap();
+        let device = Model::new(truth);
+        let a = analyse_on_grid(&device, default_range_um(&device), COARSE_GRID_STEP_UM).unwrap();
+        let t = a.tristable.unwrap();
+        let x = |v: f64| (v + offset_um) as f32;
+        let k = |v: f64| secant_un_per_um(&device, v, step) as f32;
+        let f = |v: f64| v as f32;
+        Record {
+            version: RECORD_VERSION,
+            table_fingerprint: against.fingerprint(),
+            stable_um: PerState {
+                down: x(t.down_um),
+                center: x(t.center_um),
+                up: x(t.up_um),
+            },
+            stiffness_un_per_um: PerState {
+                down: k(t.down_um),
+                center: k(t.center_um),
+                up: k(t.up_um),
+            },
+            threshold_un: PerLeg {
+                center_up: f(t.max_center_high.force_un),
+                center_down: f(t.min_low_center.force_un),
+                up_center: f(t.min_high_up.force_un),
+                down_center: f(t.max_down_low.force_un),
+            },
+            point_of_no_return_um: PerLeg {
+                center_up: x(t.unstable_high_um),
+                center_down: x(t.unstable_low_um),
+                up_center: x(t.return_unstable_high_um),
+                down_center: x(t.return_unstable_low_um),
+            },
+            duration_us: 60_000,
+            pulses: 64,
+        }
+    }
+
+    #[test]
+    fn a_perfect_record_gives_back_its_over_etch_and_modulus() {
+        let nominal = Design::paper_2009();
+        let mut truth = nominal.clone();
+        truth.over_etch_um = 0.12;
+        truth.youngs_modulus_gpa = 158.0;
+        let r = record_of(&truth, &nominal, -0.05);
+        let fit = calibrate_record(&nominal, &r, &FitOptions::default()).unwrap();
+        assert!(fit.converged && fit.fixed.is_empty(), "{}", fit.summary());
+        assert_eq!(fit.residuals.len(), 13);
+        let (oe, e) = (fit.fitted[0].value, fit.fitted[1].value);
+        assert!((oe - 0.12).abs() < 1e-3, "{}", fit.summary());
+        assert!((e - 158.0).abs() < 0.1, "{}", fit.summary());
+        assert!(fit.fitted.iter().all(|p| p.sd.is_some_and(|sd| sd > 0.0)));
+        for res in &fit.residuals {
+            // f32 rounding of the record's figures, and the secants' Newton.
+            assert!((res.residual() / res.sigma).abs() < 0.05, "{res:?}");
+        }
+        let text = fit.summary();
+        assert!(
+            text.contains("positions relative to the record's center, -0.0500 um"),
+            "{text}"
+        );
+        assert!(text.contains("stiffness at center (uN/um)"), "{text}");
+    }
+
+    #[test]
+    fn a_record_of_other_tables_or_not_tristable_is_refused() {
+        let nominal = Design::paper_2009();
+        let mut other = nominal.clone();
+        other.youngs_modulus_gpa = 150.0;
+        let r = record_of(&nominal, &other, 0.0);
+        let e = calibrate_record(&nominal, &r, &FitOptions::default()).unwrap_err();
+        assert!(
+            matches!(&e, CalibrateError::Input(m) if m.contains("fingerprint")),
+            "{e}"
+        );
+        let mut bad = record_of(&nominal, &nominal, 0.0);
+        bad.stable_um.up = f32::NAN;
+        let e = calibrate_record(&nominal, &bad, &FitOptions::default()).unwrap_err();
+        assert!(
+            matches!(&e, CalibrateError::Input(m) if m.contains("tristable")),
+            "{e}"
+        );
+        let opts = FitOptions {
+            no_return_sd_um: 0.0,
+            ..FitOptions::default()
+        };
+        let good = record_of(&nominal, &nominal, 0.0);
+        let e = calibrate_record(&nominal, &good, &opts).unwrap_err();
+        assert!(e.to_string().contains("--no-return-sd-um"), "{e}");
     }
 
     #[test]
