@@ -13,6 +13,14 @@
 //! at most [`FitOptions::max_analyses`] device analyses (400 by default), which bounds
 //! its time; a fit stopped there says it did not converge.
 //!
+//! It is hand-written rather than the `levenberg-marquardt` crate's (MINPACK on nalgebra)
+//! for two things that crate does not do: bounds, and a trial point with no answer. The
+//! crate's problem is unconstrained, and a residual it cannot have ends its minimisation
+//! (`TerminationReason::User`); here a trial design outside its plausible range, or not
+//! tristable, is a step refused and retried shorter. The fit of `--up-um 19.6e-6
+//! --down-um=-19.7e-6` (metres given for um) needs that: it ends, after 20 iterations,
+//! at the frame arm (14.86 um) beyond which the design is no longer tristable.
+//!
 //! **A commissioning record** ([`calibrate_record`], `dttm calibrate --record FILE`):
 //! dttm-core's commissioning measures more than the two positions: the stable points,
 //! the stiffness at each, the static threshold and the point of no return of each of
