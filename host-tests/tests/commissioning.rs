@@ -17,7 +17,9 @@
 
 use std::sync::Arc;
 
-use dttm_core::commissioning::{CommissionConfig, CommissionError, Record, RecordError};
+use dttm_core::commissioning::{
+    CommissionConfig, CommissionError, Commissioned, Record, RecordError,
+};
 use dttm_core::controller::{ActuatorLimits, Controller, ControllerConfig, Mode};
 use dttm_core::devices::PAPER_2009;
 use dttm_core::table::{DeviceTable, State};
@@ -285,17 +287,45 @@ fn controller_for(table: &'static DeviceTable) -> Controller {
     Controller::new(table, cfg, State::Center).expect("a usable configuration")
 }
 
-/// Commissions the warped device once, then `n` random switches with the commissioned
-/// table.
-fn warped_switches(n: usize) -> dttm_host_tests::foreign::Tally {
+/// How the controller takes the warped device's commissioning.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Taken {
+    /// A controller built on the commissioned table (`Record::commissioned_table`).
+    Table,
+    /// A controller of the paper's tables, then `Controller::calibrate_from`.
+    CalibrateFrom,
+    /// A controller of the paper's tables, then `Controller::calibrate` with the
+    /// record's equilibria alone.
+    EquilibriaAlone,
+}
+
+/// Commissions the warped device once, then `n` random switches with the commissioning
+/// taken as `how`.
+fn warped_switches(n: usize, how: Taken) -> dttm_host_tests::foreign::Tally {
     let mut plant = Plant::new(inward_curve(), MASS_NG, q_center());
     let (r, _) = commission_plant(&mut plant);
     let r = r.expect("commissioned");
-    let table = leaked(
-        r.commissioned_table(&PAPER_2009)
-            .expect("the paper's tables"),
-    );
-    let mut ctrl = controller_for(table);
+    let mut ctrl = match how {
+        Taken::Table => controller_for(leaked(
+            r.commissioned_table(&PAPER_2009)
+                .expect("the paper's tables"),
+        )),
+        Taken::CalibrateFrom => {
+            let c: &'static Commissioned = Box::leak(Box::new(
+                Commissioned::new(r, &PAPER_2009).expect("the paper's tables"),
+            ));
+            let mut ctrl = controller_for(&PAPER_2009);
+            ctrl.calibrate_from(c).expect("a usable commissioning");
+            assert_eq!(ctrl.table().equilibria, r.equilibria());
+            ctrl
+        }
+        Taken::EquilibriaAlone => {
+            let mut ctrl = controller_for(&PAPER_2009);
+            ctrl.calibrate(&r.calibrated_equilibria())
+                .expect("usable equilibria");
+            ctrl
+        }
+    };
     let period = u64::from(ctrl.config().period_us);
     assert_eq!(period, 2, "the default period");
     let mut now = 0;
@@ -316,7 +346,7 @@ fn warped_device_without_commissioning_reports_faults_and_no_false_claim() {
 
 #[test]
 fn warped_device_commissioned_switches() {
-    let t = warped_switches(300);
+    let t = warped_switches(300, Taken::Table);
     eprintln!("commissioned: {t:?}");
     assert_eq!(t.false_claims, 0, "{t:?}");
     assert!(t.success_pct() >= 99.0, "{t:?}");
@@ -325,9 +355,39 @@ fn warped_device_commissioned_switches() {
 #[test]
 #[ignore = "long: 10 000 switches (about 6 min in a debug build); run with --ignored"]
 fn warped_device_commissioned_switches_ten_thousand() {
-    let t = warped_switches(10_000);
+    let t = warped_switches(10_000, Taken::Table);
     eprintln!(
         "commissioned, 10 000 switches: {:.2} % {t:?}",
+        t.success_pct()
+    );
+    assert_eq!(t.false_claims, 0, "{t:?}");
+    assert!(t.success_pct() >= 99.9, "{t:?}");
+}
+
+/// The controller's entry point: a controller of the paper's tables takes the whole
+/// measurement (`Controller::calibrate_from`) and switches as one built on the
+/// commissioned table; the equilibria alone (`Controller::calibrate`) do not suffice.
+#[test]
+fn warped_device_calibrated_from_its_commissioning_switches() {
+    let t = warped_switches(300, Taken::CalibrateFrom);
+    eprintln!("calibrate_from: {:.2} % {t:?}", t.success_pct());
+    assert_eq!(t.false_claims, 0, "{t:?}");
+    assert!(t.success_pct() >= 99.0, "{t:?}");
+    let e = warped_switches(300, Taken::EquilibriaAlone);
+    eprintln!(
+        "calibrate (equilibria alone): {:.2} % {e:?}",
+        e.success_pct()
+    );
+    assert_eq!(e.false_claims, 0, "{e:?}");
+    assert!(e.success_pct() < t.success_pct(), "{e:?} against {t:?}");
+}
+
+#[test]
+#[ignore = "long: 10 000 switches (about 6 min in a debug build); run with --ignored"]
+fn warped_device_calibrated_from_its_commissioning_ten_thousand() {
+    let t = warped_switches(10_000, Taken::CalibrateFrom);
+    eprintln!(
+        "calibrate_from, 10 000 switches: {:.2} % {t:?}",
         t.success_pct()
     );
     assert_eq!(t.false_claims, 0, "{t:?}");
@@ -461,4 +521,66 @@ fn a_bad_configuration_is_refused() {
     let r = commission(&PAPER_2009, cfg, || 0.0, |_, _| {}).unwrap();
     assert_eq!(r.0, Err(CommissionError::BadConfig));
     assert_eq!(r.1, 0);
+}
+
+/// `dttm calibrate --record`: a record taken on the simulator's soft tolerance corner
+/// (through its comb drives and sensor, `Simulation::commission`, as `dttm-sim
+/// --commission --vary soft` takes it) gives back the corner's over-etch within a third
+/// of the tolerance it was drawn from, and the report sets every one of the 13 figures
+/// against the fitted design.
+#[test]
+fn calibrate_on_a_soft_corner_record_recovers_its_over_etch() {
+    use dttm_firmware_sim::sim::{SimConfig, Simulation};
+    let t = Tolerances::default();
+    let mut cfg = SimConfig::paper(Mode::ClosedLoop);
+    cfg.variation = Variation::SoftCorner(t);
+    let mut sim = Simulation::new(cfg).expect("the soft corner");
+    let c = sim
+        .commission()
+        .expect("closed loop")
+        .expect("commissioned");
+    let dir = std::env::temp_dir().join(format!("dttm-calibrate-record-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let record = dir.join("soft.json");
+    let fitted = dir.join("fitted.toml");
+    std::fs::write(&record, serde_json::to_string_pretty(&c.record).unwrap()).unwrap();
+    let (mut out, mut err) = (Vec::new(), Vec::new());
+    let code = dttm_tables::cli::run(
+        [
+            "dttm",
+            "calibrate",
+            "--record",
+            record.to_str().unwrap(),
+            "--out",
+            fitted.to_str().unwrap(),
+        ],
+        &mut out,
+        &mut err,
+    );
+    let (out, err) = (
+        String::from_utf8_lossy(&out).into_owned(),
+        String::from_utf8_lossy(&err).into_owned(),
+    );
+    eprintln!("{out}{err}");
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(
+        out.contains("fitted to 13 measurement(s), converged"),
+        "{out}"
+    );
+    for figure in [
+        "up position (um)",
+        "up->center threshold, magnitude (uN)",
+        "point of no return down->center (um)",
+        "stiffness at center (uN/um)",
+    ] {
+        assert!(out.contains(figure), "{figure}: {out}");
+    }
+    let design = Design::from_file(&fitted).expect("the fitted design");
+    let _ = std::fs::remove_dir_all(&dir);
+    let truth = Design::paper_2009().over_etch_um + t.over_etch_um;
+    assert!(
+        (design.over_etch_um - truth).abs() < t.over_etch_um / 3.0,
+        "over-etch {} against the corner's {truth}: {out}",
+        design.over_etch_um
+    );
 }
