@@ -21,15 +21,13 @@
 //! Cholesky); no function loops without bound (every walk has a step limit) or panics on
 //! non-finite values (they are failures with a reason).
 //!
-//! Linear algebra is dense and written here: LU with partial pivoting, which skips the
-//! zero multipliers of a banded matrix (a chain of beam elements' tangent is block
-//! tridiagonal, so it factors in far fewer than n^3 operations), and Cholesky. This code
-//! runs only near folds, on systems of a few to a few hundred unknowns. (nalgebra's
-//! dense LU and Cholesky in their place made the beam model's 601-point curve 35-45 %
-//! slower, `cargo bench -p dttm-tables --bench beam`.)
+//! Linear algebra is dense, nalgebra's LU with partial pivoting and Cholesky. This code
+//! runs only near folds, on systems of a few to a few hundred unknowns.
 
 // Dense matrix code reads best with indices.
 #![allow(clippy::needless_range_loop)]
+
+use nalgebra::{Cholesky as NaCholesky, DMatrix, DVector, Dyn, LU};
 
 /// The energy of a system over its free unknowns u at control x, with what the
 /// continuation needs of it.
@@ -113,102 +111,42 @@ const MIN_TANGENT_COS: f64 = 0.95;
 /// varies with the square of the arclength, so the fold's x is far finer than this.
 const LOCATE_TOL_UM: f64 = 1e-9;
 
-/// LU factors of a dense square matrix with partial pivoting.
-pub(crate) struct Lu {
-    n: usize,
-    a: Vec<f64>,
-    piv: Vec<usize>,
-}
+/// LU factors of a dense square matrix with partial pivoting (nalgebra's).
+pub(crate) struct Lu(LU<f64, Dyn, Dyn>);
 
 impl Lu {
     /// Factors `a` (row-major, n x n); `None` when a pivot vanishes (at or below 1e-15 ulp
     /// of the largest entry) or an entry is not finite.
-    pub fn new(mut a: Vec<f64>, n: usize) -> Option<Lu> {
-        let mut piv: Vec<usize> = (0..n).collect();
+    pub fn new(a: Vec<f64>, n: usize) -> Option<Lu> {
         let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         if !(scale.is_finite() && scale > 0.0) {
             return None;
         }
-        for c in 0..n {
-            let (mut best, mut r) = (0.0, c);
-            for i in c..n {
-                let v = a[i * n + c].abs();
-                if v > best {
-                    best = v;
-                    r = i;
-                }
-            }
-            if best <= 1e-300 || best <= 1e-15 * scale * f64::EPSILON {
-                return None;
-            }
-            if r != c {
-                for j in 0..n {
-                    a.swap(c * n + j, r * n + j);
-                }
-                piv.swap(c, r);
-            }
-            let p = a[c * n + c];
-            for i in c + 1..n {
-                let f = a[i * n + c] / p;
-                a[i * n + c] = f;
-                if f != 0.0 {
-                    for j in c + 1..n {
-                        a[i * n + j] -= f * a[c * n + j];
-                    }
-                }
-            }
-        }
-        Some(Lu { n, a, piv })
+        let lu = DMatrix::from_row_slice(n, n, &a).lu();
+        // The pivots are U's diagonal.
+        let tiny = (1e-15 * scale * f64::EPSILON).max(1e-300);
+        let f = lu.lu_internal();
+        (0..n).all(|i| f[(i, i)].abs() > tiny).then_some(Lu(lu))
     }
 
     /// Solves A x = b.
     pub fn solve(&self, b: &[f64]) -> Vec<f64> {
-        let n = self.n;
-        let mut x: Vec<f64> = self.piv.iter().map(|&p| b[p]).collect();
-        for i in 0..n {
-            let mut s = x[i];
-            for j in 0..i {
-                s -= self.a[i * n + j] * x[j];
-            }
-            x[i] = s;
-        }
-        for i in (0..n).rev() {
-            let mut s = x[i];
-            for j in i + 1..n {
-                s -= self.a[i * n + j] * x[j];
-            }
-            x[i] = s / self.a[i * n + i];
-        }
-        x
+        let mut x = DVector::from_column_slice(b);
+        // Every pivot was checked non-zero when factoring.
+        self.0.solve_mut(&mut x);
+        x.data.into()
     }
 }
 
-/// Cholesky factors of a symmetric positive definite matrix: L, lower, row-major.
-pub(crate) struct Cholesky {
-    n: usize,
-    l: Vec<f64>,
-}
+/// Cholesky factors of a symmetric positive definite matrix (nalgebra's).
+pub(crate) struct Cholesky(NaCholesky<f64, Dyn>);
 
 impl Cholesky {
     /// Solves A x = b.
     fn solve(&self, b: &[f64]) -> Vec<f64> {
-        let (n, l) = (self.n, &self.l);
-        let mut y = b.to_vec();
-        for i in 0..n {
-            let mut s = y[i];
-            for k in 0..i {
-                s -= l[i * n + k] * y[k];
-            }
-            y[i] = s / l[i * n + i];
-        }
-        for i in (0..n).rev() {
-            let mut s = y[i];
-            for k in i + 1..n {
-                s -= l[k * n + i] * y[k];
-            }
-            y[i] = s / l[i * n + i];
-        }
-        y
+        let mut x = DVector::from_column_slice(b);
+        self.0.solve_mut(&mut x);
+        x.data.into()
     }
 }
 
@@ -216,24 +154,16 @@ impl Cholesky {
 /// `None` when it is not positive definite (a pivot at or below rounding of its diagonal
 /// entry, 1e-13 of it).
 pub(crate) fn cholesky(a: &[f64], n: usize) -> Option<Cholesky> {
-    let mut l = vec![0.0; n * n];
-    for i in 0..n {
-        for j in 0..=i {
-            let mut s = a[i * n + j];
-            for k in 0..j {
-                s -= l[i * n + k] * l[j * n + k];
-            }
-            if i == j {
-                if !s.is_finite() || s <= 1e-13 * a[i * n + i].abs() {
-                    return None;
-                }
-                l[i * n + i] = s.sqrt();
-            } else {
-                l[i * n + j] = s / l[j * n + j];
-            }
-        }
-    }
-    Some(Cholesky { n, l })
+    // nalgebra reads the lower triangle; it refuses a pivot that is not positive, and the
+    // one kept here must also stand above rounding of its diagonal entry.
+    let c = NaCholesky::new(DMatrix::from_row_slice(n, n, a))?;
+    let l = c.l_dirty();
+    (0..n)
+        .all(|i| {
+            let p = l[(i, i)] * l[(i, i)];
+            p.is_finite() && p > 1e-13 * a[i * n + i].abs()
+        })
+        .then_some(Cholesky(c))
 }
 
 /// Whether the Hessian of an evaluation is positive definite: a minimum over u.
