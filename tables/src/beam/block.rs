@@ -1,6 +1,13 @@
 //! The block Cholesky of a chain's tangent: block tridiagonal with 3x3 blocks (one per
 //! node), factored and solved in O(nodes), with the smallest pivot over its diagonal
 //! entry as the margin of stability.
+//!
+//! Written here rather than taken from nalgebra: nalgebra's dense Cholesky of the same
+//! tangent (about 75 unknowns, O(n^3) against this O(nodes)) in Newton's loop made the
+//! paper device's 601-point beam curve 5.1-5.7 times slower (53-58 ms -> 271-330 ms,
+//! `cargo bench -p dttm-tables --bench beam`, 2026-12-17, back to back on a loaded
+//! machine). The arclength continuation's dense LU and Cholesky are nalgebra's
+//! (`crate::fold`).
 
 // The 3x3 and 6x6 matrix code reads best with indices.
 #![allow(clippy::needless_range_loop)]
