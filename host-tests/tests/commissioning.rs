@@ -531,7 +531,7 @@ fn a_bad_configuration_is_refused() {
 #[test]
 fn calibrate_on_a_soft_corner_record_recovers_its_over_etch() {
     use dttm_firmware_sim::sim::{SimConfig, Simulation};
-    let t = Tolerances::default();
+    let t = default_tolerances();
     let mut cfg = SimConfig::paper(Mode::ClosedLoop);
     cfg.variation = Variation::SoftCorner(t);
     let mut sim = Simulation::new(cfg).expect("the soft corner");
@@ -577,9 +577,11 @@ fn calibrate_on_a_soft_corner_record_recovers_its_over_etch() {
     }
     let design = Design::from_file(&fitted).expect("the fitted design");
     let _ = std::fs::remove_dir_all(&dir);
-    let truth = Design::paper_2009().over_etch_um + t.over_etch_um;
+    let truth =
+        Design::paper_2009().over_etch_um + dttm_firmware_sim::variation::DEFAULT_OVER_ETCH_UM;
     assert!(
-        (design.over_etch_um - truth).abs() < t.over_etch_um / 3.0,
+        (design.over_etch_um - truth).abs()
+            < dttm_firmware_sim::variation::DEFAULT_OVER_ETCH_UM / 3.0,
         "over-etch {} against the corner's {truth}: {out}",
         design.over_etch_um
     );
