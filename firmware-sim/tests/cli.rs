@@ -685,6 +685,23 @@ fn commission_measures_the_soft_corner_beside_its_truth_and_switches_by_it() {
     let (_, text, _) = sim(&["--random", "4", "--no-trace"]);
     let header = text.lines().find(|l| l.starts_with("mode")).unwrap();
     assert!(!header.contains("comm"), "{text}");
+    // A drive that delivers nothing from the start: the commissioning reports a stuck
+    // shuttle (a position sensor cannot tell the two apart), and nothing is switched.
+    let (code, text, err) = sim(&[
+        "--commission",
+        "--fault",
+        "dead-actuator@0",
+        "--sequence",
+        "center,up",
+        "--no-trace",
+    ]);
+    assert_eq!(code, Some(1), "{text}{err}");
+    assert!(
+        text.contains("commissioning: the commissioning refused the device")
+            && text.contains("no switch made"),
+        "{text}"
+    );
+    assert!(!text.lines().any(|l| l.starts_with("switch")), "{text}");
     // Open loop has no sensor to commission with.
     refused(
         &["--commission", "--mode", "open", "--no-trace"],

@@ -11,7 +11,8 @@
 //! refused (open loop: the firmware's table says it cannot make a leg of the route, so
 //! nothing started and the shuttle stayed where it was; not a false claim, but the
 //! switch did not happen) (in a `--period-sweep`: at any period, or a period the
-//! controller refused); 2 when the
+//! controller refused), or (`--commission`) the commissioning or the controller refused
+//! the device; 2 when the
 //! simulation could not be set up (a bad file, a device that is not tristable, a control
 //! period the controller refuses or that is not a whole number of microseconds and of
 //! integration steps, a fault scheduled in a switch the run does not make, an output
@@ -93,7 +94,8 @@ enum VaryArg {
 1 when any switch failed, reported a fault, made a false claim or was refused (open loop: \
 the firmware's table says open loop cannot make a leg of the route, so nothing started; \
 a refusal is no false claim, but the switch did not happen), or the controller asked \
-beyond the actuator's limits; 2 when the simulation could not be set up \
+beyond the actuator's limits, or (--commission) the commissioning or the controller \
+refused the device; 2 when the simulation could not be set up \
 (docs/simulator.md)."
 )]
 struct Args {
