@@ -4,6 +4,8 @@
 // Released at rest 5 % past a point of no return, the shuttle crosses the center well in 8.605 us (in from up): the closed loop's period must be at most 2.151 us (4 samples per crossing).
 // Open loop up -> center: cannot work: every one of 41 constant forces from -34.053 to -25.916 uN (1.017 uN kept from each edge), each held 444 us then released, carries the underdamped shuttle (Q 8.5 in up, 16 at center) through center into down: even the closest call arrives at the far barrier (-9.537 um) with 576.4 pJ of kinetic energy to spare; the held force then pulls it on beyond down, out of the model's range (-44.0 um).
 // Open loop down -> center: cannot work: every one of 41 constant forces from +25.916 to +34.053 uN (1.017 uN kept from each edge), each held 444 us then released, carries the underdamped shuttle (Q 8.5 in down, 16 at center) through center into up: even the closest call arrives at the far barrier (+9.537 um) with 576.4 pJ of kinetic energy to spare; the held force then pulls it on beyond up, out of the model's range (+44.0 um).
+// Shaped open loop up -> center (OpenLoopVerdict::Shaped): push -29.879 uN for 4 us, brake +14.939 uN for 4 us, release; it ends at rest in center on the nominal device and every corner of the shaped search's tolerance box (`dttm report`).
+// Shaped open loop down -> center (OpenLoopVerdict::Shaped): push +29.879 uN for 4 us, brake -14.939 uN for 4 us, release; it ends at rest in center on the nominal device and every corner of the shaped search's tolerance box (`dttm report`).
 /// Tables of the `paper-2009` device (model: pseudo-rigid-body model (the paper's); whole-device forces in uN).
 pub static PAPER_2009: crate::table::DeviceTable = crate::table::DeviceTable {
     name: "paper-2009",

@@ -84,6 +84,25 @@ impl OpenLoopToCenter {
 }
 
 impl Shuttle<'_> {
+    /// The basin the shuttle at `s` is trapped in, if it is: its mechanical energy below
+    /// the barrier(s) of the basin it is in (`barriers_pj`: the energies at the lower and
+    /// the upper point of no return; center is bounded by the lower of the two).
+    pub(super) fn trapped_in(
+        &self,
+        tri: &Tristable,
+        s: Motion,
+        (e_low, e_high): (f64, f64),
+    ) -> Option<State> {
+        let e = self.energy_pj(s).unwrap_or(f64::INFINITY);
+        let basin = tri.classify(s.x_um);
+        let edge = match basin {
+            State::Down => e_low,
+            State::Center => e_low.min(e_high),
+            State::Up => e_high,
+        };
+        (e < edge).then_some(basin)
+    }
+
     /// From rest at `from`'s stable point, `force_un` held for `hold_us`, then released:
     /// where the shuttle ends (see [`HeldForce`]). `far_um` is the far barrier (the
     /// unstable point beyond the center, seen from `from`).
@@ -120,14 +139,7 @@ impl Shuttle<'_> {
         let (e_low, e_high) = (barrier(tri.unstable_low_um), barrier(tri.unstable_high_um));
         for (held, dt_us) in held.chain(released) {
             if !held {
-                let e = self.energy_pj(s).unwrap_or(f64::INFINITY);
-                let basin = tri.classify(s.x_um);
-                let edge = match basin {
-                    State::Down => e_low,
-                    State::Center => e_low.min(e_high),
-                    State::Up => e_high,
-                };
-                if e < edge {
+                if let Some(basin) = self.trapped_in(tri, s, (e_low, e_high)) {
                     out.ending = Ending::Rests(basin);
                     return out;
                 }

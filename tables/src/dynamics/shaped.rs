@@ -405,14 +405,7 @@ pub fn run_profile(
         .steps(MAX_SETTLE_US)
         .take(MAX_FORCE_STEPS.saturating_sub(steps))
     {
-        let e = shuttle.energy_pj(s).unwrap_or(f64::INFINITY);
-        let basin = tri.classify(s.x_um);
-        let edge = match basin {
-            State::Down => e_low,
-            State::Center => e_low.min(e_high),
-            State::Up => e_high,
-        };
-        if e < edge {
+        if let Some(basin) = shuttle.trapped_in(tri, s, (e_low, e_high)) {
             out.ending = Ending::Rests(basin);
             return out;
         }
