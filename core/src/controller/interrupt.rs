@@ -481,6 +481,9 @@ impl Controller {
         // return path's on the way in from an outer state of a design whose parts
         // snap); looked up once, for the turn and for the pull below.
         let f = self.curve(aim).force_un(x);
+        // The most brake that cannot turn the shuttle within the coming period (with the
+        // device's own force), when the mass is known.
+        let mut no_turn = f32::INFINITY;
         if let Some(turn) = &self.turn {
             // No brake when the device's own force turns the shuttle within the coming
             // period: a brake held through the turn (and the actuator's lag after it)
@@ -510,12 +513,22 @@ impl Controller {
                 if !inside || kinetic < work {
                     return 0.0;
                 }
+            } else {
+                // Braked, the shuttle must still not turn within the period: the velocity
+                // foreseen (`ahead`) carries on the acceleration of the period before,
+                // which overstates it where the device's force changes sign (a shuttle
+                // flung across the center well decelerates as it climbs the far side),
+                // and a brake of half that velocity, held through the actuator's lag,
+                // would stop the shuttle and throw it back over the barrier it came
+                // from. `per_mass` is period / mass: this is the force that brings
+                // `v_end` to 0 over the period.
+                no_turn = math::abs(v_end) / turn.per_mass;
             }
         }
         let d = x - e.position_um(aim);
         // Oppose the velocity: the brake only ever takes energy out. `want` and the caps
         // are finite (a finite gain, a finite speed, limits checked by `new`).
-        let mut want = self.brake_gain * math::abs(v);
+        let mut want = min_num(self.brake_gain * math::abs(v), no_turn);
         if d * v < 0.0 {
             if !falling_in {
                 // Ringing down: coming back in from beyond the stable point (from the
