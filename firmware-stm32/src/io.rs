@@ -19,14 +19,6 @@ pub const SENSOR_OFFSET_UM: f32 = -40.0;
 /// Largest ADC code (12 bits).
 pub const ADC_MAX: u16 = 4095;
 
-/// Comb-drive constant of the whole device, uN/V^2: `k VMAX_V^2` = 45 uN each way.
-pub const COMB_K_UN_PER_V2: f32 = 0.0045;
-/// The high-voltage amplifier's full-scale output, V (at full duty).
-pub const VMAX_V: f32 = 100.0;
-/// Duty steps of each PWM channel: TIM3's auto-reload + 1. At the chip's 84 MHz APB1
-/// timer clock that is a 500 kHz PWM (one PWM period within each 2 us control period).
-pub const PWM_STEPS: u32 = 168;
-
 /// The up and down drives: TIM3 channel 1 and channel 2.
 pub type Drives = CombDrivePair<PwmChannel<pac::TIM3, 0>, PwmChannel<pac::TIM3, 1>>;
 

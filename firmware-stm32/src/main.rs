@@ -2,15 +2,18 @@
 //! stm32f4xx-hal.
 //!
 //! - **TIM2 update interrupt** (priority 2), at the controller's period (2 us for the
-//!   paper's device): reads the position ADC1 converted, runs the controller's step
-//!   ([`control_step`], the one place the interrupt calls the controller) and sets the
-//!   comb drives' duty through dttm-core's `CombDrivePair` on TIM3's PWM channels.
+//!   paper's device): reads the position ADC1 converted, runs the controller's
+//!   interrupt step ([`control_step`]: `isr_step`, the one place the interrupt calls
+//!   the controller) and sets the comb drives' duty through dttm-core's `CombDrivePair`
+//!   on TIM3's PWM channels.
 //! - **ADC1** converts PA0 on every TIM2 update (TIM2's TRGO is its external trigger):
 //!   the interrupt reads the conversion the previous update started, stamped with that
 //!   update's time, and scales it to um (`io::SENSOR_UM_PER_COUNT`, `io::SENSOR_OFFSET_UM`).
-//! - **idle** (the main loop, priority 0) serves a `TritMemory` of one cell: it takes
-//!   write requests from a `WriteQueue`, journals each, commands the controller, drains
-//!   the controller's events, verifies the cell by reading it back and closes the journal.
+//! - **idle** (the main loop, priority 0) runs the controller's service
+//!   ([`serve_controller`]: `service` when the interrupt step left work, then the
+//!   events) and serves a `TritMemory` of one cell: it takes write requests from a
+//!   `WriteQueue`, journals each, commands the controller, verifies the cell by reading
+//!   it back and closes the journal.
 //!
 //! With the `qemu-plant` feature the image runs on QEMU's netduinoplus2: an in-image
 //! plant (`plant.rs`) stands in for the device and its sensor (QEMU's STM32F405 has no
@@ -21,8 +24,13 @@
 #![no_std]
 #![no_main]
 
+mod comb;
 mod cycles;
 mod io;
+// The report's lines are firmware/'s, included by path (no crate dependency).
+#[cfg(feature = "qemu-plant")]
+#[path = "../../firmware/src/report.rs"]
+mod lines;
 #[cfg(feature = "qemu-plant")]
 mod plant;
 #[cfg(feature = "qemu-plant")]
@@ -35,24 +43,29 @@ use dttm_core::memory::{CellBank, Journal, TritMemory, WriteRequest};
 use dttm_core::table::State;
 
 /// The controller's work of one control period: the only call of dttm-core's controller
-/// in the interrupt. When dttm-core splits `step` into an interrupt step and a main-loop
-/// call (`isr_step` and `service`), this line becomes `ctrl.isr_step(..)`, and the marked
-/// line of [`serve_controller`] calls `service`.
+/// in the interrupt, its interrupt step (the reading checked, the ramp, the release
+/// point, the brake, the dwell: bounded, no loop, no planning, no log but a sensor
+/// fault's). What it leaves (a first reading to locate, a rest to judge, the notes for
+/// the log) waits for [`serve_controller`] in the main loop, the drives released.
 #[inline(always)]
 fn control_step(ctrl: &mut Controller, now_us: u64, position: Option<Reading>) -> Outputs {
-    ctrl.step(now_us, Inputs { position })
+    ctrl.isr_step(now_us, Inputs { position })
 }
 
 /// The controller's work of the main loop, called each time the main loop wakes during
-/// a switch: the outcome of the switch if this call ended it, and the events, drained
-/// into `seen`. Today `step` (in the interrupt) does all of it but the events.
+/// a switch: the service (when the interrupt step left work: locating, judging,
+/// learning, planning the next leg, logging), then the events, drained into `seen`. The
+/// outcome of the switch if the service ended it.
 fn serve_controller(
     ctrl: &mut Controller,
     now_us: u64,
     seen: &mut SwitchEvents,
 ) -> Option<Result<State, Fault>> {
-    // With the split API this line becomes `let done = ctrl.service(now_us);`.
-    let (done, _) = (None, now_us);
+    let done = if ctrl.needs_service() {
+        ctrl.service(now_us)
+    } else {
+        None
+    };
     while let Some(e) = ctrl.pop_event() {
         #[cfg(feature = "qemu-plant")]
         {
@@ -175,7 +188,7 @@ pub struct Stats {
     /// From the handler's first instruction to the duty written (flag, ADC, step, PWM).
     pub body_sum: u64,
     pub body_worst: u32,
-    /// The controller's step alone.
+    /// The controller's interrupt step (`isr_step`) alone.
     pub step_sum: u64,
     pub step_worst: u32,
     /// Between the entries of consecutive interrupts (the timer's period).
@@ -431,13 +444,13 @@ mod app {
         cycles::start(&mut core.SYST);
 
         let gpioa = dp.GPIOA.split(&mut rcc);
-        let pwm_hz = rcc.clocks.timclk1().raw() / io::PWM_STEPS;
+        let pwm_hz = rcc.clocks.timclk1().raw() / comb::PWM_STEPS;
         let (pwm, (ch1, ch2, ..)) = dp.TIM3.pwm_hz(pwm_hz.Hz(), &mut rcc);
         let mut up = ch1.with(gpioa.pa6);
         let mut down = ch2.with(gpioa.pa7);
         up.enable();
         down.enable();
-        let drives = match io::Drives::new(up, down, io::COMB_K_UN_PER_V2, io::VMAX_V) {
+        let drives = match io::Drives::new(up, down, comb::COMB_K_UN_PER_V2, comb::VMAX_V) {
             Ok(d) => d,
             Err(_) => halt("firmware-stm32: the comb drives refused their configuration"),
         };
@@ -729,10 +742,14 @@ fn report_and_exit(
     let step_worst = (stats.step_worst as f32 - pair) * ipt;
     metric("instructions_per_interrupt", body_mean, "instr");
     metric("instructions_per_interrupt_worst", body_worst, "instr");
-    metric("instructions_per_controller_step", step_mean, "instr");
-    metric(
-        "instructions_per_controller_step_worst",
+    // The controller's interrupt step alone (`isr_step`; the service runs in idle).
+    metric("instructions_per_isr_step", step_mean, "instr");
+    target("instructions_per_isr_step", step_mean, 100.0, "instr");
+    metric("instructions_per_isr_step_worst", step_worst, "instr");
+    target(
+        "instructions_per_isr_step_worst",
         step_worst,
+        150.0,
         "instr",
     );
     metric("instructions_resolution", ipt, "instr");

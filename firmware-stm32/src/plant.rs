@@ -8,7 +8,7 @@
 //! Units: ng, um, us, uN (1 uN / 1 ng = 1 um/us^2). The host simulator
 //! (dttm-firmware-sim) is the physics reference; this is a plausible, deterministic load.
 
-use crate::io::{COMB_K_UN_PER_V2, VMAX_V};
+use crate::comb::{COMB_K_UN_PER_V2, VMAX_V};
 use dttm_core::table::{DeviceTable, State};
 use stm32f4xx_hal::pac;
 

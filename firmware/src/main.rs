@@ -20,6 +20,7 @@
 
 mod host;
 mod plant;
+mod report;
 
 use core::cell::Cell;
 use core::hint::black_box;
