@@ -95,10 +95,40 @@ impl ForceTable {
     }
 
     /// Whole-device force needed to hold the shuttle at `x_um`, uN (positive upwards).
+    ///
+    /// The hot path inside the range is written out here rather than through `locate`:
+    /// the last node's case and the errors go to [`ForceTable::force_at_last`], out of
+    /// line, which returns the force itself in registers, so that a caller keeps no stack
+    /// slot for the interval (one force lookup: 23 instructions on a Cortex-M4F, see
+    /// docs/firmware.md). The same interval, the same `t` and the same arithmetic as
+    /// `locate`: the same answers, bit for bit.
     #[inline]
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(u >= 0)` is meant: true for NaN
     pub fn force_un(&self, x_um: f32) -> Result<f32> {
-        let (c, t, _) = self.locate(x_um)?;
-        Ok(c[0] + t * (c[1] + t * (c[2] + t * c[3])))
+        let u = (x_um - self.x_min_um) * self.inv_step;
+        if !(u >= 0.0) {
+            return Err(if u.is_nan() {
+                TableError::NotFinite
+            } else {
+                TableError::BelowRange
+            });
+        }
+        // `as` saturates: +infinity becomes usize::MAX and is refused below.
+        let i = u as usize;
+        match self.coeffs.get(i) {
+            Some(c) => Ok(horner(c, u - i as f32)),
+            None => self.force_at_last(u),
+        }
+    }
+
+    /// [`ForceTable::force_un`] at or past the last node (`u` in intervals from the first
+    /// node): through [`ForceTable::locate_last`]. Out of line: the hot path is the one
+    /// in `force_un`.
+    #[cold]
+    #[inline(never)]
+    fn force_at_last(&self, u: f32) -> Result<f32> {
+        let (c, t, _) = self.locate_last(u)?;
+        Ok(horner(c, t))
     }
 
     /// Whole-device stiffness dF/dx at `x_um`, uN/um.
@@ -124,6 +154,12 @@ impl ForceTable {
     pub const fn size_bytes(&self) -> usize {
         core::mem::size_of_val(self.coeffs) + core::mem::size_of_val(self.energy_pj)
     }
+}
+
+/// The force of an interval's cubic at its local coordinate `t`, uN (Horner).
+#[inline(always)]
+fn horner(c: &[f32; 4], t: f32) -> f32 {
+    c[0] + t * (c[1] + t * (c[2] + t * c[3]))
 }
 
 /// The three stable states of a tristable device.

@@ -573,16 +573,19 @@ impl Controller {
     // ---- readings ----
 
     pub(super) fn check_reading(&self, r: Reading, now_us: u64) -> Result<(), Fault> {
-        if r.x_um.is_nan() {
-            return Err(Fault::SensorNotFinite);
-        }
+        // One test for both: NaN fails the range too, and is told apart only then.
         if !(r.x_um >= self.plausible_lo_um && r.x_um <= self.plausible_hi_um) {
-            return Err(Fault::SensorOutOfRange);
+            return Err(if r.x_um.is_nan() {
+                Fault::SensorNotFinite
+            } else {
+                Fault::SensorOutOfRange
+            });
         }
         if r.at_us > now_us {
             return Err(Fault::SensorFromFuture);
         }
-        if !self.age_ok(r.at_us, now_us) {
+        // `r.at_us <= now_us` here: the age needs no saturation.
+        if now_us - r.at_us > u64::from(self.cfg.stale_after_us) {
             return Err(Fault::SensorStale);
         }
         Ok(())
