@@ -97,7 +97,7 @@ impl ForceTable {
     /// Whole-device force needed to hold the shuttle at `x_um`, uN (positive upwards).
     ///
     /// The hot path inside the range is written out here rather than through `locate`:
-    /// the last node's case and the errors go to [`ForceTable::force_at_last`], out of
+    /// the last node's case and the errors go to `ForceTable::force_at_last`, out of
     /// line, which returns the force itself in registers, so that a caller keeps no stack
     /// slot for the interval (one force lookup: 23 instructions on a Cortex-M4F, see
     /// docs/firmware.md). The same interval, the same `t` and the same arithmetic as

@@ -35,7 +35,7 @@
 //! [`super::compute`] builds them. A design file's own `[tolerances]` can be passed;
 //! [`default_box`] is the box used where none is given.
 //!
-//! **When no profile works**, [`damping_needed`] bisects on the damping coefficient
+//! **When no profile works**, the damping search (`ShapedProfile::damping_needed`) bisects on the damping coefficient
 //! over the existing constant-force analysis ([`super::compute_on_sides`]): the least
 //! damping with which, on the nominal device and on every corner, some constant force
 //! of that device's window ends at rest in center. It assumes that more damping never
