@@ -529,7 +529,7 @@ fn shaped_side(
         return Ok(out);
     }
     let (nominal, setup) = (&plants[0], &setups[0]);
-    let (sh, tri) = nominal.side(from, setup);
+    let (_, tri) = nominal.side(from, setup);
     let toward = if from == State::Up { -1.0 } else { 1.0 };
     let window = nominal
         .tri
@@ -556,82 +556,11 @@ fn shaped_side(
     let c = tri.center_um;
     let targets: Vec<f64> = PUSH_ENDS_AT.iter().map(|f| near + f * (c - near)).collect();
     let period_us = 1000.0 / setup.states[1].natural_frequency_khz;
-    // (profile, worst release energy over the barrier, devices where it works)
-    let mut best_robust: Option<([Pulse; 2], f64)> = None;
-    let mut best_partial: Option<([Pulse; 2], usize, Vec<String>)> = None;
-    let mut on_nominal = 0usize;
-    let mut brakes: Vec<f64> = BRAKE_PERIODS
-        .iter()
-        .map(|bp| in_ticks(bp * period_us, tick_us))
-        .collect();
-    brakes.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
-    for pf in PUSH_FACTORS {
-        let f1 = exit * pf;
-        let mut pushes: Vec<f64> = times_to_reach(&sh, &tri, from, f1, &targets, setup.integration)
-            .into_iter()
-            .flatten()
-            .map(|t| in_ticks(t, tick_us))
-            .collect();
-        pushes.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
-        for &t1 in &pushes {
-            for bf in BRAKE_FACTORS {
-                for &t2 in &brakes {
-                    let pulses = [
-                        Pulse {
-                            force_un: f1,
-                            duration_us: t1,
-                        },
-                        Pulse {
-                            force_un: -bf * f1,
-                            duration_us: t2,
-                        },
-                    ];
-                    out.candidates += 1;
-                    let r = run_profile(&sh, &tri, from, &pulses, setup.integration);
-                    if r.ending != Ending::Rests(State::Center) {
-                        continue;
-                    }
-                    on_nominal += 1;
-                    let mut worst = r.release_over_barrier_pj;
-                    let mut missed = Vec::new();
-                    for (i, (p, s)) in plants.iter().zip(setups).enumerate() {
-                        let (csh, ctri) = p.side(from, s);
-                        let mut failed = Vec::new();
-                        for g in GAIN_CORNERS {
-                            if i == 0 && g == 1.0 {
-                                continue;
-                            }
-                            let cr =
-                                run_profile(&csh, &ctri, from, &scaled(&pulses, g), s.integration);
-                            if cr.ending == Ending::Rests(State::Center) {
-                                worst = worst.max(cr.release_over_barrier_pj);
-                            } else {
-                                failed.push(format!("{g}"));
-                            }
-                        }
-                        if !failed.is_empty() {
-                            missed.push(format!(
-                                "{} (actuator gain {})",
-                                p.name,
-                                failed.join(", ")
-                            ));
-                        }
-                    }
-                    missed.extend(broken.iter().cloned());
-                    if missed.is_empty() {
-                        if best_robust.as_ref().is_none_or(|(_, w)| worst < *w) {
-                            best_robust = Some((pulses, worst));
-                        }
-                    } else {
-                        let works = n_dev - missed.len();
-                        if best_partial.as_ref().is_none_or(|(_, w, _)| works > *w) {
-                            best_partial = Some((pulses, works, missed));
-                        }
-                    }
-                }
-            }
-        }
-    }
+    let grid = search_grid(
+        from, exit, &targets, period_us, tick_us, plants, setups, broken,
+    );
+    out.candidates = grid.candidates;
+    let (on_nominal, best_robust, best_partial) = (grid.on_nominal, grid.robust, grid.partial);
     let words = |p: &[Pulse; 2]| {
         format!(
             "push {:+.2} uN for {:.2} us, brake {:+.2} uN for {:.2} us, release",
@@ -682,6 +611,120 @@ fn shaped_side(
         ),
     };
     Ok(out)
+}
+
+/// `pulses`, which ended at rest in center on the nominal device at gain 1 (releasing
+/// `nominal_over_pj` over the barrier), run on every device of `plants` at every gain of
+/// [`GAIN_CORNERS`]: the worst release energy over the barrier among the runs that rest
+/// in center, and the devices (with the gains) where it does not.
+fn on_every_device(
+    from: State,
+    pulses: &[Pulse; 2],
+    nominal_over_pj: f64,
+    plants: &[Plant],
+    setups: &[Setup],
+) -> (f64, Vec<String>) {
+    let mut worst = nominal_over_pj;
+    let mut missed = Vec::new();
+    for (i, (p, s)) in plants.iter().zip(setups).enumerate() {
+        let (csh, ctri) = p.side(from, s);
+        let mut failed = Vec::new();
+        for g in GAIN_CORNERS {
+            if i == 0 && g == 1.0 {
+                continue;
+            }
+            let cr = run_profile(&csh, &ctri, from, &scaled(pulses, g), s.integration);
+            if cr.ending == Ending::Rests(State::Center) {
+                worst = worst.max(cr.release_over_barrier_pj);
+            } else {
+                failed.push(format!("{g}"));
+            }
+        }
+        if !failed.is_empty() {
+            missed.push(format!("{} (actuator gain {})", p.name, failed.join(", ")));
+        }
+    }
+    (worst, missed)
+}
+
+/// What the grid search found on one side: how many candidates it ran, how many ended
+/// at rest in center on the nominal device, the robust profile with the lowest worst
+/// release energy, and else the one that worked on the most devices (with those it missed).
+#[derive(Default)]
+struct Grid {
+    candidates: usize,
+    on_nominal: usize,
+    robust: Option<([Pulse; 2], f64)>,
+    partial: Option<([Pulse; 2], usize, Vec<String>)>,
+}
+
+/// The grid of push-and-brake profiles from `from` (see the module docs), each that
+/// rests in center on the nominal device checked on every device ([`on_every_device`]).
+#[allow(clippy::too_many_arguments)]
+fn search_grid(
+    from: State,
+    exit: f64,
+    targets: &[f64],
+    period_us: f64,
+    tick_us: f64,
+    plants: &[Plant],
+    setups: &[Setup],
+    broken: &[String],
+) -> Grid {
+    let n_dev = plants.len() + broken.len();
+    let (sh, tri) = plants[0].side(from, &setups[0]);
+    let setup = &setups[0];
+    let mut g = Grid::default();
+    let mut brakes: Vec<f64> = BRAKE_PERIODS
+        .iter()
+        .map(|bp| in_ticks(bp * period_us, tick_us))
+        .collect();
+    brakes.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+    for pf in PUSH_FACTORS {
+        let f1 = exit * pf;
+        let mut pushes: Vec<f64> = times_to_reach(&sh, &tri, from, f1, targets, setup.integration)
+            .into_iter()
+            .flatten()
+            .map(|t| in_ticks(t, tick_us))
+            .collect();
+        pushes.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+        for &t1 in &pushes {
+            for bf in BRAKE_FACTORS {
+                for &t2 in &brakes {
+                    let pulses = [
+                        Pulse {
+                            force_un: f1,
+                            duration_us: t1,
+                        },
+                        Pulse {
+                            force_un: -bf * f1,
+                            duration_us: t2,
+                        },
+                    ];
+                    g.candidates += 1;
+                    let r = run_profile(&sh, &tri, from, &pulses, setup.integration);
+                    if r.ending != Ending::Rests(State::Center) {
+                        continue;
+                    }
+                    g.on_nominal += 1;
+                    let (worst, mut missed) =
+                        on_every_device(from, &pulses, r.release_over_barrier_pj, plants, setups);
+                    missed.extend(broken.iter().cloned());
+                    if missed.is_empty() {
+                        if g.robust.as_ref().is_none_or(|(_, w)| worst < *w) {
+                            g.robust = Some((pulses, worst));
+                        }
+                    } else {
+                        let works = n_dev - missed.len();
+                        if g.partial.as_ref().is_none_or(|(_, w, _)| works > *w) {
+                            g.partial = Some((pulses, works, missed));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    g
 }
 
 fn state_index(s: State) -> usize {
