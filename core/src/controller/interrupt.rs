@@ -515,25 +515,28 @@ impl Controller {
             let f = f.unwrap_or(0.0);
             let v_now = last - 0.5 * f * turn.per_mass;
             let v_end = v_now - f * turn.per_mass;
+            // In the center well, whether the shuttle has the energy to cross the
+            // barrier ahead: more kinetic energy than the least work the force does from
+            // here to the barrier (the triangle under a curve that bulges above it
+            // between its peak and its zero). Near the barrier the force falls as the
+            // shuttle climbs, and turns it later than the force here tells, or not at
+            // all.
+            let inside = x > e.unstable_low_um && x < e.unstable_high_um;
+            let barrier = if last < 0.0 {
+                e.unstable_low_um
+            } else {
+                e.unstable_high_um
+            };
+            let work = 0.5 * math::abs(f * (barrier - x));
+            let kinetic = 0.5 * turn.mass_ng * v_now * v_now;
+            let may_cross = inside && kinetic >= work;
             if v_end * last <= 0.0 {
-                // In the center well, unless the shuttle has the energy to cross the
-                // barrier ahead all the same: more kinetic energy than the least work the
-                // force does from here to the barrier (the triangle under a curve that
-                // bulges above it between its peak and its zero). Near the barrier the
-                // force falls as the shuttle climbs, and turns it later than the force
-                // here tells, or not at all.
-                let inside = x > e.unstable_low_um && x < e.unstable_high_um;
-                let barrier = if last < 0.0 {
-                    e.unstable_low_um
-                } else {
-                    e.unstable_high_um
-                };
-                let work = 0.5 * math::abs(f * (barrier - x));
-                let kinetic = 0.5 * turn.mass_ng * v_now * v_now;
-                if !inside || kinetic < work {
+                // Turning within the period, unless it may cross the barrier all the
+                // same: no brake.
+                if !may_cross {
                     return 0.0;
                 }
-            } else {
+            } else if !may_cross {
                 // Braked, the shuttle must still not turn within the period: the velocity
                 // foreseen (`ahead`) carries on the acceleration of the period before,
                 // which overstates it where the device's force changes sign (a shuttle
@@ -541,7 +544,9 @@ impl Controller {
                 // and a brake of half that velocity, held through the actuator's lag,
                 // would stop the shuttle and throw it back over the barrier it came
                 // from. `per_mass` is period / mass: this is the force that brings
-                // `v_end` to 0 over the period.
+                // `v_end` to 0 over the period. Not when the shuttle may cross the
+                // barrier ahead: the force here overstates the slowing there (it falls
+                // to 0 at the barrier), and the brake is what keeps the shuttle in.
                 no_turn = math::abs(v_end) / turn.per_mass;
             }
         }
