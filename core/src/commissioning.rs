@@ -27,9 +27,13 @@
 //!    then release: a pulse that fell back (the shuttle rests where it started) reached
 //!    short of the leg's point of no return, one that went on reached beyond. The
 //!    amplitude is bisected between the strongest that fell back and the weakest that
-//!    went on until they lie `pulse_tolerance_un` apart; the farthest point a pulse that
-//!    fell back reached is the leg's point of no return (a shuttle that barely turns
-//!    back turns at the saddle). A pulse that went on puts the shuttle in the next
+//!    went on until they lie `pulse_tolerance_un` apart. The weakest pulse that went on
+//!    crossed the saddle (the potential's maximum along the path) at its slowest: where
+//!    its speed after release (centred over two readings, short of the target's stable
+//!    point) was lowest, refined by the vertex of a parabola through that speed and its
+//!    neighbours', is the leg's point of no return, never short of the farthest point a
+//!    pulse that fell back reached (a one-sided bound: the drive's coarse steps can leave
+//!    that pulse well short). A pulse that went on puts the shuttle in the next
 //!    state, whose own measurements and leg then continue: the legs of one side
 //!    (center -> up and up -> center) converge together.
 //!
@@ -427,8 +431,9 @@ pub struct Record {
     /// The static threshold of each leg: the force at which a slow ramp took the shuttle
     /// out of its well, uN (signed).
     pub threshold_un: PerLeg,
-    /// The point of no return of each leg: the farthest point a pulse that fell back
-    /// reached, um (the leg's point of no return lies just beyond it).
+    /// The point of no return of each leg, um: where the weakest pulse that went on was
+    /// slowest after its release (the saddle), never short of the farthest point a pulse
+    /// that fell back reached.
     pub point_of_no_return_um: PerLeg,
     /// Time the commissioning took, us.
     pub duration_us: u32,
@@ -745,6 +750,10 @@ struct Leg {
     pulse_us: u32,
     /// Farthest point reached by a pulse that fell back, um (NaN: none).
     reach_um: f32,
+    /// Where the weakest pulse that went on was slowest after its release, short of the
+    /// target's stable point, um (NaN: none): the saddle, the potential's maximum along
+    /// the path.
+    slow_um: f32,
     trials: u16,
     failed_moves: u8,
 }
@@ -756,6 +765,7 @@ impl Leg {
         hi_un: f32::INFINITY,
         pulse_us: 0,
         reach_um: f32::NAN,
+        slow_um: f32::NAN,
         trials: 0,
         failed_moves: 0,
     };
@@ -835,6 +845,18 @@ pub struct Commissioner<'t> {
     /// Farthest reading in each direction since the last pulse began.
     reach_max_um: f32,
     reach_min_um: f32,
+    /// After a trial pulse's release, while the shuttle moves on towards the target
+    /// (short of its stable point): the direction (+1 or -1; 0: not watching), and the
+    /// reading where the speed (centred over its two neighbours) was lowest, and that speed.
+    slow_dir: f32,
+    slow_um: f32,
+    slow_speed: f32,
+    slow_target_um: f32,
+    /// The centred speeds before and after the slowest reading, and the last, (um, um/us).
+    slow_left: (f32, f32),
+    slow_right: (f32, f32),
+    slow_prev: (f32, f32),
+    slow_after_min: bool,
     pulses: u16,
     result: Option<Result<Record, CommissionError>>,
     reported: bool,
@@ -864,6 +886,14 @@ impl<'t> Commissioner<'t> {
             started_us: None,
             reach_max_um: f32::NEG_INFINITY,
             reach_min_um: f32::INFINITY,
+            slow_dir: 0.0,
+            slow_um: f32::NAN,
+            slow_speed: f32::INFINITY,
+            slow_target_um: 0.0,
+            slow_left: (f32::NAN, f32::NAN),
+            slow_right: (f32::NAN, f32::NAN),
+            slow_prev: (f32::NAN, f32::NAN),
+            slow_after_min: false,
             pulses: 0,
             result: None,
             reported: false,
@@ -1032,6 +1062,9 @@ impl<'t> Commissioner<'t> {
         }
         self.reach_max_um = math::max(self.reach_max_um, x);
         self.reach_min_um = math::min(self.reach_min_um, x);
+        if self.slow_dir != 0.0 && matches!(self.action, Action::Rest { .. }) {
+            self.watch_slowest();
+        }
         match self.action {
             Action::Rest { .. } => self.step_rest(now_us, x),
             Action::Ramp {
@@ -1047,6 +1080,23 @@ impl<'t> Commissioner<'t> {
                 if now_us >= until_us {
                     self.force_un = 0.0;
                     self.action = self.rest(RestFor::Judge(after), 0.0, now_us);
+                    if let After::Trial { leg, .. } = after {
+                        let (from, to) =
+                            LEGS.get(leg).copied().unwrap_or((State::Center, State::Up));
+                        let eq = &self.table.equilibria;
+                        self.slow_target_um = self.stable_um(to);
+                        self.slow_dir = if eq.position_um(to) > eq.position_um(from) {
+                            1.0
+                        } else {
+                            -1.0
+                        };
+                        self.slow_um = f32::NAN;
+                        self.slow_speed = f32::INFINITY;
+                        self.slow_left = (f32::NAN, f32::NAN);
+                        self.slow_right = (f32::NAN, f32::NAN);
+                        self.slow_prev = (f32::NAN, f32::NAN);
+                        self.slow_after_min = false;
+                    }
                 } else {
                     self.force_un = amplitude_un;
                 }
@@ -1066,6 +1116,68 @@ impl<'t> Commissioner<'t> {
             if let Some(slot) = self.recent.last_mut() {
                 *slot = (x, at);
             }
+        }
+    }
+
+    /// The reading `back` readings before the newest (0: the newest).
+    fn recent_at(&self, back: usize) -> Option<(f32, u64)> {
+        let len = if self.recent_n < SPEED_SPAN + 1 {
+            self.recent_n
+        } else {
+            SPEED_SPAN + 1
+        };
+        len.checked_sub(1 + back)
+            .and_then(|i| self.recent.get(i))
+            .copied()
+    }
+
+    /// After a trial pulse's release: the reading before the newest, with its speed
+    /// centred over its two neighbours, is the slowest yet if it is; the watch ends when
+    /// the shuttle turns or reaches the target's stable point (as known).
+    fn watch_slowest(&mut self) {
+        let dir = self.slow_dir;
+        let (Some((x0, t0)), Some((x1, _)), Some((x2, t2))) =
+            (self.recent_at(2), self.recent_at(1), self.recent_at(0))
+        else {
+            return;
+        };
+        if t2 <= t0 {
+            return;
+        }
+        let v = dir * (x2 - x0) / (t2 - t0) as f32;
+        if v.is_nan() || v <= 0.0 || (x1 - self.slow_target_um) * dir >= 0.0 {
+            self.slow_dir = 0.0;
+            return;
+        }
+        if self.slow_after_min {
+            self.slow_right = (x1, v);
+            self.slow_after_min = false;
+        }
+        if v < self.slow_speed {
+            self.slow_speed = v;
+            self.slow_um = x1;
+            self.slow_left = self.slow_prev;
+            self.slow_right = (f32::NAN, f32::NAN);
+            self.slow_after_min = true;
+        }
+        self.slow_prev = (x1, v);
+    }
+
+    /// Where the speed was lowest: the vertex of the parabola through the slowest
+    /// reading and its two neighbours (speed against position), if it lies between the
+    /// neighbours; else the slowest reading.
+    fn slowest_um(&self) -> f32 {
+        let (xb, vb) = (self.slow_um, self.slow_speed);
+        let (xa, va) = self.slow_left;
+        let (xc, vc) = self.slow_right;
+        let num = (xb - xa) * (xb - xa) * (vb - vc) - (xb - xc) * (xb - xc) * (vb - va);
+        let den = (xb - xa) * (vb - vc) - (xb - xc) * (vb - va);
+        let x = xb - 0.5 * num / den;
+        let (lo, hi) = (math::min(xa, xc), math::max(xa, xc));
+        if x.is_finite() && x >= lo && x <= hi {
+            x
+        } else {
+            xb
         }
     }
 
@@ -1290,6 +1402,13 @@ impl<'t> Commissioner<'t> {
                         l.reach_um = reach;
                     }
                 } else {
+                    let slow = self.slowest_um();
+                    let Some(l) = self.legs.get_mut(leg) else {
+                        return;
+                    };
+                    if a <= l.hi_un && !slow.is_nan() {
+                        l.slow_um = slow;
+                    }
                     l.hi_un = math::min(l.hi_un, a);
                 }
             }
@@ -1383,6 +1502,7 @@ impl<'t> Commissioner<'t> {
         self.pulses = self.pulses.saturating_add(1);
         self.reach_max_um = f32::NEG_INFINITY;
         self.reach_min_um = f32::INFINITY;
+        self.slow_dir = 0.0;
         self.force_un = self.clamp(a);
         self.action = Action::Pulse {
             after,
@@ -1448,6 +1568,25 @@ impl<'t> Commissioner<'t> {
     fn finish(&mut self, now_us: u64) {
         let started = self.started_us.unwrap_or(now_us);
         let leg = |i: usize| self.legs.get(i).copied().unwrap_or(Leg::NEW);
+        // The weakest pulse that went on was slowest at the saddle; the saddle lies no
+        // nearer than where a pulse that fell back turned.
+        let pnr = |i: usize| {
+            let l = leg(i);
+            let dir = LEGS.get(i).map_or(1.0, |&(from, to)| {
+                if self.table.equilibria.position_um(to) > self.table.equilibria.position_um(from) {
+                    1.0
+                } else {
+                    -1.0
+                }
+            });
+            if l.slow_um.is_nan() || l.reach_um.is_nan() {
+                l.reach_um
+            } else if (l.slow_um - l.reach_um) * dir > 0.0 {
+                l.slow_um
+            } else {
+                l.reach_um
+            }
+        };
         let r = Record {
             version: RECORD_VERSION,
             table_fingerprint: self.table.fingerprint,
@@ -1463,12 +1602,7 @@ impl<'t> Commissioner<'t> {
                 leg(2).threshold_un,
                 leg(3).threshold_un,
             ]),
-            point_of_no_return_um: PerLeg::from_array([
-                leg(0).reach_um,
-                leg(1).reach_um,
-                leg(2).reach_um,
-                leg(3).reach_um,
-            ]),
+            point_of_no_return_um: PerLeg::from_array([pnr(0), pnr(1), pnr(2), pnr(3)]),
             // `as` saturates.
             duration_us: now_us.saturating_sub(started).min(u64::from(u32::MAX)) as u32,
             pulses: self.pulses,
