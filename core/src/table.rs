@@ -484,6 +484,19 @@ pub struct ShapedPulses {
     pub brake_us: u32,
 }
 
+/// The control period a controller runs a device at by default, us: the longest whole
+/// period its dynamics allow (`max_period_us`, [`Dynamics::max_period_us`]), at least
+/// 1 us (a NaN or a period under 1 us gives 1). The table generator times a shaped
+/// open-loop profile in it, so that the default controller can play it.
+pub fn whole_period_us(max_period_us: f32) -> u32 {
+    // `as` saturates (NaN -> 0, +infinity -> u32::MAX). The table module imports
+    // nothing of the crate (core/tests/module_dependencies.rs): no `math::max_u32` here.
+    match max_period_us as u32 {
+        0 => 1,
+        p => p,
+    }
+}
+
 impl OpenLoopVerdict {
     /// Whether open loop tries the transition: it works, or nobody knows.
     pub const fn can_work(self) -> bool {
@@ -678,6 +691,16 @@ impl DeviceTable {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_default_period_is_the_longest_whole_one_and_at_least_1_us() {
+        assert_eq!(whole_period_us(2.1513443), 2);
+        assert_eq!(whole_period_us(3.0), 3);
+        assert_eq!(whole_period_us(0.6), 1);
+        assert_eq!(whole_period_us(f32::NAN), 1);
+        assert_eq!(whole_period_us(-2.0), 1);
+        assert_eq!(whole_period_us(f32::INFINITY), u32::MAX);
+    }
 
     #[test]
     fn a_window_of_f64_reads_as_one_of_f32() {

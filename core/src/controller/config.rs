@@ -171,8 +171,7 @@ impl ControllerConfig {
     /// 20 us); and a braking gain of `BRAKE_GAIN_PER_MASS_PERIOD` times the mass over the
     /// period (5 uN per um/us at 20 ng and 2 us).
     fn scale_to(&mut self, table: &DeviceTable, d: &crate::table::Dynamics) {
-        // `as` saturates (NaN -> 0); a period is at least 1 us.
-        self.period_us = math::max_u32(d.max_period_us as u32, 1);
+        self.period_us = crate::table::whole_period_us(d.max_period_us);
         let period = self.period_us as f32;
         let k_center = table
             .force

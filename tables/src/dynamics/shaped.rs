@@ -155,14 +155,10 @@ pub fn default_box() -> Tolerances {
 }
 
 /// The tick a firmware plays a profile in for dynamics whose longest control period is
-/// `max_period_us`: the longest whole period, at least 1 us (as dttm-core's
-/// `ControllerConfig::default_for` chooses its period).
+/// `max_period_us`: the period dttm-core's default controller runs at
+/// ([`dttm_core::table::whole_period_us`] of the table's `f32` value).
 pub fn default_tick_us(max_period_us: f64) -> f64 {
-    if max_period_us.is_finite() && max_period_us >= 1.0 {
-        max_period_us.floor()
-    } else {
-        1.0
-    }
+    f64::from(dttm_core::table::whole_period_us(max_period_us as f32))
 }
 
 /// `t_us` rounded to the nearest whole number of ticks, at least one tick.
