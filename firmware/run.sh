@@ -10,7 +10,8 @@
 #   FEATURES=micromath firmware/run.sh
 #   FEATURES=defmt firmware/run.sh   # or DEFMT=1: the defmt mode
 #
-# The defmt mode builds the image (in target/defmt-mode) with defmt and defmt-semihosting:
+# The defmt mode builds the image (in the same target directory: its dependencies and
+# `core` are shared, the image is relinked) with defmt and defmt-semihosting:
 # it logs its controller events with defmt::info! and prints all its lines as defmt
 # frames, which defmt-print (installed into target/tools if not on PATH) decodes here. It
 # has an ordinary panic handler: the link-time panic-freedom check is the default mode's.
@@ -24,8 +25,11 @@ defmt_mode=0
 case " ${features//,/ } " in *" defmt "*) defmt_mode=1 ;; esac
 if [ "$defmt_mode" = 1 ]; then
     echo "firmware: defmt mode (ordinary panic handler; the link-time panic-freedom check is the default mode's)"
-    # Its own target directory, so that the default image stays built.
-    export CARGO_TARGET_DIR="$here/target/defmt-mode"
+    # Its frames and decoded log (the image is built in the shared target directory: a
+    # directory of its own would build `core`, the host's solver for build.rs and every
+    # dependency again, minutes on a cold machine).
+    art="$here/target/defmt-mode"
+    mkdir -p "$art"
     export DEFMT_LOG=info
     defmt_print="$(command -v defmt-print || true)"
     if [ -z "$defmt_print" ]; then
@@ -34,7 +38,7 @@ if [ "$defmt_mode" = 1 ]; then
             echo "firmware: installing defmt-print into target/tools (a debug build)" >&2
             # A debug build: it decodes a few hundred frames here, and builds in half
             # the time of a release build (1.7 against 3.2 min on a 2-core machine).
-            (unset CARGO_TARGET_DIR; cargo install defmt-print --version '^1' --locked --debug --root "$here/target/tools")
+            (cargo install defmt-print --version '^1' --locked --debug --root "$here/target/tools")
         fi
     fi
 fi
@@ -67,7 +71,7 @@ else
     CARGO_TARGET_THUMBV7EM_NONE_EABIHF_LINKER=ld.lld-16 \
         cargo "${args[@]}" -Z build-std=core
 fi
-bin="${CARGO_TARGET_DIR:-target}/$target/release"
+bin="target/$target/release"
 elf="$bin/dttm-firmware"
 
 if [ "$defmt_mode" = 1 ]; then
@@ -76,6 +80,9 @@ if [ "$defmt_mode" = 1 ]; then
 else
 # dttm-core with its `defmt` feature must build for the target too (the default image
 # prints over semihosting without defmt: the defmt mode links it).
+# (In a target directory of its own: dttm-core is no member of this workspace. CI skips
+# it with CORE_DEFMT_CHECK=0 before the defmt mode, which builds the same and more.)
+if [ "${CORE_DEFMT_CHECK:-1}" != 0 ]; then
 core_args=(build --release --target "$target" -p dttm-core --features defmt
            --manifest-path "$here/../core/Cargo.toml")
 if [ "$mode" = rustup ]; then
@@ -85,6 +92,7 @@ else
         cargo "${core_args[@]}" -Z build-std=core
 fi
 echo "check dttm_core_defmt_builds_for_target ok"
+fi
 fi
 
 out="$(mktemp)"
@@ -100,8 +108,8 @@ if [ "$defmt_mode" = 1 ]; then
     # Except in this mode the image writes nothing there: everything it prints leaves as
     # defmt frames through semihosting's ":tt" file, which QEMU (7.2, target=native)
     # maps to its own standard output. Decoded with the image's own interned strings.
-    frames="$CARGO_TARGET_DIR/frames.bin"
-    qemu_err="$CARGO_TARGET_DIR/qemu-stderr.txt"
+    frames="$art/frames.bin"
+    qemu_err="$art/qemu-stderr.txt"
     timeout 120 qemu-system-arm -cpu cortex-m4 -machine mps2-an386 -nographic \
         -semihosting-config enable=on,target=native -icount shift=0 -kernel "$elf" \
         >"$frames" 2>"$qemu_err" </dev/null
@@ -110,7 +118,7 @@ if [ "$defmt_mode" = 1 ]; then
         echo "firmware: the emulator's standard error:" >&2
         cat -v "$qemu_err" >&2
     fi
-    log="$CARGO_TARGET_DIR/decoded.log"
+    log="$art/decoded.log"
     "$defmt_print" -e "$elf" --log-format '{L} {s}' <"$frames" >"$log"
     decoded=$?
     tee -a "$out" <"$log"
