@@ -305,26 +305,47 @@ impl Controller {
     /// The force of a settle sample (0 at the sample that leaves a rest to judge).
     #[inline(always)]
     fn settle(&mut self, motion: Motion, now_us: u64) -> f32 {
-        let reading = motion.last;
+        if let Some(rest) = self.dwell(motion.last, now_us) {
+            // The service judges it (force released meanwhile). Only the wait changes:
+            // what the settle follows stays in place.
+            if let Activity::Closed {
+                phase: ClosedPhase::Settling { wait, .. },
+                ..
+            } = &mut self.activity
+            {
+                *wait = Wait::Judge {
+                    rest,
+                    at_us: now_us,
+                };
+            }
+            return 0.0;
+        }
+        self.settle_brake(motion)
+    }
+
+    /// The dwell's bookkeeping of a settle sample: the readings' spread since the
+    /// shuttle was last found moving, and whether the settle ends at this sample (still
+    /// for the dwell, or out of time): then how it rested.
+    #[inline(always)]
+    fn dwell(&mut self, reading: Reading, now_us: u64) -> Option<Rest> {
         let x = reading.x_um;
         let tol = self.cfg.verify_tolerance_um;
         let dwell_us = u64::from(self.dwell_us);
+        let half_dwell_us = u64::from(self.dwell_us / 2);
         let settle_us = u64::from(self.cfg.settle_us);
-        // Updated in place: the dwell, the reach, the first swing's brake.
+        let equilibria = &self.learned.equilibria;
+        // Updated in place: the dwell, and the settle's time when it is extended.
         let Activity::Closed {
             phase:
                 ClosedPhase::Settling {
                     after,
                     since_us,
-                    wait,
+                    wait: Wait::Dwelling { dwell, extended },
                 },
             ..
         } = &mut self.activity
         else {
-            return 0.0; // only called while settling
-        };
-        let Wait::Dwelling { dwell, extended } = wait else {
-            return 0.0; // only called while dwelling
+            return None; // only called while dwelling
         };
         let d = match dwell {
             Some(d) => {
@@ -340,7 +361,7 @@ impl Controller {
                     };
                 } else {
                     d.all = all;
-                    if reading.at_us.saturating_sub(d.since_us) >= dwell_us / 2 {
+                    if reading.at_us.saturating_sub(d.since_us) >= half_dwell_us {
                         d.late = Some(match d.late {
                             Some(l) => Spread {
                                 min_um: min_num(l.min_um, x),
@@ -371,7 +392,7 @@ impl Controller {
             // One more `settle_us` before it counts as not at rest (a failed try).
             let in_aim = match after {
                 After::Released { leg, .. } | After::TimedOut { leg } => {
-                    self.learned.equilibria.classify(x) == Ok(leg.to)
+                    equilibria.classify(x) == Ok(leg.to)
                 }
                 After::Locating => true,
             };
@@ -381,24 +402,32 @@ impl Controller {
                 timed_out = false;
             }
         }
-        if still || timed_out {
-            // The service judges it (force released meanwhile).
-            let rest = if still {
-                Rest::Still {
-                    rest_um: d.rest_um(),
-                    dwell: d.all,
-                }
-            } else {
-                Rest::NotStill { x_um: x }
-            };
-            // Only the wait changes: what the settle follows stays in place.
-            *wait = Wait::Judge {
-                rest,
-                at_us: now_us,
-            };
-            return 0.0;
+        if still {
+            Some(Rest::Still {
+                rest_um: d.rest_um(),
+                dwell: d.all,
+            })
+        } else if timed_out {
+            Some(Rest::NotStill { x_um: x })
+        } else {
+            None
         }
+    }
+
+    /// The brake of a settle sample that goes on: on the first swing after a release,
+    /// then ringing the shuttle down in an outer well (the release's reach and brake
+    /// state updated in place).
+    #[inline(always)]
+    fn settle_brake(&mut self, motion: Motion) -> f32 {
+        let x = motion.last.x_um;
         let v = motion.velocity;
+        let Activity::Closed {
+            phase: ClosedPhase::Settling { after, .. },
+            ..
+        } = &mut self.activity
+        else {
+            return 0.0; // only called while settling
+        };
         // Whom the brake of the first swing aims at, if it acts.
         let mut first_swing = None;
         let mut ring_down = true;
