@@ -25,7 +25,9 @@ mod report;
 use core::cell::Cell;
 use core::hint::black_box;
 use cortex_m_rt::entry;
-use dttm_core::controller::{ActuatorLimits, Controller, ControllerConfig, Inputs, Mode, Reading};
+use dttm_core::controller::{
+    ActuatorLimits, Controller, ControllerConfig, Fault, Inputs, Mode, Outputs, Reading,
+};
 use dttm_core::devices::PAPER_2009;
 use dttm_core::hardware::ForceActuator;
 use dttm_core::memory::{CellBank, Journal, TritMemory, WriteRequest};
@@ -237,10 +239,148 @@ fn replay(snapshot: &Controller, op: impl Fn(&mut Controller)) -> f32 {
     sum as f32 / REPLAYS as f32
 }
 
+/// The cost of reading the timer twice, ticks: taken out of every step's count.
+fn timer_pair_ticks() -> f32 {
+    let mut sum = 0u32;
+    for _ in 0..1024 {
+        let a = host::ticks();
+        let b = host::ticks();
+        sum += host::elapsed(a, b);
+    }
+    sum as f32 / 1024.0
+}
+
+/// The interrupt step's and the service's counts over a run, in SysTick ticks.
+#[derive(Default)]
+struct Costs {
+    steps: u32,
+    step_ticks: u64,
+    worst_ticks: u32,
+    worst_replayed: f32,
+    worst_phase: usize,
+    phase_steps: [u32; 4],
+    phase_ticks: [u64; 4],
+    services: u32,
+    service_ticks: u64,
+    worst_service_ticks: u32,
+    worst_service: f32,
+}
+
+impl Costs {
+    /// The interrupt step, as a timer interrupt runs it, timed.
+    fn isr_step(&mut self, ctrl: &mut Controller, now: u64, inputs: Inputs) -> Outputs {
+        let phase = phase_index(ctrl);
+        let snapshot = ctrl.clone();
+        let a = host::ticks();
+        let out = ctrl.isr_step(now, inputs);
+        let b = host::ticks();
+        let t = host::elapsed(a, b);
+        self.step_ticks += u64::from(t);
+        self.steps += 1;
+        if let (Some(n), Some(sum)) = (
+            self.phase_steps.get_mut(phase),
+            self.phase_ticks.get_mut(phase),
+        ) {
+            *n += 1;
+            *sum += u64::from(t);
+        }
+        if t + 1 >= self.worst_ticks {
+            // A candidate for the worst step: SysTick counts whole ticks of many
+            // instructions, so the step is replayed on copies of the controller from
+            // just before it, each timed from another phase of the tick, and the times
+            // averaged.
+            self.worst_ticks = self.worst_ticks.max(t);
+            let replayed = replay(&snapshot, |c| {
+                black_box(c.isr_step(now, inputs));
+            });
+            if replayed > self.worst_replayed {
+                self.worst_replayed = replayed;
+                self.worst_phase = phase;
+            }
+        }
+        out
+    }
+
+    /// The main loop's share, when the interrupt step left any, timed.
+    fn service(&mut self, ctrl: &mut Controller, now: u64) -> Option<Result<State, Fault>> {
+        if !ctrl.needs_service() {
+            return None;
+        }
+        let snapshot = ctrl.clone();
+        let a = host::ticks();
+        let served = ctrl.service(now);
+        let b = host::ticks();
+        let t = host::elapsed(a, b);
+        self.services += 1;
+        self.service_ticks += u64::from(t);
+        if t + 1 >= self.worst_service_ticks {
+            self.worst_service_ticks = self.worst_service_ticks.max(t);
+            let replayed = replay(&snapshot, |c| {
+                black_box(c.service(now));
+            });
+            if replayed > self.worst_service {
+                self.worst_service = replayed;
+            }
+        }
+        served
+    }
+
+    /// Prints the counts as instructions (`pair`: the timer's own ticks per count).
+    fn report(&self, pair: f32, ipt: f32) {
+        let per_step = if self.steps > 0 {
+            (self.step_ticks as f32 / self.steps as f32 - pair) * ipt
+        } else {
+            0.0
+        };
+        // A firmware engineer budgets the worst interrupt step (it runs in the control
+        // interrupt, every period); the service runs in the main loop, a few times a
+        // switch.
+        let worst_step = (self.worst_replayed - pair) * ipt;
+        metric_u("controller_isr_steps", self.steps, "steps");
+        metric("instructions_per_isr_step", per_step, "instr");
+        host::target("instructions_per_isr_step", per_step, 100.0, "instr");
+        metric("instructions_per_isr_step_worst", worst_step, "instr");
+        host::target(
+            "instructions_per_isr_step_worst",
+            worst_step,
+            150.0,
+            "instr",
+        );
+        for (i, name) in [
+            "instructions_per_isr_step_locating",
+            "instructions_per_isr_step_driving",
+            "instructions_per_isr_step_settling",
+            "instructions_per_isr_step_other",
+        ]
+        .iter()
+        .enumerate()
+        {
+            let n = self.phase_steps.get(i).copied().unwrap_or(0);
+            let sum = self.phase_ticks.get(i).copied().unwrap_or(0);
+            if n > 0 {
+                metric(name, (sum as f32 / n as f32 - pair) * ipt, "instr");
+            }
+        }
+        // 0 locating, 1 driving, 2 settling, 3 idle or faulted: the phase before the step.
+        metric_u("isr_step_worst_phase", self.worst_phase as u32, "phase");
+        let per_service = if self.services > 0 {
+            (self.service_ticks as f32 / self.services as f32 - pair) * ipt
+        } else {
+            0.0
+        };
+        metric_u("controller_service_calls", self.services, "calls");
+        metric("instructions_per_service_call", per_service, "instr");
+        metric(
+            "instructions_per_service_call_worst",
+            (self.worst_service - pair) * ipt,
+            "instr",
+        );
+    }
+}
+
 /// Closed-loop switching through center, up, down, center, up on the in-image plant,
 /// every switch verified: each sample the interrupt step, and the service when it left
 /// work (as a timer interrupt and a main loop run them), each measured.
-
 fn switching(ipt: f32) -> bool {
     let Some(mut ctrl) = closed_loop_controller(State::Center) else {
         return check("controller_configures", false);
@@ -252,38 +392,9 @@ fn switching(ipt: f32) -> bool {
     };
     let mut act = Actuator(&shuttles[0]);
     let period = ctrl.config().period_us;
-
-    // The cost of reading the timer twice, to take out of every step's count.
-    let t0 = host::ticks();
-    for _ in 0..1024 {
-        let a = host::ticks();
-        let b = host::ticks();
-        black_box(host::elapsed(a, b));
-    }
-    let overhead_ticks = host::elapsed(t0, host::ticks()) as f32 / 1024.0;
-    let pair = {
-        let mut sum = 0u32;
-        for _ in 0..1024 {
-            let a = host::ticks();
-            let b = host::ticks();
-            sum += host::elapsed(a, b);
-        }
-        sum as f32 / 1024.0
-    };
-    let _ = overhead_ticks;
-
+    let pair = timer_pair_ticks();
+    let mut costs = Costs::default();
     let mut all = true;
-    let mut step_ticks: u64 = 0;
-    let mut worst_ticks: u32 = 0;
-    let mut worst_replayed: f32 = 0.0;
-    let mut steps: u32 = 0;
-    let mut phase_steps = [0u32; 4];
-    let mut phase_ticks = [0u64; 4];
-    let mut worst_phase = 0usize;
-    let mut services: u32 = 0;
-    let mut service_ticks: u64 = 0;
-    let mut worst_service_ticks: u32 = 0;
-    let mut worst_service: f32 = 0.0;
     let mut max_force = 0.0f32;
     for target in [State::Up, State::Down, State::Center, State::Up] {
         if ctrl.command(target, world.now_us.get()).is_err() {
@@ -300,54 +411,8 @@ fn switching(ipt: f32) -> bool {
                     at_us: now,
                 }),
             };
-            // The interrupt step, as a timer interrupt runs it.
-            let phase = phase_index(&ctrl);
-            let snapshot = ctrl.clone();
-            let a = host::ticks();
-            let out = ctrl.isr_step(now, inputs);
-            let b = host::ticks();
-            let t = host::elapsed(a, b);
-            step_ticks += u64::from(t);
-            steps += 1;
-            if let (Some(n), Some(sum)) = (phase_steps.get_mut(phase), phase_ticks.get_mut(phase)) {
-                *n += 1;
-                *sum += u64::from(t);
-            }
-            if t + 1 >= worst_ticks {
-                // A candidate for the worst step: SysTick counts whole ticks of many
-                // instructions, so the step is replayed on copies of the controller
-                // from just before it, each timed from another phase of the tick, and
-                // the times averaged.
-                worst_ticks = worst_ticks.max(t);
-                let replayed = replay(&snapshot, |c| {
-                    black_box(c.isr_step(now, inputs));
-                });
-                if replayed > worst_replayed {
-                    worst_replayed = replayed;
-                    worst_phase = phase;
-                }
-            }
-            // The main loop's share, when the interrupt step left any.
-            let mut done = out.done;
-            if ctrl.needs_service() {
-                let snapshot = ctrl.clone();
-                let a = host::ticks();
-                let served = ctrl.service(now);
-                let b = host::ticks();
-                let t = host::elapsed(a, b);
-                services += 1;
-                service_ticks += u64::from(t);
-                if t + 1 >= worst_service_ticks {
-                    worst_service_ticks = worst_service_ticks.max(t);
-                    let replayed = replay(&snapshot, |c| {
-                        black_box(c.service(now));
-                    });
-                    if replayed > worst_service {
-                        worst_service = replayed;
-                    }
-                }
-                done = done.or(served);
-            }
+            let out = costs.isr_step(&mut ctrl, now, inputs);
+            let done = out.done.or(costs.service(&mut ctrl, now));
             let f = out.force_un;
             if f.abs() > max_force {
                 max_force = f.abs();
@@ -373,53 +438,7 @@ fn switching(ipt: f32) -> bool {
     if ctrl.events_dropped() > 0 {
         defmt::warn!("{=u32} controller events dropped", ctrl.events_dropped());
     }
-    let per_step = if steps > 0 {
-        (step_ticks as f32 / steps as f32 - pair) * ipt
-    } else {
-        0.0
-    };
-    // A firmware engineer budgets the worst interrupt step (it runs in the control
-    // interrupt, every period); the service runs in the main loop, a few times a switch.
-    let worst_step = (worst_replayed - pair) * ipt;
-    metric_u("controller_isr_steps", steps, "steps");
-    metric("instructions_per_isr_step", per_step, "instr");
-    host::target("instructions_per_isr_step", per_step, 100.0, "instr");
-    metric("instructions_per_isr_step_worst", worst_step, "instr");
-    host::target(
-        "instructions_per_isr_step_worst",
-        worst_step,
-        150.0,
-        "instr",
-    );
-    for (i, name) in [
-        "instructions_per_isr_step_locating",
-        "instructions_per_isr_step_driving",
-        "instructions_per_isr_step_settling",
-        "instructions_per_isr_step_other",
-    ]
-    .iter()
-    .enumerate()
-    {
-        let n = phase_steps.get(i).copied().unwrap_or(0);
-        let sum = phase_ticks.get(i).copied().unwrap_or(0);
-        if n > 0 {
-            metric(name, (sum as f32 / n as f32 - pair) * ipt, "instr");
-        }
-    }
-    // 0 locating, 1 driving, 2 settling, 3 idle or faulted: the phase before the step.
-    metric_u("isr_step_worst_phase", worst_phase as u32, "phase");
-    let per_service = if services > 0 {
-        (service_ticks as f32 / services as f32 - pair) * ipt
-    } else {
-        0.0
-    };
-    metric_u("controller_service_calls", services, "calls");
-    metric("instructions_per_service_call", per_service, "instr");
-    metric(
-        "instructions_per_service_call_worst",
-        (worst_service - pair) * ipt,
-        "instr",
-    );
+    costs.report(pair, ipt);
     metric(
         "switching_virtual_time",
         world.now_us.get() as f32 / 1000.0,
