@@ -271,7 +271,9 @@ fn basin_half_width(e: &Equilibria, s: State) -> f32 {
 /// where they differ from the table's loading path) moved on by [`PASS_FRACTION`].
 fn first_release(table: &DeviceTable, e: &Equilibria, from: State, to: State) -> f32 {
     let Some(mut pnr) = table.point_of_no_return_um(from, to) else {
-        return f32::NAN;
+        // `None` only for `from == to`, which none of the six legs is: a leg that went
+        // nowhere would be released where it already rests.
+        return e.position_um(to);
     };
     // A calibration moves the unstable points; the return path's move with them.
     let t = &table.equilibria;
