@@ -67,7 +67,9 @@
 use crate::calibration::{CalibratedEquilibria, CalibrationError};
 use crate::controller::{ActuatorLimits, CalibrateError, Controller, Reading};
 use crate::math;
-use crate::table::{DeviceTable, Equilibria, ReturnPath, State, SwitchWindow};
+use crate::table::{
+    transition_index, DeviceTable, Equilibria, ReturnPath, State, SwitchWindow, TRANSITIONS,
+};
 
 /// The record's version ([`Record::version`]).
 pub const RECORD_VERSION: u16 = 1;
@@ -78,11 +80,12 @@ pub const RECORD_MAGIC: [u8; 4] = *b"DTCM";
 
 /// The four legs a commissioning measures, in this order in every per-leg array:
 /// center -> up, center -> down, up -> center, down -> center.
+/// (The first four of [`TRANSITIONS`].)
 pub const LEGS: [(State, State); 4] = [
-    (State::Center, State::Up),
-    (State::Center, State::Down),
-    (State::Up, State::Center),
-    (State::Down, State::Center),
+    TRANSITIONS[0],
+    TRANSITIONS[1],
+    TRANSITIONS[2],
+    TRANSITIONS[3],
 ];
 
 /// Readings kept for the speed over four readings.
@@ -98,15 +101,7 @@ const MOVE_BOOST: f32 = 0.03;
 const MAX_FAILED_MOVES: u8 = 4;
 
 fn leg_index(from: State, to: State) -> Option<usize> {
-    LEGS.iter().position(|&(f, t)| f == from && t == to)
-}
-
-fn state_index(s: State) -> usize {
-    match s {
-        State::Down => 0,
-        State::Center => 1,
-        State::Up => 2,
-    }
+    transition_index(from, to).filter(|&i| i < LEGS.len())
 }
 
 /// How a commissioning runs: its pace, its tolerances and what it may ask of the
@@ -978,7 +973,7 @@ impl<'t> Commissioner<'t> {
 
     /// The stable point of `s` as known: the measured mean, else the table's.
     fn stable_um(&self, s: State) -> f32 {
-        let i = state_index(s);
+        let i = s.index();
         match (self.stable_n.get(i), self.stable_sum.get(i)) {
             (Some(&n), Some(&sum)) if n > 0 => sum / n as f32,
             _ => self.table.equilibria.position_um(s),
@@ -1351,7 +1346,7 @@ impl<'t> Commissioner<'t> {
                         x_um: mean,
                     });
                 }
-                if let Some(k) = self.stiffness.get_mut(state_index(s)) {
+                if let Some(k) = self.stiffness.get_mut(s.index()) {
                     *k = 2.0 * step / dx;
                 }
                 self.action = self.rest(RestFor::Judge(After::Stiffness), 0.0, now_us);
@@ -1362,7 +1357,7 @@ impl<'t> Commissioner<'t> {
 
     fn judge(&mut self, now_us: u64, after: After, mean: f32) {
         let s = self.classify(mean);
-        let i = state_index(s);
+        let i = s.index();
         if let (Some(sum), Some(n)) = (self.stable_sum.get_mut(i), self.stable_n.get_mut(i)) {
             *sum += mean;
             *n += 1;
@@ -1436,9 +1431,7 @@ impl<'t> Commissioner<'t> {
     }
 
     fn measured(&self, s: State) -> bool {
-        self.stiffness
-            .get(state_index(s))
-            .is_some_and(|k| !k.is_nan())
+        self.stiffness.get(s.index()).is_some_and(|k| !k.is_nan())
     }
 
     fn legs_from(s: State) -> &'static [usize] {

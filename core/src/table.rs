@@ -178,6 +178,16 @@ impl State {
     /// All three, in order of position.
     pub const ALL: [State; 3] = [State::Down, State::Center, State::Up];
 
+    /// The state's place in [`State::ALL`] (down 0, center 1, up 2): the index of every
+    /// per-state array.
+    pub const fn index(self) -> usize {
+        match self {
+            State::Down => 0,
+            State::Center => 1,
+            State::Up => 2,
+        }
+    }
+
     /// `"down"`, `"center"` or `"up"`.
     pub const fn as_str(self) -> &'static str {
         match self {
@@ -195,6 +205,32 @@ impl State {
             "up" => Some(State::Up),
             _ => None,
         }
+    }
+}
+
+/// The six transitions in the order of a table's windows and of every per-transition
+/// array: center -> up, center -> down, up -> center, down -> center (the legs through
+/// center), then up -> down and down -> up (the direct pushes).
+pub const TRANSITIONS: [(State, State); 6] = [
+    (State::Center, State::Up),
+    (State::Center, State::Down),
+    (State::Up, State::Center),
+    (State::Down, State::Center),
+    (State::Up, State::Down),
+    (State::Down, State::Up),
+];
+
+/// The place of `from -> to` in [`TRANSITIONS`]; `None` for `from == to`.
+pub const fn transition_index(from: State, to: State) -> Option<usize> {
+    use State::*;
+    match (from, to) {
+        (Center, Up) => Some(0),
+        (Center, Down) => Some(1),
+        (Up, Center) => Some(2),
+        (Down, Center) => Some(3),
+        (Up, Down) => Some(4),
+        (Down, Up) => Some(5),
+        _ => None,
     }
 }
 
@@ -586,7 +622,7 @@ pub struct DeviceTable {
     pub force: ForceTable,
     /// The five equilibria.
     pub equilibria: Equilibria,
-    /// The six transitions, in the order C->U, C->D, U->C, D->C, U->D, D->U.
+    /// The six transitions, in the order of [`TRANSITIONS`] (C->U, C->D, U->C, D->C, U->D, D->U).
     pub windows: [SwitchWindow; 6],
     /// Largest |force| on the curve between D and U, uN.
     pub peak_force_un: f32,

@@ -705,27 +705,12 @@ fn power_loss(ctl: &mut impl rtic::Mutex<T = Ctl>) -> PowerLoss {
     }
 }
 
+/// The interrupt's and the controller step's costs, the budgets at the chip's clocks and
+/// the state's sizes, as metric and target lines; the emulated timer period (instructions
+/// between two interrupts), which the checks use.
 #[cfg(feature = "qemu-plant")]
-fn report_and_exit(
-    ctl: &mut impl rtic::Mutex<T = Ctl>,
-    outcomes: &[WriteOutcome; DEMO.len()],
-    lost: PowerLoss,
-) -> ! {
-    use report::{check, metric, metric_u, target};
-    // Stop the control interrupt: what follows only reads what it measured.
-    cortex_m::peripheral::NVIC::mask(stm32f4xx_hal::pac::Interrupt::TIM2);
-    let ipt = cycles::instructions_per_tick();
-    // The cost of reading SysTick twice, taken out of the step's count.
-    let pair = {
-        let mut sum = 0u32;
-        for _ in 0..1024 {
-            let a = cycles::now();
-            let b = cycles::now();
-            sum += cycles::elapsed(a, b);
-        }
-        sum as f32 / 1024.0
-    };
-    let (stats, now_us) = ctl.lock(|c| (core::mem::take(&mut c.stats), c.now_us));
+fn report_costs(stats: &Stats, ipt: f32, pair: f32, now_us: u64) -> f32 {
+    use report::{metric, metric_u, target};
     let n = stats.interrupts.max(1) as f32;
     metric("instructions_per_systick_tick", ipt, "instr");
     metric_u("control_interrupts", stats.interrupts, "interrupts");
@@ -792,6 +777,31 @@ fn report_and_exit(
         "bytes",
     );
     metric("peak_force", stats.peak_force_un, "uN");
+    gap
+}
+
+#[cfg(feature = "qemu-plant")]
+fn report_and_exit(
+    ctl: &mut impl rtic::Mutex<T = Ctl>,
+    outcomes: &[WriteOutcome; DEMO.len()],
+    lost: PowerLoss,
+) -> ! {
+    use report::{check, metric_u};
+    // Stop the control interrupt: what follows only reads what it measured.
+    cortex_m::peripheral::NVIC::mask(stm32f4xx_hal::pac::Interrupt::TIM2);
+    let ipt = cycles::instructions_per_tick();
+    // The cost of reading SysTick twice, taken out of the step's count.
+    let pair = {
+        let mut sum = 0u32;
+        for _ in 0..1024 {
+            let a = cycles::now();
+            let b = cycles::now();
+            sum += cycles::elapsed(a, b);
+        }
+        sum as f32 / 1024.0
+    };
+    let (stats, now_us) = ctl.lock(|c| (core::mem::take(&mut c.stats), c.now_us));
+    let gap = report_costs(&stats, ipt, pair, now_us);
     let mut ok = ipt > 0.0;
     ok &= check("timer_interrupt_fires", stats.interrupts > 100 && gap > 0.0);
     let names = [

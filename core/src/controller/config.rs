@@ -318,21 +318,6 @@ impl ForceRange {
     }
 }
 
-/// Index of a transition in the table's window order (C->U, C->D, U->C, D->C, U->D,
-/// D->U).
-pub(super) fn window_index(from: State, to: State) -> Option<usize> {
-    use State::*;
-    match (from, to) {
-        (Center, Up) => Some(0),
-        (Center, Down) => Some(1),
-        (Up, Center) => Some(2),
-        (Down, Center) => Some(3),
-        (Up, Down) => Some(4),
-        (Down, Up) => Some(5),
-        _ => None,
-    }
-}
-
 fn finite_positive(x: f32) -> bool {
     x.is_finite() && x > 0.0
 }
@@ -562,18 +547,11 @@ pub(super) fn ranges(table: &DeviceTable, cfg: &ControllerConfig) -> Result<(), 
         }
     }
     // Every needed transition must be present in the table, in its slot.
-    let all = [
-        (State::Center, State::Up),
-        (State::Center, State::Down),
-        (State::Up, State::Center),
-        (State::Down, State::Center),
-        (State::Up, State::Down),
-        (State::Down, State::Up),
-    ];
+    let all = &crate::table::TRANSITIONS;
     let required = if direct { &all[..] } else { &all[..4] };
     for &(from, to) in required {
         let present = table.window(from, to).is_some()
-            && window_index(from, to)
+            && crate::table::transition_index(from, to)
                 .and_then(|i| possible.get(i))
                 .is_some_and(|p| *p);
         if !present {

@@ -34,9 +34,9 @@
 //! [`super::Controller::clear_calibration`] returns to the table's.
 
 use crate::math;
-use crate::table::{DeviceTable, Equilibria, State};
+use crate::table::{DeviceTable, Equilibria, State, TRANSITIONS};
 
-use super::config::window_index;
+use crate::table::transition_index;
 
 /// Fraction of the distance from the point of no return to the target's stable point that
 /// the first release lies beyond the point of no return.
@@ -82,15 +82,6 @@ pub struct Learned {
     pub look_ahead_halvings: [u8; 6],
 }
 
-/// Index of a state in `rests`.
-fn state_index(s: State) -> usize {
-    match s {
-        State::Down => 0,
-        State::Center => 1,
-        State::Up => 2,
-    }
-}
-
 /// Whether a leg from `from` to `to` moves upwards (by the table's ordering).
 pub(super) fn upwards(e: &Equilibria, from: State, to: State) -> bool {
     e.position_um(to) > e.position_um(from)
@@ -101,15 +92,7 @@ impl Learned {
     /// and first releases.
     pub(super) fn from(table: &DeviceTable, equilibria: Equilibria) -> Learned {
         let mut release_um = [0.0; 6];
-        let legs = [
-            (State::Center, State::Up),
-            (State::Center, State::Down),
-            (State::Up, State::Center),
-            (State::Down, State::Center),
-            (State::Up, State::Down),
-            (State::Down, State::Up),
-        ];
-        for (slot, (from, to)) in release_um.iter_mut().zip(legs) {
+        for (slot, &(from, to)) in release_um.iter_mut().zip(&TRANSITIONS) {
             *slot = first_release(table, &equilibria, from, to);
         }
         Learned {
@@ -124,14 +107,14 @@ impl Learned {
 
     /// The level steps the leg `from -> to` starts at.
     pub(super) fn level_steps(&self, from: State, to: State) -> u8 {
-        window_index(from, to)
+        transition_index(from, to)
             .and_then(|i| self.level_steps.get(i).copied())
             .unwrap_or(0)
     }
 
     /// The halvings of the look-ahead of the leg `from -> to` (at most 4).
     pub(super) fn look_ahead_halvings(&self, from: State, to: State) -> u8 {
-        window_index(from, to)
+        transition_index(from, to)
             .and_then(|i| self.look_ahead_halvings.get(i).copied())
             .map_or(0, |h| h.min(MAX_LOOK_AHEAD_HALVINGS))
     }
@@ -139,7 +122,9 @@ impl Learned {
     /// An early release of `from -> to` fell back short: the leg looks half as far ahead
     /// from now on (at most [`MAX_LOOK_AHEAD_HALVINGS`] times).
     pub(super) fn look_ahead_halved(&mut self, from: State, to: State) {
-        if let Some(h) = window_index(from, to).and_then(|i| self.look_ahead_halvings.get_mut(i)) {
+        if let Some(h) =
+            transition_index(from, to).and_then(|i| self.look_ahead_halvings.get_mut(i))
+        {
             *h = h.saturating_add(1).min(MAX_LOOK_AHEAD_HALVINGS);
         }
     }
@@ -147,21 +132,23 @@ impl Learned {
     /// A release of `from -> to` carried the shuttle through the target and back: the
     /// leg looks the whole period ahead again.
     pub(super) fn look_ahead_reset(&mut self, from: State, to: State) {
-        if let Some(h) = window_index(from, to).and_then(|i| self.look_ahead_halvings.get_mut(i)) {
+        if let Some(h) =
+            transition_index(from, to).and_then(|i| self.look_ahead_halvings.get_mut(i))
+        {
             *h = 0;
         }
     }
 
     /// The leg `from -> to` verified at `steps`.
     pub(super) fn verified_at(&mut self, from: State, to: State, steps: u8) {
-        if let Some(l) = window_index(from, to).and_then(|i| self.level_steps.get_mut(i)) {
+        if let Some(l) = transition_index(from, to).and_then(|i| self.level_steps.get_mut(i)) {
             *l = steps;
         }
     }
 
     /// The release point of the leg `from -> to`, um (`None` for `from == to`).
     pub(super) fn release_um(&self, from: State, to: State) -> Option<f32> {
-        window_index(from, to).and_then(|i| self.release_um.get(i).copied())
+        transition_index(from, to).and_then(|i| self.release_um.get(i).copied())
     }
 
     /// The state a rest at `x_um` belongs to by the learned ordering, and whether it lies
@@ -181,7 +168,7 @@ impl Learned {
 
     /// Records an accepted rest of `s` at `x_um`.
     pub(super) fn record_rest(&mut self, s: State, x_um: f32) {
-        let Some(n) = self.rests.get_mut(state_index(s)) else {
+        let Some(n) = self.rests.get_mut(s.index()) else {
             return;
         };
         *n = n.saturating_add(1);
@@ -207,7 +194,7 @@ impl Learned {
         to: State,
         reach_um: f32,
     ) -> Option<f32> {
-        let i = window_index(from, to)?;
+        let i = transition_index(from, to)?;
         let pnr = table.point_of_no_return_um(from, to)?;
         let span = self.equilibria.position_um(to) - pnr;
         let step = RELEASE_STEP_FRACTION * span;
@@ -238,7 +225,7 @@ impl Learned {
     /// the release on, moves it back one step (never before the first release), so that
     /// the release cannot only ever move on. Returns the new release when it moved.
     pub(super) fn overshot(&mut self, table: &DeviceTable, from: State, to: State) -> Option<f32> {
-        let i = window_index(from, to)?;
+        let i = transition_index(from, to)?;
         let first = first_release(table, &self.equilibria, from, to);
         let pnr = table.point_of_no_return_um(from, to)?;
         let step = RELEASE_STEP_FRACTION * (self.equilibria.position_um(to) - pnr);

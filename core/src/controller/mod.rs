@@ -958,7 +958,11 @@ impl Controller {
     /// (worked out when a leg is planned, in the service: not kept, to keep the
     /// controller small).
     fn range(&self, from: State, to: State) -> Option<ForceRange> {
-        config::range(self.table, &self.cfg, config::window_index(from, to)?)
+        config::range(
+            self.table,
+            &self.cfg,
+            crate::table::transition_index(from, to)?,
+        )
     }
 
     fn initial_level(&self, from: State, to: State) -> f32 {
@@ -968,7 +972,7 @@ impl Controller {
             let steps = f32::from(self.learned.level_steps(from, to));
             return math::min(steps / f32::from(math::max_u8(self.cfg.max_tries, 1)), 1.0);
         }
-        let w = match config::window_index(from, to) {
+        let w = match crate::table::transition_index(from, to) {
             Some(i) => self.table.open_loop_windows().get(i),
             None => None,
         };
