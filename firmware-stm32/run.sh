@@ -4,42 +4,20 @@
 # prints its metric, target and check lines and the images' sizes. Exit status 0 only
 # when both built and every check passed. docs/firmware-stm32.md says what QEMU emulates.
 #
-# With the rustup target thumbv7em-none-eabihf installed, plain cargo builds it. Without
-# it, Debian's rustc-web builds `core` for the target from rust-web-src, linked by
-# ld.lld-16 (as firmware/run.sh does); this script installs what it needs.
+# firmware/toolchain.sh finds or installs what builds for thumbv7em-none-eabihf and QEMU.
 #
 #   firmware-stm32/run.sh            # build both, run the QEMU image
 #   BUILD_ONLY=1 firmware-stm32/run.sh   # build both, run nothing
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 cd "$here"
-target=thumbv7em-none-eabihf
 
-need_pkgs=()
-[ "${BUILD_ONLY:-0}" = 1 ] || command -v qemu-system-arm >/dev/null || need_pkgs+=(qemu-system-arm)
-if rustup target list --installed 2>/dev/null | grep -qx "$target"; then
-    mode=rustup
-else
-    mode=build-std
-    [ -x /usr/bin/rustc ] && [ -d /usr/lib/rustlib/src/rust/library/core ] || need_pkgs+=(rustc-web rust-web-src)
-    command -v ld.lld-16 >/dev/null || need_pkgs+=(lld-16)
-fi
-if [ ${#need_pkgs[@]} -gt 0 ]; then
-    echo "firmware-stm32: installing ${need_pkgs[*]}" >&2
-    export DEBIAN_FRONTEND=noninteractive
-    apt-get update -qq
-    apt-get install -y -qq "${need_pkgs[@]}" >/dev/null
-fi
+[ "${BUILD_ONLY:-0}" = 1 ] && need_qemu=0
+who=firmware-stm32
+. "$here/../firmware/toolchain.sh"
 
 build() {
-    local args=(build --release --target "$target" "$@")
-    if [ "$mode" = rustup ]; then
-        cargo "${args[@]}"
-    else
-        RUSTC=/usr/bin/rustc RUSTC_BOOTSTRAP=1 \
-        CARGO_TARGET_THUMBV7EM_NONE_EABIHF_LINKER=ld.lld-16 \
-            cargo "${args[@]}" -Z build-std=core
-    fi
+    target_cargo build --release --target "$target" "$@"
 }
 
 sizes() {

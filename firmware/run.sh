@@ -2,9 +2,8 @@
 # Builds the Cortex-M4F image and runs it on QEMU's mps2-an386, printing its metric and
 # check lines and the image's sizes. Exit status 0 only when every check passed.
 #
-# With the rustup target thumbv7em-none-eabihf installed, plain cargo builds it. Without
-# it (this machine: no target can be downloaded), Debian's rustc-web builds `core` for
-# the target from rust-web-src (docs/firmware.md); this script installs what it needs.
+# toolchain.sh finds or installs what builds for thumbv7em-none-eabihf (the rustup
+# target, or Debian's rustc-web building `core` from source) and QEMU.
 #
 #   firmware/run.sh              # libm backend (default)
 #   FEATURES=micromath firmware/run.sh
@@ -20,7 +19,6 @@ here="$(cd "$(dirname "$0")" && pwd)"
 cd "$here"
 features="${FEATURES:-}"
 [ "${DEFMT:-0}" = 1 ] && features="${features:+$features,}defmt"
-target=thumbv7em-none-eabihf
 defmt_mode=0
 case " ${features//,/ } " in *" defmt "*) defmt_mode=1 ;; esac
 if [ "$defmt_mode" = 1 ]; then
@@ -43,34 +41,14 @@ if [ "$defmt_mode" = 1 ]; then
     fi
 fi
 
-need_pkgs=()
-command -v qemu-system-arm >/dev/null || need_pkgs+=(qemu-system-arm)
-if rustup target list --installed 2>/dev/null | grep -qx "$target"; then
-    mode=rustup
-else
-    mode=build-std
-    [ -x /usr/bin/rustc ] && [ -d /usr/lib/rustlib/src/rust/library/core ] || need_pkgs+=(rustc-web rust-web-src)
-    command -v ld.lld-16 >/dev/null || need_pkgs+=(lld-16)
-fi
-if [ ${#need_pkgs[@]} -gt 0 ]; then
-    echo "firmware: installing ${need_pkgs[*]}" >&2
-    export DEBIAN_FRONTEND=noninteractive
-    apt-get update -qq
-    apt-get install -y -qq "${need_pkgs[@]}" >/dev/null
-fi
+who=firmware
+. "$here/toolchain.sh"
 
 args=(build --release --target "$target")
 [ -n "$features" ] && args+=(--features "$features")
 # The footprint probes are the default mode's (they do not link defmt's linker script).
 [ "$defmt_mode" = 1 ] && args+=(--bin dttm-firmware)
-if [ "$mode" = rustup ]; then
-    cargo "${args[@]}"
-else
-    # The host's cargo drives Debian's rustc 1.96, which builds `core` for the target.
-    RUSTC=/usr/bin/rustc RUSTC_BOOTSTRAP=1 \
-    CARGO_TARGET_THUMBV7EM_NONE_EABIHF_LINKER=ld.lld-16 \
-        cargo "${args[@]}" -Z build-std=core
-fi
+target_cargo "${args[@]}"
 bin="target/$target/release"
 elf="$bin/dttm-firmware"
 
@@ -85,12 +63,7 @@ else
 if [ "${CORE_DEFMT_CHECK:-1}" != 0 ]; then
 core_args=(build --release --target "$target" -p dttm-core --features defmt
            --manifest-path "$here/../core/Cargo.toml")
-if [ "$mode" = rustup ]; then
-    CARGO_TARGET_DIR="$here/target/core-defmt" cargo "${core_args[@]}"
-else
-    RUSTC=/usr/bin/rustc RUSTC_BOOTSTRAP=1 CARGO_TARGET_DIR="$here/target/core-defmt" \
-        cargo "${core_args[@]}" -Z build-std=core
-fi
+(export CARGO_TARGET_DIR="$here/target/core-defmt"; target_cargo "${core_args[@]}")
 echo "check dttm_core_defmt_builds_for_target ok"
 fi
 fi

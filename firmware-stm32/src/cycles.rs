@@ -19,32 +19,16 @@ pub fn now() -> u32 {
     cortex_m::peripheral::SYST::get_current()
 }
 
-/// Ticks from `start` to `end` (the counter counts down and wraps at 24 bits).
-#[inline(always)]
-pub fn elapsed(start: u32, end: u32) -> u32 {
-    start.wrapping_sub(end) & 0x00FF_FFFF
-}
+pub use crate::ticks::elapsed;
 
-/// Instructions per tick, measured on a register-only loop of 10 instructions per
-/// iteration (under QEMU's `-icount shift=0`; on the chip: cycles per tick, 1).
+/// Instructions per tick (under QEMU's `-icount shift=0`; on the chip: cycles per tick, 1).
 #[cfg(feature = "qemu-plant")]
 pub fn instructions_per_tick() -> f32 {
-    const ITER: u32 = 20_000;
-    let t0 = now();
-    // SAFETY: a register-only loop.
-    unsafe {
-        core::arch::asm!(
-            "2:",
-            "subs {n}, {n}, #1",
-            "nop", "nop", "nop", "nop", "nop", "nop", "nop", "nop",
-            "bne 2b",
-            n = inout(reg) ITER => _,
-            options(nostack, nomem),
-        );
-    }
-    let t = elapsed(t0, now());
-    if t == 0 {
-        return 0.0;
-    }
-    (10 * ITER) as f32 / t as f32
+    crate::ticks::instructions_per_tick(now)
+}
+
+/// The cost of reading SysTick twice, ticks.
+#[cfg(feature = "qemu-plant")]
+pub fn pair_ticks() -> f32 {
+    crate::ticks::pair_ticks(now)
 }

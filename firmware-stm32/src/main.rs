@@ -27,6 +27,9 @@
 mod comb;
 mod cycles;
 mod io;
+// SysTick's counting is firmware/'s, included by path.
+#[path = "../../firmware/src/ticks.rs"]
+mod ticks;
 // The report's lines are firmware/'s, included by path (no crate dependency).
 #[cfg(feature = "qemu-plant")]
 #[path = "../../firmware/src/report.rs"]
@@ -791,15 +794,7 @@ fn report_and_exit(
     cortex_m::peripheral::NVIC::mask(stm32f4xx_hal::pac::Interrupt::TIM2);
     let ipt = cycles::instructions_per_tick();
     // The cost of reading SysTick twice, taken out of the step's count.
-    let pair = {
-        let mut sum = 0u32;
-        for _ in 0..1024 {
-            let a = cycles::now();
-            let b = cycles::now();
-            sum += cycles::elapsed(a, b);
-        }
-        sum as f32 / 1024.0
-    };
+    let pair = cycles::pair_ticks();
     let (stats, now_us) = ctl.lock(|c| (core::mem::take(&mut c.stats), c.now_us));
     let gap = report_costs(&stats, ipt, pair, now_us);
     let mut ok = ipt > 0.0;

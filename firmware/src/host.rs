@@ -44,33 +44,16 @@ pub fn ticks() -> u32 {
     unsafe { SYST_CVR.read_volatile() }
 }
 
-/// Ticks elapsed from `start` to `end` (the counter counts down and wraps at 24 bits).
-#[inline(always)]
-pub fn elapsed(start: u32, end: u32) -> u32 {
-    start.wrapping_sub(end) & 0x00FF_FFFF
-}
+pub use crate::ticks::elapsed;
 
 /// Instructions per SysTick tick, measured on a loop of known length.
 pub fn instructions_per_tick() -> f32 {
-    const ITER: u32 = 20_000;
-    let t0 = ticks();
-    // SAFETY: a register-only loop: 10 instructions per iteration.
-    unsafe {
-        asm!(
-            "2:",
-            "subs {n}, {n}, #1",
-            "nop", "nop", "nop", "nop", "nop", "nop", "nop", "nop",
-            "bne 2b",
-            n = inout(reg) ITER => _,
-            options(nostack, nomem),
-        );
-    }
-    let t1 = ticks();
-    let t = elapsed(t0, t1);
-    if t == 0 {
-        return 0.0;
-    }
-    (10 * ITER) as f32 / t as f32
+    crate::ticks::instructions_per_tick(ticks)
+}
+
+/// The cost of reading the timer twice, ticks: taken out of every step's count.
+pub fn pair_ticks() -> f32 {
+    crate::ticks::pair_ticks(ticks)
 }
 
 extern "C" {

@@ -21,6 +21,7 @@
 mod host;
 mod plant;
 mod report;
+mod ticks;
 
 use core::cell::Cell;
 use core::hint::black_box;
@@ -239,17 +240,6 @@ fn replay(snapshot: &Controller, op: impl Fn(&mut Controller)) -> f32 {
     sum as f32 / REPLAYS as f32
 }
 
-/// The cost of reading the timer twice, ticks: taken out of every step's count.
-fn timer_pair_ticks() -> f32 {
-    let mut sum = 0u32;
-    for _ in 0..1024 {
-        let a = host::ticks();
-        let b = host::ticks();
-        sum += host::elapsed(a, b);
-    }
-    sum as f32 / 1024.0
-}
-
 /// The interrupt step's and the service's counts over a run, in SysTick ticks.
 #[derive(Default)]
 struct Costs {
@@ -392,7 +382,7 @@ fn switching(ipt: f32) -> bool {
     };
     let mut act = Actuator(&shuttles[0]);
     let period = ctrl.config().period_us;
-    let pair = timer_pair_ticks();
+    let pair = host::pair_ticks();
     let mut costs = Costs::default();
     let mut all = true;
     let mut max_force = 0.0f32;
