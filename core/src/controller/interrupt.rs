@@ -526,6 +526,14 @@ impl Controller {
             return 0.0;
         }
         let e = &self.learned.equilibria;
+        let d = x - e.position_um(aim);
+        // Coming back in towards `aim`'s stable point, ringing down, from the barrier's
+        // side: no brake (the pull-capped case is the falling-in one, below). Decided
+        // before anything is looked up.
+        let outside = d * (e.position_um(aim) - e.center_um) > 0.0;
+        if d * v < 0.0 && !falling_in && !outside {
+            return 0.0;
+        }
         // The table's force at `x` on the curve the shuttle follows towards `aim` (the
         // return path's on the way in from an outer state of a design whose parts
         // snap); looked up once, for the turn and for the pull below.
@@ -579,7 +587,6 @@ impl Controller {
                 no_turn = math::abs(v_end) / turn.per_mass;
             }
         }
-        let d = x - e.position_um(aim);
         // Oppose the velocity: the brake only ever takes energy out. `want` and the caps
         // are finite (a finite gain, a finite speed, limits checked by `new`).
         let mut want = min_num(self.brake_gain * math::abs(v), no_turn);
@@ -587,14 +594,9 @@ impl Controller {
             if !falling_in {
                 // Ringing down: coming back in from beyond the stable point (from the
                 // side away from center, where a travel stop can send it back fast),
-                // the brake pushes away from center and cannot make it fall back; from
-                // the barrier's side it is the pull-capped case, not taken here.
-                let outside = d * (e.position_um(aim) - e.center_um) > 0.0;
-                return if outside {
-                    self.capped_brake(want, v, x)
-                } else {
-                    0.0
-                };
+                // the brake pushes away from center and cannot make it fall back (from
+                // the barrier's side there is none: above).
+                return self.capped_brake(want, v, x);
             }
             // Falling in towards `aim`: never more than a part of the pull of the
             // device there (as the table knows it), so that the brake cannot stop the
