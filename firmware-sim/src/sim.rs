@@ -541,7 +541,7 @@ pub fn firmware_table_with(
         ..dttm_tables::table::TableOptions::default()
     };
     let built = dttm_tables::table::build(design, &opts).map_err(|e| e.to_string())?;
-    let t: &'static DeviceTable = built.leak();
+    let t: &'static DeviceTable = built.table;
     made.lock().expect("table list").push((key, prov, t));
     Ok(t)
 }

@@ -72,7 +72,7 @@ fn open_loop_refuses_what_its_table_says_it_cannot_make_and_claims_nothing_false
     let mut cfg = SimConfig::paper(Mode::OpenLoop);
     cfg.firmware = dttm_tables::table::build(&Design::paper_2009(), &opts)
         .unwrap()
-        .leak();
+        .table;
     let mut sim = Simulation::new(cfg).unwrap();
     let out = sim.run_sequence(&random_targets(12, 3, State::Center));
     for o in &out {

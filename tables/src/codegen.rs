@@ -16,8 +16,8 @@
 
 use crate::design::{Damping, Design};
 use crate::dynamics::{self, DeviceDynamics};
-use crate::table::{BuiltForceTable, BuiltTable};
-use dttm_core::table::SwitchWindow;
+use crate::table::BuiltTable;
+use dttm_core::table::{DeviceTable, ForceTable, SwitchWindow};
 use std::fmt::{self, Write as _};
 use std::path::{Path, PathBuf};
 
@@ -106,7 +106,7 @@ fn source(design: &Design, t: &BuiltTable, ident: &str, krate: &str) -> String {
         s,
         "pub static {ident}: {m}::DeviceTable = {m}::DeviceTable {{"
     );
-    device_table_body(&mut s, t, &m);
+    device_table_body(&mut s, t.table, &m);
     let _ = writeln!(s, "}};");
     s
 }
@@ -127,7 +127,7 @@ fn header(s: &mut String, design: &Design, t: &BuiltTable) {
     let _ = writeln!(
         s,
         "// {} intervals over [{:.4}, {:.4}] um, {} bytes; worst |table - solver| = {:.3e} uN at x = {:.4} um ({:.4} % of the peak {:.3} uN).",
-        t.force.coeffs.len(),
+        t.table.force.coeffs.len(),
         n.range_um.0,
         n.range_um.1,
         n.bytes,
@@ -159,7 +159,7 @@ fn header(s: &mut String, design: &Design, t: &BuiltTable) {
     for line in dynamics_header(n.dynamics.as_ref()) {
         let _ = writeln!(s, "// {line}");
     }
-    if let Some(d) = &t.dynamics {
+    if let Some(d) = &t.table.dynamics {
         for (from, p) in ["up", "down"].iter().zip(&d.shaped_to_center) {
             if let Some(p) = p {
                 let _ = writeln!(
@@ -197,7 +197,7 @@ fn robust_header(s: &mut String, r: &RobustSpec) {
 
 /// The fields of the `DeviceTable` literal, in its order; `m` is the path of
 /// dttm-core's `table` module.
-fn device_table_body(s: &mut String, t: &BuiltTable, m: &str) {
+fn device_table_body(s: &mut String, t: &DeviceTable, m: &str) {
     let _ = writeln!(s, "    name: {:?},", t.name);
     let _ = writeln!(s, "    fingerprint: {:#018x},", t.fingerprint);
     let _ = writeln!(s, "    model: {m}::ModelKind::{:?},", t.model);
@@ -305,12 +305,12 @@ fn windows_body(s: &mut String, ws: &[SwitchWindow; 6], m: &str) {
 }
 
 /// The fields of a `ForceTable` literal, indented by `ind`.
-fn force_table_body(s: &mut String, f: &BuiltForceTable, ind: &str) {
+fn force_table_body(s: &mut String, f: &ForceTable, ind: &str) {
     let _ = writeln!(s, "{ind}    x_min_um: {},", lit32(f.x_min_um));
     let _ = writeln!(s, "{ind}    step_um: {},", lit32(f.step_um));
     let _ = writeln!(s, "{ind}    inv_step: {},", lit32(f.inv_step));
     let _ = writeln!(s, "{ind}    coeffs: &[");
-    for c in &f.coeffs {
+    for c in f.coeffs {
         let _ = writeln!(
             s,
             "{ind}        [{}, {}, {}, {}],",
@@ -661,14 +661,14 @@ mod tests {
             if near_snap(p.x_um()) {
                 continue;
             }
-            let f = f64::from(t.return_force_un(p.x_um()).unwrap());
+            let f = f64::from(r.force.force_un(p.x_um() as f32).unwrap());
             assert!(
                 (f - p.force_un()).abs() < 2e-3 * t.notes.peak_force_un,
                 "return table {f} against the solver's {} at x = {}",
                 p.force_un(),
                 p.x_um()
             );
-            let g = f64::from(t.force.force_un(l.x_um()).unwrap());
+            let g = f64::from(t.force.force_un(l.x_um() as f32).unwrap());
             assert!(
                 (g - l.force_un()).abs() < 2e-3 * t.notes.peak_force_un,
                 "at {}",
@@ -679,7 +679,10 @@ mod tests {
         assert!(checked > 600, "{checked}");
         // Between the two paths' points of no return the tables differ: the point of it.
         let x = 0.5 * (tri.unstable_high_um + tri.return_unstable_high_um);
-        let (a, b) = (t.force.force_un(x).unwrap(), t.return_force_un(x).unwrap());
+        let (a, b) = (
+            t.force.force_un(x as f32).unwrap(),
+            r.force.force_un(x as f32).unwrap(),
+        );
         assert!((a - b).abs() > 1.0, "at {x}: loading {a}, return {b}");
     }
 

@@ -3,15 +3,30 @@
 //! [`build`] solves a design with the full model, fits one cubic per table interval
 //! (through the solver's force at both nodes, and by least squares to the
 //! [`FIT_POINTS_PER_INTERVAL`] solver points of the interval; in Horner form), integrates
-//! it for the energies, checks the result against the solver on a dense grid, and
-//! returns a [`BuiltTable`]: every value of a `dttm_core::table::DeviceTable`, with the
-//! data its slices point to owned here, and what the builder measured on the way
-//! ([`BuildNotes`]). The code generator ([`crate::codegen`]) prints it as Rust source;
-//! a tool or the simulator takes a `&'static DeviceTable` of it with
-//! [`BuiltTable::leak`] (dttm-core's controller holds its table for `'static`).
+//! it for the energies, checks the result against the solver on a dense grid (with
+//! dttm-core's own lookup, `ForceTable::force_un`: what the firmware will evaluate), and
+//! returns a [`BuiltTable`]: the `&'static dttm_core::table::DeviceTable` itself and what
+//! the builder measured on the way ([`BuildNotes`]). The code generator
+//! ([`crate::codegen`]) prints it as Rust source; a tool or the simulator hands the table
+//! to dttm-core's controller, which holds its table for `'static`.
+//!
+//! **Each build leaks its table once.** The table's data (the name, the coefficients and
+//! energies of the force and return-path tables: 2 to 4 KB at the default 100 intervals)
+//! and the `DeviceTable` itself are leaked when the build succeeds, after every solver
+//! call has answered (a refused or failed build leaks nothing). So `DeviceTable`,
+//! `ForceTable` and `ReturnPath` are defined once, in dttm-core, and the builder makes
+//! them directly, rather than an owning copy of each field for field that a second step
+//! converts. Nothing builds tables in a loop: the code generator builds once per file
+//! it writes (`dttm table`, a build script), and the simulator once per design and
+//! robust windows (`dttm_firmware_sim::sim::firmware_table_with` keeps what it made).
+//! A lifetime on dttm-core's types (`DeviceTable<'a>`, borrowing the data from an owning
+//! `BuiltTable`) was weighed and not taken: every firmware, the controller and
+//! commissioning use the tables only as `'static`, and it would add a lifetime to the
+//! signatures that name them in dttm-core, the simulator and both firmware crates for
+//! the sake of a few KB per build.
 
 use crate::analysis::{self, Analysis, State, Tristable};
-use crate::design::{Design, DesignError, ModelKind};
+use crate::design::{Design, DesignError};
 use crate::dynamics::{self, shaped, DeviceDynamics, DynamicsError};
 use crate::explore::variation::{RobustWindow, RobustWindows};
 use crate::force_model::{CurvePoint, ForceModel, Model};
@@ -21,6 +36,7 @@ use dttm_core::table::{
     SwitchWindow,
 };
 use std::fmt;
+use std::ops::Deref;
 
 /// Default number of table intervals: 100 cubics and 101 energies are 2004 bytes.
 pub const DEFAULT_INTERVALS: usize = 100;
@@ -129,95 +145,22 @@ impl From<SolveError> for TableGenError {
     }
 }
 
-/// A `ForceTable`'s values, its coefficients and energies owned.
-#[derive(Debug, Clone, PartialEq)]
-pub struct BuiltForceTable {
-    /// Position of the first node, um.
-    pub x_min_um: f32,
-    /// Node spacing, um.
-    pub step_um: f32,
-    /// 1 / `step_um`, per um (rounded from the `f64` spacing).
-    pub inv_step: f32,
-    /// Per interval: Horner coefficients c0..c3 of the force in uN.
-    pub coeffs: Vec<[f32; 4]>,
-    /// Whole-device energy at each node, pJ (`coeffs.len() + 1` values).
-    pub energy_pj: Vec<f32>,
-}
-
-impl BuiltForceTable {
-    /// The force at `x` as dttm-core's `ForceTable::force_un` evaluates it (f32
-    /// arithmetic, the last node in the last interval); `None` outside the range.
-    pub fn force_un(&self, x: f64) -> Option<f32> {
-        let u = (x as f32 - self.x_min_um) * self.inv_step;
-        if u.is_nan() || u < 0.0 {
-            return None;
-        }
-        let n = self.coeffs.len();
-        let mut i = u as usize;
-        let mut t = u - i as f32;
-        if i >= n {
-            if u <= n as f32 + 1e-3 {
-                i = n - 1;
-                t = u - i as f32;
-            } else {
-                return None;
-            }
-        }
-        let c = self.coeffs[i];
-        Some(c[0] + t * (c[1] + t * (c[2] + t * c[3])))
-    }
-
-    /// A `ForceTable` on this data, leaked for the rest of the process.
-    fn leak(&self) -> ForceTable {
-        ForceTable {
-            x_min_um: self.x_min_um,
-            step_um: self.step_um,
-            inv_step: self.inv_step,
-            coeffs: Box::leak(self.coeffs.clone().into_boxed_slice()),
-            energy_pj: Box::leak(self.energy_pj.clone().into_boxed_slice()),
-        }
-    }
-}
-
-/// A `ReturnPath`'s values, its table owned.
-#[derive(Debug, Clone, PartialEq)]
-pub struct BuiltReturnPath {
-    /// The return path's force, on the loading path's nodes.
-    pub force: BuiltForceTable,
-    /// The point of no return on the way from down to center, um.
-    pub unstable_low_um: f32,
-    /// The point of no return on the way from up to center, um.
-    pub unstable_high_um: f32,
-}
-
-/// Every value of a `dttm_core::table::DeviceTable` (field for field, in its order),
-/// the data of its slices owned; and what the builder measured making it.
+/// A built table: dttm-core's `DeviceTable`, its data leaked once for the rest of the
+/// process (the module docs), and what the builder measured making it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BuiltTable {
-    /// The design's name.
-    pub name: String,
-    /// `Design::fingerprint`.
-    pub fingerprint: u64,
-    /// The model the tables came from.
-    pub model: ModelKind,
-    /// Whole-device force, stiffness and energy.
-    pub force: BuiltForceTable,
-    /// The five equilibria.
-    pub equilibria: Equilibria,
-    /// The six transitions, in the order C->U, C->D, U->C, D->C, U->D, D->U.
-    pub windows: [SwitchWindow; 6],
-    /// Largest |force| of the four thresholds, uN.
-    pub peak_force_un: f32,
-    /// Worst |table - solver| force on the dense check, uN.
-    pub max_table_error_un: f32,
-    /// The robust windows, in the order of `windows`.
-    pub robust_windows: Option<[SwitchWindow; 6]>,
-    /// The shuttle's dynamics and the open-loop verdicts.
-    pub dynamics: Option<Dynamics>,
-    /// The return path, for a design whose parts snap.
-    pub return_path: Option<BuiltReturnPath>,
+    /// The table (its name, coefficients and energies leaked by [`build`]).
+    pub table: &'static DeviceTable,
     /// What the builder measured and worked out on the way (in `f64`).
     pub notes: BuildNotes,
+}
+
+/// A built table reads as the table it holds (`b.force`, `b.windows`).
+impl Deref for BuiltTable {
+    type Target = DeviceTable;
+    fn deref(&self) -> &DeviceTable {
+        self.table
+    }
 }
 
 /// What the builder knows of a table beyond its values: the generated header says it.
@@ -252,38 +195,6 @@ pub struct BuildNotes {
     pub dynamics: Option<DeviceDynamics>,
     /// The robust windows' spec, as given.
     pub robust: Option<RobustSpec>,
-}
-
-impl BuiltTable {
-    /// The return path's force at `x`, as dttm-core evaluates it; `None` outside the
-    /// range or without a return path.
-    pub fn return_force_un(&self, x: f64) -> Option<f32> {
-        self.return_path.as_ref()?.force.force_un(x)
-    }
-
-    /// A `DeviceTable` of these values, its data leaked for the rest of the process
-    /// (dttm-core's tables are `'static`): for tools and the simulator, which keep the
-    /// table they take. Each call leaks a copy: take it once.
-    pub fn leak(&self) -> &'static DeviceTable {
-        let table = DeviceTable {
-            name: Box::leak(self.name.clone().into_boxed_str()),
-            fingerprint: self.fingerprint,
-            model: self.model,
-            force: self.force.leak(),
-            equilibria: self.equilibria,
-            windows: self.windows,
-            peak_force_un: self.peak_force_un,
-            max_table_error_un: self.max_table_error_un,
-            robust_windows: self.robust_windows,
-            dynamics: self.dynamics,
-            return_path: self.return_path.as_ref().map(|r| ReturnPath {
-                force: r.force.leak(),
-                unstable_low_um: r.unstable_low_um,
-                unstable_high_um: r.unstable_high_um,
-            }),
-        };
-        Box::leak(Box::new(table))
-    }
 }
 
 /// An identifier for a design name: ASCII letters and digits in upper case, every other
@@ -367,7 +278,8 @@ fn checked(
 
 /// Builds the tables of a design with the model its `[model] kind` names. Refused when
 /// the options are unusable (intervals, range, identifier, robust windows) or the design
-/// is not tristable; the solver's and the dynamics' errors pass through.
+/// is not tristable; the solver's and the dynamics' errors pass through. A table made is
+/// leaked, once (the module docs).
 pub fn build(design: &Design, opts: &TableOptions) -> Result<BuiltTable, TableGenError> {
     // The model the design names (`[model] kind`; `dttm table --model` sets it).
     let device = Model::new(design);
@@ -378,29 +290,66 @@ pub fn build(design: &Design, opts: &TableOptions) -> Result<BuiltTable, TableGe
     let h = (hi - lo) / n as f64;
     let fit_xs = crate::model::linspace(lo, hi, n * FIT_POINTS_PER_INTERVAL + 1);
     let check_xs = crate::model::linspace(lo, hi, n * CHECK_POINTS_PER_INTERVAL + 1);
+    let outer = (tri.down_um, tri.up_um);
     let loading = device.loading_path(&fit_xs)?;
     let mut snaps_um: Vec<f64> = loading.snaps.iter().map(|s| s.x_um).collect();
-    let force = fit_table(&loading.points, n, lo, h);
-    let return_path = if analysis.has_return_path() {
-        let rp = device.return_path(&fit_xs, (tri.down_um, tri.up_um))?;
+    let returning = if analysis.has_return_path() {
+        let rp = device.return_path(&fit_xs, outer)?;
         snaps_um.extend(rp.snaps.iter().map(|s| s.x_um));
-        Some(BuiltReturnPath {
-            force: fit_table(&rp.points, n, lo, h),
-            unstable_low_um: tri.return_unstable_low_um as f32,
-            unstable_high_um: tri.return_unstable_high_um as f32,
-        })
+        Some(rp)
     } else {
         None
     };
     snaps_um.sort_by(f64::total_cmp);
-    let n_bytes = n * 16 + (n + 1) * 4;
     let robust_windows = match &opts.robust {
         Some(r) => Some(in_table_array(&robust_in_table_order(&tri, &r.windows)?)),
         None => None,
     };
     let windows: Vec<RobustWindow> = tri.transitions().iter().map(|t| t.window).collect();
-    let mut table = BuiltTable {
-        name: design.name.clone(),
+    let table_dynamics = match dynamics.as_ref() {
+        None => None,
+        Some(d) => Some(table_dynamics(design, d, &tri, opts.shaped)?),
+    };
+    let dense = device.curve(lo, hi, check_xs.len())?;
+    let return_check = match &returning {
+        Some(_) => Some(device.return_path(&check_xs, outer)?),
+        None => None,
+    };
+
+    // Every solver call has answered: nothing fails from here on, and the fitted data
+    // is leaked once, into the table's `ForceTable`s.
+    let force = fit_table(&loading.points, n, lo, h);
+    let return_path = returning.map(|rp| ReturnPath {
+        force: fit_table(&rp.points, n, lo, h),
+        unstable_low_um: tri.return_unstable_low_um as f32,
+        unstable_high_um: tri.return_unstable_high_um as f32,
+    });
+    let n_bytes = n * 16 + (n + 1) * 4;
+    let mut notes = BuildNotes {
+        bytes: n_bytes * if analysis.has_return_path() { 2 } else { 1 },
+        max_error_un: 0.0,
+        worst_x_um: lo,
+        peak_force_un: 0.0,
+        range_um: (lo, hi),
+        x_min_um: lo,
+        step_um: h,
+        analysis,
+        tristable: tri,
+        snaps_um,
+        return_max_error_un: None,
+        dynamics,
+        robust: opts.robust.clone(),
+    };
+    let (worst_x, worst) = worst_error(&force, &notes, &dense);
+    notes.max_error_un = worst;
+    notes.worst_x_um = worst_x;
+    notes.peak_force_un = dense.iter().map(|p| p.force_un().abs()).fold(0.0, f64::max);
+    if let (Some(r), Some(rp)) = (&return_path, &return_check) {
+        notes.return_max_error_un = Some(worst_error(&r.force, &notes, &rp.points).1);
+    }
+    let tri = &notes.tristable;
+    let table = DeviceTable {
+        name: Box::leak(design.name.clone().into_boxed_str()),
         fingerprint: design.fingerprint(),
         model: design.model_kind,
         force,
@@ -412,42 +361,16 @@ pub fn build(design: &Design, opts: &TableOptions) -> Result<BuiltTable, TableGe
             up_um: tri.up_um as f32,
         },
         windows: in_table_array(&windows),
-        peak_force_un: threshold_peak_un(&tri) as f32,
-        max_table_error_un: 0.0,
+        peak_force_un: threshold_peak_un(tri) as f32,
+        max_table_error_un: worst as f32,
         robust_windows,
-        dynamics: match dynamics.as_ref() {
-            None => None,
-            Some(d) => Some(table_dynamics(design, d, &tri, opts.shaped)?),
-        },
+        dynamics: table_dynamics,
         return_path,
-        notes: BuildNotes {
-            bytes: n_bytes * if analysis.has_return_path() { 2 } else { 1 },
-            max_error_un: 0.0,
-            worst_x_um: lo,
-            peak_force_un: 0.0,
-            range_um: (lo, hi),
-            x_min_um: lo,
-            step_um: h,
-            analysis,
-            tristable: tri,
-            snaps_um,
-            return_max_error_un: None,
-            dynamics,
-            robust: opts.robust.clone(),
-        },
     };
-    let dense = device.curve(lo, hi, check_xs.len())?;
-    let (worst_x, worst) = worst_error(&table, &dense);
-    table.notes.max_error_un = worst;
-    table.notes.worst_x_um = worst_x;
-    table.max_table_error_un = worst as f32;
-    table.notes.peak_force_un = dense.iter().map(|p| p.force_un().abs()).fold(0.0, f64::max);
-    if table.return_path.is_some() {
-        let rp = device.return_path(&check_xs, (tri.down_um, tri.up_um))?;
-        let worst = worst_error_of(&table, &rp.points, |t, x| t.return_force_un(x)).1;
-        table.notes.return_max_error_un = Some(worst);
-    }
-    Ok(table)
+    Ok(BuiltTable {
+        table: Box::leak(Box::new(table)),
+        notes,
+    })
 }
 
 /// Largest |force| of the four thresholds (the curve's extremes between D and U), uN.
@@ -484,8 +407,8 @@ fn in_table_array(ws: &[RobustWindow]) -> [SwitchWindow; 6] {
 /// The cubics of `n` intervals of width `h` from `lo` fitted to a path sampled at
 /// [`FIT_POINTS_PER_INTERVAL`] points per interval, and the node energies: integrated
 /// from the solver's energy at the first node, so that the table's energy is exactly the
-/// integral of its force.
-fn fit_table<P: CurvePoint>(samples: &[P], n: usize, lo: f64, h: f64) -> BuiltForceTable {
+/// integral of its force. The coefficients and energies are leaked (the module docs).
+fn fit_table<P: CurvePoint>(samples: &[P], n: usize, lo: f64, h: f64) -> ForceTable {
     let coeffs: Vec<[f32; 4]> = samples
         .chunks(FIT_POINTS_PER_INTERVAL)
         .take(n)
@@ -503,12 +426,12 @@ fn fit_table<P: CurvePoint>(samples: &[P], n: usize, lo: f64, h: f64) -> BuiltFo
         e += h * (c[0] + c[1] / 2.0 + c[2] / 3.0 + c[3] / 4.0);
         energies.push(e as f32);
     }
-    BuiltForceTable {
+    ForceTable {
         x_min_um: lo as f32,
         step_um: h as f32,
         inv_step: (1.0 / h) as f32,
-        coeffs,
-        energy_pj: energies,
+        coeffs: Box::leak(coeffs.into_boxed_slice()),
+        energy_pj: Box::leak(energies.into_boxed_slice()),
     }
 }
 
@@ -570,18 +493,17 @@ fn fit_interval<P: CurvePoint>(chunk: &[P], end: &P) -> [f32; 4] {
     ]
 }
 
-/// The largest |table - solver| force over `points`, and where; the intervals that hold
-/// a snap are left out (a cubic cannot follow a jump).
-pub fn worst_error<P: CurvePoint>(table: &BuiltTable, points: &[P]) -> (f64, f64) {
-    worst_error_of(table, points, |t, x| t.force.force_un(x))
-}
-
-fn worst_error_of<P: CurvePoint>(
-    table: &BuiltTable,
+/// The largest |table - solver| force of `force` over `points`, and where: the table
+/// evaluated by dttm-core's own lookup (`ForceTable::force_un`, at the point's position
+/// rounded to `f32`, as a firmware evaluates it; the last node's slack of a thousandth
+/// of an interval is that lookup's), a point outside the table's range an infinite
+/// error. The intervals (of `notes`' grid) that hold a snap are left out (a cubic cannot
+/// follow a jump).
+pub fn worst_error<P: CurvePoint>(
+    force: &ForceTable,
+    notes: &BuildNotes,
     points: &[P],
-    eval: impl Fn(&BuiltTable, f64) -> Option<f32>,
 ) -> (f64, f64) {
-    let notes = &table.notes;
     let interval = |x: f64| ((x - notes.x_min_um) / notes.step_um).floor() as i64;
     let snapped: Vec<i64> = notes.snaps_um.iter().map(|&x| interval(x)).collect();
     let mut worst = (notes.range_um.0, 0.0);
@@ -592,9 +514,9 @@ fn worst_error_of<P: CurvePoint>(
         }) {
             continue;
         }
-        let err = match eval(table, p.x_um()) {
-            Some(f) => (f64::from(f) - p.force_un()).abs(),
-            None => f64::INFINITY,
+        let err = match force.force_un(p.x_um() as f32) {
+            Ok(f) => (f64::from(f) - p.force_un()).abs(),
+            Err(_) => f64::INFINITY,
         };
         if err > worst.1 || err.is_nan() {
             worst = (p.x_um(), err);
@@ -697,29 +619,29 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_leaked_table_holds_the_built_values_and_evaluates_alike() {
-        let b = build(&Design::paper_2009(), &TableOptions::default()).unwrap();
-        let t = b.leak();
-        assert_eq!(t.name, b.name);
-        assert_eq!(t.force.coeffs, &b.force.coeffs[..]);
-        assert_eq!(t.force.energy_pj, &b.force.energy_pj[..]);
-        assert_eq!(
-            (t.windows, t.equilibria, t.dynamics),
-            (b.windows, b.equilibria, b.dynamics)
-        );
-        assert_eq!(t.window(State::Center, State::Up), Some(&b.windows[0]));
-        // The builder's own evaluation (its error check) is dttm-core's lookup, bit for bit,
-        // nodes and the range's ends included.
+    fn the_built_table_holds_the_built_values_and_is_checked_by_dttm_cores_lookup() {
+        let d = Design::paper_2009();
+        let b = build(&d, &TableOptions::default()).unwrap();
+        let t: &'static DeviceTable = b.table;
+        assert_eq!(t.name, d.name);
+        assert_eq!(t.force.coeffs.len(), DEFAULT_INTERVALS);
+        assert_eq!(t.force.energy_pj.len(), DEFAULT_INTERVALS + 1);
+        assert_eq!(t.max_table_error_un, b.notes.max_error_un as f32);
+        assert_eq!(t.window(State::Center, State::Up), Some(&t.windows[0]));
+        // The builder's error check evaluates the table with dttm-core's lookup: over the
+        // whole range, both ends included (the last node within the lookup's slack), and
+        // nothing beyond it.
         let (lo, hi) = b.notes.range_um;
         for i in 0..=1000 {
             let x = lo + (hi - lo) * f64::from(i) / 1000.0;
-            assert_eq!(
-                b.force.force_un(x),
-                t.force.force_un(x as f32).ok(),
-                "x = {x}"
-            );
+            assert!(t.force.force_un(x as f32).is_ok(), "x = {x}");
         }
-        assert_eq!(b.force.force_un(hi + 0.1), None);
-        assert_eq!(b.force.force_un(f64::NAN), None);
+        assert!(t.force.force_un((hi + 0.1) as f32).is_err());
+        assert!(t.force.force_un(f32::NAN).is_err());
+        let dense = Model::new(&d).curve(lo, hi, 1601).unwrap();
+        assert_eq!(
+            worst_error(&t.force, &b.notes, &dense).1,
+            b.notes.max_error_un
+        );
     }
 }

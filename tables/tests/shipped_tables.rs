@@ -125,7 +125,7 @@ fn the_paper_table_in_dttm_core_is_what_the_generator_makes() {
     let path = root().join("core/src/tables/paper_2009.rs");
     if let Some((entry, was, is)) = first_difference(
         &entries(&dttm_core::devices::PAPER_2009),
-        &entries(fresh.table.leak()),
+        &entries(fresh.table.table),
     ) {
         panic!(
             "{} is stale: PAPER_2009.{entry} is {was} in dttm-core and {is} from the generator. Regenerate it with\n  {REGENERATE}",
