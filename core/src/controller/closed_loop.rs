@@ -85,14 +85,14 @@ const SLOW_US: f32 = 10.0;
 /// halves how far ahead the next looks: after three, a sixteenth of the period).
 pub(super) const MAX_EARLY_FALL_BACKS: u8 = 4;
 
-/// Whether `x` lies beyond `mark` along the travel (upwards or downwards).
+/// Whether `x` lies beyond `mark` along the travel (upwards or downwards). For finite
+/// numbers (as every reading and mark is) `x - mark` is 0 only where they are equal, so
+/// its sign along the travel is the comparison: one multiply and one test instead of
+/// two tests and a select on the Cortex-M4F.
 #[inline(always)]
 pub(super) fn beyond(upwards: bool, x: f32, mark: f32) -> bool {
-    if upwards {
-        x > mark
-    } else {
-        x < mark
-    }
+    let along = if upwards { 1.0 } else { -1.0 };
+    (x - mark) * along > 0.0
 }
 
 /// How a failed try changes the force of the next.
