@@ -295,7 +295,6 @@ impl Controller {
         if beyond(leg.upwards, reach_um, target_um) {
             // Through the target's well and back over the barrier it came from.
             job.early_fell_back = 0;
-            self.learned.look_ahead_reset(leg.from, leg.to);
             self.move_back(&leg, now_us);
             return self.failed(job, reason, found, Force::Weaker, now_us);
         }
@@ -308,7 +307,6 @@ impl Controller {
             // The early release was too early: the next tries look half as far ahead.
             // Not a failed try (the leg changed how it releases), as a moved release.
             job.early_fell_back = job.early_fell_back.saturating_add(1);
-            self.learned.look_ahead_halved(leg.from, leg.to);
             job.total = job.total.saturating_add(1);
             if job.total >= self.total_limit() {
                 return self.exhausted(job, found, now_us);

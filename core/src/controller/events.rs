@@ -10,8 +10,8 @@ use crate::calibration::{Calibration, CalibrationError};
 use crate::table::{OpenLoopVerdict, State};
 
 /// Entries the event log keeps before it drops the oldest (25: with what the closed loop
-/// learns (the per-leg look-ahead included), what each leg's samples need and the
-/// interrupt step's notes, the controller keeps within its 1 KiB on the Cortex-M4F).
+/// learns, what each leg's samples need and the interrupt step's notes, the controller
+/// keeps within its 1 KiB on the Cortex-M4F).
 pub const EVENT_CAPACITY: usize = 25;
 
 /// Why a command was refused.

@@ -50,7 +50,8 @@ pub const RELEASE_STEP_FRACTION: f32 = 0.1;
 /// A release never lies farther than this fraction of the way from the table's point of
 /// no return to the target's stable point.
 pub const RELEASE_LIMIT_FRACTION: f32 = 0.3;
-/// A leg's look-ahead is halved at most this many times (a sixteenth of the period).
+/// A leg's look-ahead is halved at most this many times within one command (a sixteenth
+/// of the period).
 pub const MAX_LOOK_AHEAD_HALVINGS: u8 = 4;
 /// The running mean of the rest positions weighs the n-th rest `1 / min(n, this)`.
 const REST_WINDOW: u16 = 8;
@@ -75,11 +76,6 @@ pub struct Learned {
     /// device that needs more force than its table says does not pay for it with failed
     /// tries on every switch.
     pub level_steps: [u8; 6],
-    /// How far ahead of the reading each leg's early release looks, per leg: the period
-    /// halved this many times (at most 4). An early release of the leg that fell back
-    /// short of the release point halves it for every later switch of that leg; one
-    /// that carried the shuttle through the target and back restores the whole period.
-    pub look_ahead_halvings: [u8; 6],
 }
 
 /// Index of a state in `rests`.
@@ -118,7 +114,6 @@ impl Learned {
             release_um,
             fell_back: [0; 6],
             level_steps: [0; 6],
-            look_ahead_halvings: [0; 6],
         }
     }
 
@@ -127,29 +122,6 @@ impl Learned {
         window_index(from, to)
             .and_then(|i| self.level_steps.get(i).copied())
             .unwrap_or(0)
-    }
-
-    /// The halvings of the look-ahead of the leg `from -> to` (at most 4).
-    pub(super) fn look_ahead_halvings(&self, from: State, to: State) -> u8 {
-        window_index(from, to)
-            .and_then(|i| self.look_ahead_halvings.get(i).copied())
-            .map_or(0, |h| h.min(MAX_LOOK_AHEAD_HALVINGS))
-    }
-
-    /// An early release of `from -> to` fell back short: the leg looks half as far ahead
-    /// from now on (at most [`MAX_LOOK_AHEAD_HALVINGS`] times).
-    pub(super) fn look_ahead_halved(&mut self, from: State, to: State) {
-        if let Some(h) = window_index(from, to).and_then(|i| self.look_ahead_halvings.get_mut(i)) {
-            *h = h.saturating_add(1).min(MAX_LOOK_AHEAD_HALVINGS);
-        }
-    }
-
-    /// A release of `from -> to` carried the shuttle through the target and back: the
-    /// leg looks the whole period ahead again.
-    pub(super) fn look_ahead_reset(&mut self, from: State, to: State) {
-        if let Some(h) = window_index(from, to).and_then(|i| self.look_ahead_halvings.get_mut(i)) {
-            *h = 0;
-        }
     }
 
     /// The leg `from -> to` verified at `steps`.

@@ -228,8 +228,9 @@ struct Job {
     total: u8,
     /// An early release (made because the shuttle would pass the release point within
     /// the coming period at its speed) of this leg fell back this many times in this
-    /// command: up to [`closed_loop::MAX_EARLY_FALL_BACKS`] are no failed tries (how far
-    /// ahead the leg looks is learned per leg: [`Learned::look_ahead_halvings`]).
+    /// command: up to [`closed_loop::MAX_EARLY_FALL_BACKS`] are no failed tries, and each
+    /// halves how far ahead the leg's later tries in this command look (not kept across
+    /// commands: see `plan_leg`).
     early_fell_back: u8,
     /// The ramp is `ramp_us` times 2 to this power: each try that brought too much
     /// energy at the weakest force doubles it (at most 8 times the configured ramp).
@@ -1000,7 +1001,14 @@ impl Controller {
                 level
             }
         };
-        let halvings = self.learned.look_ahead_halvings(from, to);
+        // Halved for each early release of this leg that fell back in this command, and
+        // for this command only. A fall-back says the forecast overstated one approach
+        // (its velocity, its phase in the ramp's ringing), not the device; a look-ahead
+        // too short costs a snapping leg a whole period more of drive in the snap, which
+        // at a period of the device's own time scale flings the shuttle past the far
+        // stable point (the 200 ng design at 7 us: a C -> U leg that looked 3.5 us ahead
+        // stayed driven from 8.1 to 16.5 um at 36 uN and flew out to 48 um).
+        let halvings = job.early_fell_back.min(MAX_LOOK_AHEAD_HALVINGS);
         Some(Leg {
             from,
             to,
