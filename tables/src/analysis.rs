@@ -351,17 +351,40 @@ pub fn search_grid(lo: f64, hi: f64, step_um: f64) -> Vec<f64> {
 /// the points of no return and the window bounds of the switches leaving them.
 pub fn analyse_on_grid<M: ForceModel + ?Sized>(
     device: &M,
-    (lo, hi): (f64, f64),
+    range: (f64, f64),
     step_um: f64,
 ) -> Result<Analysis, SolveError> {
-    let step_um = if step_um.is_finite() && step_um > 0.0 {
+    analyse_on_grid_by(device, range, step_um, |xs| device.loading_path(xs))
+}
+
+/// The step of [`analyse_on_grid`]'s search grid for a step asked.
+fn grid_step(step_um: f64) -> f64 {
+    if step_um.is_finite() && step_um > 0.0 {
         step_um.min(MAX_STEP_UM)
     } else {
         GRID_STEP_UM
-    };
+    }
+}
+
+/// The displacements at which [`analyse_on_grid`] over `(lo, hi)` with `step_um` solves
+/// the loading path.
+pub fn analysis_grid((lo, hi): (f64, f64), step_um: f64) -> Vec<f64> {
+    search_grid(lo, hi, grid_step(step_um))
+}
+
+/// [`analyse_on_grid`], the loading path at the search grid solved by `loading` (which
+/// must give what `device.loading_path` gives: a map shares a part's walk between
+/// devices, [`crate::force_model::Model::loading_path_sharing`]).
+pub fn analyse_on_grid_by<M: ForceModel + ?Sized>(
+    device: &M,
+    (lo, hi): (f64, f64),
+    step_um: f64,
+    loading: impl FnOnce(&[f64]) -> Result<SolvedPath<M::Point>, SolveError>,
+) -> Result<Analysis, SolveError> {
+    let step_um = grid_step(step_um);
     let xs = search_grid(lo, hi, step_um);
     let coarse = step_um > GRID_STEP_UM * 1.5;
-    let loading = device.loading_path(&xs)?;
+    let loading = loading(&xs)?;
     let load = PathNodes::new(device, loading.clone(), PathKind::Loading, coarse)?;
     let load_f = load.features(device)?;
 

@@ -12,7 +12,7 @@ use crate::beam::{BeamDevice, BeamPoint};
 use crate::design::Design;
 pub use crate::design::ModelKind;
 use crate::device::{DevicePart, HalfPart, TwoPart, TwoPartPoint};
-use crate::model::{Device, DevicePoint};
+use crate::model::{Device, DevicePoint, SharedLower};
 use crate::path::{BranchCurve, Snap, SolvedPath};
 /// The whole device at one displacement, whichever model solved it ([`crate::solver`]).
 pub use crate::solver::CurvePoint;
@@ -153,6 +153,39 @@ impl Model {
         match kind {
             ModelKind::Prbm => Model::Prbm(Device::new(design)),
             ModelKind::Beam => Model::Beam(BeamDevice::new(design)),
+        }
+    }
+
+    /// The lower part's constants (bit patterns) when a walk of it can be shared between
+    /// devices ([`Model::lower_loading`]): the PRBM's, when its two parts differ.
+    pub fn lower_key(&self) -> Option<[u64; 11]> {
+        match self {
+            Model::Prbm(d) if d.upper.bits() != d.lower.bits() => Some(d.lower.bits()),
+            _ => None,
+        }
+    }
+
+    /// The lower part's loading walk at `-xs`, for [`Model::loading_path_sharing`] on
+    /// every device with the same [`Model::lower_key`] and grid (`None`: nothing to share).
+    pub fn lower_loading(&self, xs: &[f64]) -> Option<SharedLower> {
+        match self {
+            Model::Prbm(d) => Some(d.lower_loading(xs)),
+            Model::Beam(_) => None,
+        }
+    }
+
+    /// [`ForceModel::loading_path`], the lower part's walk taken from `shared` where it
+    /// applies ([`Device::loading_path_sharing`]): the same path.
+    pub fn loading_path_sharing(
+        &self,
+        xs: &[f64],
+        shared: Option<&SharedLower>,
+    ) -> Result<SolvedPath<ModelPoint>, SolveError> {
+        match (self, shared) {
+            (Model::Prbm(d), Some(s)) => {
+                Ok(map_path(d.loading_path_sharing(xs, s)?, OwnPoint::wrap))
+            }
+            _ => self.loading_path(xs),
         }
     }
 

@@ -17,7 +17,7 @@
 use crate::design::{Design, ModelKind, PartGeometry};
 use crate::device::{halving_walk, DevicePart, HalfPart, TwoPart, TwoPartPoint};
 use crate::fold::{Equilibria, Eval};
-use crate::path::{BranchModel, Stop};
+use crate::path::{BranchModel, Halves, SolvedPath, Stop, Walked};
 /// The solver's vocabulary, first named here ([`crate::solver`]).
 pub use crate::solver::{linspace, PartName, SolveError};
 
@@ -405,6 +405,81 @@ impl Device {
     }
 }
 
+/// The lower part's loading walk over one grid, solved once for every device that has
+/// that lower part and grid ([`Device::lower_loading`], [`Device::loading_path_sharing`]):
+/// a map whose axes move only the upper part solves it once per row.
+#[derive(Debug, Clone)]
+pub struct SharedLower {
+    part: Part,
+    xs: Vec<f64>,
+    walked: Walked<PartState>,
+}
+
+impl Part {
+    /// The constants' bit patterns: two parts with the same bits solve alike, bit for bit.
+    pub fn bits(&self) -> [u64; 11] {
+        [
+            self.r1, self.r2, self.lm, self.ln, self.th1o, self.th2o, self.th3o, self.r3o, self.k1,
+            self.k3, self.k5,
+        ]
+        .map(f64::to_bits)
+    }
+}
+
+/// Whether two grids are the same, bit for bit.
+fn same_grid(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(p, q)| p.to_bits() == q.to_bits())
+}
+
+/// The whole device from a part's states, as [`TwoPart`]'s own paths combine them (the
+/// same sums, so the same bits; a test checks the two paths agree).
+fn combine(x: f64, u: &PartState, l: &PartState) -> DevicePoint {
+    TwoPartPoint {
+        x_um: x,
+        force_un: 2.0 * (u.force_un - l.force_un),
+        stiffness_un_per_um: 2.0 * (u.stiffness_un_per_um + l.stiffness_un_per_um),
+        energy_pj: 2.0 * (u.energy_pj + l.energy_pj),
+        upper: *u,
+        lower: *l,
+    }
+}
+
+impl Device {
+    fn halves_prbm(&self) -> Halves<'_, Part, DevicePoint> {
+        Halves {
+            upper: &self.upper,
+            lower: &self.lower,
+            combine,
+        }
+    }
+
+    /// The lower part's loading walk at `-xs`, for [`Device::loading_path_sharing`] on any
+    /// device with this lower part.
+    pub fn lower_loading(&self, xs: &[f64]) -> SharedLower {
+        SharedLower {
+            part: self.lower,
+            xs: xs.to_vec(),
+            walked: self.halves_prbm().lower_loading(xs),
+        }
+    }
+
+    /// [`TwoPart::loading_path`], the lower part's walk taken from `shared` when it was
+    /// solved for this lower part (bit for bit) on this grid and the two parts differ (a
+    /// mirrored pair is solved as one); otherwise solved here. The result is the same.
+    pub fn loading_path_sharing(
+        &self,
+        xs: &[f64],
+        shared: &SharedLower,
+    ) -> Result<SolvedPath<DevicePoint>, SolveError> {
+        let (up, lo) = (self.upper.bits(), self.lower.bits());
+        if up != lo && shared.part.bits() == lo && same_grid(&shared.xs, xs) {
+            self.halves_prbm().loading_sharing(xs, &shared.walked)
+        } else {
+            self.loading_path(xs)
+        }
+    }
+}
+
 impl DevicePart for Part {
     type State = PartState;
 }
@@ -612,6 +687,28 @@ mod tests {
         assert!((pts[0].force_un + pts[1].force_un).abs() < 1e-7);
         assert!((pts[2].force_un + pts[3].force_un).abs() < 1e-7);
         assert!((pts[0].energy_pj - pts[1].energy_pj).abs() < 1e-7);
+    }
+
+    #[test]
+    fn a_shared_lower_walk_gives_the_same_path() {
+        let mut design = Design::paper_2009();
+        design.lower = design.upper;
+        design.upper.theta1o_deg = 3.2; // the upper part snaps on its way in and out
+        let d = Device::new(&design);
+        let xs = crate::analysis::search_grid(-44.0, 44.0, 0.25);
+        let shared = d.lower_loading(&xs);
+        assert_eq!(d.loading_path_sharing(&xs, &shared), d.loading_path(&xs));
+        // Another lower part or grid: solved as without.
+        let other = Device::new(&Design::paper_2009());
+        assert_eq!(
+            other.loading_path_sharing(&xs, &shared),
+            other.loading_path(&xs)
+        );
+        let fewer = &xs[1..];
+        assert_eq!(
+            d.loading_path_sharing(fewer, &shared),
+            d.loading_path(fewer)
+        );
     }
 
     #[test]

@@ -321,8 +321,13 @@ pub(crate) struct Halves<'a, M: BranchModel, P> {
 
 impl<M: BranchModel + PartialEq, P: CurvePoint> Halves<'_, M, P> {
     /// Both parts' loading paths at `xs`: the upper part at x, the lower at -x (one
-    /// continuation when the lower part is the upper one mirrored).
-    fn loading_states(&self, xs: &[f64]) -> Result<PartPaths<M::State>, SolveError> {
+    /// continuation when the lower part is the upper one mirrored). `lower`: the lower
+    /// part's loading walk at -xs, already solved ([`Halves::loading_sharing`]).
+    fn loading_states(
+        &self,
+        xs: &[f64],
+        lower: Option<&Walked<M::State>>,
+    ) -> Result<PartPaths<M::State>, SolveError> {
         let neg: Vec<f64> = xs.iter().map(|x| -x).collect();
         if self.upper == self.lower {
             let mut both = xs.to_vec();
@@ -344,8 +349,11 @@ impl<M: BranchModel + PartialEq, P: CurvePoint> Halves<'_, M, P> {
         } else {
             let (up, us) =
                 part_loading(self.upper, xs).map_err(|e| part_error(PartName::Upper, e))?;
-            let (lo, ls) =
-                part_loading(self.lower, &neg).map_err(|e| part_error(PartName::Lower, e))?;
+            let (lo, ls) = match lower {
+                Some(walked) => walked.clone(),
+                None => part_loading(self.lower, &neg),
+            }
+            .map_err(|e| part_error(PartName::Lower, e))?;
             Ok(PartPaths {
                 upper: up,
                 lower: lo,
@@ -355,12 +363,39 @@ impl<M: BranchModel + PartialEq, P: CurvePoint> Halves<'_, M, P> {
         }
     }
 
+    /// The lower part's loading walk at `-xs` (what [`Halves::loading_sharing`] takes):
+    /// the same for every device of the same lower part and grid.
+    pub fn lower_loading(&self, xs: &[f64]) -> Walked<M::State> {
+        let neg: Vec<f64> = xs.iter().map(|x| -x).collect();
+        part_loading(self.lower, &neg)
+    }
+
+    /// [`Halves::loading`] with the lower part's walk at `-xs` given: `lower` must be
+    /// [`Halves::lower_loading`] of the same `xs` on a device whose lower part is this
+    /// one's (the caller checks), and it is then the walk `loading` would solve. Not used
+    /// when the lower part is the upper one mirrored (one continuation solves both).
+    pub fn loading_sharing(
+        &self,
+        xs: &[f64],
+        lower: &Walked<M::State>,
+    ) -> Result<SolvedPath<P>, SolveError> {
+        self.loading_given(xs, Some(lower))
+    }
+
     /// The loading path at `xs` (any order).
     pub fn loading(&self, xs: &[f64]) -> Result<SolvedPath<P>, SolveError> {
+        self.loading_given(xs, None)
+    }
+
+    fn loading_given(
+        &self,
+        xs: &[f64],
+        lower: Option<&Walked<M::State>>,
+    ) -> Result<SolvedPath<P>, SolveError> {
         for &x in xs {
             check_finite(x)?;
         }
-        let pp = self.loading_states(xs)?;
+        let pp = self.loading_states(xs, lower)?;
         let points: Vec<P> = xs
             .iter()
             .zip(pp.upper.iter().zip(&pp.lower))
@@ -456,7 +491,7 @@ impl<M: BranchModel + PartialEq, P: CurvePoint> Halves<'_, M, P> {
         let n_beyond = lx.len();
         lx.push(from_low_um);
         lx.push(from_high_um);
-        let mut pp = self.loading_states(&lx)?;
+        let mut pp = self.loading_states(&lx, None)?;
         let starts = [
             (pp.upper[n_beyond].clone(), pp.lower[n_beyond].clone()),
             (

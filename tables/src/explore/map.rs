@@ -12,7 +12,7 @@
 use super::par_map;
 use super::params::{Param, Parts};
 use crate::analysis::{
-    analyse_on_grid, default_range_um, Analysis, Stability, COARSE_GRID_STEP_UM,
+    analyse_on_grid_by, analysis_grid, default_range_um, Analysis, Stability, COARSE_GRID_STEP_UM,
 };
 use crate::design::Design;
 use crate::force_model::Model;
@@ -298,18 +298,7 @@ pub fn map_design(
             designs.push((xv, yv, cell_design(design, x, xv, y, yv)?));
         }
     }
-    let cells = par_map(
-        &designs,
-        |(xv, yv, d)| {
-            let device = Model::new(d); // the model the design names (`--model` sets it)
-            Cell {
-                x: *xv,
-                y: *yv,
-                outcome: analyse_on_grid(&device, default_range_um(&device), grid_step_um),
-            }
-        },
-        progress,
-    );
+    let cells = analyse_cells(&designs, grid_step_um, progress);
     Ok(DesignMap {
         design: design.clone(),
         x: *x,
@@ -317,6 +306,85 @@ pub fn map_design(
         cells,
         grid_step_um,
     })
+}
+
+/// A cell's device, ready to analyse: its model, range and search grid, and which
+/// shared lower-part walk it takes (an index into the walks of [`analyse_cells`]).
+struct Prepared {
+    x: f64,
+    y: f64,
+    device: Model,
+    range: (f64, f64),
+    xs: Vec<f64>,
+    shared: Option<usize>,
+}
+
+/// Every cell analysed, in order. Cells whose devices have the same lower part (bit for
+/// bit) and search grid share that part's loading walk, solved once: with an axis that
+/// moves only the upper part, once per row instead of once per cell. A walk no two
+/// cells share is solved in its cell, as before; the results are the same either way.
+fn analyse_cells(
+    designs: &[(f64, f64, Design)],
+    grid_step_um: f64,
+    progress: &(dyn Fn() + Sync),
+) -> Vec<Cell> {
+    use std::collections::HashMap;
+    let mut cells: Vec<Prepared> = designs
+        .iter()
+        .map(|(x, y, d)| {
+            let device = Model::new(d); // the model the design names (`--model` sets it)
+            let range = default_range_um(&device);
+            let xs = analysis_grid(range, grid_step_um);
+            Prepared {
+                x: *x,
+                y: *y,
+                device,
+                range,
+                xs,
+                shared: None,
+            }
+        })
+        .collect();
+    // Group by lower part and grid (the grid is a function of the range and step).
+    let mut groups: HashMap<([u64; 11], u64, u64), Vec<usize>> = HashMap::new();
+    for (i, c) in cells.iter().enumerate() {
+        if let Some(key) = c.device.lower_key() {
+            let (lo, hi) = c.range;
+            groups
+                .entry((key, lo.to_bits(), hi.to_bits()))
+                .or_default()
+                .push(i);
+        }
+    }
+    let mut firsts: Vec<&Vec<usize>> = groups.values().filter(|v| v.len() > 1).collect();
+    firsts.sort_by_key(|v| v[0]);
+    for (k, members) in firsts.iter().enumerate() {
+        for &i in members.iter() {
+            cells[i].shared = Some(k);
+        }
+    }
+    let walks = par_map(
+        &firsts,
+        |members| {
+            let c = &cells[members[0]];
+            c.device.lower_loading(&c.xs)
+        },
+        &|| {},
+    );
+    par_map(
+        &cells,
+        |c| {
+            let shared = c.shared.and_then(|k| walks[k].as_ref());
+            Cell {
+                x: c.x,
+                y: c.y,
+                outcome: analyse_on_grid_by(&c.device, c.range, grid_step_um, |xs| {
+                    c.device.loading_path_sharing(xs, shared)
+                }),
+            }
+        },
+        progress,
+    )
 }
 
 /// [`map_design`] at the explorer's grid, without progress.
