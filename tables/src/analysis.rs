@@ -385,7 +385,9 @@ pub fn analyse_on_grid_by<M: ForceModel + ?Sized>(
     let xs = search_grid(lo, hi, step_um);
     let coarse = step_um > GRID_STEP_UM * 1.5;
     let loading = loading(&xs)?;
-    let load = PathNodes::new(device, loading.clone(), PathKind::Loading, coarse)?;
+    // The return path continues the loading path only where a part snaps on it.
+    let kept = (!loading.snaps.is_empty()).then(|| loading.clone());
+    let load = PathNodes::new(device, loading, PathKind::Loading, coarse)?;
     let load_f = load.features(device)?;
 
     let peak = load
@@ -403,7 +405,8 @@ pub fn analyse_on_grid_by<M: ForceModel + ?Sized>(
     let ret = match return_from_um {
         // It differs from the loading path only when a part snaps between those states.
         Some((d, u)) if load.snaps.iter().any(|s| s.x_um > d && s.x_um < u) => {
-            let rp = device.return_path_after(&loading, &xs, (d, u))?;
+            let loading = kept.as_ref().expect("kept where a part snaps");
+            let rp = device.return_path_after(loading, &xs, (d, u))?;
             let nodes = PathNodes::new(device, rp, PathKind::Return, coarse)?;
             let f = nodes.features(device)?;
             snaps.extend(nodes.snaps.iter().copied());
@@ -573,15 +576,16 @@ impl<P: CurvePoint> PathNodes<P> {
                         let (fa, fb) = (pa.force_un(), pb.force_un());
                         let (sa, sb) = (pa.stiffness_un_per_um() * h, pb.stiffness_un_per_um() * h);
                         let floor = 0.1 * fa.abs().min(fb.abs());
-                        (1..16).any(|k| {
-                            let t = k as f64 / 16.0;
-                            let (t2, t3) = (t * t, t * t * t);
-                            let f = (2.0 * t3 - 3.0 * t2 + 1.0) * fa
-                                + (t3 - 2.0 * t2 + t) * sa
-                                + (-2.0 * t3 + 3.0 * t2) * fb
-                                + (t3 - t2) * sb;
-                            (f > 0.0) != (fa > 0.0) || f.abs() < floor
-                        })
+                        !hermite_stays_clear(fa, fb, sa, sb, floor)
+                            && (1..16).any(|k| {
+                                let t = k as f64 / 16.0;
+                                let (t2, t3) = (t * t, t * t * t);
+                                let f = (2.0 * t3 - 3.0 * t2 + 1.0) * fa
+                                    + (t3 - 2.0 * t2 + t) * sa
+                                    + (-2.0 * t3 + 3.0 * t2) * fb
+                                    + (t3 - t2) * sb;
+                                (f > 0.0) != (fa > 0.0) || f.abs() < floor
+                            })
                     };
                     let mut extra = Vec::new();
                     if suspicious {
@@ -753,6 +757,19 @@ impl<P: CurvePoint> PathNodes<P> {
             force_un: best.force_un(),
         })
     }
+}
+
+/// Whether the Hermite cubic from (`fa`, slope `sa`) to (`fb`, `sb`) on [0, 1], `fa` and
+/// `fb` of one sign, surely keeps that sign and stays above `floor` in size: its two
+/// value weights are in [0, 1] and sum to 1, its slope weights are at most 4/27 in size,
+/// so it is at least min(|fa|, |fb|) - 4/27 (|sa| + |sb|) from zero. The margin (1e-9 of
+/// the terms' size) is far above the rounding of the cubic's evaluation, so where this
+/// holds, no sample of `densify_near_zeros`'s test can come out near zero: the test is
+/// skipped without changing its answer.
+fn hermite_stays_clear(fa: f64, fb: f64, sa: f64, sb: f64, floor: f64) -> bool {
+    let size = fa.abs() + fb.abs() + sa.abs() + sb.abs();
+    let least = fa.abs().min(fb.abs()) - (4.0 / 27.0) * (sa.abs() + sb.abs());
+    size.is_finite() && least - floor > 1e-9 * size
 }
 
 /// The outer stable states the return path starts from: the stable zeros of the loading

@@ -152,22 +152,36 @@ impl Part {
     /// d2 th3 = delta (px d2py - py d2px) / rho - (dth3 (x) dr3 + dr3 (x) dth3) / r3,
     /// d2 r3 = (a (x) a + b (x) b + delta (px d2px + py d2py) - dr3 (x) dr3) / r3.
     pub fn derivs(&self, th: [f64; 2], x: f64) -> EnergyDerivs {
+        // Written out entry by entry: the terms of the general formula that are products
+        // with an exact 0 (the x-derivatives of px and py are 0 and 1, their second
+        // derivatives diagonal in the angles) are left out, the others summed in the same
+        // order, so the values are the general formula's, bit for bit (a test checks it
+        // against that formula).
         let (s1, c1) = th[0].sin_cos();
         let (s2, c2) = th[1].sin_cos();
         // The vector r3 of the loop (14)-(15): r3 e^{i th3} = r1 e^{i th1} + (lm, ln + x) - r2 e^{i th2}.
         let px = self.r1 * c1 + self.lm - self.r2 * c2;
         let py = self.r1 * s1 + self.ln + x - self.r2 * s2;
-        let a = [-self.r1 * s1, self.r2 * s2, 0.0];
-        let b = [self.r1 * c1, -self.r2 * c2, 1.0];
+        // d px, d py over the angles (over x: 0 and 1).
+        let a = [-self.r1 * s1, self.r2 * s2];
+        let b = [self.r1 * c1, -self.r2 * c2];
         // Second derivatives of px, py: diagonal in the angles, zero in x.
-        let ddx = [-self.r1 * c1, self.r2 * c2, 0.0];
-        let ddy = [-self.r1 * s1, self.r2 * s2, 0.0];
+        let ddx = [-self.r1 * c1, self.r2 * c2];
+        let ddy = [-self.r1 * s1, self.r2 * s2];
         let rho = px * px + py * py;
         let r3 = rho.sqrt();
         let th3 = py.atan2(px);
         let (inv_rho, inv_r3) = (1.0 / rho, 1.0 / r3);
-        let t3: [f64; 3] = std::array::from_fn(|i| (px * b[i] - py * a[i]) * inv_rho);
-        let q3: [f64; 3] = std::array::from_fn(|i| (px * a[i] + py * b[i]) * inv_r3);
+        let t3 = [
+            (px * b[0] - py * a[0]) * inv_rho,
+            (px * b[1] - py * a[1]) * inv_rho,
+            px * inv_rho,
+        ];
+        let q3 = [
+            (px * a[0] + py * b[0]) * inv_r3,
+            (px * a[1] + py * b[1]) * inv_r3,
+            py * inv_r3,
+        ];
 
         let p1 = th[0] - self.th1o;
         let p2 = th[1] - self.th2o;
@@ -179,33 +193,58 @@ impl Part {
             + 0.5 * k5 * s * s;
         // E = k1/2 (p1^2 + (p1 - d3)^2) + k3/2 (p2^2 + (p2 - d3)^2) + k5/2 s^2, with
         // u = e1 - d th3 and v = e2 - d th3 the gradients of p1 - d3 and p2 - d3.
-        let e1 = [1.0, 0.0, 0.0];
-        let e2 = [0.0, 1.0, 0.0];
-        let u: [f64; 3] = std::array::from_fn(|i| e1[i] - t3[i]);
-        let v: [f64; 3] = std::array::from_fn(|i| e2[i] - t3[i]);
+        let u = [1.0 - t3[0], 0.0 - t3[1], 0.0 - t3[2]];
+        let v = [0.0 - t3[0], 1.0 - t3[1], 0.0 - t3[2]];
         let (w1, w2) = (k1 * (p1 - d3), k3 * (p2 - d3));
-        let g: [f64; 3] = std::array::from_fn(|i| {
-            k1 * p1 * e1[i] + w1 * u[i] + k3 * p2 * e2[i] + w2 * v[i] + k5 * s * q3[i]
-        });
+        let g = [
+            k1 * p1 + w1 * u[0] + w2 * v[0] + k5 * s * q3[0],
+            w1 * u[1] + k3 * p2 + w2 * v[1] + k5 * s * q3[1],
+            w1 * u[2] + w2 * v[2] + k5 * s * q3[2],
+        ];
         let curv = w1 + w2; // multiplies -d2 th3
         let ks = k5 * s * inv_r3; // multiplies r3 d2 r3
-        let mut h = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for j in i..3 {
-                let diag = if i == j { 1.0 } else { 0.0 };
-                let t33 = diag * (px * ddy[i] - py * ddx[i]) * inv_rho
-                    - (t3[i] * q3[j] + t3[j] * q3[i]) * inv_r3;
-                let r_q33 =
-                    a[i] * a[j] + b[i] * b[j] + diag * (px * ddx[i] + py * ddy[i]) - q3[i] * q3[j];
-                let hij = k1 * (e1[i] * e1[j] + u[i] * u[j]) + k3 * (e2[i] * e2[j] + v[i] * v[j])
-                    - curv * t33
-                    + k5 * q3[i] * q3[j]
-                    + ks * r_q33;
-                h[i][j] = hij;
-                h[j][i] = hij;
-            }
+                                  // -d2 th3 and r3 d2 r3 (symmetric), then the Hessian entry from them.
+        let t33 = |i: usize, j: usize| (t3[i] * q3[j] + t3[j] * q3[i]) * inv_r3;
+        let entry = |i: usize, j: usize, uu: f64, vv: f64, t33: f64, r_q33: f64| {
+            k1 * uu + k3 * vv - curv * t33 + k5 * q3[i] * q3[j] + ks * r_q33
+        };
+        let diag_t = |i: usize| (px * ddy[i] - py * ddx[i]) * inv_rho - t33(i, i);
+        let diag_r =
+            |i: usize| a[i] * a[i] + b[i] * b[i] + (px * ddx[i] + py * ddy[i]) - q3[i] * q3[i];
+        let h00 = entry(0, 0, 1.0 + u[0] * u[0], v[0] * v[0], diag_t(0), diag_r(0));
+        let h11 = entry(1, 1, u[1] * u[1], 1.0 + v[1] * v[1], diag_t(1), diag_r(1));
+        let h01 = entry(
+            0,
+            1,
+            u[0] * u[1],
+            v[0] * v[1],
+            -t33(0, 1),
+            a[0] * a[1] + b[0] * b[1] - q3[0] * q3[1],
+        );
+        let side = |i: usize| {
+            entry(
+                i,
+                2,
+                u[i] * u[2],
+                v[i] * v[2],
+                -t33(i, 2),
+                b[i] - q3[i] * q3[2],
+            )
+        };
+        let (h02, h12) = (side(0), side(1));
+        let h22 = entry(
+            2,
+            2,
+            u[2] * u[2],
+            v[2] * v[2],
+            -t33(2, 2),
+            1.0 - q3[2] * q3[2],
+        );
+        EnergyDerivs {
+            e,
+            g,
+            h: [[h00, h01, h02], [h01, h11, h12], [h02, h12, h22]],
         }
-        EnergyDerivs { e, g, h }
     }
 
     /// Relaxes the angles at displacement `x`, starting from `guess`: damped Newton on the
@@ -635,6 +674,106 @@ mod tests {
 
     fn paper() -> Device {
         Device::new(&Design::paper_2009())
+    }
+
+    /// The derivatives as the general formula gives them (every entry of the loop, zero
+    /// terms included): what `Part::derivs` wrote out by hand must equal, bit for bit.
+    fn derivs_reference(p: &Part, th: [f64; 2], x: f64) -> EnergyDerivs {
+        let (s1, c1) = th[0].sin_cos();
+        let (s2, c2) = th[1].sin_cos();
+        // The vector r3 of the loop (14)-(15): r3 e^{i th3} = r1 e^{i th1} + (lm, ln + x) - r2 e^{i th2}.
+        let px = p.r1 * c1 + p.lm - p.r2 * c2;
+        let py = p.r1 * s1 + p.ln + x - p.r2 * s2;
+        let a = [-p.r1 * s1, p.r2 * s2, 0.0];
+        let b = [p.r1 * c1, -p.r2 * c2, 1.0];
+        // Second derivatives of px, py: diagonal in the angles, zero in x.
+        let ddx = [-p.r1 * c1, p.r2 * c2, 0.0];
+        let ddy = [-p.r1 * s1, p.r2 * s2, 0.0];
+        let rho = px * px + py * py;
+        let r3 = rho.sqrt();
+        let th3 = py.atan2(px);
+        let (inv_rho, inv_r3) = (1.0 / rho, 1.0 / r3);
+        let t3: [f64; 3] = std::array::from_fn(|i| (px * b[i] - py * a[i]) * inv_rho);
+        let q3: [f64; 3] = std::array::from_fn(|i| (px * a[i] + py * b[i]) * inv_r3);
+
+        let p1 = th[0] - p.th1o;
+        let p2 = th[1] - p.th2o;
+        let d3 = th3 - p.th3o;
+        let s = r3 - p.r3o;
+        let (k1, k3, k5) = (p.k1, p.k3, p.k5);
+        let e = 0.5 * k1 * (p1 * p1 + (p1 - d3) * (p1 - d3))
+            + 0.5 * k3 * (p2 * p2 + (p2 - d3) * (p2 - d3))
+            + 0.5 * k5 * s * s;
+        // E = k1/2 (p1^2 + (p1 - d3)^2) + k3/2 (p2^2 + (p2 - d3)^2) + k5/2 s^2, with
+        // u = e1 - d th3 and v = e2 - d th3 the gradients of p1 - d3 and p2 - d3.
+        let e1 = [1.0, 0.0, 0.0];
+        let e2 = [0.0, 1.0, 0.0];
+        let u: [f64; 3] = std::array::from_fn(|i| e1[i] - t3[i]);
+        let v: [f64; 3] = std::array::from_fn(|i| e2[i] - t3[i]);
+        let (w1, w2) = (k1 * (p1 - d3), k3 * (p2 - d3));
+        let g: [f64; 3] = std::array::from_fn(|i| {
+            k1 * p1 * e1[i] + w1 * u[i] + k3 * p2 * e2[i] + w2 * v[i] + k5 * s * q3[i]
+        });
+        let curv = w1 + w2; // multiplies -d2 th3
+        let ks = k5 * s * inv_r3; // multiplies r3 d2 r3
+        let mut h = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in i..3 {
+                let diag = if i == j { 1.0 } else { 0.0 };
+                let t33 = diag * (px * ddy[i] - py * ddx[i]) * inv_rho
+                    - (t3[i] * q3[j] + t3[j] * q3[i]) * inv_r3;
+                let r_q33 =
+                    a[i] * a[j] + b[i] * b[j] + diag * (px * ddx[i] + py * ddy[i]) - q3[i] * q3[j];
+                let hij = k1 * (e1[i] * e1[j] + u[i] * u[j]) + k3 * (e2[i] * e2[j] + v[i] * v[j])
+                    - curv * t33
+                    + k5 * q3[i] * q3[j]
+                    + ks * r_q33;
+                h[i][j] = hij;
+                h[j][i] = hij;
+            }
+        }
+        EnergyDerivs { e, g, h }
+    }
+
+    #[test]
+    fn derivs_are_the_general_formula_bit_for_bit() {
+        let mut designs = vec![Design::paper_2009()];
+        for (t1, a) in [(2.0, 2.0), (6.0, 20.0), (3.2, 9.5), (0.5, 5.0)] {
+            let mut d = Design::paper_2009();
+            d.upper.theta1o_deg = t1;
+            d.upper.a_um = a;
+            designs.push(d);
+        }
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let bits = |d: &EnergyDerivs| {
+            let mut v = vec![d.e.to_bits()];
+            v.extend(d.g.iter().map(|g| g.to_bits()));
+            v.extend(d.h.iter().flatten().map(|h| h.to_bits()));
+            v
+        };
+        for design in &designs {
+            let p = Part::new(&design.upper, design);
+            let rest = p.rest_angles();
+            assert_eq!(
+                bits(&p.derivs(rest, 0.0)),
+                bits(&derivs_reference(&p, rest, 0.0))
+            );
+            for _ in 0..20_000 {
+                let th = [rest[0] + 0.3 * next(), rest[1] + 0.6 * next()];
+                let x = 100.0 * next();
+                assert_eq!(
+                    bits(&p.derivs(th, x)),
+                    bits(&derivs_reference(&p, th, x)),
+                    "at {th:?}, {x}"
+                );
+            }
+        }
     }
 
     #[test]
