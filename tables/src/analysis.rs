@@ -510,7 +510,13 @@ impl<P: CurvePoint> PathNodes<P> {
         kind: PathKind,
         coarse: bool,
     ) -> Result<PathNodes<P>, SolveError> {
-        let mut pts: Vec<(P, bool)> = path.points.into_iter().map(|p| (p, false)).collect();
+        let node = |p: P, snap_end: bool| Node {
+            p,
+            seg: 0,
+            snap_end,
+        };
+        let mut nodes: Vec<Node<P>> = Vec::with_capacity(path.points.len() + 2 * path.snaps.len());
+        nodes.extend(path.points.into_iter().map(|p| node(p, false)));
         let events: Vec<SnapEvent> = path.snaps.iter().map(SnapEvent::of).collect();
         for s in path.snaps {
             // The branch covering x < x_s sits left of the one covering x > x_s: the
@@ -524,28 +530,27 @@ impl<P: CurvePoint> PathNodes<P> {
             } else {
                 (s.after, s.before)
             };
-            pts.push((l, true));
-            pts.push((r, true));
+            nodes.push(node(l, true));
+            nodes.push(node(r, true));
         }
         // Stable sort: the two sides of a snap stay in order (left, right).
-        pts.sort_by(|a, b| a.0.x_um().total_cmp(&b.0.x_um()));
-        let mut nodes = Vec::with_capacity(pts.len());
+        nodes.sort_by(|a, b| a.p.x_um().total_cmp(&b.p.x_um()));
         let mut seg = 0;
         let mut prev_snap_x = f64::NAN;
         let mut left_side = false;
-        for (p, snap_end) in pts {
-            if snap_end {
-                if !(left_side && p.x_um() == prev_snap_x) {
+        for n in &mut nodes {
+            if n.snap_end {
+                if !(left_side && n.p.x_um() == prev_snap_x) {
                     // The left side of a snap: the stretch goes on to it.
                     left_side = true;
-                    prev_snap_x = p.x_um();
+                    prev_snap_x = n.p.x_um();
                 } else {
                     // The right side starts the next stretch.
                     seg += 1;
                     left_side = false;
                 }
             }
-            nodes.push(Node { p, seg, snap_end });
+            n.seg = seg;
         }
         let mut out = PathNodes {
             nodes,
@@ -564,45 +569,35 @@ impl<P: CurvePoint> PathNodes<P> {
         &mut self,
         device: &M,
     ) -> Result<(), SolveError> {
+        let wanted = |a: &Node<P>, b: &Node<P>| {
+            b.seg == a.seg && !a.snap_end && !b.snap_end && suspicious_interval(&a.p, &b.p)
+        };
+        if !self.nodes.windows(2).any(|w| wanted(&w[0], &w[1])) {
+            return Ok(());
+        }
         let old = std::mem::take(&mut self.nodes);
-        let mut out = Vec::with_capacity(old.len());
+        // Room for a few intervals' extra points without growing.
+        let mut out = Vec::with_capacity(old.len() + 32);
         let mut it = old.into_iter().peekable();
         while let Some(a) = it.next() {
             let extra = match it.peek() {
-                Some(b) if b.seg == a.seg && !a.snap_end && !b.snap_end => {
+                Some(b) if wanted(&a, b) => {
                     let (pa, pb) = (&a.p, &b.p);
                     let h = pb.x_um() - pa.x_um();
-                    let suspicious = (pa.force_un() > 0.0) == (pb.force_un() > 0.0) && {
-                        let (fa, fb) = (pa.force_un(), pb.force_un());
-                        let (sa, sb) = (pa.stiffness_un_per_um() * h, pb.stiffness_un_per_um() * h);
-                        let floor = 0.1 * fa.abs().min(fb.abs());
-                        !hermite_stays_clear(fa, fb, sa, sb, floor)
-                            && (1..16).any(|k| {
-                                let t = k as f64 / 16.0;
-                                let (t2, t3) = (t * t, t * t * t);
-                                let f = (2.0 * t3 - 3.0 * t2 + 1.0) * fa
-                                    + (t3 - 2.0 * t2 + t) * sa
-                                    + (-2.0 * t3 + 3.0 * t2) * fb
-                                    + (t3 - t2) * sb;
-                                (f > 0.0) != (fa > 0.0) || f.abs() < floor
-                            })
-                    };
                     let mut extra = Vec::new();
-                    if suspicious {
-                        let n = (h.abs() / GRID_STEP_UM).ceil() as usize;
-                        let mut cur = pa.clone();
-                        for k in 1..n {
-                            let x = pa.x_um() + h * k as f64 / n as f64;
-                            if x == 0.0 {
-                                continue;
-                            }
-                            cur = device.solve_from(&cur, x)?;
-                            extra.push(Node {
-                                p: cur.clone(),
-                                seg: a.seg,
-                                snap_end: false,
-                            });
+                    let n = (h.abs() / GRID_STEP_UM).ceil() as usize;
+                    let mut cur = pa.clone();
+                    for k in 1..n {
+                        let x = pa.x_um() + h * k as f64 / n as f64;
+                        if x == 0.0 {
+                            continue;
                         }
+                        cur = device.solve_from(&cur, x)?;
+                        extra.push(Node {
+                            p: cur.clone(),
+                            seg: a.seg,
+                            snap_end: false,
+                        });
                     }
                     extra
                 }
@@ -756,6 +751,29 @@ impl<P: CurvePoint> PathNodes<P> {
             x_um: best.x_um(),
             force_un: best.force_un(),
         })
+    }
+}
+
+/// Whether the interval between two points of one stretch of a coarse grid is one
+/// where a close pair of zeros could hide: the force has one sign at both ends, and the
+/// Hermite cubic from the ends' forces and stiffnesses comes within a tenth of the
+/// smaller end force of zero (or crosses it) at one of 15 inner samples.
+fn suspicious_interval<P: CurvePoint>(pa: &P, pb: &P) -> bool {
+    let h = pb.x_um() - pa.x_um();
+    (pa.force_un() > 0.0) == (pb.force_un() > 0.0) && {
+        let (fa, fb) = (pa.force_un(), pb.force_un());
+        let (sa, sb) = (pa.stiffness_un_per_um() * h, pb.stiffness_un_per_um() * h);
+        let floor = 0.1 * fa.abs().min(fb.abs());
+        !hermite_stays_clear(fa, fb, sa, sb, floor)
+            && (1..16).any(|k| {
+                let t = k as f64 / 16.0;
+                let (t2, t3) = (t * t, t * t * t);
+                let f = (2.0 * t3 - 3.0 * t2 + 1.0) * fa
+                    + (t3 - 2.0 * t2 + t) * sa
+                    + (-2.0 * t3 + 3.0 * t2) * fb
+                    + (t3 - t2) * sb;
+                (f > 0.0) != (fa > 0.0) || f.abs() < floor
+            })
     }
 }
 

@@ -93,6 +93,80 @@ pub struct EnergyDerivs {
     pub h: [[f64; 3]; 3],
 }
 
+/// [`Part::derivs`] in the angles, and what its derivatives in x are made of.
+#[derive(Debug, Clone, Copy)]
+struct AngleDerivs {
+    /// Energy, pJ.
+    e: f64,
+    /// dE/dth1, dE/dth2.
+    g: [f64; 2],
+    /// The Hessian in the angles: h11, h12, h22.
+    h: [f64; 3],
+    /// d th3 and d r3 over (theta1, theta2, x).
+    t3: [f64; 3],
+    q3: [f64; 3],
+    /// The gradients of p1 - d3 and p2 - d3.
+    u: [f64; 3],
+    v: [f64; 3],
+    /// d py over the angles.
+    b: [f64; 2],
+    /// k1 (p1 - d3), k3 (p2 - d3).
+    w: [f64; 2],
+    /// k1, k3, k5.
+    k: [f64; 3],
+    /// r3 - r3o.
+    s: f64,
+    inv_r3: f64,
+}
+
+impl AngleDerivs {
+    /// The part of -d2 th3 that is not on the diagonal's own term, (i, j).
+    fn t33(&self, i: usize, j: usize) -> f64 {
+        (self.t3[i] * self.q3[j] + self.t3[j] * self.q3[i]) * self.inv_r3
+    }
+
+    /// A Hessian entry from u_i u_j (+1 on theta1's diagonal), v_i v_j (+1 on theta2's),
+    /// -d2 th3 and r3 d2 r3.
+    fn entry(&self, i: usize, j: usize, uu: f64, vv: f64, t33: f64, r_q33: f64) -> f64 {
+        let [k1, k3, k5] = self.k;
+        let curv = self.w[0] + self.w[1]; // multiplies -d2 th3
+        let ks = k5 * self.s * self.inv_r3; // multiplies r3 d2 r3
+        k1 * uu + k3 * vv - curv * t33 + k5 * self.q3[i] * self.q3[j] + ks * r_q33
+    }
+
+    /// Everything of [`Part::derivs`]: the derivatives in x added.
+    fn with_x(&self) -> EnergyDerivs {
+        let (u, v, q3) = (&self.u, &self.v, &self.q3);
+        let [w1, w2] = self.w;
+        let g2 = w1 * u[2] + w2 * v[2] + self.k[2] * self.s * q3[2];
+        let side = |i: usize| {
+            self.entry(
+                i,
+                2,
+                u[i] * u[2],
+                v[i] * v[2],
+                -self.t33(i, 2),
+                self.b[i] - q3[i] * q3[2],
+            )
+        };
+        let (h02, h12) = (side(0), side(1));
+        let h22 = self.entry(
+            2,
+            2,
+            u[2] * u[2],
+            v[2] * v[2],
+            -self.t33(2, 2),
+            1.0 - q3[2] * q3[2],
+        );
+        let [h00, h01, h11] = self.h;
+        EnergyDerivs {
+            e: self.e,
+            g: [self.g[0], self.g[1], g2],
+            h: [[h00, h01, h02], [h01, h11, h12], [h02, h12, h22]],
+        }
+    }
+}
+
 impl Part {
     /// The constants of a part from its drawn geometry and the design's material, model
     /// and process values.
@@ -152,11 +226,18 @@ impl Part {
     /// d2 th3 = delta (px d2py - py d2px) / rho - (dth3 (x) dr3 + dr3 (x) dth3) / r3,
     /// d2 r3 = (a (x) a + b (x) b + delta (px d2px + py d2py) - dr3 (x) dr3) / r3.
     pub fn derivs(&self, th: [f64; 2], x: f64) -> EnergyDerivs {
-        // Written out entry by entry: the terms of the general formula that are products
-        // with an exact 0 (the x-derivatives of px and py are 0 and 1, their second
-        // derivatives diagonal in the angles) are left out, the others summed in the same
-        // order, so the values are the general formula's, bit for bit (a test checks it
-        // against that formula).
+        self.angle_derivs(th, x).with_x()
+    }
+
+    /// [`Part::derivs`] over the angles only (energy, gradient and Hessian in theta1,
+    /// theta2), with what the derivatives in x need: a Newton step needs no more.
+    ///
+    /// Written out entry by entry: the terms of the general formula that are products
+    /// with an exact 0 (the x-derivatives of px and py are 0 and 1, their second
+    /// derivatives diagonal in the angles) are left out, the others summed in the same
+    /// order, so the values are the general formula's, bit for bit (a test checks it
+    /// against that formula).
+    fn angle_derivs(&self, th: [f64; 2], x: f64) -> AngleDerivs {
         let (s1, c1) = th[0].sin_cos();
         let (s2, c2) = th[1].sin_cos();
         // The vector r3 of the loop (14)-(15): r3 e^{i th3} = r1 e^{i th1} + (lm, ln + x) - r2 e^{i th2}.
@@ -199,51 +280,38 @@ impl Part {
         let g = [
             k1 * p1 + w1 * u[0] + w2 * v[0] + k5 * s * q3[0],
             w1 * u[1] + k3 * p2 + w2 * v[1] + k5 * s * q3[1],
-            w1 * u[2] + w2 * v[2] + k5 * s * q3[2],
         ];
-        let curv = w1 + w2; // multiplies -d2 th3
-        let ks = k5 * s * inv_r3; // multiplies r3 d2 r3
-                                  // -d2 th3 and r3 d2 r3 (symmetric), then the Hessian entry from them.
-        let t33 = |i: usize, j: usize| (t3[i] * q3[j] + t3[j] * q3[i]) * inv_r3;
-        let entry = |i: usize, j: usize, uu: f64, vv: f64, t33: f64, r_q33: f64| {
-            k1 * uu + k3 * vv - curv * t33 + k5 * q3[i] * q3[j] + ks * r_q33
+        let m = AngleDerivs {
+            e,
+            g,
+            h: [0.0; 3],
+            t3,
+            q3,
+            u,
+            v,
+            b,
+            w: [w1, w2],
+            k: [k1, k3, k5],
+            s,
+            inv_r3,
         };
-        let diag_t = |i: usize| (px * ddy[i] - py * ddx[i]) * inv_rho - t33(i, i);
+        // -d2 th3 and r3 d2 r3 on the diagonal.
+        let diag_t = |i: usize| (px * ddy[i] - py * ddx[i]) * inv_rho - m.t33(i, i);
         let diag_r =
             |i: usize| a[i] * a[i] + b[i] * b[i] + (px * ddx[i] + py * ddy[i]) - q3[i] * q3[i];
-        let h00 = entry(0, 0, 1.0 + u[0] * u[0], v[0] * v[0], diag_t(0), diag_r(0));
-        let h11 = entry(1, 1, u[1] * u[1], 1.0 + v[1] * v[1], diag_t(1), diag_r(1));
-        let h01 = entry(
+        let h00 = m.entry(0, 0, 1.0 + u[0] * u[0], v[0] * v[0], diag_t(0), diag_r(0));
+        let h11 = m.entry(1, 1, u[1] * u[1], 1.0 + v[1] * v[1], diag_t(1), diag_r(1));
+        let h01 = m.entry(
             0,
             1,
             u[0] * u[1],
             v[0] * v[1],
-            -t33(0, 1),
+            -m.t33(0, 1),
             a[0] * a[1] + b[0] * b[1] - q3[0] * q3[1],
         );
-        let side = |i: usize| {
-            entry(
-                i,
-                2,
-                u[i] * u[2],
-                v[i] * v[2],
-                -t33(i, 2),
-                b[i] - q3[i] * q3[2],
-            )
-        };
-        let (h02, h12) = (side(0), side(1));
-        let h22 = entry(
-            2,
-            2,
-            u[2] * u[2],
-            v[2] * v[2],
-            -t33(2, 2),
-            1.0 - q3[2] * q3[2],
-        );
-        EnergyDerivs {
-            e,
-            g,
-            h: [[h00, h01, h02], [h01, h11, h12], [h02, h12, h22]],
+        AngleDerivs {
+            h: [h00, h01, h11],
+            ..m
         }
     }
 
@@ -265,18 +333,19 @@ impl Part {
         // f64 noise of the force it produces.
         let tol = 1e-11 * scale;
         for it in 0..MAX_ITER {
-            let d = self.derivs(th, x);
+            // The derivatives in x only at the minimum (the state carries them).
+            let d = self.angle_derivs(th, x);
             let (g0, g1) = (d.g[0], d.g[1]);
             if !(d.e.is_finite() && g0.is_finite() && g1.is_finite()) {
                 return Err(NoMinimum::EnergyNotFinite(th));
             }
-            let (a, b, c) = (d.h[0][0], d.h[0][1], d.h[1][1]);
+            let [a, b, c] = d.h;
             let (lmin, _) = eig2(a, b, c);
             if g0.abs().max(g1.abs()) <= tol {
                 if lmin <= 0.0 {
                     return Err(NoMinimum::NotAMinimum(lmin));
                 }
-                return Ok(self.state(th, x, &d, it));
+                return Ok(self.state(th, x, &d.with_x(), it));
             }
             // Levenberg shift where the Hessian is not positive definite.
             let shift = if lmin > 1e-9 * scale {
