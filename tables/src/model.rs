@@ -237,6 +237,7 @@ impl Part {
     /// derivatives diagonal in the angles) are left out, the others summed in the same
     /// order, so the values are the general formula's, bit for bit (a test checks it
     /// against that formula).
+    #[inline(always)]
     fn angle_derivs(&self, th: [f64; 2], x: f64) -> AngleDerivs {
         let (s1, c1) = th[0].sin_cos();
         let (s2, c2) = th[1].sin_cos();
@@ -323,6 +324,7 @@ impl Part {
 
     /// [`Part::relax`], the reason for no minimum kept as numbers: a fast path that halves
     /// its step where Newton fails words only the reason it stops on.
+    #[inline(always)]
     fn newton(&self, guess: [f64; 2], x: f64) -> Result<PartState, NoMinimum> {
         if !x.is_finite() {
             return Err(NoMinimum::NotFinite(x));
