@@ -308,14 +308,13 @@ pub fn map_design(
     })
 }
 
-/// A cell's device, ready to analyse: its model, range and search grid, and which
-/// shared lower-part walk it takes (an index into the walks of [`analyse_cells`]).
+/// A cell's device, ready to analyse: its model and range, and which shared lower-part
+/// walk it takes (an index into the walks of [`analyse_cells`]).
 struct Prepared {
     x: f64,
     y: f64,
     device: Model,
     range: (f64, f64),
-    xs: Vec<f64>,
     shared: Option<usize>,
 }
 
@@ -334,13 +333,11 @@ fn analyse_cells(
         .map(|(x, y, d)| {
             let device = Model::new(d); // the model the design names (`--model` sets it)
             let range = default_range_um(&device);
-            let xs = analysis_grid(range, grid_step_um);
             Prepared {
                 x: *x,
                 y: *y,
                 device,
                 range,
-                xs,
                 shared: None,
             }
         })
@@ -367,7 +364,8 @@ fn analyse_cells(
         &firsts,
         |members| {
             let c = &cells[members[0]];
-            c.device.lower_loading(&c.xs)
+            c.device
+                .lower_loading(&analysis_grid(c.range, grid_step_um))
         },
         &|| {},
     );
