@@ -351,18 +351,43 @@ pub fn search_grid(lo: f64, hi: f64, step_um: f64) -> Vec<f64> {
 /// the points of no return and the window bounds of the switches leaving them.
 pub fn analyse_on_grid<M: ForceModel + ?Sized>(
     device: &M,
-    (lo, hi): (f64, f64),
+    range: (f64, f64),
     step_um: f64,
 ) -> Result<Analysis, SolveError> {
-    let step_um = if step_um.is_finite() && step_um > 0.0 {
+    analyse_on_grid_by(device, range, step_um, |xs| device.loading_path(xs))
+}
+
+/// The step of [`analyse_on_grid`]'s search grid for a step asked.
+fn grid_step(step_um: f64) -> f64 {
+    if step_um.is_finite() && step_um > 0.0 {
         step_um.min(MAX_STEP_UM)
     } else {
         GRID_STEP_UM
-    };
+    }
+}
+
+/// The displacements at which [`analyse_on_grid`] over `(lo, hi)` with `step_um` solves
+/// the loading path.
+pub fn analysis_grid((lo, hi): (f64, f64), step_um: f64) -> Vec<f64> {
+    search_grid(lo, hi, grid_step(step_um))
+}
+
+/// [`analyse_on_grid`], the loading path at the search grid solved by `loading` (which
+/// must give what `device.loading_path` gives: a map shares a part's walk between
+/// devices, [`crate::force_model::Model::loading_path_sharing`]).
+pub fn analyse_on_grid_by<M: ForceModel + ?Sized>(
+    device: &M,
+    (lo, hi): (f64, f64),
+    step_um: f64,
+    loading: impl FnOnce(&[f64]) -> Result<SolvedPath<M::Point>, SolveError>,
+) -> Result<Analysis, SolveError> {
+    let step_um = grid_step(step_um);
     let xs = search_grid(lo, hi, step_um);
     let coarse = step_um > GRID_STEP_UM * 1.5;
-    let loading = device.loading_path(&xs)?;
-    let load = PathNodes::new(device, loading.clone(), PathKind::Loading, coarse)?;
+    let loading = loading(&xs)?;
+    // The return path continues the loading path only where a part snaps on it.
+    let kept = (!loading.snaps.is_empty()).then(|| loading.clone());
+    let load = PathNodes::new(device, loading, PathKind::Loading, coarse)?;
     let load_f = load.features(device)?;
 
     let peak = load
@@ -380,7 +405,8 @@ pub fn analyse_on_grid<M: ForceModel + ?Sized>(
     let ret = match return_from_um {
         // It differs from the loading path only when a part snaps between those states.
         Some((d, u)) if load.snaps.iter().any(|s| s.x_um > d && s.x_um < u) => {
-            let rp = device.return_path_after(&loading, &xs, (d, u))?;
+            let loading = kept.as_ref().expect("kept where a part snaps");
+            let rp = device.return_path_after(loading, &xs, (d, u))?;
             let nodes = PathNodes::new(device, rp, PathKind::Return, coarse)?;
             let f = nodes.features(device)?;
             snaps.extend(nodes.snaps.iter().copied());
@@ -484,7 +510,13 @@ impl<P: CurvePoint> PathNodes<P> {
         kind: PathKind,
         coarse: bool,
     ) -> Result<PathNodes<P>, SolveError> {
-        let mut pts: Vec<(P, bool)> = path.points.into_iter().map(|p| (p, false)).collect();
+        let node = |p: P, snap_end: bool| Node {
+            p,
+            seg: 0,
+            snap_end,
+        };
+        let mut nodes: Vec<Node<P>> = Vec::with_capacity(path.points.len() + 2 * path.snaps.len());
+        nodes.extend(path.points.into_iter().map(|p| node(p, false)));
         let events: Vec<SnapEvent> = path.snaps.iter().map(SnapEvent::of).collect();
         for s in path.snaps {
             // The branch covering x < x_s sits left of the one covering x > x_s: the
@@ -498,28 +530,27 @@ impl<P: CurvePoint> PathNodes<P> {
             } else {
                 (s.after, s.before)
             };
-            pts.push((l, true));
-            pts.push((r, true));
+            nodes.push(node(l, true));
+            nodes.push(node(r, true));
         }
         // Stable sort: the two sides of a snap stay in order (left, right).
-        pts.sort_by(|a, b| a.0.x_um().total_cmp(&b.0.x_um()));
-        let mut nodes = Vec::with_capacity(pts.len());
+        nodes.sort_by(|a, b| a.p.x_um().total_cmp(&b.p.x_um()));
         let mut seg = 0;
         let mut prev_snap_x = f64::NAN;
         let mut left_side = false;
-        for (p, snap_end) in pts {
-            if snap_end {
-                if !(left_side && p.x_um() == prev_snap_x) {
+        for n in &mut nodes {
+            if n.snap_end {
+                if !(left_side && n.p.x_um() == prev_snap_x) {
                     // The left side of a snap: the stretch goes on to it.
                     left_side = true;
-                    prev_snap_x = p.x_um();
+                    prev_snap_x = n.p.x_um();
                 } else {
                     // The right side starts the next stretch.
                     seg += 1;
                     left_side = false;
                 }
             }
-            nodes.push(Node { p, seg, snap_end });
+            n.seg = seg;
         }
         let mut out = PathNodes {
             nodes,
@@ -538,44 +569,35 @@ impl<P: CurvePoint> PathNodes<P> {
         &mut self,
         device: &M,
     ) -> Result<(), SolveError> {
+        let wanted = |a: &Node<P>, b: &Node<P>| {
+            b.seg == a.seg && !a.snap_end && !b.snap_end && suspicious_interval(&a.p, &b.p)
+        };
+        if !self.nodes.windows(2).any(|w| wanted(&w[0], &w[1])) {
+            return Ok(());
+        }
         let old = std::mem::take(&mut self.nodes);
-        let mut out = Vec::with_capacity(old.len());
+        // Room for a few intervals' extra points without growing.
+        let mut out = Vec::with_capacity(old.len() + 32);
         let mut it = old.into_iter().peekable();
         while let Some(a) = it.next() {
             let extra = match it.peek() {
-                Some(b) if b.seg == a.seg && !a.snap_end && !b.snap_end => {
+                Some(b) if wanted(&a, b) => {
                     let (pa, pb) = (&a.p, &b.p);
                     let h = pb.x_um() - pa.x_um();
-                    let suspicious = (pa.force_un() > 0.0) == (pb.force_un() > 0.0) && {
-                        let (fa, fb) = (pa.force_un(), pb.force_un());
-                        let (sa, sb) = (pa.stiffness_un_per_um() * h, pb.stiffness_un_per_um() * h);
-                        let floor = 0.1 * fa.abs().min(fb.abs());
-                        (1..16).any(|k| {
-                            let t = k as f64 / 16.0;
-                            let (t2, t3) = (t * t, t * t * t);
-                            let f = (2.0 * t3 - 3.0 * t2 + 1.0) * fa
-                                + (t3 - 2.0 * t2 + t) * sa
-                                + (-2.0 * t3 + 3.0 * t2) * fb
-                                + (t3 - t2) * sb;
-                            (f > 0.0) != (fa > 0.0) || f.abs() < floor
-                        })
-                    };
                     let mut extra = Vec::new();
-                    if suspicious {
-                        let n = (h.abs() / GRID_STEP_UM).ceil() as usize;
-                        let mut cur = pa.clone();
-                        for k in 1..n {
-                            let x = pa.x_um() + h * k as f64 / n as f64;
-                            if x == 0.0 {
-                                continue;
-                            }
-                            cur = device.solve_from(&cur, x)?;
-                            extra.push(Node {
-                                p: cur.clone(),
-                                seg: a.seg,
-                                snap_end: false,
-                            });
+                    let n = (h.abs() / GRID_STEP_UM).ceil() as usize;
+                    let mut cur = pa.clone();
+                    for k in 1..n {
+                        let x = pa.x_um() + h * k as f64 / n as f64;
+                        if x == 0.0 {
+                            continue;
                         }
+                        cur = device.solve_from(&cur, x)?;
+                        extra.push(Node {
+                            p: cur.clone(),
+                            seg: a.seg,
+                            snap_end: false,
+                        });
                     }
                     extra
                 }
@@ -730,6 +752,42 @@ impl<P: CurvePoint> PathNodes<P> {
             force_un: best.force_un(),
         })
     }
+}
+
+/// Whether the interval between two points of one stretch of a coarse grid is one
+/// where a close pair of zeros could hide: the force has one sign at both ends, and the
+/// Hermite cubic from the ends' forces and stiffnesses comes within a tenth of the
+/// smaller end force of zero (or crosses it) at one of 15 inner samples.
+fn suspicious_interval<P: CurvePoint>(pa: &P, pb: &P) -> bool {
+    let h = pb.x_um() - pa.x_um();
+    (pa.force_un() > 0.0) == (pb.force_un() > 0.0) && {
+        let (fa, fb) = (pa.force_un(), pb.force_un());
+        let (sa, sb) = (pa.stiffness_un_per_um() * h, pb.stiffness_un_per_um() * h);
+        let floor = 0.1 * fa.abs().min(fb.abs());
+        !hermite_stays_clear(fa, fb, sa, sb, floor)
+            && (1..16).any(|k| {
+                let t = k as f64 / 16.0;
+                let (t2, t3) = (t * t, t * t * t);
+                let f = (2.0 * t3 - 3.0 * t2 + 1.0) * fa
+                    + (t3 - 2.0 * t2 + t) * sa
+                    + (-2.0 * t3 + 3.0 * t2) * fb
+                    + (t3 - t2) * sb;
+                (f > 0.0) != (fa > 0.0) || f.abs() < floor
+            })
+    }
+}
+
+/// Whether the Hermite cubic from (`fa`, slope `sa`) to (`fb`, `sb`) on [0, 1], `fa` and
+/// `fb` of one sign, surely keeps that sign and stays above `floor` in size: its two
+/// value weights are in [0, 1] and sum to 1, its slope weights are at most 4/27 in size,
+/// so it is at least min(|fa|, |fb|) - 4/27 (|sa| + |sb|) from zero. The margin (1e-9 of
+/// the terms' size) is far above the rounding of the cubic's evaluation, so where this
+/// holds, no sample of `densify_near_zeros`'s test can come out near zero: the test is
+/// skipped without changing its answer.
+fn hermite_stays_clear(fa: f64, fb: f64, sa: f64, sb: f64, floor: f64) -> bool {
+    let size = fa.abs() + fb.abs() + sa.abs() + sb.abs();
+    let least = fa.abs().min(fb.abs()) - (4.0 / 27.0) * (sa.abs() + sb.abs());
+    size.is_finite() && least - floor > 1e-9 * size
 }
 
 /// The outer stable states the return path starts from: the stable zeros of the loading

@@ -17,7 +17,7 @@
 use crate::design::{Design, ModelKind, PartGeometry};
 use crate::device::{halving_walk, DevicePart, HalfPart, TwoPart, TwoPartPoint};
 use crate::fold::{Equilibria, Eval};
-use crate::path::{BranchModel, Stop};
+use crate::path::{BranchModel, Halves, SolvedPath, Stop, Walked};
 /// The solver's vocabulary, first named here ([`crate::solver`]).
 pub use crate::solver::{linspace, PartName, SolveError};
 
@@ -93,6 +93,80 @@ pub struct EnergyDerivs {
     pub h: [[f64; 3]; 3],
 }
 
+/// [`Part::derivs`] in the angles, and what its derivatives in x are made of.
+#[derive(Debug, Clone, Copy)]
+struct AngleDerivs {
+    /// Energy, pJ.
+    e: f64,
+    /// dE/dth1, dE/dth2.
+    g: [f64; 2],
+    /// The Hessian in the angles: h11, h12, h22.
+    h: [f64; 3],
+    /// d th3 and d r3 over (theta1, theta2, x).
+    t3: [f64; 3],
+    q3: [f64; 3],
+    /// The gradients of p1 - d3 and p2 - d3.
+    u: [f64; 3],
+    v: [f64; 3],
+    /// d py over the angles.
+    b: [f64; 2],
+    /// k1 (p1 - d3), k3 (p2 - d3).
+    w: [f64; 2],
+    /// k1, k3, k5.
+    k: [f64; 3],
+    /// r3 - r3o.
+    s: f64,
+    inv_r3: f64,
+}
+
+impl AngleDerivs {
+    /// The part of -d2 th3 that is not on the diagonal's own term, (i, j).
+    fn t33(&self, i: usize, j: usize) -> f64 {
+        (self.t3[i] * self.q3[j] + self.t3[j] * self.q3[i]) * self.inv_r3
+    }
+
+    /// A Hessian entry from u_i u_j (+1 on theta1's diagonal), v_i v_j (+1 on theta2's),
+    /// -d2 th3 and r3 d2 r3.
+    fn entry(&self, i: usize, j: usize, uu: f64, vv: f64, t33: f64, r_q33: f64) -> f64 {
+        let [k1, k3, k5] = self.k;
+        let curv = self.w[0] + self.w[1]; // multiplies -d2 th3
+        let ks = k5 * self.s * self.inv_r3; // multiplies r3 d2 r3
+        k1 * uu + k3 * vv - curv * t33 + k5 * self.q3[i] * self.q3[j] + ks * r_q33
+    }
+
+    /// Everything of [`Part::derivs`]: the derivatives in x added.
+    fn with_x(&self) -> EnergyDerivs {
+        let (u, v, q3) = (&self.u, &self.v, &self.q3);
+        let [w1, w2] = self.w;
+        let g2 = w1 * u[2] + w2 * v[2] + self.k[2] * self.s * q3[2];
+        let side = |i: usize| {
+            self.entry(
+                i,
+                2,
+                u[i] * u[2],
+                v[i] * v[2],
+                -self.t33(i, 2),
+                self.b[i] - q3[i] * q3[2],
+            )
+        };
+        let (h02, h12) = (side(0), side(1));
+        let h22 = self.entry(
+            2,
+            2,
+            u[2] * u[2],
+            v[2] * v[2],
+            -self.t33(2, 2),
+            1.0 - q3[2] * q3[2],
+        );
+        let [h00, h01, h11] = self.h;
+        EnergyDerivs {
+            e: self.e,
+            g: [self.g[0], self.g[1], g2],
+            h: [[h00, h01, h02], [h01, h11, h12], [h02, h12, h22]],
+        }
+    }
+}
+
 impl Part {
     /// The constants of a part from its drawn geometry and the design's material, model
     /// and process values.
@@ -152,22 +226,44 @@ impl Part {
     /// d2 th3 = delta (px d2py - py d2px) / rho - (dth3 (x) dr3 + dr3 (x) dth3) / r3,
     /// d2 r3 = (a (x) a + b (x) b + delta (px d2px + py d2py) - dr3 (x) dr3) / r3.
     pub fn derivs(&self, th: [f64; 2], x: f64) -> EnergyDerivs {
+        self.angle_derivs(th, x).with_x()
+    }
+
+    /// [`Part::derivs`] over the angles only (energy, gradient and Hessian in theta1,
+    /// theta2), with what the derivatives in x need: a Newton step needs no more.
+    ///
+    /// Written out entry by entry: the terms of the general formula that are products
+    /// with an exact 0 (the x-derivatives of px and py are 0 and 1, their second
+    /// derivatives diagonal in the angles) are left out, the others summed in the same
+    /// order, so the values are the general formula's, bit for bit (a test checks it
+    /// against that formula).
+    #[inline(always)]
+    fn angle_derivs(&self, th: [f64; 2], x: f64) -> AngleDerivs {
         let (s1, c1) = th[0].sin_cos();
         let (s2, c2) = th[1].sin_cos();
         // The vector r3 of the loop (14)-(15): r3 e^{i th3} = r1 e^{i th1} + (lm, ln + x) - r2 e^{i th2}.
         let px = self.r1 * c1 + self.lm - self.r2 * c2;
         let py = self.r1 * s1 + self.ln + x - self.r2 * s2;
-        let a = [-self.r1 * s1, self.r2 * s2, 0.0];
-        let b = [self.r1 * c1, -self.r2 * c2, 1.0];
+        // d px, d py over the angles (over x: 0 and 1).
+        let a = [-self.r1 * s1, self.r2 * s2];
+        let b = [self.r1 * c1, -self.r2 * c2];
         // Second derivatives of px, py: diagonal in the angles, zero in x.
-        let ddx = [-self.r1 * c1, self.r2 * c2, 0.0];
-        let ddy = [-self.r1 * s1, self.r2 * s2, 0.0];
+        let ddx = [-self.r1 * c1, self.r2 * c2];
+        let ddy = [-self.r1 * s1, self.r2 * s2];
         let rho = px * px + py * py;
         let r3 = rho.sqrt();
         let th3 = py.atan2(px);
         let (inv_rho, inv_r3) = (1.0 / rho, 1.0 / r3);
-        let t3: [f64; 3] = std::array::from_fn(|i| (px * b[i] - py * a[i]) * inv_rho);
-        let q3: [f64; 3] = std::array::from_fn(|i| (px * a[i] + py * b[i]) * inv_r3);
+        let t3 = [
+            (px * b[0] - py * a[0]) * inv_rho,
+            (px * b[1] - py * a[1]) * inv_rho,
+            px * inv_rho,
+        ];
+        let q3 = [
+            (px * a[0] + py * b[0]) * inv_r3,
+            (px * a[1] + py * b[1]) * inv_r3,
+            py * inv_r3,
+        ];
 
         let p1 = th[0] - self.th1o;
         let p2 = th[1] - self.th2o;
@@ -179,33 +275,45 @@ impl Part {
             + 0.5 * k5 * s * s;
         // E = k1/2 (p1^2 + (p1 - d3)^2) + k3/2 (p2^2 + (p2 - d3)^2) + k5/2 s^2, with
         // u = e1 - d th3 and v = e2 - d th3 the gradients of p1 - d3 and p2 - d3.
-        let e1 = [1.0, 0.0, 0.0];
-        let e2 = [0.0, 1.0, 0.0];
-        let u: [f64; 3] = std::array::from_fn(|i| e1[i] - t3[i]);
-        let v: [f64; 3] = std::array::from_fn(|i| e2[i] - t3[i]);
+        let u = [1.0 - t3[0], 0.0 - t3[1], 0.0 - t3[2]];
+        let v = [0.0 - t3[0], 1.0 - t3[1], 0.0 - t3[2]];
         let (w1, w2) = (k1 * (p1 - d3), k3 * (p2 - d3));
-        let g: [f64; 3] = std::array::from_fn(|i| {
-            k1 * p1 * e1[i] + w1 * u[i] + k3 * p2 * e2[i] + w2 * v[i] + k5 * s * q3[i]
-        });
-        let curv = w1 + w2; // multiplies -d2 th3
-        let ks = k5 * s * inv_r3; // multiplies r3 d2 r3
-        let mut h = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for j in i..3 {
-                let diag = if i == j { 1.0 } else { 0.0 };
-                let t33 = diag * (px * ddy[i] - py * ddx[i]) * inv_rho
-                    - (t3[i] * q3[j] + t3[j] * q3[i]) * inv_r3;
-                let r_q33 =
-                    a[i] * a[j] + b[i] * b[j] + diag * (px * ddx[i] + py * ddy[i]) - q3[i] * q3[j];
-                let hij = k1 * (e1[i] * e1[j] + u[i] * u[j]) + k3 * (e2[i] * e2[j] + v[i] * v[j])
-                    - curv * t33
-                    + k5 * q3[i] * q3[j]
-                    + ks * r_q33;
-                h[i][j] = hij;
-                h[j][i] = hij;
-            }
+        let g = [
+            k1 * p1 + w1 * u[0] + w2 * v[0] + k5 * s * q3[0],
+            w1 * u[1] + k3 * p2 + w2 * v[1] + k5 * s * q3[1],
+        ];
+        let m = AngleDerivs {
+            e,
+            g,
+            h: [0.0; 3],
+            t3,
+            q3,
+            u,
+            v,
+            b,
+            w: [w1, w2],
+            k: [k1, k3, k5],
+            s,
+            inv_r3,
+        };
+        // -d2 th3 and r3 d2 r3 on the diagonal.
+        let diag_t = |i: usize| (px * ddy[i] - py * ddx[i]) * inv_rho - m.t33(i, i);
+        let diag_r =
+            |i: usize| a[i] * a[i] + b[i] * b[i] + (px * ddx[i] + py * ddy[i]) - q3[i] * q3[i];
+        let h00 = m.entry(0, 0, 1.0 + u[0] * u[0], v[0] * v[0], diag_t(0), diag_r(0));
+        let h11 = m.entry(1, 1, u[1] * u[1], 1.0 + v[1] * v[1], diag_t(1), diag_r(1));
+        let h01 = m.entry(
+            0,
+            1,
+            u[0] * u[1],
+            v[0] * v[1],
+            -m.t33(0, 1),
+            a[0] * a[1] + b[0] * b[1] - q3[0] * q3[1],
+        );
+        AngleDerivs {
+            h: [h00, h01, h11],
+            ..m
         }
-        EnergyDerivs { e, g, h }
     }
 
     /// Relaxes the angles at displacement `x`, starting from `guess`: damped Newton on the
@@ -216,6 +324,7 @@ impl Part {
 
     /// [`Part::relax`], the reason for no minimum kept as numbers: a fast path that halves
     /// its step where Newton fails words only the reason it stops on.
+    #[inline(always)]
     fn newton(&self, guess: [f64; 2], x: f64) -> Result<PartState, NoMinimum> {
         if !x.is_finite() {
             return Err(NoMinimum::NotFinite(x));
@@ -226,18 +335,19 @@ impl Part {
         // f64 noise of the force it produces.
         let tol = 1e-11 * scale;
         for it in 0..MAX_ITER {
-            let d = self.derivs(th, x);
+            // The derivatives in x only at the minimum (the state carries them).
+            let d = self.angle_derivs(th, x);
             let (g0, g1) = (d.g[0], d.g[1]);
             if !(d.e.is_finite() && g0.is_finite() && g1.is_finite()) {
                 return Err(NoMinimum::EnergyNotFinite(th));
             }
-            let (a, b, c) = (d.h[0][0], d.h[0][1], d.h[1][1]);
+            let [a, b, c] = d.h;
             let (lmin, _) = eig2(a, b, c);
             if g0.abs().max(g1.abs()) <= tol {
                 if lmin <= 0.0 {
                     return Err(NoMinimum::NotAMinimum(lmin));
                 }
-                return Ok(self.state(th, x, &d, it));
+                return Ok(self.state(th, x, &d.with_x(), it));
             }
             // Levenberg shift where the Hessian is not positive definite.
             let shift = if lmin > 1e-9 * scale {
@@ -405,6 +515,81 @@ impl Device {
     }
 }
 
+/// The lower part's loading walk over one grid, solved once for every device that has
+/// that lower part and grid ([`Device::lower_loading`], [`Device::loading_path_sharing`]):
+/// a map whose axes move only the upper part solves it once per row.
+#[derive(Debug, Clone)]
+pub struct SharedLower {
+    part: Part,
+    xs: Vec<f64>,
+    walked: Walked<PartState>,
+}
+
+impl Part {
+    /// The constants' bit patterns: two parts with the same bits solve alike, bit for bit.
+    pub fn bits(&self) -> [u64; 11] {
+        [
+            self.r1, self.r2, self.lm, self.ln, self.th1o, self.th2o, self.th3o, self.r3o, self.k1,
+            self.k3, self.k5,
+        ]
+        .map(f64::to_bits)
+    }
+}
+
+/// Whether two grids are the same, bit for bit.
+fn same_grid(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(p, q)| p.to_bits() == q.to_bits())
+}
+
+/// The whole device from a part's states, as [`TwoPart`]'s own paths combine them (the
+/// same sums, so the same bits; a test checks the two paths agree).
+fn combine(x: f64, u: &PartState, l: &PartState) -> DevicePoint {
+    TwoPartPoint {
+        x_um: x,
+        force_un: 2.0 * (u.force_un - l.force_un),
+        stiffness_un_per_um: 2.0 * (u.stiffness_un_per_um + l.stiffness_un_per_um),
+        energy_pj: 2.0 * (u.energy_pj + l.energy_pj),
+        upper: *u,
+        lower: *l,
+    }
+}
+
+impl Device {
+    fn halves_prbm(&self) -> Halves<'_, Part, DevicePoint> {
+        Halves {
+            upper: &self.upper,
+            lower: &self.lower,
+            combine,
+        }
+    }
+
+    /// The lower part's loading walk at `-xs`, for [`Device::loading_path_sharing`] on any
+    /// device with this lower part.
+    pub fn lower_loading(&self, xs: &[f64]) -> SharedLower {
+        SharedLower {
+            part: self.lower,
+            xs: xs.to_vec(),
+            walked: self.halves_prbm().lower_loading(xs),
+        }
+    }
+
+    /// [`TwoPart::loading_path`], the lower part's walk taken from `shared` when it was
+    /// solved for this lower part (bit for bit) on this grid and the two parts differ (a
+    /// mirrored pair is solved as one); otherwise solved here. The result is the same.
+    pub fn loading_path_sharing(
+        &self,
+        xs: &[f64],
+        shared: &SharedLower,
+    ) -> Result<SolvedPath<DevicePoint>, SolveError> {
+        let (up, lo) = (self.upper.bits(), self.lower.bits());
+        if up != lo && shared.part.bits() == lo && same_grid(&shared.xs, xs) {
+            self.halves_prbm().loading_sharing(xs, &shared.walked)
+        } else {
+            self.loading_path(xs)
+        }
+    }
+}
+
 impl DevicePart for Part {
     type State = PartState;
 }
@@ -562,6 +747,106 @@ mod tests {
         Device::new(&Design::paper_2009())
     }
 
+    /// The derivatives as the general formula gives them (every entry of the loop, zero
+    /// terms included): what `Part::derivs` wrote out by hand must equal, bit for bit.
+    fn derivs_reference(p: &Part, th: [f64; 2], x: f64) -> EnergyDerivs {
+        let (s1, c1) = th[0].sin_cos();
+        let (s2, c2) = th[1].sin_cos();
+        // The vector r3 of the loop (14)-(15): r3 e^{i th3} = r1 e^{i th1} + (lm, ln + x) - r2 e^{i th2}.
+        let px = p.r1 * c1 + p.lm - p.r2 * c2;
+        let py = p.r1 * s1 + p.ln + x - p.r2 * s2;
+        let a = [-p.r1 * s1, p.r2 * s2, 0.0];
+        let b = [p.r1 * c1, -p.r2 * c2, 1.0];
+        // Second derivatives of px, py: diagonal in the angles, zero in x.
+        let ddx = [-p.r1 * c1, p.r2 * c2, 0.0];
+        let ddy = [-p.r1 * s1, p.r2 * s2, 0.0];
+        let rho = px * px + py * py;
+        let r3 = rho.sqrt();
+        let th3 = py.atan2(px);
+        let (inv_rho, inv_r3) = (1.0 / rho, 1.0 / r3);
+        let t3: [f64; 3] = std::array::from_fn(|i| (px * b[i] - py * a[i]) * inv_rho);
+        let q3: [f64; 3] = std::array::from_fn(|i| (px * a[i] + py * b[i]) * inv_r3);
+
+        let p1 = th[0] - p.th1o;
+        let p2 = th[1] - p.th2o;
+        let d3 = th3 - p.th3o;
+        let s = r3 - p.r3o;
+        let (k1, k3, k5) = (p.k1, p.k3, p.k5);
+        let e = 0.5 * k1 * (p1 * p1 + (p1 - d3) * (p1 - d3))
+            + 0.5 * k3 * (p2 * p2 + (p2 - d3) * (p2 - d3))
+            + 0.5 * k5 * s * s;
+        // E = k1/2 (p1^2 + (p1 - d3)^2) + k3/2 (p2^2 + (p2 - d3)^2) + k5/2 s^2, with
+        // u = e1 - d th3 and v = e2 - d th3 the gradients of p1 - d3 and p2 - d3.
+        let e1 = [1.0, 0.0, 0.0];
+        let e2 = [0.0, 1.0, 0.0];
+        let u: [f64; 3] = std::array::from_fn(|i| e1[i] - t3[i]);
+        let v: [f64; 3] = std::array::from_fn(|i| e2[i] - t3[i]);
+        let (w1, w2) = (k1 * (p1 - d3), k3 * (p2 - d3));
+        let g: [f64; 3] = std::array::from_fn(|i| {
+            k1 * p1 * e1[i] + w1 * u[i] + k3 * p2 * e2[i] + w2 * v[i] + k5 * s * q3[i]
+        });
+        let curv = w1 + w2; // multiplies -d2 th3
+        let ks = k5 * s * inv_r3; // multiplies r3 d2 r3
+        let mut h = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in i..3 {
+                let diag = if i == j { 1.0 } else { 0.0 };
+                let t33 = diag * (px * ddy[i] - py * ddx[i]) * inv_rho
+                    - (t3[i] * q3[j] + t3[j] * q3[i]) * inv_r3;
+                let r_q33 =
+                    a[i] * a[j] + b[i] * b[j] + diag * (px * ddx[i] + py * ddy[i]) - q3[i] * q3[j];
+                let hij = k1 * (e1[i] * e1[j] + u[i] * u[j]) + k3 * (e2[i] * e2[j] + v[i] * v[j])
+                    - curv * t33
+                    + k5 * q3[i] * q3[j]
+                    + ks * r_q33;
+                h[i][j] = hij;
+                h[j][i] = hij;
+            }
+        }
+        EnergyDerivs { e, g, h }
+    }
+
+    #[test]
+    fn derivs_are_the_general_formula_bit_for_bit() {
+        let mut designs = vec![Design::paper_2009()];
+        for (t1, a) in [(2.0, 2.0), (6.0, 20.0), (3.2, 9.5), (0.5, 5.0)] {
+            let mut d = Design::paper_2009();
+            d.upper.theta1o_deg = t1;
+            d.upper.a_um = a;
+            designs.push(d);
+        }
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let bits = |d: &EnergyDerivs| {
+            let mut v = vec![d.e.to_bits()];
+            v.extend(d.g.iter().map(|g| g.to_bits()));
+            v.extend(d.h.iter().flatten().map(|h| h.to_bits()));
+            v
+        };
+        for design in &designs {
+            let p = Part::new(&design.upper, design);
+            let rest = p.rest_angles();
+            assert_eq!(
+                bits(&p.derivs(rest, 0.0)),
+                bits(&derivs_reference(&p, rest, 0.0))
+            );
+            for _ in 0..20_000 {
+                let th = [rest[0] + 0.3 * next(), rest[1] + 0.6 * next()];
+                let x = 100.0 * next();
+                assert_eq!(
+                    bits(&p.derivs(th, x)),
+                    bits(&derivs_reference(&p, th, x)),
+                    "at {th:?}, {x}"
+                );
+            }
+        }
+    }
+
     #[test]
     fn derivatives_match_finite_differences() {
         let d = paper();
@@ -612,6 +897,28 @@ mod tests {
         assert!((pts[0].force_un + pts[1].force_un).abs() < 1e-7);
         assert!((pts[2].force_un + pts[3].force_un).abs() < 1e-7);
         assert!((pts[0].energy_pj - pts[1].energy_pj).abs() < 1e-7);
+    }
+
+    #[test]
+    fn a_shared_lower_walk_gives_the_same_path() {
+        let mut design = Design::paper_2009();
+        design.lower = design.upper;
+        design.upper.theta1o_deg = 3.2; // the upper part snaps on its way in and out
+        let d = Device::new(&design);
+        let xs = crate::analysis::search_grid(-44.0, 44.0, 0.25);
+        let shared = d.lower_loading(&xs);
+        assert_eq!(d.loading_path_sharing(&xs, &shared), d.loading_path(&xs));
+        // Another lower part or grid: solved as without.
+        let other = Device::new(&Design::paper_2009());
+        assert_eq!(
+            other.loading_path_sharing(&xs, &shared),
+            other.loading_path(&xs)
+        );
+        let fewer = &xs[1..];
+        assert_eq!(
+            d.loading_path_sharing(fewer, &shared),
+            d.loading_path(fewer)
+        );
     }
 
     #[test]
