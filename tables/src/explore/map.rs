@@ -1,8 +1,10 @@
 //! Tristability over a grid of two design parameters (`dttm map`).
 //!
 //! Every cell is the nominal design with the two parameters set to the cell's values,
-//! analysed on its own ([`analyse_on_grid`] at [`COARSE_GRID_STEP_UM`] unless told
-//! otherwise). A cell is tristable, or not (with its stable positions and the reason), or
+//! analysed on its own ([`analyse_on_grid`](crate::analysis::analyse_on_grid) at
+//! [`COARSE_GRID_STEP_UM`] unless told otherwise; cells of a row whose lower part and
+//! search grid are the same bit for bit share that part's loading walk, solved once:
+//! the same answers). A cell is tristable, or not (with its stable positions and the reason), or
 //! the solver failed there (with the solver's message): nothing is dropped.
 //!
 //! Promise: [`map_design`] either refuses the whole grid before solving anything (an axis
