@@ -73,14 +73,4 @@ timeout 300 qemu-system-arm -machine netduinoplus2 -nographic \
     -kernel "target/dttm-firmware-stm32-qemu.elf" 2>&1 | tee -a "$out"
 status=${PIPESTATUS[0]}
 set -e
-if [ "$status" -ne 0 ] || grep -q ' FAIL$' "$out" || ! grep -q '^check all ok$' "$out"; then
-    echo "firmware-stm32: FAILED (emulator exit status $status)" >&2
-    exit 1
-fi
-missed=$(grep -c ' MISSED$' "$out" || true)
-if [ "$missed" -gt 0 ]; then
-    echo "firmware-stm32: all checks passed; $missed budget(s) missed:"
-    grep ' MISSED$' "$out"
-else
-    echo "firmware-stm32: all checks passed; every budget met"
-fi
+finish_run "$status" "$out"

@@ -121,14 +121,4 @@ timeout 120 qemu-system-arm -cpu cortex-m4 -machine mps2-an386 -nographic \
 status=${PIPESTATUS[0]}
 fi
 set -e
-if [ "$status" -ne 0 ] || grep -q ' FAIL$' "$out" || ! grep -q '^check all ok$' "$out"; then
-    echo "firmware: FAILED (emulator exit status $status)" >&2
-    exit 1
-fi
-missed=$(grep -c ' MISSED$' "$out" || true)
-if [ "$missed" -gt 0 ]; then
-    echo "firmware: all checks passed; $missed budget(s) missed:"
-    grep ' MISSED$' "$out"
-else
-    echo "firmware: all checks passed; every budget met"
-fi
+finish_run "$status" "$out"
