@@ -131,7 +131,8 @@ impl<S: Clone> CurvePoint for TwoPartPoint<S> {
 // (`model::Device`, `beam::BeamDevice`), whose parts implement them.
 #[allow(private_bounds)]
 impl<M: HalfPart> TwoPart<M> {
-    fn halves(&self) -> Halves<'_, M::Branch, TwoPartPoint<M::State>> {
+    /// The two parts as the path walker takes them (and how their states combine).
+    pub(crate) fn halves(&self) -> Halves<'_, M::Branch, TwoPartPoint<M::State>> {
         Halves {
             upper: self.upper.branch(),
             lower: self.lower.branch(),

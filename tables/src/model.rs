@@ -17,7 +17,7 @@
 use crate::design::{Design, ModelKind, PartGeometry};
 use crate::device::{halving_walk, DevicePart, HalfPart, TwoPart, TwoPartPoint};
 use crate::fold::{Equilibria, Eval};
-use crate::path::{BranchModel, Halves, SolvedPath, Stop, Walked};
+use crate::path::{BranchModel, SolvedPath, Stop, Walked};
 /// The solver's vocabulary, first named here ([`crate::solver`]).
 pub use crate::solver::{linspace, PartName, SolveError};
 
@@ -541,35 +541,14 @@ fn same_grid(a: &[f64], b: &[f64]) -> bool {
     a.len() == b.len() && a.iter().zip(b).all(|(p, q)| p.to_bits() == q.to_bits())
 }
 
-/// The whole device from a part's states, as [`TwoPart`]'s own paths combine them (the
-/// same sums, so the same bits; a test checks the two paths agree).
-fn combine(x: f64, u: &PartState, l: &PartState) -> DevicePoint {
-    TwoPartPoint {
-        x_um: x,
-        force_un: 2.0 * (u.force_un - l.force_un),
-        stiffness_un_per_um: 2.0 * (u.stiffness_un_per_um + l.stiffness_un_per_um),
-        energy_pj: 2.0 * (u.energy_pj + l.energy_pj),
-        upper: *u,
-        lower: *l,
-    }
-}
-
 impl Device {
-    fn halves_prbm(&self) -> Halves<'_, Part, DevicePoint> {
-        Halves {
-            upper: &self.upper,
-            lower: &self.lower,
-            combine,
-        }
-    }
-
     /// The lower part's loading walk at `-xs`, for [`Device::loading_path_sharing`] on any
     /// device with this lower part.
     pub fn lower_loading(&self, xs: &[f64]) -> SharedLower {
         SharedLower {
             part: self.lower,
             xs: xs.to_vec(),
-            walked: self.halves_prbm().lower_loading(xs),
+            walked: self.halves().lower_loading(xs),
         }
     }
 
@@ -583,7 +562,7 @@ impl Device {
     ) -> Result<SolvedPath<DevicePoint>, SolveError> {
         let (up, lo) = (self.upper.bits(), self.lower.bits());
         if up != lo && shared.part.bits() == lo && same_grid(&shared.xs, xs) {
-            self.halves_prbm().loading_sharing(xs, &shared.walked)
+            self.halves().loading_sharing(xs, &shared.walked)
         } else {
             self.loading_path(xs)
         }

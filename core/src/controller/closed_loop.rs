@@ -81,9 +81,10 @@ type Done = Option<Result<State, Fault>>;
 /// moves less than `verify_tolerance_um` in this many us at its measured speed.
 const SLOW_US: f32 = 10.0;
 
-/// Early releases of one leg that may fall back before they count as failed tries (each
-/// halves how far ahead the next looks: after three, a sixteenth of the period).
-pub(super) const MAX_EARLY_FALL_BACKS: u8 = 4;
+/// Early releases of one leg that may fall back in a command before they count as failed
+/// tries: each halves how far ahead the next looks, so as many as the look-ahead may be
+/// halved (after the fourth, a sixteenth of the period).
+pub(super) const MAX_EARLY_FALL_BACKS: u8 = super::MAX_LOOK_AHEAD_HALVINGS;
 
 /// Whether `x` lies beyond `mark` along the travel (upwards or downwards). For finite
 /// numbers (as every reading and mark is) `x - mark` is 0 only where they are equal, so
