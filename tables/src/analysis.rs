@@ -358,6 +358,12 @@ pub fn analyse_on_grid<M: ForceModel + ?Sized>(
 }
 
 /// The step of [`analyse_on_grid`]'s search grid for a step asked.
+/// The step of the search grid that [`analyse_on_grid`] makes of `step_um` (at most
+/// [`MAX_STEP_UM`]; [`GRID_STEP_UM`] for one that is not a positive number).
+pub fn analysis_step(step_um: f64) -> f64 {
+    grid_step(step_um)
+}
+
 fn grid_step(step_um: f64) -> f64 {
     if step_um.is_finite() && step_um > 0.0 {
         step_um.min(MAX_STEP_UM)

@@ -165,8 +165,9 @@ impl Model {
         }
     }
 
-    /// The lower part's loading walk at `-xs`, for [`Model::loading_path_sharing`] on
-    /// every device with the same [`Model::lower_key`] and grid (`None`: nothing to share).
+    /// The lower part's loading walks at `-xs`, for [`Model::loading_path_sharing`] on
+    /// every device with the same [`Model::lower_key`], at `xs` or at any grid whose
+    /// points on each side of 0 are the first of `xs` (`None`: nothing to share).
     pub fn lower_loading(&self, xs: &[f64]) -> Option<SharedLower> {
         match self {
             Model::Prbm(d) => Some(d.lower_loading(xs)),

@@ -17,7 +17,7 @@
 use crate::design::{Design, ModelKind, PartGeometry};
 use crate::device::{halving_walk, DevicePart, HalfPart, TwoPart, TwoPartPoint};
 use crate::fold::{Equilibria, Eval};
-use crate::path::{BranchModel, SolvedPath, Stop, Walked};
+use crate::path::{BranchModel, PartWalks, SolvedPath, Stop};
 /// The solver's vocabulary, first named here ([`crate::solver`]).
 pub use crate::solver::{linspace, PartName, SolveError};
 
@@ -515,14 +515,14 @@ impl Device {
     }
 }
 
-/// The lower part's loading walk over one grid, solved once for every device that has
-/// that lower part and grid ([`Device::lower_loading`], [`Device::loading_path_sharing`]):
-/// a map whose axes move only the upper part solves it once per row.
+/// The lower part's loading walks over one grid, solved once for every device that has
+/// that lower part and a grid whose points on each side of 0 are the first of these
+/// ([`Device::lower_loading`], [`Device::loading_path_sharing`]): a map whose axes move
+/// only the upper part solves it once per row.
 #[derive(Debug, Clone)]
 pub struct SharedLower {
     part: Part,
-    xs: Vec<f64>,
-    walked: Walked<PartState>,
+    walks: PartWalks<PartState>,
 }
 
 impl Part {
@@ -536,36 +536,32 @@ impl Part {
     }
 }
 
-/// Whether two grids are the same, bit for bit.
-fn same_grid(a: &[f64], b: &[f64]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).all(|(p, q)| p.to_bits() == q.to_bits())
-}
-
 impl Device {
-    /// The lower part's loading walk at `-xs`, for [`Device::loading_path_sharing`] on any
-    /// device with this lower part.
+    /// The lower part's loading walks at `-xs`, for [`Device::loading_path_sharing`] on
+    /// any device with this lower part.
     pub fn lower_loading(&self, xs: &[f64]) -> SharedLower {
         SharedLower {
             part: self.lower,
-            xs: xs.to_vec(),
-            walked: self.halves().lower_loading(xs),
+            walks: self.halves().lower_loading(xs),
         }
     }
 
     /// [`TwoPart::loading_path`], the lower part's walk taken from `shared` when it was
-    /// solved for this lower part (bit for bit) on this grid and the two parts differ (a
-    /// mirrored pair is solved as one); otherwise solved here. The result is the same.
+    /// solved for this lower part (bit for bit) on a grid whose first points on each side
+    /// of 0 are this one's, and the two parts differ (a mirrored pair is solved as one);
+    /// otherwise solved here. The result is the same.
     pub fn loading_path_sharing(
         &self,
         xs: &[f64],
         shared: &SharedLower,
     ) -> Result<SolvedPath<DevicePoint>, SolveError> {
         let (up, lo) = (self.upper.bits(), self.lower.bits());
-        if up != lo && shared.part.bits() == lo && same_grid(&shared.xs, xs) {
-            self.halves().loading_sharing(xs, &shared.walked)
-        } else {
-            self.loading_path(xs)
+        if up != lo && shared.part.bits() == lo {
+            if let Some(path) = self.halves().loading_sharing(xs, &shared.walks) {
+                return path;
+            }
         }
+        self.loading_path(xs)
     }
 }
 
@@ -898,6 +894,53 @@ mod tests {
             d.loading_path_sharing(fewer, &shared),
             d.loading_path(fewer)
         );
+    }
+
+    #[test]
+    fn a_wider_shared_lower_walk_gives_the_same_path_on_its_first_points() {
+        // The lower part snaps (theta1o 6 deg) in one device, the upper in the other.
+        for snapping_lower in [true, false] {
+            let mut design = Design::paper_2009();
+            let mut snapping = design.upper;
+            snapping.theta1o_deg = 6.0;
+            if snapping_lower {
+                design.lower = snapping;
+            } else {
+                design.lower = design.upper;
+                design.upper = snapping;
+            }
+            let d = Device::new(&design);
+            let wide = crate::analysis::search_grid(-50.0, 60.0, 0.25);
+            let shared = d.lower_loading(&wide);
+            // Whole steps of a power of two: the first points of `wide` on each side.
+            for (lo, hi) in [(-44.0, 44.0), (-50.0, 10.0), (-3.0, 60.0), (-50.0, 60.0)] {
+                let xs = crate::analysis::search_grid(lo, hi, 0.25);
+                let taken = d.halves().loading_sharing(&xs, &shared.walks);
+                assert!(
+                    taken.is_some(),
+                    "({lo}, {hi}): not taken from the wide walk"
+                );
+                assert_eq!(
+                    d.loading_path_sharing(&xs, &shared),
+                    d.loading_path(&xs),
+                    "({lo}, {hi}), lower part snapping: {snapping_lower}"
+                );
+            }
+            if snapping_lower {
+                // The lower part snaps at x = +13.8 um: within the first points of one
+                // range, beyond those of another.
+                let snaps = |lo: f64, hi: f64| {
+                    let xs = crate::analysis::search_grid(lo, hi, 0.25);
+                    d.loading_path_sharing(&xs, &shared).unwrap().snaps.len()
+                };
+                assert_eq!(snaps(-44.0, 44.0), 1);
+                assert_eq!(snaps(-50.0, 10.0), 0);
+            }
+            // Not the first points on a side (another step): solved as without.
+            let xs = crate::analysis::search_grid(-44.1, 44.0, 0.25);
+            assert!(d.halves().loading_sharing(&xs, &shared.walks).is_none());
+            assert_eq!(d.loading_path_sharing(&xs, &shared), d.loading_path(&xs));
+        }
     }
 
     #[test]

@@ -271,32 +271,103 @@ pub(crate) fn walk<M: BranchModel + ?Sized>(
     start: &M::State,
     xs: &[f64],
 ) -> Walked<M::State> {
-    let mut snaps = Vec::new();
-    let mut out = Vec::with_capacity(xs.len());
-    let mut cur = start.clone();
-    for &x in xs {
-        if M::x_of(&cur) != x {
-            cur = follow(m, &cur, x, Some(&mut snaps))?;
-        }
-        out.push(cur.clone());
+    let w = SideWalk::solve(m, start, xs);
+    match w.failed {
+        Some(e) => Err(e),
+        None => Ok((w.states, w.snaps)),
     }
-    Ok((out, snaps))
 }
 
-/// A part's loading path at `xs` (any order): out from rest on each side. States come back
-/// in the order of `xs`; snaps of both sides in increasing x.
-pub(crate) fn part_loading<M: BranchModel + ?Sized>(m: &M, xs: &[f64]) -> Walked<M::State> {
-    let rest = m.rest_state().map_err(|r| (0.0, r))?;
+/// A walk out from one state over points in the direction of travel, kept with what a
+/// walk over a first part of those points needs: how many snaps came before each point,
+/// and where it failed (its states stop there).
+#[derive(Debug, Clone)]
+struct SideWalk<S> {
+    /// The points, in the order of travel.
+    xs: Vec<f64>,
+    /// The state at each point up to the failure (all of them when none).
+    states: Vec<S>,
+    /// The snaps on the way, in order.
+    snaps: Vec<PartSnap<S>>,
+    /// `marks[k]`: how many of `snaps` came on the way to `xs[k]`.
+    marks: Vec<usize>,
+    /// The part-frame x and reason of the failure at `xs[states.len()]`.
+    failed: Option<(f64, String)>,
+}
+
+impl<S: Clone> SideWalk<S> {
+    fn solve<M: BranchModel<State = S> + ?Sized>(m: &M, start: &S, xs: &[f64]) -> SideWalk<S> {
+        let mut w = SideWalk {
+            xs: xs.to_vec(),
+            states: Vec::with_capacity(xs.len()),
+            snaps: Vec::new(),
+            marks: Vec::with_capacity(xs.len()),
+            failed: None,
+        };
+        let mut cur = start.clone();
+        for &x in xs {
+            if M::x_of(&cur) != x {
+                match follow(m, &cur, x, Some(&mut w.snaps)) {
+                    Ok(s) => cur = s,
+                    Err(e) => {
+                        w.failed = Some(e);
+                        break;
+                    }
+                }
+            }
+            w.states.push(cur.clone());
+            w.marks.push(w.snaps.len());
+        }
+        w
+    }
+
+    /// The walk over `xs` (the same order of travel), when `xs` are this walk's first
+    /// points, bit for bit: its states and snaps, or its failure (a walk is solved point
+    /// after point, so the first points' walk is this one's beginning). `None` otherwise.
+    fn first(&self, xs: &[f64]) -> Option<Walked<S>> {
+        let n = xs.len();
+        let same = n <= self.xs.len()
+            && xs
+                .iter()
+                .zip(&self.xs)
+                .all(|(p, q)| p.to_bits() == q.to_bits());
+        if !same {
+            return None;
+        }
+        if n > self.states.len() {
+            return self.failed.clone().map(Err);
+        }
+        let snaps = n.checked_sub(1).map_or(0, |k| self.marks[k]);
+        Some(Ok((
+            self.states[..n].to_vec(),
+            self.snaps[..snaps].to_vec(),
+        )))
+    }
+}
+
+/// The indices of `xs` (any order) on each side of rest, each in its order of travel:
+/// out from 0 towards the negative end, and towards the positive end (0 itself there).
+fn sides(xs: &[f64]) -> [Vec<usize>; 2] {
     let mut order: Vec<usize> = (0..xs.len()).collect();
     order.sort_by(|&i, &j| xs[i].total_cmp(&xs[j]));
     let split = order.partition_point(|&i| xs[i] < 0.0);
-    let (neg, pos) = order.split_at(split);
-    let neg: Vec<usize> = neg.iter().rev().copied().collect();
+    let pos = order.split_off(split);
+    order.reverse();
+    [order, pos]
+}
+
+/// A part's walks on both sides at `xs` assembled in the order of `xs`, with both sides'
+/// snaps in increasing x, or the first side's failure (the negative side is walked
+/// first).
+fn assemble<M: BranchModel + ?Sized>(
+    xs: &[f64],
+    sides: &[Vec<usize>; 2],
+    walks: [Walked<M::State>; 2],
+) -> Walked<M::State> {
     let mut out: Vec<Option<M::State>> = vec![None; xs.len()];
     let mut snaps = Vec::new();
-    for side in [&neg[..], pos] {
-        let sx: Vec<f64> = side.iter().map(|&i| xs[i]).collect();
-        let (states, s) = walk(m, &rest, &sx)?;
+    for (side, walked) in sides.iter().zip(walks) {
+        let (states, s) = walked?;
         for (&i, st) in side.iter().zip(states) {
             out[i] = Some(st);
         }
@@ -309,6 +380,61 @@ pub(crate) fn part_loading<M: BranchModel + ?Sized>(m: &M, xs: &[f64]) -> Walked
             .collect(),
         snaps,
     ))
+}
+
+/// A part's loading path at `xs` (any order): out from rest on each side. States come back
+/// in the order of `xs`; snaps of both sides in increasing x.
+pub(crate) fn part_loading<M: BranchModel + ?Sized>(m: &M, xs: &[f64]) -> Walked<M::State> {
+    let rest = m.rest_state().map_err(|r| (0.0, r))?;
+    let sides = sides(xs);
+    let sx = |k: usize| -> Vec<f64> { sides[k].iter().map(|&i| xs[i]).collect() };
+    // The positive side is walked only when the negative one did not fail.
+    let neg = walk(m, &rest, &sx(0));
+    let pos = match neg {
+        Ok(_) => walk(m, &rest, &sx(1)),
+        Err(_) => Ok((Vec::new(), Vec::new())),
+    };
+    assemble::<M>(xs, &sides, [neg, pos])
+}
+
+/// A part's loading walks over a grid, kept so that the loading path at any grid that is
+/// this one's first points on each side of rest (bit for bit) is taken from them
+/// ([`PartWalks::loading`]): the same states, snaps and failures as [`part_loading`]
+/// solves, without solving them again.
+#[derive(Debug, Clone)]
+pub(crate) struct PartWalks<S> {
+    walks: Result<[SideWalk<S>; 2], (f64, String)>,
+}
+
+impl<S: Clone> PartWalks<S> {
+    /// Both sides' walks at `xs` (any order), each as far as it goes.
+    pub fn solve<M: BranchModel<State = S> + ?Sized>(m: &M, xs: &[f64]) -> PartWalks<S> {
+        let walks = m.rest_state().map_err(|r| (0.0, r)).map(|rest| {
+            sides(xs).map(|side| {
+                let sx: Vec<f64> = side.iter().map(|&i| xs[i]).collect();
+                SideWalk::solve(m, &rest, &sx)
+            })
+        });
+        PartWalks { walks }
+    }
+
+    /// [`part_loading`] at `xs`, when each side of `xs` is the first points of the same
+    /// side of these walks; `None` otherwise.
+    pub fn loading<M: BranchModel<State = S> + ?Sized>(&self, xs: &[f64]) -> Option<Walked<S>> {
+        let walks = match &self.walks {
+            Ok(w) => w,
+            Err(e) => return Some(Err(e.clone())),
+        };
+        let sides = sides(xs);
+        let sx = |k: usize| -> Vec<f64> { sides[k].iter().map(|&i| xs[i]).collect() };
+        let neg = walks[0].first(&sx(0))?;
+        // As `part_loading`: the positive side only when the negative one did not fail.
+        let pos = match neg {
+            Ok(_) => walks[1].first(&sx(1))?,
+            Err(_) => Ok((Vec::new(), Vec::new())),
+        };
+        Some(assemble::<M>(xs, &sides, [neg, pos]))
+    }
 }
 
 /// The device's two parts and how their states make a whole-device point.
@@ -326,7 +452,7 @@ impl<M: BranchModel + PartialEq, P: CurvePoint> Halves<'_, M, P> {
     fn loading_states(
         &self,
         xs: &[f64],
-        lower: Option<&Walked<M::State>>,
+        lower: Option<Walked<M::State>>,
     ) -> Result<PartPaths<M::State>, SolveError> {
         let neg: Vec<f64> = xs.iter().map(|x| -x).collect();
         if self.upper == self.lower {
@@ -350,7 +476,7 @@ impl<M: BranchModel + PartialEq, P: CurvePoint> Halves<'_, M, P> {
             let (up, us) =
                 part_loading(self.upper, xs).map_err(|e| part_error(PartName::Upper, e))?;
             let (lo, ls) = match lower {
-                Some(walked) => walked.clone(),
+                Some(walked) => walked,
                 None => part_loading(self.lower, &neg),
             }
             .map_err(|e| part_error(PartName::Lower, e))?;
@@ -363,23 +489,27 @@ impl<M: BranchModel + PartialEq, P: CurvePoint> Halves<'_, M, P> {
         }
     }
 
-    /// The lower part's loading walk at `-xs` (what [`Halves::loading_sharing`] takes):
-    /// the same for every device of the same lower part and grid.
-    pub fn lower_loading(&self, xs: &[f64]) -> Walked<M::State> {
+    /// The lower part's loading walks at `-xs` (what [`Halves::loading_sharing`] takes):
+    /// the same for every device of the same lower part, and for every grid whose points
+    /// on each side of 0 are the first of these.
+    pub fn lower_loading(&self, xs: &[f64]) -> PartWalks<M::State> {
         let neg: Vec<f64> = xs.iter().map(|x| -x).collect();
-        part_loading(self.lower, &neg)
+        PartWalks::solve(self.lower, &neg)
     }
 
-    /// [`Halves::loading`] with the lower part's walk at `-xs` given: `lower` must be
-    /// [`Halves::lower_loading`] of the same `xs` on a device whose lower part is this
-    /// one's (the caller checks), and it is then the walk `loading` would solve. Not used
-    /// when the lower part is the upper one mirrored (one continuation solves both).
+    /// [`Halves::loading`] with the lower part's walk at `-xs` taken from `lower`, when
+    /// `-xs` are its first points on each side (else `None`): `lower` must be
+    /// [`Halves::lower_loading`] on a device whose lower part is this one's (the caller
+    /// checks), and the walk taken is then the one `loading` would solve. Not used when
+    /// the lower part is the upper one mirrored (one continuation solves both).
     pub fn loading_sharing(
         &self,
         xs: &[f64],
-        lower: &Walked<M::State>,
-    ) -> Result<SolvedPath<P>, SolveError> {
-        self.loading_given(xs, Some(lower))
+        lower: &PartWalks<M::State>,
+    ) -> Option<Result<SolvedPath<P>, SolveError>> {
+        let neg: Vec<f64> = xs.iter().map(|x| -x).collect();
+        let walked = lower.loading::<M>(&neg)?;
+        Some(self.loading_given(xs, Some(walked)))
     }
 
     /// The loading path at `xs` (any order).
@@ -390,7 +520,7 @@ impl<M: BranchModel + PartialEq, P: CurvePoint> Halves<'_, M, P> {
     fn loading_given(
         &self,
         xs: &[f64],
-        lower: Option<&Walked<M::State>>,
+        lower: Option<Walked<M::State>>,
     ) -> Result<SolvedPath<P>, SolveError> {
         for &x in xs {
             check_finite(x)?;

@@ -180,20 +180,28 @@ pub(super) fn map_cmd(a: &MapArgs, out: &mut dyn Write, err: &mut dyn Write) -> 
         .clone()
         .unwrap_or_else(|| svg_path.with_extension("png"));
     let svg = m.figure().to_svg();
-    let png = crate::explore::png::svg_to_png(&svg, a.png_scale)
+    // The PNG is rendered on one core while the CSV is written out on the other.
+    let (png, csv) = std::thread::scope(|scope| {
+        let png = scope.spawn(|| crate::explore::png::svg_to_png(&svg, a.png_scale));
+        let csv = a.csv.as_ref().map(|_| {
+            let mut buf = Vec::new();
+            m.write_csv(&mut buf).map(|()| buf)
+        });
+        (png.join(), csv)
+    });
+    let png = png
+        .unwrap_or_else(|e| std::panic::resume_unwind(e))
         .map_err(|why| Failure::Io(format!("cannot make the PNG heat map: {why}")))?;
     write_file(&svg_path, svg.as_bytes(), "the SVG heat map")?;
     write_file(&png_path, &png, "the PNG heat map")?;
 
     let summary = map_summary(&m, elapsed, &svg_path, &png_path, a.csv.as_deref());
-    match &a.csv {
-        Some(path) => {
-            let mut buf = Vec::new();
-            m.write_csv(&mut buf)?;
-            write_file(path, &buf, "the CSV")?;
+    match (&a.csv, csv) {
+        (Some(path), Some(buf)) => {
+            write_file(path, &buf?, "the CSV")?;
             out.write_all(summary.as_bytes())?;
         }
-        None => {
+        _ => {
             let mut buf = std::io::BufWriter::new(&mut *out);
             m.write_csv(&mut buf)?;
             buf.flush()?;

@@ -2,10 +2,14 @@
 //!
 //! Every cell is the nominal design with the two parameters set to the cell's values,
 //! analysed on its own ([`analyse_on_grid`](crate::analysis::analyse_on_grid) at
-//! [`COARSE_GRID_STEP_UM`] unless told otherwise; cells of a row whose lower part and
-//! search grid are the same bit for bit share that part's loading walk, solved once:
-//! the same answers). A cell is tristable, or not (with its stable positions and the reason), or
-//! the solver failed there (with the solver's message): nothing is dropped.
+//! [`COARSE_GRID_STEP_UM`] unless told otherwise, over its default range widened to whole
+//! grid steps). Cells whose lower part is the same bit for bit share that part's loading
+//! walk, solved once over the widest of their ranges: a walk goes out from rest point
+//! after point, so a cell whose grid is that walk's first points on each side of 0 (bit
+//! for bit, as whole steps of 0.25 um make them) takes the same states from it that it
+//! would solve; any other cell solves its own. A cell is tristable, or not (with its
+//! stable positions and the reason), or the solver failed there (with the solver's
+//! message): nothing is dropped.
 //!
 //! Promise: [`map_design`] either refuses the whole grid before solving anything (an axis
 //! that does not apply, or a cell whose geometry is invalid: the error names the key and
@@ -14,7 +18,8 @@
 use super::par_map;
 use super::params::{Param, Parts};
 use crate::analysis::{
-    analyse_on_grid_by, analysis_grid, default_range_um, Analysis, Stability, COARSE_GRID_STEP_UM,
+    analyse_on_grid_by, analysis_grid, analysis_step, default_range_um, Analysis, Stability,
+    COARSE_GRID_STEP_UM,
 };
 use crate::design::Design;
 use crate::force_model::Model;
@@ -294,12 +299,19 @@ pub fn map_design(
         });
     }
     let (xs, ys) = (x.values(), y.values());
-    let mut designs = Vec::with_capacity(xs.len() * ys.len());
-    for &yv in &ys {
-        for &xv in &xs {
-            designs.push((xv, yv, cell_design(design, x, xv, y, yv)?));
-        }
-    }
+    // Made and checked on every core (tens of ms for 10 000 cells); the first bad cell
+    // in row-major order is the one named, as when made one after another.
+    let at: Vec<(f64, f64)> = ys
+        .iter()
+        .flat_map(|&yv| xs.iter().map(move |&xv| (xv, yv)))
+        .collect();
+    let designs = par_map(
+        &at,
+        |&(xv, yv)| cell_design(design, x, xv, y, yv).map(|d| (xv, yv, d)),
+        &|| {},
+    )
+    .into_iter()
+    .collect::<Result<Vec<_>, _>>()?;
     let cells = analyse_cells(&designs, grid_step_um, progress);
     Ok(DesignMap {
         design: design.clone(),
@@ -321,20 +333,21 @@ struct Prepared {
 }
 
 /// Every cell analysed, in order. Cells whose devices have the same lower part (bit for
-/// bit) and search grid share that part's loading walk, solved once: with an axis that
-/// moves only the upper part, once per row instead of once per cell. A walk no two
-/// cells share is solved in its cell, as before; the results are the same either way.
+/// bit) take that part's loading walk from one walk over the widest of their ranges,
+/// solved once (with an axis that moves only the upper part, once per row instead of
+/// once per cell), where their grid is its first points on each side of 0; the results
+/// are the same either way.
 fn analyse_cells(
     designs: &[(f64, f64, Design)],
     grid_step_um: f64,
     progress: &(dyn Fn() + Sync),
 ) -> Vec<Cell> {
     use std::collections::HashMap;
-    let mut cells: Vec<Prepared> = designs
-        .iter()
-        .map(|(x, y, d)| {
+    let mut cells: Vec<Prepared> = par_map(
+        designs,
+        |(x, y, d)| {
             let device = Model::new(d); // the model the design names (`--model` sets it)
-            let range = default_range_um(&device);
+            let range = whole_steps(default_range_um(&device), grid_step_um);
             Prepared {
                 x: *x,
                 y: *y,
@@ -342,17 +355,16 @@ fn analyse_cells(
                 range,
                 shared: None,
             }
-        })
-        .collect();
-    // Group by lower part and grid (the grid is a function of the range and step).
-    let mut groups: HashMap<([u64; 11], u64, u64), Vec<usize>> = HashMap::new();
+        },
+        &|| {},
+    );
+    // Group by lower part: each group's lower walk is solved once, over the widest range
+    // of its cells (the ranges are whole grid steps, so each cell's grid is, on each side
+    // of 0, the first points of that walk's: a cell whose grid is not takes its own).
+    let mut groups: HashMap<[u64; 11], Vec<usize>> = HashMap::new();
     for (i, c) in cells.iter().enumerate() {
         if let Some(key) = c.device.lower_key() {
-            let (lo, hi) = c.range;
-            groups
-                .entry((key, lo.to_bits(), hi.to_bits()))
-                .or_default()
-                .push(i);
+            groups.entry(key).or_default().push(i);
         }
     }
     let mut firsts: Vec<&Vec<usize>> = groups.values().filter(|v| v.len() > 1).collect();
@@ -365,9 +377,12 @@ fn analyse_cells(
     let walks = par_map(
         &firsts,
         |members| {
-            let c = &cells[members[0]];
-            c.device
-                .lower_loading(&analysis_grid(c.range, grid_step_um))
+            let widest = members.iter().fold((0.0f64, 0.0f64), |(lo, hi), &i| {
+                (lo.min(cells[i].range.0), hi.max(cells[i].range.1))
+            });
+            cells[members[0]]
+                .device
+                .lower_loading(&analysis_grid(widest, grid_step_um))
         },
         &|| {},
     );
@@ -385,6 +400,14 @@ fn analyse_cells(
         },
         progress,
     )
+}
+
+/// `(lo, hi)` widened to whole steps of the search grid at `step_um`: with a step of a
+/// power of two (the explorer's 0.25 um), the grids of two such ranges have the same
+/// points on each side of 0 as far as the shorter reaches, bit for bit.
+fn whole_steps((lo, hi): (f64, f64), step_um: f64) -> (f64, f64) {
+    let s = analysis_step(step_um);
+    ((lo / s).floor() * s, (hi / s).ceil() * s)
 }
 
 /// [`map_design`] at the explorer's grid, without progress.
