@@ -735,19 +735,42 @@ impl<P: CurvePoint> PathNodes<P> {
         if (lo.stiffness_un_per_um() > 0.0) == (hi.stiffness_un_per_um() > 0.0) {
             return Ok(at(bn));
         }
+        // The zero by regula falsi with the Illinois rule (the stiffness is nearly linear
+        // across an extreme: a few solves where bisection takes thirty), kept in the
+        // bracket; until the bracket or the step is below 1e-9 um.
         let mut cur = bn.p.clone();
+        let (mut k_lo, mut k_hi) = (lo.stiffness_un_per_um(), hi.stiffness_un_per_um());
+        let mut kept = 0i8; // which end was kept last time (-1 lo, 1 hi)
         for _ in 0..80 {
-            if (hi.x_um() - lo.x_um()).abs() < 1e-9 {
+            let (xl, xh) = (lo.x_um(), hi.x_um());
+            if (xh - xl).abs() < 1e-9 {
                 break;
             }
-            let mid = 0.5 * (lo.x_um() + hi.x_um());
-            let p = device.solve_from(&cur, mid)?;
-            if (p.stiffness_un_per_um() > 0.0) == (lo.stiffness_un_per_um() > 0.0) {
+            let secant = (xl * k_hi - xh * k_lo) / (k_hi - k_lo);
+            let inside = secant.is_finite() && (secant - xl) * (secant - xh) < 0.0;
+            let x = if inside { secant } else { 0.5 * (xl + xh) };
+            let p = device.solve_from(&cur, x)?;
+            let k = p.stiffness_un_per_um();
+            let step = (x - cur.x_um()).abs();
+            if (k > 0.0) == (lo.stiffness_un_per_um() > 0.0) {
                 lo = p.clone();
+                k_lo = k;
+                if kept == 1 {
+                    k_hi *= 0.5;
+                }
+                kept = 1;
             } else {
                 hi = p.clone();
+                k_hi = k;
+                if kept == -1 {
+                    k_lo *= 0.5;
+                }
+                kept = -1;
             }
             cur = p;
+            if step < 1e-9 || k == 0.0 {
+                break;
+            }
         }
         let best = [lo, hi, cur, bn.p.clone()]
             .into_iter()
