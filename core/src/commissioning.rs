@@ -735,32 +735,32 @@ pub struct CommissionOutputs {
 /// Per-leg state of the pulse bisection.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Leg {
-    /// The measured static threshold, uN (signed; NaN: not yet).
-    threshold_un: f32,
+    /// The measured static threshold, uN (signed), once measured.
+    threshold_un: Option<f32>,
     /// |amplitude| of the strongest pulse that fell back (0: none), uN.
     lo_un: f32,
     /// |amplitude| of the weakest pulse that went on (infinity: none), uN.
     hi_un: f32,
     /// Pulse length, us.
     pulse_us: u32,
-    /// Farthest point reached by a pulse that fell back, um (NaN: none).
-    reach_um: f32,
+    /// Farthest point reached by a pulse that fell back, um (`None`: none did).
+    reach_um: Option<f32>,
     /// Where the weakest pulse that went on was slowest after its release, short of the
-    /// target's stable point, um (NaN: none): the saddle, the potential's maximum along
-    /// the path.
-    slow_um: f32,
+    /// target's stable point, um (`None`: not seen): the saddle, the potential's maximum
+    /// along the path.
+    slow_um: Option<f32>,
     trials: u16,
     failed_moves: u8,
 }
 
 impl Leg {
     const NEW: Leg = Leg {
-        threshold_un: f32::NAN,
+        threshold_un: None,
         lo_un: 0.0,
         hi_un: f32::INFINITY,
         pulse_us: 0,
-        reach_um: f32::NAN,
-        slow_um: f32::NAN,
+        reach_um: None,
+        slow_um: None,
         trials: 0,
         failed_moves: 0,
     };
@@ -831,7 +831,8 @@ pub struct Commissioner<'t> {
     /// Mean zero-force rest per state, and how many.
     stable_sum: [f32; 3],
     stable_n: [u32; 3],
-    stiffness: [f32; 3],
+    /// The stiffness at each stable point, uN/um, once measured.
+    stiffness: [Option<f32>; 3],
     /// The last readings (newest last), for the speed over four.
     recent: [(f32, u64); SPEED_SPAN + 1],
     recent_n: usize,
@@ -840,18 +841,8 @@ pub struct Commissioner<'t> {
     /// Farthest reading in each direction since the last pulse began.
     reach_max_um: f32,
     reach_min_um: f32,
-    /// After a trial pulse's release, while the shuttle moves on towards the target
-    /// (short of its stable point): the direction (+1 or -1; 0: not watching), and the
-    /// reading where the speed (centred over its two neighbours) was lowest, and that speed.
-    slow_dir: f32,
-    slow_um: f32,
-    slow_speed: f32,
-    slow_target_um: f32,
-    /// The centred speeds before and after the slowest reading, and the last, (um, um/us).
-    slow_left: (f32, f32),
-    slow_right: (f32, f32),
-    slow_prev: (f32, f32),
-    slow_after_min: bool,
+    /// Where the shuttle moved slowest after the last trial pulse's release.
+    slow: Slow,
     pulses: u16,
     result: Option<Result<Record, CommissionError>>,
     reported: bool,
@@ -874,21 +865,14 @@ impl<'t> Commissioner<'t> {
             legs,
             stable_sum: [0.0; 3],
             stable_n: [0; 3],
-            stiffness: [f32::NAN; 3],
+            stiffness: [None; 3],
             recent: [(0.0, 0); SPEED_SPAN + 1],
             recent_n: 0,
             last_reading_us: 0,
             started_us: None,
             reach_max_um: f32::NEG_INFINITY,
             reach_min_um: f32::INFINITY,
-            slow_dir: 0.0,
-            slow_um: f32::NAN,
-            slow_speed: f32::INFINITY,
-            slow_target_um: 0.0,
-            slow_left: (f32::NAN, f32::NAN),
-            slow_right: (f32::NAN, f32::NAN),
-            slow_prev: (f32::NAN, f32::NAN),
-            slow_after_min: false,
+            slow: Slow::NONE,
             pulses: 0,
             result: None,
             reported: false,
@@ -1057,7 +1041,7 @@ impl<'t> Commissioner<'t> {
         }
         self.reach_max_um = math::max(self.reach_max_um, x);
         self.reach_min_um = math::min(self.reach_min_um, x);
-        if self.slow_dir != 0.0 && matches!(self.action, Action::Rest { .. }) {
+        if self.slow.watch.is_some() && matches!(self.action, Action::Rest { .. }) {
             self.watch_slowest();
         }
         match self.action {
@@ -1079,18 +1063,15 @@ impl<'t> Commissioner<'t> {
                         let (from, to) =
                             LEGS.get(leg).copied().unwrap_or((State::Center, State::Up));
                         let eq = &self.table.equilibria;
-                        self.slow_target_um = self.stable_um(to);
-                        self.slow_dir = if eq.position_um(to) > eq.position_um(from) {
+                        let dir = if eq.position_um(to) > eq.position_um(from) {
                             1.0
                         } else {
                             -1.0
                         };
-                        self.slow_um = f32::NAN;
-                        self.slow_speed = f32::INFINITY;
-                        self.slow_left = (f32::NAN, f32::NAN);
-                        self.slow_right = (f32::NAN, f32::NAN);
-                        self.slow_prev = (f32::NAN, f32::NAN);
-                        self.slow_after_min = false;
+                        self.slow = Slow {
+                            watch: Some((dir, self.stable_um(to))),
+                            ..Slow::NONE
+                        };
                     }
                 } else {
                     self.force_un = amplitude_un;
@@ -1130,7 +1111,9 @@ impl<'t> Commissioner<'t> {
     /// centred over its two neighbours, is the slowest yet if it is; the watch ends when
     /// the shuttle turns or reaches the target's stable point (as known).
     fn watch_slowest(&mut self) {
-        let dir = self.slow_dir;
+        let Some((dir, target_um)) = self.slow.watch else {
+            return;
+        };
         let (Some((x0, t0)), Some((x1, _)), Some((x2, t2))) =
             (self.recent_at(2), self.recent_at(1), self.recent_at(0))
         else {
@@ -1140,50 +1123,56 @@ impl<'t> Commissioner<'t> {
             return;
         }
         let v = dir * (x2 - x0) / (t2 - t0) as f32;
-        if v.is_nan() || v <= 0.0 || (x1 - self.slow_target_um) * dir >= 0.0 {
-            self.slow_dir = 0.0;
+        if v.is_nan() || v <= 0.0 || (x1 - target_um) * dir >= 0.0 {
+            self.slow.watch = None;
             return;
         }
-        if self.slow_after_min {
-            self.slow_right = (x1, v);
-            self.slow_after_min = false;
+        let w = &mut self.slow;
+        // The reading after the slowest is its right neighbour.
+        if let Some(m) = &mut w.slowest {
+            if m.right.is_none() {
+                m.right = Some((x1, v));
+            }
         }
-        if v < self.slow_speed {
-            self.slow_speed = v;
-            self.slow_um = x1;
-            self.slow_left = self.slow_prev;
-            self.slow_right = (f32::NAN, f32::NAN);
-            self.slow_after_min = true;
+        if w.slowest.is_none_or(|m| v < m.speed) {
+            w.slowest = Some(Slowest {
+                x_um: x1,
+                speed: v,
+                left: w.prev,
+                right: None,
+            });
         }
-        self.slow_prev = (x1, v);
+        w.prev = Some((x1, v));
     }
 
     /// Where the speed was lowest: the vertex of the parabola through the slowest
     /// reading and its two neighbours (speed against position), if it lies between the
-    /// neighbours; else the slowest reading.
-    fn slowest_um(&self) -> f32 {
-        let (xb, vb) = (self.slow_um, self.slow_speed);
-        let (xa, va) = self.slow_left;
-        let (xc, vc) = self.slow_right;
+    /// neighbours; else the slowest reading (`None`: none was seen).
+    fn slowest_um(&self) -> Option<f32> {
+        let m = self.slow.slowest?;
+        let (xb, vb) = (m.x_um, m.speed);
+        let (Some((xa, va)), Some((xc, vc))) = (m.left, m.right) else {
+            return Some(xb);
+        };
         let num = (xb - xa) * (xb - xa) * (vb - vc) - (xb - xc) * (xb - xc) * (vb - va);
         let den = (xb - xa) * (vb - vc) - (xb - xc) * (vb - va);
         let x = xb - 0.5 * num / den;
         let (lo, hi) = (math::min(xa, xc), math::max(xa, xc));
-        if x.is_finite() && x >= lo && x <= hi {
+        Some(if x.is_finite() && x >= lo && x <= hi {
             x
         } else {
             xb
-        }
+        })
     }
 
-    /// Speed over the last four readings, um/us (NaN: fewer).
-    fn speed(&self) -> f32 {
+    /// Speed over the last four readings, um/us (`None`: fewer).
+    fn speed(&self) -> Option<f32> {
         if self.recent_n <= SPEED_SPAN {
-            return f32::NAN;
+            return None;
         }
         match (self.recent.first(), self.recent.last()) {
-            (Some(&(x0, t0)), Some(&(x1, t1))) if t1 > t0 => (x1 - x0) / (t1 - t0) as f32,
-            _ => f32::NAN,
+            (Some(&(x0, t0)), Some(&(x1, t1))) if t1 > t0 => Some((x1 - x0) / (t1 - t0) as f32),
+            _ => None,
         }
     }
 
@@ -1297,10 +1286,12 @@ impl<'t> Commissioner<'t> {
         let upwards =
             self.table.equilibria.position_um(to) > self.table.equilibria.position_um(from);
         let dir = if upwards { 1.0 } else { -1.0 };
-        let v = self.speed();
-        if v * dir > self.cfg.depart_speed_um_per_us {
+        if self
+            .speed()
+            .is_some_and(|v| v * dir > self.cfg.depart_speed_um_per_us)
+        {
             if let Some(l) = self.legs.get_mut(leg) {
-                l.threshold_un = self.force_un;
+                l.threshold_un = Some(self.force_un);
             }
             // Released at once (no ramp down): the shuttle falls back into its well.
             self.force_un = 0.0;
@@ -1347,7 +1338,7 @@ impl<'t> Commissioner<'t> {
                     });
                 }
                 if let Some(k) = self.stiffness.get_mut(s.index()) {
-                    *k = 2.0 * step / dx;
+                    *k = Some(2.0 * step / dx);
                 }
                 self.action = self.rest(RestFor::Judge(After::Stiffness), 0.0, now_us);
             }
@@ -1388,20 +1379,18 @@ impl<'t> Commissioner<'t> {
                 };
                 if s == from && !beyond {
                     l.lo_un = math::max(l.lo_un, a);
-                    let farther = if upwards {
-                        l.reach_um.is_nan() || reach > l.reach_um
-                    } else {
-                        l.reach_um.is_nan() || reach < l.reach_um
-                    };
+                    let farther =
+                        l.reach_um
+                            .is_none_or(|r| if upwards { reach > r } else { reach < r });
                     if farther {
-                        l.reach_um = reach;
+                        l.reach_um = Some(reach);
                     }
                 } else {
                     let slow = self.slowest_um();
                     let Some(l) = self.legs.get_mut(leg) else {
                         return;
                     };
-                    if a <= l.hi_un && !slow.is_nan() {
+                    if a <= l.hi_un && slow.is_some() {
                         l.slow_um = slow;
                     }
                     l.hi_un = math::min(l.hi_un, a);
@@ -1426,12 +1415,12 @@ impl<'t> Commissioner<'t> {
         self.legs.get(leg).is_some_and(|l| {
             l.hi_un.is_finite()
                 && l.hi_un - l.lo_un <= self.cfg.pulse_tolerance_un
-                && !l.reach_um.is_nan()
+                && l.reach_um.is_some()
         })
     }
 
     fn measured(&self, s: State) -> bool {
-        self.stiffness.get(s.index()).is_some_and(|k| !k.is_nan())
+        self.stiffness.get(s.index()).is_some_and(Option::is_some)
     }
 
     fn legs_from(s: State) -> &'static [usize] {
@@ -1449,7 +1438,7 @@ impl<'t> Commissioner<'t> {
             return;
         }
         for &leg in Self::legs_from(s) {
-            if self.legs.get(leg).is_some_and(|l| l.threshold_un.is_nan()) {
+            if self.legs.get(leg).is_some_and(|l| l.threshold_un.is_none()) {
                 return self.start_ramp(now_us, leg);
             }
         }
@@ -1495,7 +1484,7 @@ impl<'t> Commissioner<'t> {
         self.pulses = self.pulses.saturating_add(1);
         self.reach_max_um = f32::NEG_INFINITY;
         self.reach_min_um = f32::INFINITY;
-        self.slow_dir = 0.0;
+        self.slow.watch = None;
         self.force_un = self.clamp(a);
         self.action = Action::Pulse {
             after,
@@ -1529,11 +1518,15 @@ impl<'t> Commissioner<'t> {
             }
             l.pulse_us = longer;
             l.lo_un = 0.0;
-            0.25 * math::min(math::abs(l.threshold_un), limit)
+            0.25 * l
+                .threshold_un
+                .map_or(limit, |t| math::min(math::abs(t), limit))
         } else if l.lo_un > 0.0 {
             math::min(GROWTH * l.lo_un, limit)
         } else {
-            0.25 * math::min(math::abs(l.threshold_un), limit)
+            0.25 * l
+                .threshold_un
+                .map_or(limit, |t| math::min(math::abs(t), limit))
         };
         l.trials += 1;
         let pulse_us = l.pulse_us;
@@ -1572,45 +1565,81 @@ impl<'t> Commissioner<'t> {
                     -1.0
                 }
             });
-            if l.slow_um.is_nan() || l.reach_um.is_nan() {
-                l.reach_um
-            } else if (l.slow_um - l.reach_um) * dir > 0.0 {
-                l.slow_um
-            } else {
-                l.reach_um
+            match (l.slow_um, l.reach_um) {
+                (Some(slow), Some(reach)) if (slow - reach) * dir > 0.0 => Some(slow),
+                (_, reach) => reach,
             }
         };
-        let r = Record {
-            version: RECORD_VERSION,
-            table_fingerprint: self.table.fingerprint,
-            stable_um: PerState::from_array([
-                self.stable_um(State::Down),
-                self.stable_um(State::Center),
-                self.stable_um(State::Up),
-            ]),
-            stiffness_un_per_um: PerState::from_array(self.stiffness),
-            threshold_un: PerLeg::from_array([
-                leg(0).threshold_un,
-                leg(1).threshold_un,
-                leg(2).threshold_un,
-                leg(3).threshold_un,
-            ]),
-            point_of_no_return_um: PerLeg::from_array([pnr(0), pnr(1), pnr(2), pnr(3)]),
-            // `as` saturates.
-            duration_us: now_us.saturating_sub(started).min(u64::from(u32::MAX)) as u32,
-            pulses: self.pulses,
+        // Every figure is measured by now (`plan` finishes only then); one that is not
+        // makes no record, as one out of order does not.
+        let every =
+            |v: [Option<f32>; 4]| -> Option<[f32; 4]> { Some([v[0]?, v[1]?, v[2]?, v[3]?]) };
+        let [k_down, k_center, k_up] = self.stiffness;
+        let measured = (
+            k_down.zip(k_center).zip(k_up),
+            every([0, 1, 2, 3].map(|i| leg(i).threshold_un)),
+            every([0, 1, 2, 3].map(pnr)),
+        );
+        let record = match measured {
+            (Some(((kd, kc), ku)), Some(thresholds), Some(pnrs)) => Some(Record {
+                version: RECORD_VERSION,
+                table_fingerprint: self.table.fingerprint,
+                stable_um: PerState::from_array([
+                    self.stable_um(State::Down),
+                    self.stable_um(State::Center),
+                    self.stable_um(State::Up),
+                ]),
+                stiffness_un_per_um: PerState::from_array([kd, kc, ku]),
+                threshold_un: PerLeg::from_array(thresholds),
+                point_of_no_return_um: PerLeg::from_array(pnrs),
+                // `as` saturates.
+                duration_us: now_us.saturating_sub(started).min(u64::from(u32::MAX)) as u32,
+                pulses: self.pulses,
+            }),
+            _ => None,
         };
         self.action = Action::Done;
         self.force_un = 0.0;
-        self.result = Some(if r.is_valid() {
-            Ok(r)
-        } else {
-            Err(CommissionError::NotTristable {
+        self.result = Some(match record {
+            Some(r) if r.is_valid() => Ok(r),
+            _ => Err(CommissionError::NotTristable {
                 from: State::Center,
                 to: State::Center,
-            })
+            }),
         });
     }
+}
+
+/// After a trial pulse's release, while the shuttle moves on towards the target (short of
+/// its stable point): where its speed, centred over its two neighbours, was lowest.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Slow {
+    /// While watching: +1 or -1 towards the target, and the target's stable point (as
+    /// known), um. The watch ends when the shuttle turns or reaches it; what it found
+    /// stays until the next trial pulse's release.
+    watch: Option<(f32, f32)>,
+    /// The slowest reading so far.
+    slowest: Option<Slowest>,
+    /// The last reading watched and its centred speed (um, um/us).
+    prev: Option<(f32, f32)>,
+}
+
+impl Slow {
+    const NONE: Slow = Slow {
+        watch: None,
+        slowest: None,
+        prev: None,
+    };
+}
+
+/// The slowest reading of a watch: where, its centred speed, and its neighbours' (um,
+/// um/us; the right one comes with the next reading).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Slowest {
+    x_um: f32,
+    speed: f32,
+    left: Option<(f32, f32)>,
+    right: Option<(f32, f32)>,
 }
 
 #[cfg(test)]
