@@ -347,7 +347,9 @@ impl Controller {
         else {
             return None; // only called while dwelling
         };
-        let d = match dwell {
+        // The readings' time since the dwell began (0 when it begins at this one), and how
+        // the shuttle rests when that is the whole dwell.
+        let (elapsed_us, d) = match dwell {
             Some(d) => {
                 let all = Spread {
                     min_um: min_num(d.all.min_um, x),
@@ -359,9 +361,11 @@ impl Controller {
                         all: Spread::at(x),
                         late: None,
                     };
+                    (0, &*d)
                 } else {
                     d.all = all;
-                    if reading.at_us.saturating_sub(d.since_us) >= half_dwell_us {
+                    let elapsed_us = reading.at_us.saturating_sub(d.since_us);
+                    if elapsed_us >= half_dwell_us {
                         d.late = Some(match d.late {
                             Some(l) => Spread {
                                 min_um: min_num(l.min_um, x),
@@ -370,22 +374,21 @@ impl Controller {
                             None => Spread::at(x),
                         });
                     }
+                    (elapsed_us, &*d)
                 }
-                *d
             }
-            None => {
-                let d = Dwell {
+            None => (
+                0,
+                &*dwell.insert(Dwell {
                     since_us: reading.at_us,
                     all: Spread::at(x),
                     late: None,
-                };
-                *dwell = Some(d);
-                d
-            }
+                }),
+            ),
         };
-        let still = reading.at_us.saturating_sub(d.since_us) >= dwell_us;
+        let still = (elapsed_us >= dwell_us).then(|| (d.rest_um(), d.all));
         let mut timed_out = now_us.saturating_sub(*since_us) >= settle_us;
-        if timed_out && !still && !*extended {
+        if timed_out && still.is_none() && !*extended {
             // Still ringing at the limit, but in the basin it should rest in (by what
             // the controller knows of the device; any basin when it only locates the
             // shuttle): a device less damped than its table rings down more slowly.
@@ -402,11 +405,8 @@ impl Controller {
                 timed_out = false;
             }
         }
-        if still {
-            Some(Rest::Still {
-                rest_um: d.rest_um(),
-                dwell: d.all,
-            })
+        if let Some((rest_um, dwell)) = still {
+            Some(Rest::Still { rest_um, dwell })
         } else if timed_out {
             Some(Rest::NotStill { x_um: x })
         } else {
@@ -654,7 +654,7 @@ impl Controller {
     /// Takes an accepted reading into the motion: the velocity from it and the one
     /// before, and the velocity foreseen over the coming period.
     fn accept(&mut self, r: Reading) {
-        let period_us = u64::from(self.cfg.period_us);
+        let period_us = self.cfg.period_us;
         let Some(m) = &mut self.motion else {
             self.motion = Some(Motion {
                 last: r,
@@ -672,16 +672,16 @@ impl Controller {
         }
         let dt = r.at_us - m.last.at_us;
         // The same rounding as `dt as f32`, without the software u64 conversion (tens of
-        // instructions on a 32-bit MCU) for the gaps that fit in 32 bits.
-        let dt_us = if dt <= u64::from(u32::MAX) {
-            dt as u32 as f32
-        } else {
-            super::wide_to_f32(dt)
+        // instructions on a 32-bit MCU) for the gaps that fit in 32 bits; and whether the
+        // gap is one period, compared in 32 bits.
+        let (dt_us, one_period) = match u32::try_from(dt) {
+            Ok(dt) => (dt as f32, dt == period_us),
+            Err(_) => (super::wide_to_f32(dt), false),
         };
         // Both positions are finite and plausible, `dt_us >= 1`: a finite velocity.
         let v = (r.x_um - m.last.x_um) / dt_us;
         let ahead = match m.velocity {
-            Some(prev) if dt == period_us => v + (v - prev.last_um_per_us),
+            Some(prev) if one_period => v + (v - prev.last_um_per_us),
             _ => v,
         };
         m.velocity = Some(Velocity {
