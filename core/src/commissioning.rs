@@ -1508,6 +1508,11 @@ impl<'t> Commissioner<'t> {
         if l.trials >= max_trials {
             return self.fail(CommissionError::NoConvergence { from, to });
         }
+        // The first pulse of a leg (and of a longer pulse length): a quarter of its
+        // static threshold, within the limit.
+        let opening = 0.25
+            * l.threshold_un
+                .map_or(limit, |t| math::min(math::abs(t), limit));
         let a = if l.hi_un.is_finite() {
             0.5 * (l.lo_un + l.hi_un)
         } else if l.lo_un >= limit {
@@ -1518,15 +1523,11 @@ impl<'t> Commissioner<'t> {
             }
             l.pulse_us = longer;
             l.lo_un = 0.0;
-            0.25 * l
-                .threshold_un
-                .map_or(limit, |t| math::min(math::abs(t), limit))
+            opening
         } else if l.lo_un > 0.0 {
             math::min(GROWTH * l.lo_un, limit)
         } else {
-            0.25 * l
-                .threshold_un
-                .map_or(limit, |t| math::min(math::abs(t), limit))
+            opening
         };
         l.trials += 1;
         let pulse_us = l.pulse_us;
@@ -1572,16 +1573,13 @@ impl<'t> Commissioner<'t> {
         };
         // Every figure is measured by now (`plan` finishes only then); one that is not
         // makes no record, as one out of order does not.
-        let every =
-            |v: [Option<f32>; 4]| -> Option<[f32; 4]> { Some([v[0]?, v[1]?, v[2]?, v[3]?]) };
-        let [k_down, k_center, k_up] = self.stiffness;
         let measured = (
-            k_down.zip(k_center).zip(k_up),
+            every(self.stiffness),
             every([0, 1, 2, 3].map(|i| leg(i).threshold_un)),
             every([0, 1, 2, 3].map(pnr)),
         );
         let record = match measured {
-            (Some(((kd, kc), ku)), Some(thresholds), Some(pnrs)) => Some(Record {
+            (Some(stiffness), Some(thresholds), Some(pnrs)) => Some(Record {
                 version: RECORD_VERSION,
                 table_fingerprint: self.table.fingerprint,
                 stable_um: PerState::from_array([
@@ -1589,7 +1587,7 @@ impl<'t> Commissioner<'t> {
                     self.stable_um(State::Center),
                     self.stable_um(State::Up),
                 ]),
-                stiffness_un_per_um: PerState::from_array([kd, kc, ku]),
+                stiffness_un_per_um: PerState::from_array(stiffness),
                 threshold_un: PerLeg::from_array(thresholds),
                 point_of_no_return_um: PerLeg::from_array(pnrs),
                 // `as` saturates.
@@ -1608,6 +1606,15 @@ impl<'t> Commissioner<'t> {
             }),
         });
     }
+}
+
+/// Every value, when none is missing.
+fn every<const N: usize>(v: [Option<f32>; N]) -> Option<[f32; N]> {
+    let mut out = [0.0; N];
+    for (o, x) in out.iter_mut().zip(v) {
+        *o = x?;
+    }
+    Some(out)
 }
 
 /// After a trial pulse's release, while the shuttle moves on towards the target (short of

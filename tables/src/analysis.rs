@@ -357,14 +357,9 @@ pub fn analyse_on_grid<M: ForceModel + ?Sized>(
     analyse_on_grid_by(device, range, step_um, |xs| device.loading_path(xs))
 }
 
-/// The step of [`analyse_on_grid`]'s search grid for a step asked.
 /// The step of the search grid that [`analyse_on_grid`] makes of `step_um` (at most
 /// [`MAX_STEP_UM`]; [`GRID_STEP_UM`] for one that is not a positive number).
 pub fn analysis_step(step_um: f64) -> f64 {
-    grid_step(step_um)
-}
-
-fn grid_step(step_um: f64) -> f64 {
     if step_um.is_finite() && step_um > 0.0 {
         step_um.min(MAX_STEP_UM)
     } else {
@@ -375,7 +370,7 @@ fn grid_step(step_um: f64) -> f64 {
 /// The displacements at which [`analyse_on_grid`] over `(lo, hi)` with `step_um` solves
 /// the loading path.
 pub fn analysis_grid((lo, hi): (f64, f64), step_um: f64) -> Vec<f64> {
-    search_grid(lo, hi, grid_step(step_um))
+    search_grid(lo, hi, analysis_step(step_um))
 }
 
 /// [`analyse_on_grid`], the loading path at the search grid solved by `loading` (which
@@ -387,7 +382,7 @@ pub fn analyse_on_grid_by<M: ForceModel + ?Sized>(
     step_um: f64,
     loading: impl FnOnce(&[f64]) -> Result<SolvedPath<M::Point>, SolveError>,
 ) -> Result<Analysis, SolveError> {
-    let step_um = grid_step(step_um);
+    let step_um = analysis_step(step_um);
     let xs = search_grid(lo, hi, step_um);
     let coarse = step_um > GRID_STEP_UM * 1.5;
     let loading = loading(&xs)?;

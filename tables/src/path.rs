@@ -271,11 +271,41 @@ pub(crate) fn walk<M: BranchModel + ?Sized>(
     start: &M::State,
     xs: &[f64],
 ) -> Walked<M::State> {
-    let w = SideWalk::solve(m, start, xs);
-    match w.failed {
+    let (states, snaps, failed) = walk_as_far(m, start, xs, None);
+    match failed {
         Some(e) => Err(e),
-        None => Ok((w.states, w.snaps)),
+        None => Ok((states, snaps)),
     }
+}
+
+/// A walk as far as it went: its states, its snaps, and where and why it failed.
+type AsFar<S> = (Vec<S>, Vec<PartSnap<S>>, Option<(f64, String)>);
+
+/// [`walk`], as far as it goes: the states up to the failure, the snaps, and the
+/// failure's part-frame x and reason. `marks`, when given, gets how many snaps came on
+/// the way to each state.
+fn walk_as_far<M: BranchModel + ?Sized>(
+    m: &M,
+    start: &M::State,
+    xs: &[f64],
+    mut marks: Option<&mut Vec<usize>>,
+) -> AsFar<M::State> {
+    let mut states = Vec::with_capacity(xs.len());
+    let mut snaps = Vec::new();
+    let mut cur = start.clone();
+    for &x in xs {
+        if M::x_of(&cur) != x {
+            match follow(m, &cur, x, Some(&mut snaps)) {
+                Ok(s) => cur = s,
+                Err(e) => return (states, snaps, Some(e)),
+            }
+        }
+        states.push(cur.clone());
+        if let Some(marks) = marks.as_deref_mut() {
+            marks.push(snaps.len());
+        }
+    }
+    (states, snaps, None)
 }
 
 /// A walk out from one state over points in the direction of travel, kept with what a
@@ -297,28 +327,15 @@ struct SideWalk<S> {
 
 impl<S: Clone> SideWalk<S> {
     fn solve<M: BranchModel<State = S> + ?Sized>(m: &M, start: &S, xs: &[f64]) -> SideWalk<S> {
-        let mut w = SideWalk {
+        let mut marks = Vec::with_capacity(xs.len());
+        let (states, snaps, failed) = walk_as_far(m, start, xs, Some(&mut marks));
+        SideWalk {
             xs: xs.to_vec(),
-            states: Vec::with_capacity(xs.len()),
-            snaps: Vec::new(),
-            marks: Vec::with_capacity(xs.len()),
-            failed: None,
-        };
-        let mut cur = start.clone();
-        for &x in xs {
-            if M::x_of(&cur) != x {
-                match follow(m, &cur, x, Some(&mut w.snaps)) {
-                    Ok(s) => cur = s,
-                    Err(e) => {
-                        w.failed = Some(e);
-                        break;
-                    }
-                }
-            }
-            w.states.push(cur.clone());
-            w.marks.push(w.snaps.len());
+            states,
+            snaps,
+            marks,
+            failed,
         }
-        w
     }
 
     /// The walk over `xs` (the same order of travel), when `xs` are this walk's first
@@ -356,45 +373,43 @@ fn sides(xs: &[f64]) -> [Vec<usize>; 2] {
     [order, pos]
 }
 
-/// A part's walks on both sides at `xs` assembled in the order of `xs`, with both sides'
-/// snaps in increasing x, or the first side's failure (the negative side is walked
-/// first).
-fn assemble<M: BranchModel + ?Sized>(
+/// A part's loading path at `xs` (any order), each side of rest walked by `side` (its
+/// index, 0 for the negative side, and its points in the order of travel): the negative
+/// side first, the positive one (0 itself there) only when the negative one did not
+/// fail. States come back in the order of `xs`; snaps of both sides in increasing x.
+/// `None` when `side` gives none.
+fn by_sides<M: BranchModel + ?Sized>(
     xs: &[f64],
-    sides: &[Vec<usize>; 2],
-    walks: [Walked<M::State>; 2],
-) -> Walked<M::State> {
+    mut side: impl FnMut(usize, &[f64]) -> Option<Walked<M::State>>,
+) -> Option<Walked<M::State>> {
+    let sides = sides(xs);
+    let points = |k: usize| -> Vec<f64> { sides[k].iter().map(|&i| xs[i]).collect() };
     let mut out: Vec<Option<M::State>> = vec![None; xs.len()];
     let mut snaps = Vec::new();
-    for (side, walked) in sides.iter().zip(walks) {
-        let (states, s) = walked?;
-        for (&i, st) in side.iter().zip(states) {
+    for (k, indices) in sides.iter().enumerate() {
+        let (states, s) = match side(k, &points(k))? {
+            Ok(w) => w,
+            Err(e) => return Some(Err(e)),
+        };
+        for (&i, st) in indices.iter().zip(states) {
             out[i] = Some(st);
         }
         snaps.extend(s);
     }
     snaps.sort_by(|a, b| M::x_of(&a.before).total_cmp(&M::x_of(&b.before)));
-    Ok((
+    Some(Ok((
         out.into_iter()
             .map(|s| s.expect("every index solved"))
             .collect(),
         snaps,
-    ))
+    )))
 }
 
 /// A part's loading path at `xs` (any order): out from rest on each side. States come back
 /// in the order of `xs`; snaps of both sides in increasing x.
 pub(crate) fn part_loading<M: BranchModel + ?Sized>(m: &M, xs: &[f64]) -> Walked<M::State> {
     let rest = m.rest_state().map_err(|r| (0.0, r))?;
-    let sides = sides(xs);
-    let sx = |k: usize| -> Vec<f64> { sides[k].iter().map(|&i| xs[i]).collect() };
-    // The positive side is walked only when the negative one did not fail.
-    let neg = walk(m, &rest, &sx(0));
-    let pos = match neg {
-        Ok(_) => walk(m, &rest, &sx(1)),
-        Err(_) => Ok((Vec::new(), Vec::new())),
-    };
-    assemble::<M>(xs, &sides, [neg, pos])
+    by_sides::<M>(xs, |_, points| Some(walk(m, &rest, points))).expect("every side walked")
 }
 
 /// A part's loading walks over a grid, kept so that the loading path at any grid that is
@@ -410,9 +425,11 @@ impl<S: Clone> PartWalks<S> {
     /// Both sides' walks at `xs` (any order), each as far as it goes.
     pub fn solve<M: BranchModel<State = S> + ?Sized>(m: &M, xs: &[f64]) -> PartWalks<S> {
         let walks = m.rest_state().map_err(|r| (0.0, r)).map(|rest| {
+            // Both sides, the positive one also where the negative one fails: a grid with
+            // fewer points on the negative side may not reach that failure.
             sides(xs).map(|side| {
-                let sx: Vec<f64> = side.iter().map(|&i| xs[i]).collect();
-                SideWalk::solve(m, &rest, &sx)
+                let points: Vec<f64> = side.iter().map(|&i| xs[i]).collect();
+                SideWalk::solve(m, &rest, &points)
             })
         });
         PartWalks { walks }
@@ -425,15 +442,7 @@ impl<S: Clone> PartWalks<S> {
             Ok(w) => w,
             Err(e) => return Some(Err(e.clone())),
         };
-        let sides = sides(xs);
-        let sx = |k: usize| -> Vec<f64> { sides[k].iter().map(|&i| xs[i]).collect() };
-        let neg = walks[0].first(&sx(0))?;
-        // As `part_loading`: the positive side only when the negative one did not fail.
-        let pos = match neg {
-            Ok(_) => walks[1].first(&sx(1))?,
-            Err(_) => Ok((Vec::new(), Vec::new())),
-        };
-        Some(assemble::<M>(xs, &sides, [neg, pos]))
+        by_sides::<M>(xs, |k, points| walks[k].first(points))
     }
 }
 

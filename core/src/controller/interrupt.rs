@@ -347,8 +347,8 @@ impl Controller {
         else {
             return None; // only called while dwelling
         };
-        // The readings' time since the dwell began (0 when it begins at this one), and how
-        // the shuttle rests when that is the whole dwell.
+        // The readings' time since the dwell began (0 when it begins at this one), and the
+        // dwell.
         let (elapsed_us, d) = match dwell {
             Some(d) => {
                 let all = Spread {
