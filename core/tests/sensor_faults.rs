@@ -122,3 +122,47 @@ fn after_a_sensor_fault_a_new_closed_loop_command_relocates() {
     let run = run_with(&mut ctrl, &mut plant, &mut now, State::Up, 20_000, perfect);
     assert_eq!(run.done, Some(Ok(State::Up)));
 }
+
+/// A caller whose clock restarts (without a new controller) gets the new readings taken:
+/// the old ones, from its old time, are forgotten, not kept as the newest. Here the
+/// shuttle rested in center at the old time and rests in up at the new one: the switch
+/// to up finds it there and ends without a force, in the idle step that sees the restart
+/// and in the switch's own.
+#[test]
+fn a_clock_that_goes_back_forgets_the_readings_of_its_old_time() {
+    for idle_steps_after_restart in [0, 1, 3] {
+        let mut ctrl = controller();
+        let limits = ctrl.config().limits;
+        let center = Plant::at(State::Center);
+        for i in 0..10 {
+            let now = 1_000_000 + i * PERIOD_US;
+            ctrl.step(now, perfect(&center, now));
+        }
+        let up = Plant::at(State::Up);
+        let mut now = 10;
+        for _ in 0..idle_steps_after_restart {
+            ctrl.step(now, perfect(&up, now));
+            now += PERIOD_US;
+        }
+        ctrl.command(State::Up, now).unwrap();
+        let mut done = None;
+        for _ in 0..5_000 {
+            let out = ctrl.step(now, perfect(&up, now));
+            check_force(out.force_un, &limits);
+            assert_eq!(
+                out.force_un, 0.0,
+                "a force at {now} us ({idle_steps_after_restart} idle steps after the restart)"
+            );
+            now += PERIOD_US;
+            if out.done.is_some() {
+                done = out.done;
+                break;
+            }
+        }
+        assert_eq!(
+            done,
+            Some(Ok(State::Up)),
+            "{idle_steps_after_restart} idle steps"
+        );
+    }
+}

@@ -36,24 +36,30 @@ impl Controller {
     /// the main loop, [`Controller::service`] completes ([`Controller::needs_service`]
     /// says whether there is any); [`Controller::step`] is both in one call.
     pub fn isr_step(&mut self, now_us: u64, inputs: Inputs) -> Outputs {
-        if let Some(m) = &self.motion {
-            if m.last.at_us > now_us {
-                // The caller's clock went back (restarted without a new controller): the
-                // readings kept are from its old time and say nothing now.
-                self.motion = None;
-            }
-        }
+        // The motion kept is forgotten when the caller's clock went back: by `accept` for
+        // an accepted reading (which it then starts from), else here.
         match self.activity {
             Activity::Idle(_) | Activity::Faulted(_) => {
-                if let Some(r) = inputs.position {
-                    if self.check_reading(r, now_us).is_ok() {
-                        self.accept(r);
-                    }
+                match inputs.position {
+                    Some(r) if self.check_reading(r, now_us).is_ok() => self.accept(r, now_us),
+                    _ => self.forget_if_clock_back(now_us),
                 }
                 IDLE_OUTPUTS
             }
-            Activity::Open { .. } => self.sample_open(now_us),
+            Activity::Open { .. } => {
+                self.forget_if_clock_back(now_us);
+                self.sample_open(now_us)
+            }
             Activity::Closed { .. } => self.sample_closed(now_us, inputs),
+        }
+    }
+
+    /// Forgets the motion when the caller's clock went back (restarted without a new
+    /// controller): the readings kept are from its old time and say nothing now.
+    #[inline(always)]
+    fn forget_if_clock_back(&mut self, now_us: u64) {
+        if self.motion.is_some_and(|m| m.last.at_us > now_us) {
+            self.motion = None;
         }
     }
 
@@ -70,6 +76,7 @@ impl Controller {
     #[cold]
     #[inline(never)]
     fn isr_fail(&mut self, fault: Fault, now_us: u64) -> Outputs {
+        self.forget_if_clock_back(now_us);
         self.log_notes();
         let _ = self.fail(fault, now_us);
         Outputs {
@@ -151,8 +158,9 @@ impl Controller {
                 return self.isr_fail(f, now_us);
             }
             // Accepted, the newest reading is at least as new as `r`: fresh, not stale.
-            self.accept(r);
+            self.accept(r, now_us);
         } else {
+            self.forget_if_clock_back(now_us);
             let fresh = self
                 .motion
                 .filter(|m| m.last.at_us >= started_us || self.age_ok(m.last.at_us, now_us));
@@ -526,18 +534,20 @@ impl Controller {
             return 0.0;
         }
         let e = &self.learned.equilibria;
-        let d = x - e.position_um(aim);
+        let aim_um = e.position_um(aim);
+        let d = x - aim_um;
         // Coming back in towards `aim`'s stable point, ringing down, from the barrier's
         // side: no brake (the pull-capped case is the falling-in one, below). Decided
         // before anything is looked up.
-        let outside = d * (e.position_um(aim) - e.center_um) > 0.0;
+        let outside = d * (aim_um - e.center_um) > 0.0;
         if d * v < 0.0 && !falling_in && !outside {
             return 0.0;
         }
         // The table's force at `x` on the curve the shuttle follows towards `aim` (the
         // return path's on the way in from an outer state of a design whose parts
         // snap); looked up once, for the turn and for the pull below.
-        let f = self.curve(aim).force_un(x);
+        // A point the table does not cover counts as no force.
+        let f = self.curve(aim).force_un(x).unwrap_or(0.0);
         // The most brake that cannot turn the shuttle within the coming period (with the
         // device's own force), when the mass is known.
         let mut no_turn = f32::INFINITY;
@@ -549,7 +559,6 @@ impl Controller {
             // restoring force grows from 0 to its peak within a period). By the table's
             // force `f` at `x` and its mass: the velocity now (the last is the mean over
             // the period before) and at the end of the coming period.
-            let f = f.unwrap_or(0.0);
             let v_now = last - 0.5 * f * turn.per_mass;
             let v_end = v_now - f * turn.per_mass;
             // In the center well, whether the shuttle has the energy to cross the
@@ -558,15 +567,19 @@ impl Controller {
             // between its peak and its zero). Near the barrier the force falls as the
             // shuttle climbs, and turns it later than the force here tells, or not at
             // all.
+            // (Only inside the center well: the work and the energy are worked out
+            // only there.)
             let inside = x > e.unstable_low_um && x < e.unstable_high_um;
-            let barrier = if last < 0.0 {
-                e.unstable_low_um
-            } else {
-                e.unstable_high_um
+            let may_cross = inside && {
+                let barrier = if last < 0.0 {
+                    e.unstable_low_um
+                } else {
+                    e.unstable_high_um
+                };
+                let work = 0.5 * math::abs(f * (barrier - x));
+                let kinetic = 0.5 * turn.mass_ng * v_now * v_now;
+                kinetic >= work
             };
-            let work = 0.5 * math::abs(f * (barrier - x));
-            let kinetic = 0.5 * turn.mass_ng * v_now * v_now;
-            let may_cross = inside && kinetic >= work;
             if v_end * last <= 0.0 {
                 // Turning within the period, unless it may cross the barrier all the
                 // same: no brake.
@@ -601,7 +614,7 @@ impl Controller {
             // Falling in towards `aim`: never more than a part of the pull of the
             // device there (as the table knows it), so that the brake cannot stop the
             // shuttle just past its point of no return and make it fall back.
-            let pull = f.map_or(0.0, math::abs);
+            let pull = math::abs(f);
             want = min_num(want, BRAKE_PULL_FRACTION * pull);
         }
         self.capped_brake(want, v, x)
@@ -651,9 +664,9 @@ impl Controller {
         now_us.saturating_sub(at_us) <= u64::from(self.cfg.stale_after_us)
     }
 
-    /// Takes an accepted reading into the motion: the velocity from it and the one
-    /// before, and the velocity foreseen over the coming period.
-    fn accept(&mut self, r: Reading) {
+    /// Takes an accepted reading (`r.at_us <= now_us`) into the motion: the velocity
+    /// from it and the one before, and the velocity foreseen over the coming period.
+    fn accept(&mut self, r: Reading, now_us: u64) {
         let period_us = self.cfg.period_us;
         let Some(m) = &mut self.motion else {
             self.motion = Some(Motion {
@@ -663,6 +676,14 @@ impl Controller {
             return;
         };
         if r.at_us <= m.last.at_us {
+            if m.last.at_us > now_us {
+                // The caller's clock went back: the motion starts afresh from `r`.
+                *m = Motion {
+                    last: r,
+                    velocity: None,
+                };
+                return;
+            }
             // Out of order: dropped; a second reading of the same instant replaces the
             // first (the velocity from the pair before stays).
             if r.at_us == m.last.at_us {

@@ -1024,14 +1024,18 @@ impl Controller {
         })
     }
 
+    /// `f` within the actuator's limits (NaN: 0). Two tests for a force within them.
     fn clamp(&self, f: f32) -> f32 {
-        if f.is_nan() {
-            return 0.0;
+        let (up, down) = (self.cfg.limits.max_up_un, -self.cfg.limits.max_down_un);
+        if f > up {
+            up
+        } else if f >= down {
+            f
+        } else if f < down {
+            down
+        } else {
+            0.0 // NaN
         }
-        min_num(
-            max_num(f, -self.cfg.limits.max_down_un),
-            self.cfg.limits.max_up_un,
-        )
     }
 
     fn log(&mut self, e: Event) {
