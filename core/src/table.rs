@@ -117,6 +117,9 @@ impl ForceTable {
         let i = u as usize;
         match self.coeffs.get(i) {
             Some(c) => Ok(horner(c, u - i as f32)),
+            // Beyond the last node's slack (a shuttle past the table's range: not rare
+            // while it rings in an outer well) answered here, with `locate_last`'s test.
+            None if !(u <= self.coeffs.len() as f32 + 1e-3) => Err(TableError::AboveRange),
             None => self.force_at_last(u),
         }
     }
