@@ -972,3 +972,158 @@ fn stretch_of(tps: Vec<fold::TracedPoint>) -> Stretch {
         stable,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fold::Eval;
+
+    /// A part with one unknown and the cusp's energy, E = u^4/4 - u^2/2 - x u: at rest in
+    /// its left minimum (u = -1 at x = 0), it snaps to the right one at the fold
+    /// x = +0.3849 and never going down; its states do not exist beyond `reach`.
+    struct Toy {
+        reach: (f64, f64),
+    }
+
+    #[derive(Debug, Clone, PartialEq)]
+    struct ToyState {
+        u: f64,
+        x: f64,
+    }
+
+    impl Equilibria for Toy {
+        fn dim(&self) -> usize {
+            1
+        }
+        fn eval(&self, u: &[f64], x: f64) -> Eval {
+            let u = u[0];
+            Eval {
+                e: self.energy_at(&[u], x),
+                g: vec![u * u * u - u - x],
+                k: vec![3.0 * u * u - 1.0],
+                kx: vec![-1.0],
+            }
+        }
+        fn energy_at(&self, u: &[f64], x: f64) -> f64 {
+            let u = u[0];
+            0.25 * u.powi(4) - 0.5 * u * u - x * u
+        }
+        fn weights(&self) -> Vec<f64> {
+            vec![1.0]
+        }
+        fn gradient_tol(&self, _: &[f64], _: f64, _: &Eval) -> f64 {
+            1e-13
+        }
+    }
+
+    impl BranchModel for Toy {
+        type State = ToyState;
+        fn rest_state(&self) -> Result<ToyState, String> {
+            Ok(ToyState { u: -1.0, x: 0.0 })
+        }
+        fn x_of(s: &ToyState) -> f64 {
+            s.x
+        }
+        fn unknowns(s: &ToyState) -> Vec<f64> {
+            vec![s.u]
+        }
+        /// Newton from the state before, if it stays on a branch of minima (else the
+        /// continuation in `follow` takes over, or the point is beyond reach).
+        fn march_fast(&self, from: &ToyState, x: f64) -> Result<ToyState, Stop<ToyState>> {
+            let stop = |reason: &str| Stop {
+                last: from.clone(),
+                reason: reason.into(),
+            };
+            if x < self.reach.0 || x > self.reach.1 {
+                return Err(stop("beyond the toy's reach"));
+            }
+            let mut u = from.u;
+            for _ in 0..50 {
+                let k = 3.0 * u * u - 1.0;
+                if k <= 0.1 {
+                    return Err(stop("near a fold"));
+                }
+                let step = (u * u * u - u - x) / k;
+                u -= step;
+                if step.abs() < 1e-15 {
+                    break;
+                }
+            }
+            // The same branch: no crossing of the fold's u = -1/sqrt 3.
+            if (u + 0.57735).signum() != (from.u + 0.57735).signum() {
+                return Err(stop("left its branch"));
+            }
+            Ok(ToyState { u, x })
+        }
+        fn state_at(&self, u: &[f64], x: f64) -> Result<ToyState, String> {
+            if x < self.reach.0 || x > self.reach.1 {
+                return Err(format!("no state at x = {x:+.6} um"));
+            }
+            Ok(ToyState { u: u[0], x })
+        }
+        fn force_un(s: &ToyState) -> f64 {
+            -s.u
+        }
+        fn stiffness_un_per_um(s: &ToyState) -> f64 {
+            3.0 * s.u * s.u - 1.0
+        }
+        fn energy_pj(s: &ToyState) -> f64 {
+            Toy { reach: (0.0, 0.0) }.energy_at(&[s.u], s.x)
+        }
+    }
+
+    /// Grid points k / 16 for k in lo..=hi: a narrower grid is a wider one's first
+    /// points on each side of rest, bit for bit.
+    fn grid(lo: i32, hi: i32) -> Vec<f64> {
+        (lo..=hi).map(|k| f64::from(k) / 16.0).collect()
+    }
+
+    /// A walk's states and snaps as (x, u) pairs, or its failure.
+    type Plain = Result<(Vec<(f64, f64)>, Vec<(f64, f64, f64)>), (f64, String)>;
+
+    fn plain(w: Walked<ToyState>) -> Plain {
+        w.map(|(states, snaps)| {
+            (
+                states.iter().map(|s| (s.x, s.u)).collect(),
+                snaps
+                    .iter()
+                    .map(|s| (s.before.x, s.before.u, s.after.u))
+                    .collect(),
+            )
+        })
+    }
+
+    #[test]
+    fn a_wide_walk_that_fails_gives_each_first_points_walk_its_own_answer() {
+        // Out of reach above +0.7 and below -0.9: the wide walk fails on both sides.
+        let toy = Toy { reach: (-0.9, 0.7) };
+        let walks = PartWalks::solve(&toy, &grid(-16, 16));
+        let cases = [
+            // (grid, snaps, fails at)
+            ((-14, 8), 1, None),          // within reach, past the fold at +0.385
+            ((-8, 4), 0, None),           // short of the fold
+            ((-14, 16), 1, Some(0.75)),   // beyond reach above, not below
+            ((-16, 4), 0, Some(-0.9375)), // beyond reach below
+            ((-16, 16), 0, Some(-0.9375)), // both: the negative side's, walked first
+        ];
+        for ((lo, hi), snaps, fails_at) in cases {
+            let xs = grid(lo, hi);
+            let alone = plain(part_loading(&toy, &xs));
+            let taken = walks
+                .loading::<Toy>(&xs)
+                .unwrap_or_else(|| panic!("({lo}, {hi}) / 16: not taken from the wide walk"));
+            assert_eq!(plain(taken), alone, "({lo}, {hi}) / 16");
+            match (&alone, fails_at) {
+                (Ok((states, s)), None) => {
+                    assert_eq!(states.len(), xs.len(), "({lo}, {hi}) / 16");
+                    assert_eq!(s.len(), snaps, "({lo}, {hi}) / 16: snaps");
+                }
+                (Err((x, _)), Some(at)) => assert_eq!(*x, at, "({lo}, {hi}) / 16: fails at"),
+                (got, want) => panic!("({lo}, {hi}) / 16: {got:?}, expected a failure at {want:?}"),
+            }
+        }
+        // A grid that is not the first points (another step): not taken.
+        let xs: Vec<f64> = (-8..=8).map(|k| f64::from(k) / 10.0).collect();
+        assert!(walks.loading::<Toy>(&xs).is_none());
+    }
+}
