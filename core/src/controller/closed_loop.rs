@@ -153,6 +153,9 @@ impl Controller {
 
     /// [`Controller::start_next_step`], as a retry after `retry` (logged when the leg
     /// starts, with the force planned now).
+    // Out of line: called from several places, none on the interrupt path; a call costs
+    // the service a few instructions and saves the flash of a copy at each (docs/firmware.md).
+    #[inline(never)]
     fn retry_next_step(&mut self, mut job: Job, retry: Option<Fault>, now_us: u64) -> Done {
         let Some(from) = job.known else {
             return self.settle_anew(job, now_us);
@@ -360,6 +363,9 @@ impl Controller {
         self.cfg.max_tries.saturating_mul(TOTAL_TRIES_FACTOR)
     }
 
+    // Out of line: called from several places, none on the interrupt path; a call costs
+    // the service a few instructions and saves the flash of a copy at each (docs/firmware.md).
+    #[inline(never)]
     fn exhausted(&mut self, job: Job, found: State, now_us: u64) -> Done {
         let fault = Fault::TriesExhausted {
             target: job.aim_state(),

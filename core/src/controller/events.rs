@@ -249,6 +249,9 @@ impl EventLog {
     }
 
     /// Appends `e`, dropping (and counting) the oldest entry when full.
+    // Out of line: called from several places, none on the interrupt path; a call costs
+    // the service a few instructions and saves the flash of a copy at each (docs/firmware.md).
+    #[inline(never)]
     pub(super) fn push(&mut self, e: Event) {
         if self.events.is_full() {
             self.events.pop_front();

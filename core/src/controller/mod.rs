@@ -799,6 +799,9 @@ impl Controller {
     /// make ([`DeviceTable::open_loop_verdict`]). A main-loop call (it plans).
     ///
     /// [`reset`]: Controller::reset
+    // Out of line: called from several places, none on the interrupt path; a call costs
+    // the service a few instructions and saves the flash of a copy at each (docs/firmware.md).
+    #[inline(never)]
     pub fn command(&mut self, target: State, now_us: u64) -> Result<(), CommandError> {
         let known = match self.activity {
             Activity::Open { .. } | Activity::Closed { .. } => return Err(CommandError::Busy),
@@ -958,6 +961,9 @@ impl Controller {
     /// The usable forces of `from -> to`, or `None` when the configuration cannot make it
     /// (worked out when a leg is planned, in the service: not kept, to keep the
     /// controller small).
+    // Out of line: called from several places, none on the interrupt path; a call costs
+    // the service a few instructions and saves the flash of a copy at each (docs/firmware.md).
+    #[inline(never)]
     fn range(&self, from: State, to: State) -> Option<ForceRange> {
         config::range(
             self.table,
@@ -1086,6 +1092,9 @@ impl Controller {
     }
 
     /// Ends the switch in `fault`, logged now.
+    // Out of line: called from several places, none on the interrupt path; a call costs
+    // the service a few instructions and saves the flash of a copy at each (docs/firmware.md).
+    #[inline(never)]
     pub(super) fn fail(&mut self, fault: Fault, now_us: u64) -> Option<Result<State, Fault>> {
         self.log(Event::Fault {
             fault,
