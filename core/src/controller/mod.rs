@@ -920,6 +920,9 @@ impl Controller {
     /// nothing but the few events it logs. Calling it with nothing to do is cheap.
     ///
     /// `now_us` is the caller's clock: an open-loop leg planned here holds from it.
+    // Out of line: the main loop's call, once a leg; inlined into a caller's loop it is
+    // copied by the optimizer (600 bytes more in the footprint image, docs/firmware.md).
+    #[inline(never)]
     pub fn service(&mut self, now_us: u64) -> Option<Result<State, Fault>> {
         self.log_notes();
         match self.activity {
