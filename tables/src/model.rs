@@ -577,31 +577,9 @@ impl HalfPart for Part {
     }
 }
 
-/// A converged point of a continuation: where it is and where it heads.
-#[derive(Debug, Clone, Copy)]
-struct Cursor {
-    x: f64,
-    theta: [f64; 2],
-    dtheta_dx: [f64; 2],
-    d2theta_dx2: [f64; 2],
-    state: Option<PartState>,
-}
-
-impl Cursor {
-    fn from_state(x: f64, s: &PartState) -> Cursor {
-        Cursor {
-            x,
-            theta: s.theta,
-            dtheta_dx: s.dtheta_dx,
-            d2theta_dx2: s.d2theta_dx2,
-            state: Some(*s),
-        }
-    }
-}
-
 /// How far the angle change of a step lies from what the tangents at its two ends
 /// predict, rad.
-fn branch_mismatch(cur: &Cursor, s: &PartState, dx: f64) -> f64 {
+fn branch_mismatch(cur: &PartState, s: &PartState, dx: f64) -> f64 {
     let m = |i: usize| {
         (s.theta[i] - cur.theta[i] - 0.5 * (cur.dtheta_dx[i] + s.dtheta_dx[i]) * dx).abs()
     };
@@ -612,17 +590,19 @@ fn branch_mismatch(cur: &Cursor, s: &PartState, dx: f64) -> f64 {
 /// over (near a fold the branch turns and Newton at fixed x cannot follow it).
 const FAST_MIN_STEP_UM: f64 = 1e-3;
 
-/// Advances a converged cursor to `x`, in sub-steps of at most [`MAX_STEP_UM`] with a
-/// second-order predictor, halving a step where Newton fails or the angles jump; stops
-/// (the cursor at the last converged point) when the step gets below [`FAST_MIN_STEP_UM`].
-fn march(part: &Part, cur: &mut Cursor, x: f64) -> Result<PartState, String> {
-    if cur.x == x {
+/// Advances a converged state `cur` (where the continuation is and, by its tangent and
+/// the tangent's change, where it heads) to `x`, in sub-steps of at most [`MAX_STEP_UM`]
+/// with a second-order predictor, halving a step where Newton fails or the angles jump;
+/// stops (`cur` at the last converged point) when the step gets below
+/// [`FAST_MIN_STEP_UM`].
+fn march(part: &Part, cur: &mut PartState, x: f64) -> Result<PartState, String> {
+    if cur.x_um == x {
         let s = part.relax(cur.theta, x)?;
-        *cur = Cursor::from_state(x, &s);
+        *cur = s;
         return Ok(s);
     }
-    halving_walk(cur.x, x, MAX_STEP_UM, FAST_MIN_STEP_UM, |target| {
-        let dx = target - cur.x;
+    halving_walk(cur.x_um, x, MAX_STEP_UM, FAST_MIN_STEP_UM, |target| {
+        let dx = target - cur.x_um;
         // Second order: the tangent, and its change over the step that reached `cur`.
         let guess: [f64; 2] = std::array::from_fn(|i| {
             cur.theta[i] + (cur.dtheta_dx[i] + 0.5 * cur.d2theta_dx2[i] * dx) * dx
@@ -634,7 +614,7 @@ fn march(part: &Part, cur: &mut Cursor, x: f64) -> Result<PartState, String> {
             // snapping) keeps it however small the step, and is refused.
             Ok(mut s) if branch_mismatch(cur, &s, dx) < BRANCH_TOL_RAD => {
                 s.d2theta_dx2 = std::array::from_fn(|i| (s.dtheta_dx[i] - cur.dtheta_dx[i]) / dx);
-                *cur = Cursor::from_state(target, &s);
+                *cur = s;
                 Ok(s)
             }
             Ok(s) => Err(StepRefused::Jump(
@@ -685,11 +665,8 @@ impl BranchModel for Part {
         s.theta.to_vec()
     }
     fn march_fast(&self, from: &PartState, x: f64) -> Result<PartState, Stop<PartState>> {
-        let mut cur = Cursor::from_state(from.x_um, from);
-        march(self, &mut cur, x).map_err(|reason| Stop {
-            last: cur.state.unwrap_or(*from),
-            reason,
-        })
+        let mut cur = *from;
+        march(self, &mut cur, x).map_err(|reason| Stop { last: cur, reason })
     }
     fn state_at(&self, u: &[f64], x: f64) -> Result<PartState, String> {
         let th = [u[0], u[1]];
