@@ -675,13 +675,19 @@ fn locate<S: Equilibria + ?Sized>(sys: &S, z: &Pt, t: &[f64], ds: f64, stable: b
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// A cusp catastrophe: E = u^4/4 - u^2/2 - x u, two minima for |x| < 2/(3 sqrt 3),
-    /// folds at x = +/-0.3849.
-    struct Cusp;
-    impl Equilibria for Cusp {
+    /// folds at x = +/-0.3849: the energy of every [`CuspLike`] test system.
+    pub(crate) trait CuspLike {
+        /// Its own arclength step budget, if not the default.
+        fn step_budget(&self) -> Option<usize> {
+            None
+        }
+    }
+
+    impl<T: CuspLike> Equilibria for T {
         fn dim(&self) -> usize {
             1
         }
@@ -704,7 +710,15 @@ mod tests {
         fn gradient_tol(&self, _: &[f64], _: f64, _: &Eval) -> f64 {
             1e-13
         }
+        fn arc_step_budget(&self, dx: f64) -> usize {
+            self.step_budget()
+                .unwrap_or_else(|| arc_step_budget(MAX_ARC_STEPS, dx))
+        }
     }
+
+    /// The cusp itself.
+    pub(crate) struct Cusp;
+    impl CuspLike for Cusp {}
 
     #[test]
     fn a_fold_is_located_and_the_part_falls_to_the_other_minimum() {
@@ -738,24 +752,9 @@ mod tests {
 
     /// The cusp with a step budget of its own.
     struct Budgeted(usize);
-    impl Equilibria for Budgeted {
-        fn dim(&self) -> usize {
-            1
-        }
-        fn eval(&self, u: &[f64], x: f64) -> Eval {
-            Cusp.eval(u, x)
-        }
-        fn energy_at(&self, u: &[f64], x: f64) -> f64 {
-            Cusp.energy_at(u, x)
-        }
-        fn weights(&self) -> Vec<f64> {
-            vec![1.0]
-        }
-        fn gradient_tol(&self, u: &[f64], x: f64, e: &Eval) -> f64 {
-            Cusp.gradient_tol(u, x, e)
-        }
-        fn arc_step_budget(&self, _: f64) -> usize {
-            self.0
+    impl CuspLike for Budgeted {
+        fn step_budget(&self) -> Option<usize> {
+            Some(self.0)
         }
     }
 

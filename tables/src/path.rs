@@ -976,7 +976,7 @@ fn stretch_of(tps: Vec<fold::TracedPoint>) -> Stretch {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fold::Eval;
+    use crate::fold::tests::{Cusp, CuspLike};
 
     /// A part with one unknown and the cusp's energy, E = u^4/4 - u^2/2 - x u: at rest in
     /// its left minimum (u = -1 at x = 0), it snaps to the right one at the fold
@@ -991,30 +991,8 @@ mod tests {
         x: f64,
     }
 
-    impl Equilibria for Toy {
-        fn dim(&self) -> usize {
-            1
-        }
-        fn eval(&self, u: &[f64], x: f64) -> Eval {
-            let u = u[0];
-            Eval {
-                e: self.energy_at(&[u], x),
-                g: vec![u * u * u - u - x],
-                k: vec![3.0 * u * u - 1.0],
-                kx: vec![-1.0],
-            }
-        }
-        fn energy_at(&self, u: &[f64], x: f64) -> f64 {
-            let u = u[0];
-            0.25 * u.powi(4) - 0.5 * u * u - x * u
-        }
-        fn weights(&self) -> Vec<f64> {
-            vec![1.0]
-        }
-        fn gradient_tol(&self, _: &[f64], _: f64, _: &Eval) -> f64 {
-            1e-13
-        }
-    }
+    /// The cusp's energy.
+    impl CuspLike for Toy {}
 
     impl BranchModel for Toy {
         type State = ToyState;
@@ -1068,7 +1046,7 @@ mod tests {
             3.0 * s.u * s.u - 1.0
         }
         fn energy_pj(s: &ToyState) -> f64 {
-            Toy { reach: (0.0, 0.0) }.energy_at(&[s.u], s.x)
+            Cusp.energy_at(&[s.u], s.x)
         }
     }
 
