@@ -65,6 +65,9 @@ impl Controller {
 
     /// Leaves `n` for the service to log (counted as dropped if there were no room,
     /// which the phases leave no way to).
+    // Out of line: a few samples a leg leave a note, and a copy of the notes' push at
+    // each of the five places that leave one costs more flash than the call costs them.
+    #[inline(never)]
     fn note(&mut self, n: Note) {
         if self.notes.push_back(n).is_err() {
             self.log.dropped = self.log.dropped.saturating_add(1);

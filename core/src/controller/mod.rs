@@ -1052,6 +1052,8 @@ impl Controller {
     }
 
     /// Logs what the interrupt step saw, oldest first.
+    // Out of line: called from seven places (the service, the event accessors, a fault).
+    #[inline(never)]
     pub(super) fn log_notes(&mut self) {
         while let Some(n) = self.notes.pop_front() {
             match n {
