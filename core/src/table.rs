@@ -77,15 +77,23 @@ impl ForceTable {
         }
     }
 
+    /// Whether `u` (in intervals from the first node) lies above the range: beyond the
+    /// last node by more than a thousandth of an interval, the slack that absorbs the
+    /// rounding of `x_max_um()` (NaN too).
+    #[inline(always)]
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(u <= ..)` is meant: true for NaN
+    fn above_range(&self, u: f32) -> bool {
+        !(u <= self.coeffs.len() as f32 + 1e-3)
+    }
+
     /// `u` (in intervals from the first node) at or past the last node: the last node
-    /// belongs to the last interval, and a thousandth of an interval of slack absorbs the
-    /// rounding of `x_max_um()`; beyond that, above the range. Out of line: the hot path
-    /// is the one above.
+    /// belongs to the last interval, within [`ForceTable::above_range`]'s slack; beyond
+    /// that, above the range. Out of line: the hot path is the one above.
     #[cold]
     #[inline(never)]
     fn locate_last(&self, u: f32) -> Result<(&[f32; 4], f32, usize)> {
         let n = self.coeffs.len();
-        if n > 0 && u <= n as f32 + 1e-3 {
+        if n > 0 && !self.above_range(u) {
             let i = n - 1;
             if let Some(c) = self.coeffs.get(i) {
                 return Ok((c, u - i as f32, i));
@@ -117,9 +125,9 @@ impl ForceTable {
         let i = u as usize;
         match self.coeffs.get(i) {
             Some(c) => Ok(horner(c, u - i as f32)),
-            // Beyond the last node's slack (a shuttle past the table's range: not rare
-            // while it rings in an outer well) answered here, with `locate_last`'s test.
-            None if !(u <= self.coeffs.len() as f32 + 1e-3) => Err(TableError::AboveRange),
+            // Above the range (a shuttle past the table: not rare while it rings in an
+            // outer well) answered here; only the last node's case goes out of line.
+            None if self.above_range(u) => Err(TableError::AboveRange),
             None => self.force_at_last(u),
         }
     }

@@ -980,7 +980,8 @@ mod tests {
 
     /// A part with one unknown and the cusp's energy, E = u^4/4 - u^2/2 - x u: at rest in
     /// its left minimum (u = -1 at x = 0), it snaps to the right one at the fold
-    /// x = +0.3849 and never going down; its states do not exist beyond `reach`.
+    /// x = +0.3849 on its way up and never on its way down; it has no states beyond
+    /// `reach`.
     struct Toy {
         reach: (f64, f64),
     }
@@ -1028,7 +1029,8 @@ mod tests {
                 }
             }
             // The same branch: no crossing of the fold's u = -1/sqrt 3.
-            if (u + 0.57735).signum() != (from.u + 0.57735).signum() {
+            let fold_u = -3f64.sqrt().recip();
+            if (u - fold_u).signum() != (from.u - fold_u).signum() {
                 return Err(stop("left its branch"));
             }
             Ok(ToyState { u, x })

@@ -153,8 +153,7 @@ impl Controller {
 
     /// [`Controller::start_next_step`], as a retry after `retry` (logged when the leg
     /// starts, with the force planned now).
-    // Out of line: called from several places, none on the interrupt path; a call costs
-    // the service a few instructions and saves the flash of a copy at each (docs/firmware.md).
+    // Out of line (see "Code size" in the module docs): three callers.
     #[inline(never)]
     fn retry_next_step(&mut self, mut job: Job, retry: Option<Fault>, now_us: u64) -> Done {
         let Some(from) = job.known else {
@@ -363,8 +362,7 @@ impl Controller {
         self.cfg.max_tries.saturating_mul(TOTAL_TRIES_FACTOR)
     }
 
-    // Out of line: called from several places, none on the interrupt path; a call costs
-    // the service a few instructions and saves the flash of a copy at each (docs/firmware.md).
+    // Out of line (see "Code size" in the module docs): three callers.
     #[inline(never)]
     fn exhausted(&mut self, job: Job, found: State, now_us: u64) -> Done {
         let fault = Fault::TriesExhausted {

@@ -249,8 +249,8 @@ impl EventLog {
     }
 
     /// Appends `e`, dropping (and counting) the oldest entry when full.
-    // Out of line: called from several places, none on the interrupt path; a call costs
-    // the service a few instructions and saves the flash of a copy at each (docs/firmware.md).
+    // Out of line (see "Code size" in the controller's module docs): `Controller::log`
+    // puts it at every event's call site.
     #[inline(never)]
     pub(super) fn push(&mut self, e: Event) {
         if self.events.is_full() {

@@ -36,8 +36,10 @@ impl Controller {
     /// the main loop, [`Controller::service`] completes ([`Controller::needs_service`]
     /// says whether there is any); [`Controller::step`] is both in one call.
     pub fn isr_step(&mut self, now_us: u64, inputs: Inputs) -> Outputs {
-        // The motion kept is forgotten when the caller's clock went back: by `accept` for
-        // an accepted reading (which it then starts from), else here.
+        // A motion from before the caller's clock went back is forgotten at every sample:
+        // `accept` starts afresh from an accepted reading, and each path that accepts
+        // none calls `forget_if_clock_back` (here, in `sample_closed` and `isr_fail`).
+        // Tested once per sample at its entry instead, it cost 10 instructions more.
         match self.activity {
             Activity::Idle(_) | Activity::Faulted(_) => {
                 match inputs.position {
@@ -65,8 +67,8 @@ impl Controller {
 
     /// Leaves `n` for the service to log (counted as dropped if there were no room,
     /// which the phases leave no way to).
-    // Out of line: a few samples a leg leave a note, and a copy of the notes' push at
-    // each of the five places that leave one costs more flash than the call costs them.
+    // Out of line (see "Code size" in the module docs): five callers, each a sample or
+    // two a leg, which a call costs less than a copy of the push costs flash.
     #[inline(never)]
     fn note(&mut self, n: Note) {
         if self.notes.push_back(n).is_err() {

@@ -80,6 +80,15 @@
 //!
 //! Events go into a fixed-capacity log of [`EVENT_CAPACITY`] entries; when it is full
 //! the oldest entry is dropped and counted ([`Controller::events_dropped`]).
+//!
+//! # Code size
+//!
+//! The service's functions that the optimizer would copy into each of their callers (or
+//! into a caller's loop) are kept out of line (`#[inline(never)]`): the service runs once
+//! a leg, so a call costs it a few instructions where a copy costs flash. Each was
+//! measured alone with the firmware's footprint image (docs/firmware.md); those that
+//! grew it are left to the optimizer (`Controller::new` and the configuration's checks,
+//! which fold against a table it can see).
 
 pub mod closed_loop;
 mod config;
@@ -799,8 +808,7 @@ impl Controller {
     /// make ([`DeviceTable::open_loop_verdict`]). A main-loop call (it plans).
     ///
     /// [`reset`]: Controller::reset
-    // Out of line: called from several places, none on the interrupt path; a call costs
-    // the service a few instructions and saves the flash of a copy at each (docs/firmware.md).
+    // Out of line (see "Code size" in the module docs): the optimizer copied it into a caller's loop.
     #[inline(never)]
     pub fn command(&mut self, target: State, now_us: u64) -> Result<(), CommandError> {
         let known = match self.activity {
@@ -920,8 +928,7 @@ impl Controller {
     /// nothing but the few events it logs. Calling it with nothing to do is cheap.
     ///
     /// `now_us` is the caller's clock: an open-loop leg planned here holds from it.
-    // Out of line: the main loop's call, once a leg; inlined into a caller's loop it is
-    // copied by the optimizer (600 bytes more in the footprint image, docs/firmware.md).
+    // Out of line (see "Code size" in the module docs): the main loop's call, which the optimizer copied into a caller's loop.
     #[inline(never)]
     pub fn service(&mut self, now_us: u64) -> Option<Result<State, Fault>> {
         self.log_notes();
@@ -964,8 +971,7 @@ impl Controller {
     /// The usable forces of `from -> to`, or `None` when the configuration cannot make it
     /// (worked out when a leg is planned, in the service: not kept, to keep the
     /// controller small).
-    // Out of line: called from several places, none on the interrupt path; a call costs
-    // the service a few instructions and saves the flash of a copy at each (docs/firmware.md).
+    // Out of line (see "Code size" in the module docs): three callers.
     #[inline(never)]
     fn range(&self, from: State, to: State) -> Option<ForceRange> {
         config::range(
@@ -1052,7 +1058,7 @@ impl Controller {
     }
 
     /// Logs what the interrupt step saw, oldest first.
-    // Out of line: called from seven places (the service, the event accessors, a fault).
+    // Out of line (see "Code size" in the module docs): seven callers: the service, the event accessors, a fault.
     #[inline(never)]
     pub(super) fn log_notes(&mut self) {
         while let Some(n) = self.notes.pop_front() {
@@ -1097,8 +1103,7 @@ impl Controller {
     }
 
     /// Ends the switch in `fault`, logged now.
-    // Out of line: called from several places, none on the interrupt path; a call costs
-    // the service a few instructions and saves the flash of a copy at each (docs/firmware.md).
+    // Out of line (see "Code size" in the module docs): its callers include the interrupt step's cold fault path.
     #[inline(never)]
     pub(super) fn fail(&mut self, fault: Fault, now_us: u64) -> Option<Result<State, Fault>> {
         self.log(Event::Fault {
