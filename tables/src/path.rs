@@ -986,7 +986,7 @@ mod tests {
         reach: (f64, f64),
     }
 
-    #[derive(Debug, Clone, PartialEq)]
+    #[derive(Debug, Clone)]
     struct ToyState {
         u: f64,
         x: f64,
