@@ -51,27 +51,35 @@ def symbols(image, parts):
     return found
 
 
-def trace(image, funcs):
-    """Executions per instruction address inside the functions."""
-    ranges = ",".join(f"{hex(a)}..{hex(b - 1)}" for _, a, b in funcs)
+def executed(image, ranges):
+    """Runs the image on QEMU one instruction per translation block and returns its exit
+    status and the address of every instruction it executed inside `ranges` (QEMU's
+    -dfilter syntax, e.g. 0x400..0x4ff,0x800..0x8ff), in order."""
     with tempfile.TemporaryDirectory() as d:
         log = os.path.join(d, "exec.log")
-        subprocess.run(
+        run = subprocess.run(
             ["qemu-system-arm", "-cpu", "cortex-m4", "-machine", "mps2-an386",
              "-nographic", "-semihosting-config", "enable=on,target=native",
              "-icount", "shift=0", "-singlestep", "-d", "exec,nochain",
              "-dfilter", ranges, "-D", log, "-kernel", image],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=600)
-        counts = collections.Counter()
+        pcs = []
         with open(log) as f:
             for line in f:
                 # Trace 0: 0x... [00800400/00004670/00000010/ff020201] symbol
                 if line.startswith("Trace"):
                     try:
-                        counts[int(line.split("/")[1], 16)] += 1
+                        pcs.append(int(line.split("/")[1], 16))
                     except (IndexError, ValueError):
                         pass
-    return counts
+    return run.returncode, pcs
+
+
+def trace(image, funcs):
+    """Executions per instruction address inside the functions."""
+    ranges = ",".join(f"{hex(a)}..{hex(b - 1)}" for _, a, b in funcs)
+    _, pcs = executed(image, ranges)
+    return collections.Counter(pcs)
 
 
 def lines_of(image, pcs):

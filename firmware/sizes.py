@@ -7,53 +7,34 @@ load image); static RAM = .data + .bss + .uninit. dttm-core's share (its code, t
 paper device's tables and metadata) is FOOTPRINT - BARE: two minimal images, the same
 skeleton with and without a controller, a lookup and a classification (LTO inlines
 dttm-core into its callers, so symbol names cannot attribute it). Standard library only:
-the ELF32 headers are parsed here."""
-import struct
+the ELF32 headers are parsed by elf.py."""
 import sys
+
+import elf
 
 
 def sizes(path):
     """(flash, static RAM, dttm_core-named symbol bytes in flash, in RAM) of an image."""
     data = open(path, "rb").read()
-    if data[:4] != b"\x7fELF" or data[4] != 1:
-        sys.exit(f"{path}: not an ELF32 file")
-    (e_shoff,) = struct.unpack_from("<I", data, 0x20)
-    e_shentsize, e_shnum, e_shstrndx = struct.unpack_from("<HHH", data, 0x2E)
-    sections = []
-    for i in range(e_shnum):
-        sections.append(struct.unpack_from("<IIIIIIIIII", data, e_shoff + i * e_shentsize))
-    shstr = sections[e_shstrndx]
-
-    def name_at(table_off, off):
-        end = data.index(b"\0", table_off + off)
-        return data[table_off + off : end].decode()
-
-    names = [name_at(shstr[4], s[0]) for s in sections]
-    size = {n: s[5] for n, s in zip(names, sections)}
+    secs = elf.sections(data, path)
+    names = [n for n, _ in secs]
+    size = {n: s[5] for n, s in secs}
     flash_secs = [".vector_table", ".text", ".rodata"]
     ram_secs = [".data", ".bss", ".uninit"]
     flash = sum(size.get(n, 0) for n in flash_secs) + size.get(".data", 0)
     ram = sum(size.get(n, 0) for n in ram_secs)
 
     core_flash = core_ram = 0
-    for idx, s in enumerate(sections):
-        if names[idx] != ".symtab":
+    for sym, _, st_size, _, st_shndx in elf.symbols(data, secs):
+        if st_size == 0 or st_shndx == 0 or st_shndx >= len(secs):
             continue
-        strtab = sections[s[6]]
-        for k in range(s[5] // 16):
-            st_name, st_value, st_size, st_info, st_other, st_shndx = struct.unpack_from(
-                "<IIIBBH", data, s[4] + k * 16
-            )
-            if st_size == 0 or st_shndx == 0 or st_shndx >= len(sections):
-                continue
-            sym = name_at(strtab[4], st_name)
-            if "dttm_core" not in sym:
-                continue
-            sec = names[st_shndx]
-            if sec in (".text", ".rodata"):
-                core_flash += st_size
-            elif sec in ram_secs:
-                core_ram += st_size
+        if "dttm_core" not in sym:
+            continue
+        sec = names[st_shndx]
+        if sec in (".text", ".rodata"):
+            core_flash += st_size
+        elif sec in ram_secs:
+            core_ram += st_size
     return flash, ram, core_flash, core_ram
 
 
